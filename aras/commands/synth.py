@@ -1,0 +1,42 @@
+"""`aras synth`: a generated jointed rock slope with exact ground truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from aras.synthetic.io import write_scene
+from aras.synthetic.slope import generate_slope, random_spec
+
+HELP = "generate a synthetic jointed rock slope (LAS/LAZ with class, joint id, set id + truth JSON)"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("synth", help=HELP, description=HELP + ".")
+    p.add_argument("--out", type=Path, required=True, help="output folder: cloud.laz, truth.json")
+    p.add_argument("--seed", type=int, default=0, help="random seed (the scene is a function of it)")
+    p.add_argument("--sets", type=int, default=None, help="number of joint sets, 3 to 5")
+    p.add_argument("--density", type=float, default=600.0, help="points per square metre")
+    p.add_argument("--width", type=float, default=24.0, help="face width along strike, m")
+    p.add_argument("--benches", type=int, default=None, help="number of benches")
+    p.add_argument("--noise", type=float, default=None, help="noise sigma, m")
+    p.add_argument("--joint-roughness", type=float, default=0.003, help="joint roughness amplitude, m")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    overrides = {"density_pts_m2": args.density, "width_m": args.width,
+                 "joint_roughness_m": args.joint_roughness}
+    if args.benches is not None:
+        overrides["n_benches"] = args.benches
+    if args.noise is not None:
+        overrides["noise_m"] = args.noise
+    if args.sets is not None and not 1 <= args.sets <= 6:
+        from aras.errors import ArasError
+
+        raise ArasError(f"--sets must be between 1 and 6, got {args.sets}")
+    scene = generate_slope(random_spec(args.seed, args.sets, **overrides))
+    paths = write_scene(scene, args.out)
+    print(f"{len(scene.xyz):,} points, {len(scene.truth['sets'])} sets, "
+          f"{len(scene.truth['joints'])} exposed joints -> {paths['cloud']}")
+    return 0

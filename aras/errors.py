@@ -1,0 +1,23 @@
+"""Errors a user can act on: each names the file and what is wrong with it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class ArasError(Exception):
+    """Base of every error ARAS reports to a user."""
+
+
+class InputError(ArasError):
+    """An input file is missing, unreadable or not what a step needs."""
+
+    def __init__(self, path: str | Path | None, reason: str):
+        self.path = None if path is None else Path(path)
+        self.reason = reason
+        where = f"{self.path}: " if self.path is not None else ""
+        super().__init__(f"{where}{reason}")
+
+
+class NoResultError(ArasError):
+    """The input was readable but holds nothing the step can measure."""

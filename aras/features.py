@@ -1,0 +1,89 @@
+"""Local geometry per point at two scales: normals, curvature, planarity, normal agreement.
+
+Neighbourhoods are fixed-radius (capped in count), so a tile whose halo is as wide as the
+largest radius gives exactly the result of the whole cloud.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from aras.orientation import upward
+from aras.tiling import Mapper, make_tiles, serial_map
+
+FEATURE_NAMES = ("nx", "ny", "nz", "curv_small", "curv_large", "planarity_small",
+                 "planarity_large", "normal_agreement", "verticality")
+
+
+@dataclass
+class Features:
+    normals: NDArray[np.float64]  # (N, 3) upward, from the small scale
+    curv_small: NDArray[np.float64]  # lambda3 / sum(lambda)
+    curv_large: NDArray[np.float64]
+    planarity_small: NDArray[np.float64]  # (lambda2 - lambda3) / lambda1
+    planarity_large: NDArray[np.float64]
+    normal_agreement: NDArray[np.float64]  # |n_small . n_large|
+    rms_small: NDArray[np.float64]  # sqrt(lambda3): out-of-plane scatter, metres
+
+    def matrix(self) -> NDArray[np.float32]:
+        n = self.normals
+        return np.column_stack([
+            n, self.curv_small, self.curv_large, self.planarity_small, self.planarity_large,
+            self.normal_agreement, 1.0 - np.abs(n[:, 2]),
+        ]).astype(np.float32)
+
+
+def _eigen(xyz: NDArray, tree: cKDTree, query: NDArray, radius: float, k: int):
+    dist, idx = tree.query(query, k=k, distance_upper_bound=radius, workers=-1)
+    valid = np.isfinite(dist)
+    idx = np.where(valid, idx, 0)
+    nb = xyz[idx]  # (M, k, 3)
+    w = valid[..., None].astype(np.float64)
+    count = np.maximum(w.sum(axis=1), 1.0)
+    mean = (nb * w).sum(axis=1) / count
+    centred = (nb - mean[:, None, :]) * w
+    cov = np.einsum("mki,mkj->mij", centred, centred) / count[:, None]
+    vals, vecs = np.linalg.eigh(cov)
+    vals = np.clip(vals, 0.0, None)  # ascending: l3, l2, l1
+    total = np.maximum(vals.sum(axis=1), 1e-18)
+    curv = vals[:, 0] / total
+    planarity = (vals[:, 1] - vals[:, 0]) / np.maximum(vals[:, 2], 1e-18)
+    few = valid.sum(axis=1) < 5
+    curv[few], planarity[few] = 1.0 / 3.0, 0.0
+    return vecs[:, :, 0], curv, planarity, np.sqrt(vals[:, 0])
+
+
+def _tile_features(args) -> tuple[NDArray, NDArray]:
+    pts, position, core, r_small, r_large, k_small, k_large = args
+    tree = cKDTree(pts)
+    query = pts[position]
+    n_s, c_s, p_s, rms = _eigen(pts, tree, query, r_small, k_small)
+    n_l, c_l, p_l, _ = _eigen(pts, tree, query, r_large, k_large)
+    agree = np.abs(np.sum(n_s * n_l, axis=1))
+    return core, np.column_stack([upward(n_s), c_s, c_l, p_s, p_l, agree, rms])
+
+
+def compute_features(
+    xyz: NDArray[np.float64],
+    r_small: float,
+    r_large: float,
+    *,
+    k_small: int = 24,
+    k_large: int = 64,
+    tile_size: float = 8.0,
+    mapper: Mapper = serial_map,
+    progress=None,
+) -> Features:
+    tiles = make_tiles(xyz, tile_size, halo=r_large)
+    out = np.zeros((len(xyz), 9))
+    jobs = ((xyz[t.support], np.searchsorted(t.support, t.core), t.core, r_small, r_large,
+             k_small, k_large) for t in tiles)
+    for core, values in mapper(_tile_features, jobs):
+        out[core] = values
+        if progress is not None:
+            progress(len(core))
+    return Features(out[:, :3], out[:, 3], out[:, 4], out[:, 5], out[:, 6], out[:, 7], out[:, 8])

@@ -1,0 +1,160 @@
+"""Reading point clouds as users have them (LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT).
+
+Coordinates stay float64 in the input's own frame; `PointCloud.local` subtracts a local origin
+so float32 work loses no precision at UTM magnitudes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aras.errors import InputError
+
+MIN_POINTS = 100
+CLOUD_SUFFIXES = {".las", ".laz", ".ply", ".pcd", ".e57", ".xyz", ".csv", ".txt", ".pts"}
+
+
+@dataclass
+class PointCloud:
+    xyz: NDArray[np.float64]
+    rgb: NDArray[np.uint16] | None = None
+    classification: NDArray[np.uint8] | None = None
+    source: Path | None = None
+    crs_wkt: str | None = None
+    extra: dict[str, NDArray] = field(default_factory=dict)
+
+    @property
+    def origin(self) -> NDArray[np.float64]:
+        """A round local origin near the cloud (metre-aligned, so it is easy to read)."""
+        return np.floor(self.xyz.min(axis=0))
+
+    @property
+    def local(self) -> NDArray[np.float64]:
+        return self.xyz - self.origin
+
+    def __len__(self) -> int:
+        return len(self.xyz)
+
+
+def read_cloud(path: str | Path) -> PointCloud:
+    """Read a cloud and check it is usable; every failure names the file and the cause."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "file not found")
+    if path.is_dir():
+        raise InputError(path, "is a folder, not a point-cloud file")
+    if path.stat().st_size == 0:
+        raise InputError(path, "file is empty")
+    suffix = path.suffix.lower()
+    readers = {".las": _read_las, ".laz": _read_las, ".ply": _read_open3d, ".pcd": _read_open3d,
+               ".e57": _read_e57}
+    reader = readers.get(suffix, _read_text if suffix in CLOUD_SUFFIXES else None)
+    if reader is None:
+        raise InputError(path, f"unsupported file type '{suffix}' (expected one of "
+                               f"{', '.join(sorted(CLOUD_SUFFIXES))})")
+    try:
+        cloud = reader(path)
+    except InputError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - every reader's failure becomes one clear message
+        raise InputError(path, f"not a readable {suffix[1:].upper()} point cloud "
+                               f"(truncated or corrupt?): {exc}") from exc
+    cloud.source = path
+    validate(cloud)
+    return cloud
+
+
+def validate(cloud: PointCloud) -> None:
+    xyz = cloud.xyz
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise InputError(cloud.source, f"expected N x 3 coordinates, got shape {xyz.shape}")
+    bad = ~np.isfinite(xyz).all(axis=1)
+    if bad.any():
+        raise InputError(cloud.source, f"{int(bad.sum())} points have NaN or infinite "
+                                       f"coordinates (first at index {int(np.argmax(bad))})")
+    if len(xyz) < MIN_POINTS:
+        raise InputError(cloud.source, f"only {len(xyz)} points; at least {MIN_POINTS} are "
+                                       "needed to find joints")
+
+
+def _read_las(path: Path) -> PointCloud:
+    import laspy
+
+    las = laspy.read(path)
+    xyz = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
+    names = set(las.point_format.dimension_names)
+    rgb = None
+    if {"red", "green", "blue"} <= names:
+        rgb = np.column_stack([las.red, las.green, las.blue]).astype(np.uint16)
+        if not rgb.any():
+            rgb = None
+    cls = np.asarray(las.classification, dtype=np.uint8) if "classification" in names else None
+    extra = {n: np.asarray(las[n]) for n in las.point_format.extra_dimension_names}
+    crs = las.header.parse_crs()
+    return PointCloud(xyz, rgb, cls, crs_wkt=crs.to_wkt() if crs is not None else None,
+                      extra=extra)
+
+
+def _read_open3d(path: Path) -> PointCloud:
+    import open3d as o3d
+
+    pcd = o3d.io.read_point_cloud(str(path))
+    xyz = np.asarray(pcd.points, dtype=np.float64)
+    if len(xyz) == 0:
+        raise InputError(path, "holds no points (not a point cloud, or truncated)")
+    rgb = None
+    if pcd.has_colors():
+        rgb = (np.asarray(pcd.colors) * 65535).round().astype(np.uint16)
+    return PointCloud(xyz, rgb)
+
+
+def _read_e57(path: Path) -> PointCloud:
+    import pye57
+
+    e57 = pye57.E57(str(path))
+    parts, colours = [], []
+    for i in range(e57.scan_count):
+        scan = e57.read_scan(i, ignore_missing_fields=True, colors=True, transform=True)
+        parts.append(np.column_stack([scan["cartesianX"], scan["cartesianY"],
+                                      scan["cartesianZ"]]))
+        if "colorRed" in scan:
+            colours.append(np.column_stack([scan["colorRed"], scan["colorGreen"],
+                                            scan["colorBlue"]]))
+    if not parts:
+        raise InputError(path, "E57 file holds no scans")
+    rgb = None
+    if len(colours) == len(parts):
+        c = np.vstack(colours).astype(np.float64)
+        rgb = (c * (257 if c.max() <= 255 else 1)).astype(np.uint16)
+    return PointCloud(np.vstack(parts).astype(np.float64), rgb)
+
+
+def _read_text(path: Path) -> PointCloud:
+    """XYZ / CSV / TXT: x y z [r g b ...], any of space, comma, semicolon or tab, optional header."""
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        head = [fh.readline() for _ in range(5)]
+    sample = next((ln for ln in head if ln.strip()), "")
+    delim = next((d for d in [",", ";", "\t"] if d in sample), None)
+    first = sample.replace(",", " ").replace(";", " ").split()
+    skip = 0
+    try:
+        [float(v) for v in first[:3]]
+    except ValueError:
+        skip = 1
+    try:
+        data = np.loadtxt(path, delimiter=delim, skiprows=skip, ndmin=2, comments="#")
+    except ValueError as exc:
+        raise InputError(path, f"not a table of numbers x y z [r g b]: {exc}") from exc
+    if data.shape[1] < 3:
+        raise InputError(path, f"needs at least 3 columns (x y z), found {data.shape[1]}")
+    rgb = None
+    if data.shape[1] >= 6:
+        c = data[:, 3:6]
+        if c.min() >= 0 and c.max() <= 65535:
+            scale = 65535 if c.max() <= 1.0 else (257 if c.max() <= 255 else 1)
+            rgb = (c * scale).round().astype(np.uint16)
+    return PointCloud(data[:, :3].astype(np.float64), rgb)

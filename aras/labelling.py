@@ -1,0 +1,58 @@
+"""Labellers: the slot that decides, per analysis point, joint or not.
+
+A labeller is any callable `(xyz, features) -> LabelResult`. The geometric labeller below
+needs no training; the PointNet labeller (aras.pointnet) fills the same slot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aras.features import Features
+from aras.synthetic.slope import JOINT, OTHER_ROCK
+
+
+@dataclass
+class LabelResult:
+    cls: NDArray[np.int32]  # class codes of aras.synthetic.slope (JOINT, OTHER_ROCK, ...)
+    labeller: str  # name and version, recorded with every survey it labels
+
+    @property
+    def is_joint(self) -> NDArray[np.bool_]:
+        return self.cls == JOINT
+
+
+class Labeller(Protocol):
+    name: str
+
+    def __call__(self, xyz: NDArray[np.float64], features: Features) -> LabelResult: ...
+
+
+@dataclass
+class GeometricLabeller:
+    """Joint points lie on surfaces that are planar at two scales with one normal.
+
+    Thresholds adapt to the cloud: the curvature of its flattest surfaces (a low percentile)
+    measures the noise, and a point counts as planar up to `noise_factor` times that.
+    """
+
+    noise_factor: float = 2.6
+    min_curvature: float = 0.012
+    max_curvature: float = 0.05
+    min_agreement_deg: float = 15.0
+    name: str = "geometric-v1"
+
+    def curvature_threshold(self, features: Features) -> float:
+        floor = float(np.percentile(features.curv_small, 10))
+        return float(np.clip(self.noise_factor * floor, self.min_curvature, self.max_curvature))
+
+    def __call__(self, xyz: NDArray[np.float64], features: Features) -> LabelResult:
+        threshold = self.curvature_threshold(features)
+        planar = (features.curv_small < threshold) & (features.curv_large < 2.0 * threshold)
+        agree = features.normal_agreement > np.cos(np.radians(self.min_agreement_deg))
+        cls = np.where(planar & agree, JOINT, OTHER_ROCK).astype(np.int32)
+        return LabelResult(cls, self.name)

@@ -1,0 +1,53 @@
+"""Writing LAS/LAZ that CloudCompare, PDAL and laspy open: LAS 1.4, point format 7 (RGB)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aras.atomic import atomic_path
+
+
+def write_las(
+    path: str | Path,
+    xyz: NDArray[np.float64],
+    *,
+    rgb: NDArray[np.uint16] | None = None,
+    classification: NDArray | None = None,
+    extra: dict[str, NDArray] | None = None,
+    crs_wkt: str | None = None,
+    scale: float = 0.001,
+) -> Path:
+    """Write points atomically; `extra` arrays become extra dimensions (scalar fields)."""
+    import laspy
+
+    path = Path(path)
+    header = laspy.LasHeader(point_format=7, version="1.4")
+    header.scales = np.array([scale] * 3)
+    header.offsets = np.floor(xyz.min(axis=0)) if len(xyz) else np.zeros(3)
+    extra = extra or {}
+    for name, values in extra.items():
+        header.add_extra_dim(laspy.ExtraBytesParams(name=name, type=np.asarray(values).dtype))
+    if crs_wkt:
+        try:
+            from pyproj import CRS
+
+            header.add_crs(CRS.from_wkt(crs_wkt))
+        except Exception:  # noqa: BLE001 - a CRS we cannot encode must not block the cloud
+            pass
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    if rgb is not None:
+        las.red, las.green, las.blue = rgb[:, 0], rgb[:, 1], rgb[:, 2]
+    if classification is not None:
+        las.classification = np.asarray(classification, dtype=np.uint8)
+    for name, values in extra.items():
+        las[name] = values
+    compressed = path.suffix.lower() == ".laz"
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            las.write(fh, do_compress=compressed,
+                      laz_backend=laspy.LazBackend.Lazrs if compressed else None)
+    return path

@@ -1,0 +1,120 @@
+"""Bench centrelines from a DEM: flat bench floors between steep faces, flown along their middle.
+
+Bench levels are the peaks of the height histogram of flat cells (a ramp's cells spread over
+many heights, so ramps do not merge benches). On each bench floor the centreline is the zero
+contour of (distance to the face above - distance to the face below), i.e. the line midway
+between toe and crest, which stays mid-bench around curves and ramps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import contourpy
+import numpy as np
+from scipy import ndimage, signal
+
+from aras.missions.camera import ImagingPlan
+from aras.missions.dem import Dem
+from aras.missions.grid import resample
+from aras.missions.model import FlightLine
+
+FloatArray = np.ndarray
+
+
+@dataclass(frozen=True)
+class BenchParams:
+    """Thresholds: floors flatter than flat_max_deg; benches at least min_bench_height apart."""
+
+    flat_max_deg: float = 20.0
+    min_bench_height: float = 4.0
+    level_tolerance: float = 1.5
+    min_area_m2: float = 150.0
+    min_length_m: float = 15.0
+    smooth_m: float = 3.0
+
+
+def bench_levels(dem: Dem, mask: np.ndarray, params: BenchParams = BenchParams()) -> FloatArray:
+    """Elevations of the flat levels (pit floor, benches, rim) inside the mask, lowest first."""
+    flat = mask & (dem.slope_deg() < params.flat_max_deg)
+    z = dem.z[flat]
+    if z.size == 0:
+        return np.empty(0)
+    bin_m = 0.25
+    edges = np.arange(z.min() - 1, z.max() + 1 + bin_m, bin_m)
+    hist, _ = np.histogram(z, edges)
+    hist = ndimage.gaussian_filter1d(hist.astype(float), 1.0)
+    min_cells = params.min_area_m2 / dem.pixel**2
+    peaks, _ = signal.find_peaks(hist, distance=max(int(params.min_bench_height / bin_m), 1),
+                                 height=min_cells * bin_m / (2 * params.level_tolerance))
+    centres = (edges[:-1] + edges[1:]) / 2
+    levels = []
+    for p in peaks:
+        near = np.abs(z - centres[p]) < params.level_tolerance
+        if near.sum() >= min_cells:
+            levels.append(float(np.median(z[near])))
+    return np.array(sorted(levels))
+
+
+def _smooth(xy: FloatArray, window_m: float, step_m: float) -> FloatArray:
+    """Moving average along a polyline (ends pinned) to remove pixel staircase."""
+    if len(xy) < 3:
+        return xy
+    fine = resample(xy, step_m)
+    k = max(int(round(window_m / step_m)) | 1, 1)
+    if len(fine) <= k:
+        return fine
+    pad = k // 2
+    padded = np.pad(fine, ((pad, pad), (0, 0)), mode="edge")
+    kernel = np.ones(k) / k
+    out = np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(2)], axis=1)
+    out[0], out[-1] = fine[0], fine[-1]
+    return out
+
+
+def bench_centrelines(dem: Dem, mask: np.ndarray, params: BenchParams = BenchParams(),
+                      ) -> list[FloatArray]:
+    """Centreline polylines (x, y) of every bench with a face above and a face below it."""
+    levels = bench_levels(dem, mask, params)
+    flat = mask & (dem.slope_deg() < params.flat_max_deg)
+    xs, ys = dem.cell_centres()
+    z = np.where(dem.valid, dem.z, np.nan)
+    out: list[FloatArray] = []
+    for lev in levels:
+        bench = flat & (np.abs(z - lev) < params.level_tolerance)
+        above = mask & (z > lev + params.level_tolerance + 1.0)
+        below = mask & (z < lev - params.level_tolerance - 1.0)
+        if not above.any() or not below.any():
+            continue  # pit floor or the top surface: not a bench between faces
+        labels, n = ndimage.label(bench, structure=np.ones((3, 3)))
+        if n == 0:
+            continue
+        sizes = ndimage.sum(bench, labels, index=np.arange(1, n + 1)) * dem.pixel**2
+        d_above = ndimage.distance_transform_edt(~above) * dem.pixel
+        d_below = ndimage.distance_transform_edt(~below) * dem.pixel
+        f = d_above - d_below
+        for lab in np.flatnonzero(sizes >= params.min_area_m2) + 1:
+            region = ndimage.binary_dilation(labels == lab, iterations=1) & bench
+            fm = np.ma.masked_array(f, mask=~region)
+            gen = contourpy.contour_generator(xs, ys, fm, line_type="Separate")
+            for line in gen.lines(0.0):
+                line = np.asarray(line)
+                if len(line) < 2:
+                    continue
+                length = np.hypot(*np.diff(line, axis=0).T).sum()
+                if length < params.min_length_m:
+                    continue
+                out.append(_smooth(line, params.smooth_m, dem.pixel / 2))
+    return out
+
+
+def bench_lines(dem: Dem, mask: np.ndarray, plan: ImagingPlan,
+                params: BenchParams = BenchParams()) -> list[FlightLine]:
+    """Flight lines along bench centrelines, photos at most b apart, h above the DEM."""
+    lines = []
+    for xy in bench_centrelines(dem, mask, params):
+        pts = resample(xy, plan.spacing_along_m)
+        z = dem.sample(pts[:, 0], pts[:, 1]) + plan.height_m
+        lines.append(FlightLine(np.column_stack([pts, z]), "bench", plan.speed_mps,
+                                target_agl=plan.height_m))
+    return lines

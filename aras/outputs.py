@@ -1,0 +1,73 @@
+"""The tables and files `aras extract` writes, each written whole or not at all."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from aras.atomic import atomic_dir, atomic_path
+from aras.io import PointCloud
+from aras.lasout import write_las
+from aras.pipeline import ExtractionResult
+from aras.stereonet import save_stereonet
+
+TABLES = ("sets", "joints", "spacing")
+
+
+def write_parquet(df: pd.DataFrame, path: str | Path, metadata: dict[str, str] | None = None) -> Path:
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    if metadata:
+        table = table.replace_schema_metadata({**(table.schema.metadata or {}),
+                                               **{k.encode(): v.encode() for k, v in metadata.items()}})
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+    return Path(path)
+
+
+def stereonet_for(result: ExtractionResult, path: str | Path, title: str = "") -> Path:
+    j, s = result.joints, result.sets
+    return save_stereonet(path, j[["normal_x", "normal_y", "normal_z"]].to_numpy(),
+                          j["set_id"].to_numpy(), s[["normal_x", "normal_y", "normal_z"]].to_numpy(),
+                          j["n_points"].to_numpy(dtype=float), title)
+
+
+def write_labelled_cloud(result: ExtractionResult, cloud: PointCloud, path: str | Path) -> Path:
+    """The input's points in the input's order, with class and joint / set ids."""
+    return write_las(path, cloud.xyz, rgb=cloud.rgb, classification=result.point_class,
+                     extra={"joint_id": result.point_joint_id, "set_id": result.point_set_id},
+                     crs_wkt=cloud.crs_wkt)
+
+
+def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str | Path,
+                     *, labelled_cloud: bool = True) -> dict[str, Path]:
+    """Write every output into `out_dir` through a temporary folder, then move them in."""
+    out_dir = Path(out_dir)
+    meta = {"aras.labeller": result.labeller, "aras.source": str(cloud.source or "")}
+    with atomic_dir(out_dir) as tmp:
+        for name in TABLES:
+            write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
+        if labelled_cloud:
+            write_labelled_cloud(result, cloud, tmp / "labelled.laz")
+        stereonet_for(result, tmp / "stereonet.png",
+                      f"{Path(cloud.source).name if cloud.source else ''}: "
+                      f"{len(result.joints)} joints, {len(result.sets)} sets")
+        names = sorted(p.name for p in tmp.iterdir())
+    return {n: out_dir / n for n in names}
+
+
+def format_set_table(sets: pd.DataFrame, spacing: pd.DataFrame) -> str:
+    """The set table a person reads in a terminal or in the Dagster UI (markdown)."""
+    fp = spacing[spacing["kind"] == "FP"].set_index("set_id")["mean_m"] if len(spacing) else {}
+    np_ = spacing[spacing["kind"] == "NP"].set_index("set_id")["mean_m"] if len(spacing) else {}
+    lines = ["| set | dip/dip dir | joints | points | Fisher K | a95 | FP spacing m | NP spacing m |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in sets.itertuples():
+        fpv = fp.get(r.set_id, np.nan) if len(spacing) else np.nan
+        npv = np_.get(r.set_id, np.nan) if len(spacing) else np.nan
+        lines.append(f"| {r.set_id} | {r.dip_deg:4.1f}/{r.dip_direction_deg:05.1f} | {r.n_joints} | "
+                     f"{r.n_points} | {r.fisher_k:.0f} | {r.alpha95_deg:.1f} | {fpv:.2f} | {npv:.2f} |")
+    return "\n".join(lines)

@@ -1,0 +1,284 @@
+"""The joint-extraction chain, stage by stage, as the CLI and the Dagster assets call it.
+
+cloud -> analysis voxels -> features (tiled) -> labels -> segments -> planes (+ floors)
+      -> sets -> spacing. Tables come out in the input's own coordinates.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from aras.errors import NoResultError
+from aras.features import Features, compute_features
+from aras.io import PointCloud
+from aras.labelling import GeometricLabeller, LabelResult, Labeller
+from aras.orientation import axial_mean, dip_and_direction, fisher_statistics, plane_basis
+from aras.planes import fit_plane
+from aras.segmentation import dbscan_xyz, region_growing
+from aras.sets import dbscan_sin2, watson_mixture
+from aras.spacing import set_spacing
+from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
+from aras.tiling import Mapper, VoxelGrid, serial_map, voxel_downsample
+
+Progress = Callable[[str, int, int], None]
+
+JOINT_COLUMNS = ["joint_id", "set_id", "dip_deg", "dip_direction_deg", "normal_x", "normal_y",
+                 "normal_z", "d", "centroid_x", "centroid_y", "centroid_z", "n_points", "rmse_m",
+                 "area_m2"]
+SET_COLUMNS = ["set_id", "dip_deg", "dip_direction_deg", "normal_x", "normal_y", "normal_z",
+               "n_joints", "n_points", "fisher_k", "alpha95_deg"]
+SPACING_COLUMNS = ["set_id", "kind", "mean_m", "std_m", "min_m", "max_m", "mode_m", "n"]
+
+
+@dataclass
+class ExtractParams:
+    """Everything a user may tune; recorded with every result."""
+
+    voxel_m: float = 0.08
+    small_radius_voxels: float = 2.5
+    large_radius_voxels: float = 5.0
+    tile_m: float = 8.0
+    segmentation: str = "region"  # region | dbscan
+    region_angle_deg: float = 10.0
+    dbscan_eps_m: float = 0.5
+    dbscan_min_points: int = 100
+    min_segment_voxels: int = 30
+    min_joint_points: int = 30
+    ransac_threshold_m: float = 0.0  # 0: from the cloud's own noise
+    min_inlier_fraction: float = 0.7
+    floor_max_dip_deg: float = 10.0
+    floor_min_area_m2: float = 25.0
+    set_method: str = "watson"  # watson | dbscan
+    sets_eps: float = 0.021
+    sets_min_joints: int = 5
+    coplanar_gap_m: float = 0.1
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class ExtractionResult:
+    point_class: NDArray[np.uint8]
+    point_joint_id: NDArray[np.int32]
+    point_set_id: NDArray[np.int32]
+    joints: pd.DataFrame
+    sets: pd.DataFrame
+    spacing: pd.DataFrame
+    spacing_values: dict[tuple[int, str], NDArray] = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
+    labeller: str = ""
+    params: dict = field(default_factory=dict)
+    origin: NDArray[np.float64] | None = None
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.times: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.times[name] = round(now - self._t, 3)
+        self._t = now
+
+
+def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = serial_map,
+                     progress: Progress | None = None) -> tuple[VoxelGrid, Features]:
+    """Analysis voxels and their features: the input every labeller works on."""
+    grid = voxel_downsample(local, params.voxel_m)
+    total = len(grid.centres)
+    done = [0]
+
+    def tick(n: int) -> None:
+        done[0] += n
+        if progress is not None:
+            progress("features", done[0], total)
+
+    feats = compute_features(grid.centres, params.small_radius_voxels * params.voxel_m,
+                             params.large_radius_voxels * params.voxel_m,
+                             tile_size=params.tile_m, mapper=mapper, progress=tick)
+    return grid, feats
+
+
+def segment(grid: VoxelGrid, feats: Features, labels: LabelResult,
+            params: ExtractParams) -> NDArray[np.int64]:
+    """Segment id per analysis voxel (-1 for none)."""
+    joint = labels.is_joint
+    seg = np.full(len(grid.centres), -1, dtype=np.int64)
+    pts = grid.centres[joint]
+    if params.segmentation == "region":
+        seg[joint] = region_growing(pts, feats.normals[joint], 2.0 * params.voxel_m,
+                                    max_angle_deg=params.region_angle_deg,
+                                    max_offset_m=max(0.4 * params.voxel_m, 0.02),
+                                    min_points=params.min_segment_voxels)
+    elif params.segmentation == "dbscan":
+        seg[joint] = dbscan_xyz(pts, params.dbscan_eps_m, params.dbscan_min_points)
+    else:
+        raise ValueError(f"unknown segmentation '{params.segmentation}' (region or dbscan)")
+    return seg
+
+
+def occupied_area(points: NDArray, normal: NDArray, cell: float) -> float:
+    """Area a surface covers: its points in plane coordinates, counted on a grid of cells."""
+    strike, dip_vec = plane_basis(normal)
+    uv = np.column_stack([points @ strike, points @ dip_vec])
+    cells = np.unique(np.floor(uv / cell).astype(np.int64), axis=0)
+    return float(len(cells) * cell * cell)
+
+
+def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: ExtractParams,
+                 progress: Progress | None = None) -> tuple[pd.DataFrame, NDArray[np.int32]]:
+    """One plane per segment; returns the accepted planes and the joint id of every point."""
+    threshold = params.ransac_threshold_m or float(np.clip(3.0 * noise_m, 0.015, 0.08))
+    order = np.argsort(point_seg, kind="stable")
+    sorted_seg = point_seg[order]
+    starts = np.searchsorted(sorted_seg, np.arange(point_seg.max() + 2))
+    point_joint = np.full(len(local), -1, dtype=np.int32)
+    rows = []
+    n_seg = int(point_seg.max()) + 1
+    for s in range(n_seg):
+        idx = order[starts[s]:starts[s + 1]]
+        if len(idx) < params.min_joint_points:
+            continue
+        fit = fit_plane(local[idx], threshold, seed=params.seed + s)
+        if fit.inlier_fraction < params.min_inlier_fraction or fit.n_inliers < params.min_joint_points:
+            continue
+        members = idx[fit.inliers]
+        jid = len(rows)
+        point_joint[members] = jid
+        rows.append({"segment": s, "normal": fit.normal, "d": fit.d, "centroid": fit.centroid,
+                     "n_points": fit.n_inliers, "rmse_m": fit.rmse,
+                     "area_m2": occupied_area(local[members], fit.normal, params.voxel_m)})
+        if progress is not None:
+            progress("planes", s + 1, n_seg)
+    return pd.DataFrame(rows), point_joint
+
+
+def find_floors(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
+    """Bench floors and roads: near-horizontal planes far larger than a joint exposure."""
+    if planes.empty:
+        return np.zeros(0, dtype=bool)
+    dip, _ = dip_and_direction(np.vstack(planes["normal"]))
+    return (dip <= params.floor_max_dip_deg) & (planes["area_m2"].to_numpy()
+                                                 >= params.floor_min_area_m2)
+
+
+def cluster_sets(normals: NDArray, weights: NDArray, params: ExtractParams) -> NDArray[np.int64]:
+    if params.set_method == "watson":
+        return watson_mixture(normals, weights, seed=params.seed)
+    if params.set_method == "dbscan":
+        return dbscan_sin2(normals, params.sets_eps, params.sets_min_joints)
+    raise ValueError(f"unknown set method '{params.set_method}' (watson or dbscan)")
+
+
+def extract_joints(
+    cloud: PointCloud,
+    params: ExtractParams | None = None,
+    labeller: Labeller | None = None,
+    *,
+    mapper: Mapper = serial_map,
+    progress: Progress | None = None,
+) -> ExtractionResult:
+    params = params or ExtractParams()
+    labeller = labeller or GeometricLabeller()
+    timer = _Timer()
+    origin = cloud.origin
+    local = cloud.xyz - origin
+    grid, feats = analyse_geometry(local, params, mapper, progress)
+    timer.lap("features")
+    labels = labeller(grid.centres, feats)
+    timer.lap("labelling")
+    seg_vox = segment(grid, feats, labels, params)
+    timer.lap("segmentation")
+    noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
+    planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
+    timer.lap("planes")
+    point_class = labels.cls[grid.inverse].astype(np.uint8)
+    point_class[point_class == JOINT] = OTHER_ROCK
+    if planes.empty:
+        raise NoResultError(f"{cloud.source or 'cloud'}: no planar surface found: no joint "
+                            "could be fitted (is this a rock face?)")
+    floors = find_floors(planes, params)
+    floor_ids = np.flatnonzero(floors)
+    point_class[np.isin(point_joint, floor_ids)] = FLOOR
+    keep = np.flatnonzero(~floors)
+    remap = np.full(len(planes) + 1, -1, dtype=np.int32)
+    remap[keep] = np.arange(len(keep))
+    point_joint = remap[point_joint]  # -1 stays -1 through the last slot
+    planes = planes.iloc[keep].reset_index(drop=True)
+    point_class[point_joint >= 0] = JOINT
+    if planes.empty:
+        raise NoResultError(f"{cloud.source or 'cloud'}: only floors were planar; no joint "
+                            "surface found")
+    normals = np.vstack(planes["normal"])
+    weights = planes["n_points"].to_numpy(dtype=float)
+    set_of_joint = cluster_sets(normals, weights, params)
+    timer.lap("sets")
+    sets, spacing, values = _set_tables(planes, normals, weights, set_of_joint, params)
+    timer.lap("spacing")
+    joints = _joint_table(planes, normals, set_of_joint, origin)
+    sets = _to_input_frame_sets(sets)
+    point_set = np.where(point_joint >= 0, set_of_joint[np.maximum(point_joint, 0)], -1)
+    return ExtractionResult(point_class, point_joint.astype(np.int32), point_set.astype(np.int32),
+                            joints, sets, spacing, values, timer.times, labels.labeller,
+                            params.to_dict(), origin)
+
+
+def _joint_table(planes: pd.DataFrame, normals: NDArray, set_of_joint: NDArray,
+                 origin: NDArray) -> pd.DataFrame:
+    dip, dd = dip_and_direction(normals)
+    centroids = np.vstack(planes["centroid"]) + origin
+    d_real = planes["d"].to_numpy() - normals @ origin
+    return pd.DataFrame({
+        "joint_id": np.arange(len(planes), dtype=np.int32), "set_id": set_of_joint.astype(np.int32),
+        "dip_deg": dip, "dip_direction_deg": dd, "normal_x": normals[:, 0],
+        "normal_y": normals[:, 1], "normal_z": normals[:, 2], "d": d_real,
+        "centroid_x": centroids[:, 0], "centroid_y": centroids[:, 1], "centroid_z": centroids[:, 2],
+        "n_points": planes["n_points"].to_numpy(dtype=np.int64),
+        "rmse_m": planes["rmse_m"].to_numpy(), "area_m2": planes["area_m2"].to_numpy(),
+    })[JOINT_COLUMNS]
+
+
+def _set_tables(planes, normals, weights, set_of_joint, params):
+    centroids = np.vstack(planes["centroid"])
+    d = planes["d"].to_numpy()
+    reference = np.average(centroids, axis=0, weights=weights)
+    set_rows, spacing_rows, values = [], [], {}
+    for s in range(int(set_of_joint.max()) + 1 if len(set_of_joint) else 0):
+        m = set_of_joint == s
+        _, kappa, a95 = fisher_statistics(normals[m])
+        mean = axial_mean(normals[m], weights[m])
+        set_rows.append({"set_id": s, "normal": mean, "n_joints": int(m.sum()),
+                         "n_points": int(weights[m].sum()), "fisher_k": kappa,
+                         "alpha95_deg": a95})
+        fp, np_, _ = set_spacing(normals[m], d[m], centroids[m], weights[m], mean, reference,
+                                 merge_gap_m=params.coplanar_gap_m)
+        for stats in (fp, np_):
+            spacing_rows.append({"set_id": s, **stats.summary()})
+            values[(s, stats.kind)] = stats.values
+    spacing = pd.DataFrame(spacing_rows, columns=SPACING_COLUMNS)
+    if not spacing.empty:
+        spacing["set_id"] = spacing["set_id"].astype(np.int32)
+        spacing["n"] = spacing["n"].astype(np.int64)
+    return pd.DataFrame(set_rows), spacing, values
+
+
+def _to_input_frame_sets(sets: pd.DataFrame) -> pd.DataFrame:
+    if sets.empty:
+        return pd.DataFrame(columns=SET_COLUMNS)
+    normals = np.vstack(sets["normal"])
+    dip, dd = dip_and_direction(normals)
+    return pd.DataFrame({
+        "set_id": sets["set_id"].astype(np.int32), "dip_deg": dip, "dip_direction_deg": dd,
+        "normal_x": normals[:, 0], "normal_y": normals[:, 1], "normal_z": normals[:, 2],
+        "n_joints": sets["n_joints"].astype(np.int64), "n_points": sets["n_points"].astype(np.int64),
+        "fisher_k": sets["fisher_k"].astype(float), "alpha95_deg": sets["alpha95_deg"].astype(float),
+    })[SET_COLUMNS]

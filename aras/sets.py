@@ -1,0 +1,154 @@
+"""Joint planes into joint sets, with no K asked of the user.
+
+`watson_mixture` (the default) fits mixtures of axial Watson distributions plus a uniform
+background by EM, weighting each joint by its size, and keeps the number of sets with the
+best BIC: a set may be broad (low K) or tight, and stray planes fall to the background
+instead of founding spurious sets. `dbscan_sin2` is the dissertation's method (DBSCAN over
+planes with distance sin^2 of the angle between normals, eps 0.021, min 5) as the reference.
+Both return a set id per plane, -1 for none.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+from scipy.special import hyp1f1
+
+from aras.orientation import axial_mean, unit
+
+KAPPA_MAX = 600.0
+
+
+def _log_norm(kappa: NDArray) -> NDArray:
+    """log of the Watson normaliser 1 / (4 pi M(1/2, 3/2, kappa)) on the unit sphere."""
+    kappa = np.asarray(kappa, dtype=np.float64)
+    log_m = np.where(kappa < 50, np.log(hyp1f1(0.5, 1.5, np.minimum(kappa, 50))),
+                     kappa - np.log(2 * np.maximum(kappa, 1e-9))
+                     + np.log1p(1 / (2 * np.maximum(kappa, 1e-9))))
+    return -np.log(4 * np.pi) - log_m
+
+
+def _kappa_mle(r: float) -> float:
+    """Solve E[(mu . x)^2] = r for kappa: the Watson MLE given the scatter eigenvalue r."""
+    if r <= 1 / 3 + 1e-6:
+        return 1e-3
+
+    def mean_sq(k: float) -> float:
+        if k > 50:
+            return 1 - 1 / (2 * k) - 1 / (4 * k * k)
+        return hyp1f1(1.5, 2.5, k) / (3 * hyp1f1(0.5, 1.5, k))
+
+    if mean_sq(KAPPA_MAX) < r:
+        return KAPPA_MAX
+    return float(brentq(lambda k: mean_sq(k) - r, 1e-3, KAPPA_MAX))
+
+
+def _init_means(x: NDArray, w: NDArray, k: int, rng: np.random.Generator) -> NDArray:
+    """Axial k-means++ seeding, weighted by joint size."""
+    means = [x[rng.choice(len(x), p=w / w.sum())]]
+    for _ in range(1, k):
+        d = np.clip(1 - np.max(np.abs(x @ np.array(means).T), axis=1) ** 2, 0, None)
+        p = w * d
+        if p.sum() <= 0:
+            break
+        means.append(x[rng.choice(len(x), p=p / p.sum())])
+    return np.array(means)
+
+
+def _em(x, w, k, background, rng, iterations=100):
+    means = _init_means(x, w, k, rng)
+    k = len(means)
+    kappas = np.full(k, 20.0)
+    mix = np.full(k + 1, (1 - background) / k)
+    mix[-1] = background
+    log_bg = -np.log(4 * np.pi)
+    loglik = -np.inf
+    for _ in range(iterations):
+        comp = _log_norm(kappas)[None, :] + kappas[None, :] * (x @ means.T) ** 2
+        logp = np.column_stack([comp, np.full(len(x), log_bg)]) + np.log(np.maximum(mix, 1e-300))
+        top = logp.max(axis=1, keepdims=True)
+        lse = top[:, 0] + np.log(np.exp(logp - top).sum(axis=1))
+        resp = np.exp(logp - lse[:, None]) * w[:, None]
+        new = float((w * lse).sum())
+        for j in range(k):
+            rj = resp[:, j]
+            if rj.sum() < 1e-9:
+                continue
+            scatter = (x * rj[:, None]).T @ x / rj.sum()
+            vals, vecs = np.linalg.eigh(scatter)
+            means[j] = vecs[:, -1]
+            kappas[j] = _kappa_mle(float(vals[-1]))
+        mix = resp.sum(axis=0) / w.sum()
+        mix[-1] = max(mix[-1], 1e-3)
+        mix /= mix.sum()
+        if abs(new - loglik) < 1e-6 * abs(new):
+            loglik = new
+            break
+        loglik = new
+    return means, kappas, mix, loglik, resp
+
+
+def watson_mixture(
+    normals: NDArray[np.float64],
+    weights: NDArray[np.float64] | None = None,
+    *,
+    max_sets: int = 8,
+    min_joints: int = 2,
+    min_weight_fraction: float = 0.02,
+    background: float = 0.05,
+    restarts: int = 4,
+    seed: int = 0,
+) -> NDArray[np.int64]:
+    x = unit(normals).reshape(-1, 3)
+    n = len(x)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    raw = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = raw / raw.mean()  # effective sample size stays the number of joints
+    rng = np.random.default_rng(seed)
+    best = None
+    for k in range(1, min(max_sets, n) + 1):
+        fits = [_em(x, w, k, background, rng) for _ in range(restarts)]
+        means, kappas, mix, loglik, resp = max(fits, key=lambda f: f[3])
+        n_params = 4 * len(means)  # axis (2), kappa, weight per set
+        bic = -2 * loglik + n_params * np.log(n)
+        if best is None or bic < best[0]:
+            best = (bic, means, kappas, mix, resp)
+    _, means, kappas, mix, resp = best
+    labels = np.argmax(resp, axis=1)
+    labels[labels == len(means)] = -1
+    return _prune(labels, w, min_joints, min_weight_fraction)
+
+
+def _prune(labels: NDArray[np.int64], w: NDArray, min_joints: int,
+           min_weight_fraction: float) -> NDArray[np.int64]:
+    """Sets too small to trust go to -1; the rest are numbered by decreasing weight."""
+    out = np.full(len(labels), -1, dtype=np.int64)
+    ids = [s for s in np.unique(labels) if s >= 0]
+    kept = [s for s in ids if (labels == s).sum() >= min_joints
+            and w[labels == s].sum() >= min_weight_fraction * w.sum()]
+    kept.sort(key=lambda s: -w[labels == s].sum())
+    for new, s in enumerate(kept):
+        out[labels == s] = new
+    return out
+
+
+def dbscan_sin2(normals: NDArray[np.float64], eps: float = 0.021,
+                min_points: int = 5) -> NDArray[np.int64]:
+    from sklearn.cluster import DBSCAN
+
+    x = unit(normals).reshape(-1, 3)
+    if len(x) == 0:
+        return np.zeros(0, dtype=np.int64)
+    dist = np.clip(1 - (x @ x.T) ** 2, 0, None)  # sin^2 of the angle, n and -n alike
+    labels = DBSCAN(eps=eps, min_samples=min_points, metric="precomputed").fit_predict(dist)
+    return _prune(labels.astype(np.int64), np.ones(len(x)), 1, 0.0)
+
+
+def set_means(normals: NDArray, labels: NDArray, weights: NDArray | None = None) -> NDArray:
+    return np.array([axial_mean(normals[labels == s], None if weights is None
+                                else weights[labels == s]) for s in range(labels.max() + 1)])
+
+
+SET_METHODS = ("watson", "dbscan")

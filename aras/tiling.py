@@ -1,0 +1,70 @@
+"""Voxel grids: the analysis grid that bounds the work, and tiles that bound memory.
+
+Per-point work runs tile by tile over the tile's core plus a halo at least as wide as the
+largest neighbourhood, and keeps results only for the core: every point is computed once with
+its full neighbourhood, so the merged result has no seams.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Mapper = Callable[[Callable, Iterable], Iterator]
+
+
+@dataclass
+class VoxelGrid:
+    """Points averaged per voxel; `inverse[i]` is the voxel of input point i."""
+
+    centres: NDArray[np.float64]
+    inverse: NDArray[np.int64]
+    counts: NDArray[np.int64]
+    size: float
+
+
+def voxel_downsample(xyz: NDArray[np.float64], size: float) -> VoxelGrid:
+    if size <= 0:
+        raise ValueError("voxel size must be positive")
+    keys = np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64)
+    dims = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    centres = np.zeros((len(counts), 3))
+    np.add.at(centres, inverse, xyz)
+    centres /= counts[:, None]
+    return VoxelGrid(centres, inverse, counts, size)
+
+
+@dataclass
+class Tile:
+    key: tuple[int, int, int]
+    core: NDArray[np.int64]  # indices of the points this tile answers for
+    support: NDArray[np.int64]  # core plus halo: the points its neighbourhoods may use
+
+
+def make_tiles(xyz: NDArray[np.float64], tile_size: float, halo: float) -> list[Tile]:
+    """Cut points into cubic tiles of `tile_size` metres with a `halo` of neighbours."""
+    if tile_size <= 2 * halo:
+        raise ValueError(f"tile size {tile_size} m must exceed twice the halo {halo} m")
+    lo = xyz.min(axis=0)
+    keys = np.floor((xyz - lo) / tile_size).astype(np.int64)
+    order = np.lexsort(keys.T[::-1])
+    sorted_keys = keys[order]
+    boundaries = np.flatnonzero(np.any(np.diff(sorted_keys, axis=0) != 0, axis=1)) + 1
+    tiles = []
+    for chunk in np.split(order, boundaries):
+        k = tuple(int(v) for v in keys[chunk[0]])
+        box_lo = lo + np.array(k) * tile_size - halo
+        box_hi = box_lo + tile_size + 2 * halo
+        inside = np.all((xyz >= box_lo) & (xyz < box_hi), axis=1)
+        tiles.append(Tile(k, chunk, np.flatnonzero(inside)))
+    return tiles
+
+
+def serial_map(fn: Callable, items: Iterable) -> Iterator:
+    return map(fn, items)
