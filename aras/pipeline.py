@@ -13,11 +13,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from aras.errors import NoResultError
 from aras.features import Features, compute_features
 from aras.io import PointCloud
-from aras.labelling import GeometricLabeller, LabelResult, Labeller
+from aras.labelling import GeometricLabeller, Labeller, LabelResult
 from aras.orientation import axial_mean, dip_and_direction, fisher_statistics, plane_basis
 from aras.planes import fit_plane
 from aras.segmentation import dbscan_xyz, region_growing
@@ -134,10 +135,14 @@ def occupied_area(points: NDArray, normal: NDArray, cell: float) -> float:
     return float(len(cells) * cell * cell)
 
 
+def _ransac_threshold(noise_m: float, params: ExtractParams) -> float:
+    return params.ransac_threshold_m or float(np.clip(3.0 * noise_m, 0.015, 0.08))
+
+
 def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: ExtractParams,
                  progress: Progress | None = None) -> tuple[pd.DataFrame, NDArray[np.int32]]:
     """One plane per segment; returns the accepted planes and the joint id of every point."""
-    threshold = params.ransac_threshold_m or float(np.clip(3.0 * noise_m, 0.015, 0.08))
+    threshold = _ransac_threshold(noise_m, params)
     order = np.argsort(point_seg, kind="stable")
     sorted_seg = point_seg[order]
     starts = np.searchsorted(sorted_seg, np.arange(point_seg.max() + 2))
@@ -162,6 +167,34 @@ def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: Ext
     return pd.DataFrame(rows), point_joint
 
 
+def grow_joints(local: NDArray, point_joint: NDArray[np.int32], planes: pd.DataFrame,
+                threshold: float, radius: float, iterations: int = 3) -> NDArray[np.int32]:
+    """Claim unlabelled points next to a joint that lie on its plane.
+
+    Neighbourhood features blur at a joint's edges, so its rim is labelled non-joint; the
+    fitted plane decides there instead.
+    """
+    if planes.empty:
+        return point_joint
+    normals = np.vstack(planes["normal"])
+    d = planes["d"].to_numpy()
+    out = point_joint.copy()
+    for _ in range(iterations):
+        members = np.flatnonzero(out >= 0)
+        free = np.flatnonzero(out < 0)
+        if len(members) == 0 or len(free) == 0:
+            break
+        dist, nearest = cKDTree(local[members]).query(local[free], distance_upper_bound=radius,
+                                                      workers=-1)
+        near = np.isfinite(dist)
+        cand, jid = free[near], out[members[nearest[near]]]
+        on_plane = np.abs(np.sum(local[cand] * normals[jid], axis=1) + d[jid]) < threshold
+        if not on_plane.any():
+            break
+        out[cand[on_plane]] = jid[on_plane]
+    return out
+
+
 def find_floors(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
     """Bench floors and roads: near-horizontal planes far larger than a joint exposure."""
     if planes.empty:
@@ -173,7 +206,7 @@ def find_floors(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_
 
 def cluster_sets(normals: NDArray, weights: NDArray, params: ExtractParams) -> NDArray[np.int64]:
     if params.set_method == "watson":
-        return watson_mixture(normals, weights, seed=params.seed)
+        return watson_mixture(normals, seed=params.seed)  # one vote per plane
     if params.set_method == "dbscan":
         return dbscan_sin2(normals, params.sets_eps, params.sets_min_joints)
     raise ValueError(f"unknown set method '{params.set_method}' (watson or dbscan)")
@@ -200,6 +233,8 @@ def extract_joints(
     timer.lap("segmentation")
     noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
+    point_joint = grow_joints(local, point_joint, planes, _ransac_threshold(noise, params),
+                              params.large_radius_voxels * params.voxel_m / 2)
     timer.lap("planes")
     point_class = labels.cls[grid.inverse].astype(np.uint8)
     point_class[point_class == JOINT] = OTHER_ROCK

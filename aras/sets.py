@@ -17,7 +17,8 @@ from scipy.special import hyp1f1
 
 from aras.orientation import axial_mean, unit
 
-KAPPA_MAX = 600.0
+KAPPA_MAX = 200.0  # about 4 deg: tighter sets gain nothing, and duplicates of one plane
+# cannot then pull a set apart
 
 
 def _log_norm(kappa: NDArray) -> NDArray:

@@ -1,7 +1,7 @@
 """Drone and camera profiles from the makers' published specifications.
 
-Battery energy = capacity x nominal voltage. Power: the dissertation's Mavic Pro regression is
-the default; other airframes scale it by their rated hover power (battery energy / rated flight
+Battery energy: the maker's Wh figure (capacity x nominal voltage where only those are
+given). Power: the dissertation's Mavic Pro regression is the default; other airframes scale it by their rated hover power (battery energy / rated flight
 time, relative to the Mavic Pro's) until a model is fitted from their own telemetry
 (`energy.fit_power_model`).
 """
@@ -57,7 +57,7 @@ DRONES: dict[str, Drone] = {
               20.0, 6.0, 4.0),
         Drone("mavic-3-enterprise", "DJI Mavic 3 Enterprise", M3E_CAMERA, 5.000 * 15.4, 45,
               0.915, 21.0, 6.0, 6.0, wpml_enum=(77, 0), wpml_payload=66),
-        Drone("matrice-300", "DJI Matrice 300 RTK + Zenmuse P1", P1_35MM, 2 * 5.935 * 52.8,
+        Drone("matrice-300", "DJI Matrice 300 RTK + Zenmuse P1", P1_35MM, 2 * 274.0,
               55, 6.3, 23.0, 6.0, 5.0, wpml_enum=(60, 0), wpml_payload=50),
         Drone("matrice-350", "DJI Matrice 350 RTK + Zenmuse P1", P1_35MM, 2 * 5.880 * 44.76,
               55, 6.47, 23.0, 6.0, 5.0, wpml_enum=(89, 0), wpml_payload=50),

@@ -1,0 +1,96 @@
+"""Face passes: where a face is too steep for a nadir photo to reach the GSD, fly beside it.
+
+A nadir photo resolves a slope of dip s at GSD / cos(s); a face needs its own pass when that
+exceeds the target by more than `gsd_tolerance` (0.5 -> faces steeper than about 48 deg). The
+camera then stands off the face by the same range h along the face's outward normal and looks
+square onto it (gimbal pitch -(90 - s), heading towards the face).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import contourpy
+import numpy as np
+from scipy import ndimage
+
+from aras.missions.benches import BenchParams, _smooth, bench_levels
+from aras.missions.camera import ImagingPlan
+from aras.missions.dem import Dem
+from aras.missions.grid import resample
+from aras.missions.model import FlightLine
+
+FloatArray = np.ndarray
+
+
+@dataclass(frozen=True)
+class FaceParams:
+    """A face needs a pass when nadir GSD / cos(dip) > (1 + gsd_tolerance) x target."""
+
+    gsd_tolerance: float = 0.5
+    min_length_m: float = 15.0
+
+    @property
+    def min_dip_deg(self) -> float:
+        return float(np.degrees(np.arccos(1.0 / (1.0 + self.gsd_tolerance))))
+
+
+def face_lines(dem: Dem, mask: np.ndarray, plan: ImagingPlan, params: FaceParams = FaceParams(),
+               bench_params: BenchParams | None = None) -> list[FlightLine]:
+    """One or more passes along each steep face between two consecutive flat levels."""
+    bench_params = bench_params or BenchParams()
+    levels = bench_levels(dem, mask, bench_params)
+    slope = dem.slope_deg()
+    steep = mask & (slope > params.min_dip_deg)
+    xs, ys = dem.cell_centres()
+    gx, gy = dem.gradient()
+    lines: list[FlightLine] = []
+    for lo, hi in zip(levels[:-1], levels[1:], strict=True):
+        band = steep & (dem.z > lo + 0.5) & (dem.z < hi - 0.5)
+        labels, n = ndimage.label(band, structure=np.ones((3, 3)))
+        for lab in range(1, n + 1):
+            face = labels == lab
+            region = ndimage.binary_dilation(face, iterations=2) & mask
+            zm = np.ma.masked_array(dem.z, mask=~region)
+            mid = (lo + hi) / 2
+            for xy in contourpy.contour_generator(xs, ys, zm, line_type="Separate").lines(mid):
+                xy = np.asarray(xy)
+                if len(xy) < 2 or np.hypot(*np.diff(xy, axis=0).T).sum() < params.min_length_m:
+                    continue
+                xy = _smooth(xy, bench_params.smooth_m, dem.pixel / 2)
+                # the face's dip: a high percentile of cell slopes, since cells at crest and
+                # toe straddle the break and read flatter than the face itself
+                dip = float(np.radians(np.percentile(slope[face], 90)))
+                lines.extend(_passes(dem, xy, mid, hi - lo, dip, gx, gy, plan))
+    return lines
+
+
+def _passes(dem: Dem, xy: FloatArray, mid_z: float, rise: float, dip: float, gx: FloatArray,
+            gy: FloatArray, plan: ImagingPlan) -> list[FlightLine]:
+    """Camera positions standing off the face midline by the GSD range, square to the face."""
+    pts = resample(xy, plan.spacing_along_m)
+    row, col = dem.rowcol(pts[:, 0], pts[:, 1])
+    r = np.clip(np.rint(row).astype(int), 0, dem.z.shape[0] - 1)
+    c = np.clip(np.rint(col).astype(int), 0, dem.z.shape[1] - 1)
+    sg = ndimage.gaussian_filter
+    down = -np.stack([sg(np.nan_to_num(gx), 2)[r, c], sg(np.nan_to_num(gy), 2)[r, c]], axis=1)
+    down = ndimage.uniform_filter1d(down, size=min(5, len(down)), axis=0, mode="nearest")
+    down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-9)
+    # normal to the face, outward and upward: (sin s * down, cos s)
+    normal = np.column_stack([np.sin(dip) * down, np.full(len(pts), np.cos(dip))])
+    updip = np.column_stack([-np.cos(dip) * down, np.full(len(pts), np.sin(dip))])
+    slant = rise / np.sin(dip)
+    step = plan.footprint_across_m * (1 - plan.side_overlap)
+    n_pass = 1 if slant <= plan.footprint_across_m else int(
+        np.ceil((slant - plan.footprint_across_m) / step)) + 1
+    offsets = (np.arange(n_pass) - (n_pass - 1) / 2) * min(step, slant / max(n_pass, 1))
+    heading = np.degrees(np.arctan2(-down[:, 0], -down[:, 1])) % 360
+    pitch = np.full(len(pts), -(90.0 - np.degrees(dip)))
+    base = np.column_stack([pts, np.full(len(pts), mid_z)])
+    out = []
+    for i, off in enumerate(offsets):
+        cam = base + updip * off + normal * plan.height_m
+        order = slice(None) if i % 2 == 0 else slice(None, None, -1)
+        out.append(FlightLine(cam[order], "face", plan.speed_mps, heading[order].copy(),
+                              pitch[order].copy(), target_agl=plan.height_m))
+    return out
