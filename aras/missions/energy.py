@@ -14,8 +14,8 @@ climb. Note what Eq. 14 implies: its -2.359 vz^2 term makes vertical motion fast
 level flight through the time it takes (default climb and descent limits 2 m/s), and more than
 the same descent through the linear term.
 
-A turn costs the time to change velocity by |v_out - v_in| at the drone's acceleration (DJI / PX4 brake
-to a corner and speed up again), at the model's power for that manoeuvre.
+A turn costs the time to change velocity by |v_out - v_in| at the drone's acceleration
+(DJI / PX4 brake to a corner and speed up again), at the model's power for that manoeuvre.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """Drone and camera profiles from the makers' published specifications.
 
 Battery energy: the maker's Wh figure (capacity x nominal voltage where only those are
-given). Power: the dissertation's Mavic Pro regression is the default; other airframes scale it by their rated hover power (battery energy / rated flight
-time, relative to the Mavic Pro's) until a model is fitted from their own telemetry
-(`energy.fit_power_model`).
+given). Power: the dissertation's Mavic Pro regression is the default; other airframes scale
+it by their rated mean power (battery energy / rated flight time, relative to the Mavic Pro's)
+until a model is fitted from their own telemetry (`energy.fit_power_model`).
 """
 
 from __future__ import annotations

@@ -1,0 +1,391 @@
+"""Mission files pilots load: QGC .plan, QGC WPL 110, DJI WPML .kmz, Litchi CSV, GeoJSON, KML.
+
+Altitudes. The terrain following is already in our waypoint heights (from the survey DEM, far
+finer than the 30 m SRTM an autopilot's terrain frame would use), so:
+- QGC .plan and .waypoints use frame 3 (MAV_FRAME_GLOBAL_RELATIVE_ALT): metres above the
+  planned home, which PX4 and ArduPilot both fly; frame 10 (terrain) would re-apply a coarse
+  terrain model on top. plannedHomePosition / the WPL home line carry the home's EGM96 (AMSL)
+  height. The vehicle must take off from the planned home.
+- DJI WPML: WGS84 lon/lat; template.kml heightMode EGM96 (with wpml:ellipsoidHeight), and
+  waylines.wpml executeHeightMode WGS84 with ellipsoidal heights, so the flight does not depend
+  on where the aircraft was switched on.
+- Litchi CSV: altitudemode 0 (above take-off), as Litchi Mission Hub writes.
+- GeoJSON / KML: lon, lat, EGM96 height (KML altitudeMode absolute).
+Every file is written to a temporary name and renamed, so a failure leaves nothing half-written.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+import numpy as np
+
+from aras.atomic import atomic_path
+from aras.missions.dem import Dem, Geodesy
+from aras.missions.model import Route
+from aras.missions.profiles import Drone
+
+FloatArray = np.ndarray
+WPML_NS = "http://www.dji.com/wpmz/1.0.2"
+KML_NS = "http://www.opengis.net/kml/2.2"
+LITCHI_MAX_WAYPOINTS = 99
+LITCHI_COLUMNS = (
+    ["latitude", "longitude", "altitude(m)", "heading(deg)", "curvesize(m)", "rotationdir",
+     "gimbalmode", "gimbalpitchangle"]
+    + [f"action{k}{i}" for i in range(1, 16) for k in ("type", "param")]
+    + ["altitudemode", "speed(m/s)", "poi_latitude", "poi_longitude", "poi_altitude(m)",
+       "poi_altitudemode", "photo_timeinterval", "photo_distinterval"]
+)
+
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW = 1000
+MAV_CMD_IMAGE_START_CAPTURE = 2000
+FRAME_GLOBAL = 0
+FRAME_MISSION = 2
+FRAME_GLOBAL_RELATIVE_ALT = 3
+
+
+@dataclass(frozen=True)
+class GeoRoute:
+    """A route's points in WGS84 with the heights each format needs."""
+
+    route: Route
+    lon: FloatArray
+    lat: FloatArray
+    h_ellipsoid: FloatArray
+    h_egm96: FloatArray
+    rel_home: FloatArray  # above the take-off point
+    agl: FloatArray
+    home: tuple[float, float, float, float]  # lon, lat, EGM96 height, ellipsoidal height
+
+
+def georeference(route: Route, dem: Dem, geo: Geodesy) -> GeoRoute:
+    """WGS84 coordinates and heights of a route (home = its first point, on the ground)."""
+    x, y, z = route.xyz.T
+    lon, lat, h_ell, h_egm = geo.to_wgs84(x, y, z)
+    rel = z - z[0]
+    agl = z - dem.sample(x, y)
+    return GeoRoute(route, lon, lat, h_ell, h_egm, rel, agl,
+                    (float(lon[0]), float(lat[0]), float(h_egm[0]), float(h_ell[0])))
+
+
+def _heading180(h: float) -> float:
+    return float((h + 180.0) % 360.0 - 180.0)
+
+
+def mavlink_items(g: GeoRoute) -> list[dict]:
+    """Mission items (command, frame, params 1-7) shared by the .plan and WPL writers."""
+    r = g.route
+    items: list[dict] = []
+    last_speed = None
+    last_pitch = None
+    air = [i for i, role in enumerate(r.role) if role not in ("takeoff", "land")]
+    first = air[0]
+    items.append({"command": MAV_CMD_NAV_TAKEOFF, "frame": FRAME_GLOBAL_RELATIVE_ALT,
+                  "params": [0, 0, 0, None, g.lat[first], g.lon[first], g.rel_home[first]]})
+    for i in air:
+        speed = float(r.speed[i]) if i < len(r.speed) else float(r.speed[-1])
+        if last_speed is None or abs(speed - last_speed) > 1e-3:
+            items.append({"command": MAV_CMD_DO_CHANGE_SPEED, "frame": FRAME_MISSION,
+                          "params": [1, round(speed, 2), -1, 0, 0, 0, 0]})
+            last_speed = speed
+        if i != first:
+            items.append({"command": MAV_CMD_NAV_WAYPOINT, "frame": FRAME_GLOBAL_RELATIVE_ALT,
+                          "params": [0, 0, 0, round(_heading180(r.heading[i]), 2),
+                                     g.lat[i], g.lon[i], round(float(g.rel_home[i]), 3)]})
+        if r.role[i] == "photo":
+            pitch = float(r.pitch[i])
+            if last_pitch is None or abs(pitch - last_pitch) > 0.1:
+                items.append({"command": MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                              "frame": FRAME_MISSION,
+                              "params": [round(pitch, 2), 0, float("nan"), float("nan"), 0, 0,
+                                         0]})
+                last_pitch = pitch
+            items.append({"command": MAV_CMD_IMAGE_START_CAPTURE, "frame": FRAME_MISSION,
+                          "params": [0, 0, 1, 0, 0, 0, 0]})
+    items.append({"command": MAV_CMD_NAV_LAND, "frame": FRAME_GLOBAL_RELATIVE_ALT,
+                  "params": [0, 0, 0, None, g.home[1], g.home[0], 0]})
+    return items
+
+
+def _json_num(v: float | None) -> float | None:
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return None
+    return float(v)
+
+
+def write_qgc_plan(g: GeoRoute, path: Path, drone: Drone, firmware: str = "px4") -> Path:
+    """A QGroundControl .plan: explicit SimpleItems in frame 3, as QGC writes them."""
+    items = []
+    for k, it in enumerate(mavlink_items(g), start=1):
+        d: dict = {"autoContinue": True, "command": it["command"], "doJumpId": k,
+                   "frame": it["frame"], "params": [_json_num(p) for p in it["params"]],
+                   "type": "SimpleItem"}
+        if it["frame"] == FRAME_GLOBAL_RELATIVE_ALT:
+            d = {"AMSLAltAboveTerrain": None, "Altitude": float(it["params"][6]),
+                 "AltitudeMode": 1, **d}
+        items.append(d)
+    photo = g.route.speed[np.flatnonzero(g.route.photo).clip(max=len(g.route.speed) - 1)]
+    plan = {
+        "fileType": "Plan",
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "groundStation": "QGroundControl",
+        "mission": {
+            "cruiseSpeed": float(np.max(g.route.speed)),
+            "firmwareType": 12 if firmware == "px4" else 3,
+            "globalPlanAltitudeMode": 1,
+            "hoverSpeed": float(np.min(photo)) if len(photo) else 5.0,
+            "items": items,
+            "plannedHomePosition": [g.home[1], g.home[0], round(g.home[2], 3)],
+            "vehicleType": 2,
+            "version": 2,
+        },
+        "rallyPoints": {"points": [], "version": 2},
+        "version": 1,
+    }
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(plan, indent=4))
+    return path
+
+
+def write_wpl(g: GeoRoute, path: Path) -> Path:
+    """QGC WPL 110 text (Mission Planner / ArduPilot): home line 0 in AMSL, then the items."""
+    lines = ["QGC WPL 110",
+             f"0\t1\t{FRAME_GLOBAL}\t{MAV_CMD_NAV_WAYPOINT}\t0\t0\t0\t0\t"
+             f"{g.home[1]:.9f}\t{g.home[0]:.9f}\t{g.home[2]:.3f}\t1"]
+    for k, it in enumerate(mavlink_items(g), start=1):
+        p = [0.0 if v is None or (isinstance(v, float) and np.isnan(v)) else float(v)
+             for v in it["params"]]
+        lines.append(f"{k}\t0\t{it['frame']}\t{it['command']}\t{p[0]:.6f}\t{p[1]:.6f}\t"
+                     f"{p[2]:.6f}\t{p[3]:.6f}\t{p[4]:.9f}\t{p[5]:.9f}\t{p[6]:.3f}\t1")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _mission_config(drone: Drone, g: GeoRoute) -> str:
+    info = ""
+    if drone.wpml_enum is not None:
+        info = (f"<wpml:droneInfo><wpml:droneEnumValue>{drone.wpml_enum[0]}</wpml:droneEnumValue>"
+                f"<wpml:droneSubEnumValue>{drone.wpml_enum[1]}</wpml:droneSubEnumValue>"
+                "</wpml:droneInfo>")
+        if drone.wpml_payload is not None:
+            info += (f"<wpml:payloadInfo><wpml:payloadEnumValue>{drone.wpml_payload}"
+                     "</wpml:payloadEnumValue><wpml:payloadPositionIndex>0"
+                     "</wpml:payloadPositionIndex></wpml:payloadInfo>")
+    first_air = next(i for i, r in enumerate(g.route.role) if r not in ("takeoff", "land"))
+    return ("<wpml:missionConfig><wpml:flyToWaylineMode>pointToPoint</wpml:flyToWaylineMode>"
+            "<wpml:finishAction>autoLand</wpml:finishAction>"
+            "<wpml:exitOnRCLost>executeLostAction</wpml:exitOnRCLost>"
+            "<wpml:executeRCLostAction>hover</wpml:executeRCLostAction>"
+            f"<wpml:takeOffSecurityHeight>{max(g.rel_home[first_air], 2.0):.1f}"
+            "</wpml:takeOffSecurityHeight>"
+            f"<wpml:globalTransitionalSpeed>{float(np.max(g.route.speed)):.1f}"
+            "</wpml:globalTransitionalSpeed>" + info + "</wpml:missionConfig>")
+
+
+def _placemark(g: GeoRoute, i: int, index: int, template: bool, group: int) -> str:
+    r = g.route
+    speed = float(r.speed[min(i, len(r.speed) - 1)])
+    heading = _heading180(r.heading[i])
+    coords = f"<Point><coordinates>{g.lon[i]:.9f},{g.lat[i]:.9f}</coordinates></Point>"
+    if template:
+        height = (f"<wpml:ellipsoidHeight>{g.h_ellipsoid[i]:.3f}</wpml:ellipsoidHeight>"
+                  f"<wpml:height>{g.h_egm96[i]:.3f}</wpml:height>"
+                  "<wpml:useGlobalHeight>0</wpml:useGlobalHeight>"
+                  "<wpml:useGlobalSpeed>0</wpml:useGlobalSpeed>"
+                  "<wpml:useGlobalHeadingParam>0</wpml:useGlobalHeadingParam>"
+                  "<wpml:useGlobalTurnParam>0</wpml:useGlobalTurnParam>")
+    else:
+        height = f"<wpml:executeHeight>{g.h_ellipsoid[i]:.3f}</wpml:executeHeight>"
+    actions = ""
+    if r.role[i] == "photo":
+        actions = (f"<wpml:actionGroup><wpml:actionGroupId>{group}</wpml:actionGroupId>"
+                   f"<wpml:actionGroupStartIndex>{index}</wpml:actionGroupStartIndex>"
+                   f"<wpml:actionGroupEndIndex>{index}</wpml:actionGroupEndIndex>"
+                   "<wpml:actionGroupMode>sequence</wpml:actionGroupMode>"
+                   "<wpml:actionTrigger><wpml:actionTriggerType>reachPoint"
+                   "</wpml:actionTriggerType></wpml:actionTrigger>"
+                   "<wpml:action><wpml:actionId>0</wpml:actionId>"
+                   "<wpml:actionActuatorFunc>gimbalRotate</wpml:actionActuatorFunc>"
+                   "<wpml:actionActuatorFuncParam>"
+                   "<wpml:gimbalRotateMode>absoluteAngle</wpml:gimbalRotateMode>"
+                   "<wpml:gimbalPitchRotateEnable>1</wpml:gimbalPitchRotateEnable>"
+                   f"<wpml:gimbalPitchRotateAngle>{r.pitch[i]:.1f}</wpml:gimbalPitchRotateAngle>"
+                   "<wpml:gimbalRollRotateEnable>0</wpml:gimbalRollRotateEnable>"
+                   "<wpml:gimbalRollRotateAngle>0</wpml:gimbalRollRotateAngle>"
+                   "<wpml:gimbalYawRotateEnable>0</wpml:gimbalYawRotateEnable>"
+                   "<wpml:gimbalYawRotateAngle>0</wpml:gimbalYawRotateAngle>"
+                   "<wpml:gimbalRotateTimeEnable>0</wpml:gimbalRotateTimeEnable>"
+                   "<wpml:gimbalRotateTime>0</wpml:gimbalRotateTime>"
+                   "<wpml:payloadPositionIndex>0</wpml:payloadPositionIndex>"
+                   "</wpml:actionActuatorFuncParam></wpml:action>"
+                   "<wpml:action><wpml:actionId>1</wpml:actionId>"
+                   "<wpml:actionActuatorFunc>takePhoto</wpml:actionActuatorFunc>"
+                   "<wpml:actionActuatorFuncParam>"
+                   "<wpml:payloadPositionIndex>0</wpml:payloadPositionIndex>"
+                   "</wpml:actionActuatorFuncParam></wpml:action></wpml:actionGroup>")
+    return (f"<Placemark>{coords}<wpml:index>{index}</wpml:index>{height}"
+            f"<wpml:waypointSpeed>{speed:.2f}</wpml:waypointSpeed>"
+            "<wpml:waypointHeadingParam><wpml:waypointHeadingMode>smoothTransition"
+            f"</wpml:waypointHeadingMode><wpml:waypointHeadingAngle>{heading:.1f}"
+            "</wpml:waypointHeadingAngle><wpml:waypointHeadingPathMode>followBadArc"
+            "</wpml:waypointHeadingPathMode></wpml:waypointHeadingParam>"
+            "<wpml:waypointTurnParam><wpml:waypointTurnMode>"
+            "toPointAndStopWithDiscontinuityCurvature</wpml:waypointTurnMode>"
+            "<wpml:waypointTurnDampingDist>0</wpml:waypointTurnDampingDist>"
+            "</wpml:waypointTurnParam><wpml:useStraightLine>1</wpml:useStraightLine>"
+            f"{actions}</Placemark>")
+
+
+def wpml_documents(g: GeoRoute, drone: Drone) -> tuple[str, str]:
+    """The two XML documents of a DJI WPML mission: template.kml and waylines.wpml."""
+    air = [i for i, r in enumerate(g.route.role) if r not in ("takeoff", "land")]
+    now = int(time.time() * 1000)
+    head = f'<?xml version="1.0" encoding="UTF-8"?>\n<kml xmlns="{KML_NS}" xmlns:wpml="{WPML_NS}">'
+    cfg = _mission_config(drone, g)
+    tpl_marks = "".join(_placemark(g, i, k, True, k) for k, i in enumerate(air))
+    exe_marks = "".join(_placemark(g, i, k, False, k) for k, i in enumerate(air))
+    speed = float(np.median(g.route.speed))
+    template = (f"{head}<Document><wpml:author>ARAS</wpml:author>"
+                f"<wpml:createTime>{now}</wpml:createTime><wpml:updateTime>{now}"
+                f"</wpml:updateTime>{cfg}<Folder><wpml:templateType>waypoint"
+                "</wpml:templateType><wpml:templateId>0</wpml:templateId>"
+                "<wpml:waylineCoordinateSysParam><wpml:coordinateMode>WGS84"
+                "</wpml:coordinateMode><wpml:heightMode>EGM96</wpml:heightMode>"
+                "</wpml:waylineCoordinateSysParam>"
+                f"<wpml:autoFlightSpeed>{speed:.2f}</wpml:autoFlightSpeed>"
+                "<wpml:gimbalPitchMode>usePointSetting</wpml:gimbalPitchMode>"
+                "<wpml:globalWaypointHeadingParam><wpml:waypointHeadingMode>followWayline"
+                "</wpml:waypointHeadingMode></wpml:globalWaypointHeadingParam>"
+                "<wpml:globalWaypointTurnMode>toPointAndStopWithDiscontinuityCurvature"
+                "</wpml:globalWaypointTurnMode><wpml:globalUseStraightLine>1"
+                f"</wpml:globalUseStraightLine>{tpl_marks}</Folder></Document></kml>\n")
+    ev = g.route.stats
+    waylines = (f"{head}<Document>{cfg}<Folder><wpml:templateId>0</wpml:templateId>"
+                "<wpml:executeHeightMode>WGS84</wpml:executeHeightMode>"
+                "<wpml:waylineId>0</wpml:waylineId>"
+                f"<wpml:distance>{ev.get('distance_m', 0.0):.1f}</wpml:distance>"
+                f"<wpml:duration>{ev.get('time_s', 0.0):.1f}</wpml:duration>"
+                f"<wpml:autoFlightSpeed>{speed:.2f}</wpml:autoFlightSpeed>"
+                f"{exe_marks}</Folder></Document></kml>\n")
+    return template, waylines
+
+
+def write_wpml_kmz(g: GeoRoute, path: Path, drone: Drone) -> Path:
+    """DJI WPML mission (DJI Pilot 2 / FlightHub 2): wpmz/template.kml + wpmz/waylines.wpml."""
+    template, waylines = wpml_documents(g, drone)
+    with atomic_path(path) as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            z.writestr("wpmz/template.kml", template)
+            z.writestr("wpmz/waylines.wpml", waylines)
+    return path
+
+
+def litchi_rows(g: GeoRoute) -> list[list]:
+    """Litchi Mission Hub rows: one per airborne point, photo action at photo points."""
+    r = g.route
+    rows = []
+    for i, role in enumerate(r.role):
+        if role in ("takeoff", "land"):
+            continue
+        actions = [1, 0] if role == "photo" else [-1, 0]
+        actions += [-1, 0] * 14
+        speed = float(r.speed[min(i, len(r.speed) - 1)])
+        rows.append([f"{g.lat[i]:.9f}", f"{g.lon[i]:.9f}", f"{g.rel_home[i]:.2f}",
+                     f"{r.heading[i] % 360:.1f}", 0, 0, 2, f"{r.pitch[i]:.1f}", *actions,
+                     0, f"{speed:.2f}", 0, 0, 0, 0, -1, -1])
+    return rows
+
+
+def write_litchi(g: GeoRoute, path: Path) -> list[Path]:
+    """Litchi CSV; split into parts of at most 99 waypoints (Litchi's limit)."""
+    rows = litchi_rows(g)
+    chunks = [rows[i:i + LITCHI_MAX_WAYPOINTS] for i in range(0, len(rows),
+                                                              LITCHI_MAX_WAYPOINTS)] or [[]]
+    paths = []
+    for k, chunk in enumerate(chunks, start=1):
+        p = path if len(chunks) == 1 else path.with_name(f"{path.stem}_part{k}{path.suffix}")
+        with atomic_path(p) as tmp:
+            with tmp.open("w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(LITCHI_COLUMNS)
+                w.writerows(chunk)
+        paths.append(p)
+    return paths
+
+
+def write_geojson(routes: list[GeoRoute], path: Path) -> Path:
+    """GeoJSON (RFC 7946: lon, lat, height) with every point and each sortie's path."""
+    feats = []
+    for g in routes:
+        r = g.route
+        feats.append({"type": "Feature", "properties": {"sortie": r.sortie, "kind": "path",
+                                                        **{k: v for k, v in r.stats.items()}},
+                      "geometry": {"type": "LineString", "coordinates": [
+                          [round(float(a), 9), round(float(b), 9), round(float(c), 3)]
+                          for a, b, c in zip(g.lon, g.lat, g.h_egm96, strict=True)]}})
+        for i in range(len(r)):
+            feats.append({"type": "Feature", "properties": {
+                "sortie": r.sortie, "index": i, "role": r.role[i],
+                "x": round(float(r.xyz[i, 0]), 4), "y": round(float(r.xyz[i, 1]), 4),
+                "z": round(float(r.xyz[i, 2]), 4), "h_egm96": round(float(g.h_egm96[i]), 3),
+                "h_ellipsoid": round(float(g.h_ellipsoid[i]), 3),
+                "rel_home_m": round(float(g.rel_home[i]), 3), "agl_m": round(float(g.agl[i]), 3),
+                "heading_deg": round(float(r.heading[i]), 2),
+                "gimbal_pitch_deg": round(float(r.pitch[i]), 2),
+                "speed_mps": round(float(r.speed[min(i, len(r.speed) - 1)]), 3)},
+                "geometry": {"type": "Point", "coordinates": [
+                    round(float(g.lon[i]), 9), round(float(g.lat[i]), 9),
+                    round(float(g.h_egm96[i]), 3)]}})
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    return path
+
+
+def write_kml(routes: list[GeoRoute], path: Path, name: str = "ARAS mission") -> Path:
+    """KML for review in Google Earth / QGIS: one folder per sortie, path and photo points."""
+    parts = [f'<?xml version="1.0" encoding="UTF-8"?>\n<kml xmlns="{KML_NS}"><Document>'
+             f"<name>{escape(name)}</name>"]
+    for g in routes:
+        r = g.route
+        coords = " ".join(f"{a:.9f},{b:.9f},{c:.3f}" for a, b, c in
+                          zip(g.lon, g.lat, g.h_egm96, strict=True))
+        parts.append(f"<Folder><name>Sortie {r.sortie}</name><Placemark><name>path</name>"
+                     "<LineString><altitudeMode>absolute</altitudeMode>"
+                     f"<coordinates>{coords}</coordinates></LineString></Placemark>")
+        for i in np.flatnonzero(r.photo):
+            parts.append(f"<Placemark><name>{r.sortie}-{i}</name><Point><altitudeMode>absolute"
+                         f"</altitudeMode><coordinates>{g.lon[i]:.9f},{g.lat[i]:.9f},"
+                         f"{g.h_egm96[i]:.3f}</coordinates></Point></Placemark>")
+        parts.append("</Folder>")
+    parts.append("</Document></kml>\n")
+    with atomic_path(path) as tmp:
+        tmp.write_text("".join(parts))
+    return path
+
+
+def write_all(routes: list[Route], dem: Dem, drone: Drone, out: Path,
+              firmware: str = "px4") -> dict[str, list[str]]:
+    """Every export for every sortie into `out`; returns the file names by format."""
+    geo = Geodesy(dem.crs, dem.vertical_datum)
+    geos = [georeference(r, dem, geo) for r in routes]
+    files: dict[str, list[str]] = {"plan": [], "waypoints": [], "kmz": [], "litchi": []}
+    for g in geos:
+        stem = f"sortie_{g.route.sortie:02d}"
+        files["plan"].append(write_qgc_plan(g, out / f"{stem}.plan", drone, firmware).name)
+        files["waypoints"].append(write_wpl(g, out / f"{stem}.waypoints").name)
+        files["kmz"].append(write_wpml_kmz(g, out / f"{stem}.kmz", drone).name)
+        files["litchi"] += [p.name for p in write_litchi(g, out / f"{stem}_litchi.csv")]
+    files["geojson"] = [write_geojson(geos, out / "mission.geojson").name]
+    files["kml"] = [write_kml(geos, out / "mission.kml").name]
+    return files

@@ -1,0 +1,315 @@
+"""The whole stage-2 planning run, DEM to mission files, as stage functions and one driver.
+
+The CLI calls `plan_mission`; the Dagster assets call the stage functions one by one, and
+both write the same files, so either gives the same mission.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from shapely.geometry import LineString, Point, Polygon
+from shapely.ops import unary_union
+
+from aras.atomic import atomic_dir
+from aras.errors import InputError
+from aras.missions import plots
+from aras.missions.benches import bench_lines
+from aras.missions.camera import ImagingPlan, PlanningError, imaging_plan
+from aras.missions.dem import Dem, check_area, read_area, read_dem
+from aras.missions.energy import EnergyModel, PowerModel
+from aras.missions.exports import write_all
+from aras.missions.faces import face_lines
+from aras.missions.grid import area_grid
+from aras.missions.model import FlightLine, Route
+from aras.missions.profiles import Drone, get_drone
+from aras.missions.sorties import split_sorties
+from aras.missions.tour import TourProblem, TourResult, solve
+
+MODES = ("area", "benches", "faces", "benches+faces")
+
+
+@dataclass
+class MissionSettings:
+    """Everything a user tunes; defaults follow the dissertation (80/80 overlap)."""
+
+    gsd: float = 0.01
+    drone: str = "mavic-pro"
+    mode: str = "benches"
+    forward_overlap: float = 0.8
+    side_overlap: float = 0.8
+    height_cap: float = 120.0
+    agl_floor: float | None = None  # default: half the flying height, at least 5 m
+    wind_e: float = 0.0
+    wind_n: float = 0.0
+    solver: str = "fast-tsp"
+    compare: bool = True  # also run the GA and the parallel grid, for the report
+    ga_iterations: int = 10_000
+    seed: int = 0
+    reserve: float = 0.2
+    transit_speed: float | None = None
+    climb_rate: float = 2.0
+    descent_rate: float = 2.0
+    home: tuple[float, float] | None = None
+    vertical_datum: str | None = None
+    firmware: str = "px4"
+    grid_angle: float | None = None
+
+    def validate(self) -> None:
+        if self.mode not in MODES:
+            raise PlanningError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
+        if not 0 <= self.reserve < 1:
+            raise PlanningError(f"battery reserve must be a fraction in [0, 1) ({self.reserve})")
+        if self.height_cap > 120.0:
+            raise PlanningError("120 m above ground is a hard cap; the height cap cannot exceed "
+                                "it")
+
+
+@dataclass
+class Site:
+    dem: Dem
+    area: Polygon
+    mask: np.ndarray
+
+
+def load_site(dem_path: str | Path, area_path: str | Path | None = None,
+              vertical_datum: str | None = None) -> Site:
+    """Read and validate the DEM and area: every bad input stops here, before any output."""
+    dem = read_dem(dem_path, vertical_datum)
+    area = read_area(area_path, dem) if area_path else dem.valid_area()
+    mask = check_area(dem, area, area_path or dem_path)
+    return Site(dem, area, mask)
+
+
+def floor_for(plan: ImagingPlan, settings: MissionSettings) -> float:
+    return settings.agl_floor if settings.agl_floor is not None else max(5.0, plan.height_m / 2)
+
+
+def build_lines(site: Site, settings: MissionSettings) -> tuple[ImagingPlan, list[FlightLine]]:
+    """Imaging geometry for the GSD and the photo lines of the chosen mode."""
+    settings.validate()
+    drone = get_drone(settings.drone)
+    plan = imaging_plan(drone.camera, settings.gsd, settings.forward_overlap,
+                        settings.side_overlap, height_cap_m=settings.height_cap,
+                        max_speed_mps=drone.max_speed_mps)
+    lines: list[FlightLine] = []
+    if settings.mode == "area":
+        lines = area_grid(site.dem, site.area, plan, settings.grid_angle)
+    if settings.mode in ("benches", "benches+faces"):
+        lines += bench_lines(site.dem, site.mask, plan)
+    if settings.mode in ("faces", "benches+faces"):
+        lines += face_lines(site.dem, site.mask, plan)
+    if not lines:
+        raise PlanningError(f"no {settings.mode} lines found in the area (mode {settings.mode}); "
+                            "try --mode area")
+    return plan, lines
+
+
+def default_home(site: Site) -> np.ndarray:
+    """Take-off point: the flat valid cell in the area nearest the area's centroid."""
+    xs, ys = site.dem.cell_centres()
+    ok = site.mask & (site.dem.slope_deg() < 10)
+    if not ok.any():
+        ok = site.mask
+    rr, cc = np.nonzero(ok)
+    c = site.area.centroid
+    k = int(np.argmin((xs[cc] - c.x) ** 2 + (ys[rr] - c.y) ** 2))
+    return np.array([xs[cc[k]], ys[rr[k]], site.dem.z[rr[k], cc[k]]])
+
+
+def energy_model(drone: Drone, settings: MissionSettings, power: PowerModel | None = None
+                 ) -> EnergyModel:
+    return EnergyModel.for_drone(drone, (settings.wind_e, settings.wind_n), power,
+                                 settings.climb_rate, settings.descent_rate)
+
+
+def build_problem(site: Site, plan: ImagingPlan, lines: list[FlightLine],
+                  settings: MissionSettings, power: PowerModel | None = None) -> TourProblem:
+    drone = get_drone(settings.drone)
+    if settings.home is not None:
+        hx, hy = settings.home
+        if not site.area.buffer(site.dem.pixel).contains(Point(hx, hy)):
+            raise InputError(None, f"home E {hx:.1f}, N {hy:.1f} is outside the area")
+        home = np.array([hx, hy, float(site.dem.sample(np.array([hx]), np.array([hy]))[0])])
+    else:
+        home = default_home(site)
+    transit = settings.transit_speed or min(10.0, drone.max_speed_mps)
+    return TourProblem(lines, home, min(plan.height_m, settings.height_cap),
+                       energy_model(drone, settings, power), transit)
+
+
+def optimise(problem: TourProblem, settings: MissionSettings) -> dict[str, TourResult]:
+    """The chosen solver's tour, plus the others when `compare` (GA reference, given order)."""
+    kw = {"ga": {"iterations": settings.ga_iterations, "seed": settings.seed}}
+    names = [settings.solver]
+    if settings.compare:
+        names += [s for s in ("fast-tsp", "ga", "parallel") if s != settings.solver]
+    return {n: solve(problem, n, **kw.get(n, {})) for n in names}
+
+
+def parallel_grid_baseline(site: Site, plan: ImagingPlan, lines: list[FlightLine],
+                           problem: TourProblem) -> dict[str, float] | None:
+    """A pilot's parallel grid over the same benches (their footprint), same energy model."""
+    if not lines:
+        return None
+    cover = unary_union([LineString(ln.xyz[:, :2]).buffer(plan.footprint_across_m / 2)
+                         for ln in lines if len(ln) > 1]).intersection(site.area)
+    if cover.is_empty:
+        return None
+    if cover.geom_type == "MultiPolygon":
+        cover = max(cover.geoms, key=lambda p: p.area)
+    grid = area_grid(site.dem, cover, plan)
+    base = TourProblem(grid, problem.home_ground, problem.takeoff_agl, problem.model,
+                       problem.transit_speed)
+    r = solve(base, "parallel")
+    return {"waypoints": int(len(base.waypoints)), "lines": len(grid), "energy_j": r.energy_j,
+            "time_s": r.time_s, "distance_m": r.distance_m}
+
+
+def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: ImagingPlan,
+                  floor: float, cap: float) -> dict[str, float]:
+    """What a reviewer checks: photo heights against target, clearance along every segment."""
+    nadir_err = []
+    for r in routes:
+        ph = r.photo & (r.pitch <= -89.9)
+        agl = r.xyz[ph, 2] - site.dem.sample(r.xyz[ph, 0], r.xyz[ph, 1])
+        nadir_err.append(np.abs(agl - plan.height_m))
+    err = np.concatenate(nadir_err) if nadir_err else np.zeros(0)
+    return {
+        "photo_agl_max_error_m": float(err.max()) if err.size else 0.0,
+        "segment_min_agl_m": float(min(r.stats["min_agl_m"] for r in routes)),
+        "segment_max_agl_m": float(max(r.stats["max_agl_m"] for r in routes)),
+        "agl_floor_m": floor, "height_cap_m": cap,
+    }
+
+
+def plan_mission(dem_path: str | Path, out_dir: str | Path, settings: MissionSettings,
+                 area_path: str | Path | None = None, power: PowerModel | None = None) -> dict:
+    """Run every stage and write exports, figures and report.json / report.md into out_dir.
+
+    Inputs are validated and the mission fully computed before anything is written; the files
+    are then written in a temporary folder and moved in, so a failure leaves no partial output.
+    """
+    settings.validate()
+    site = load_site(dem_path, area_path, settings.vertical_datum)
+    drone = get_drone(settings.drone)
+    plan, lines = build_lines(site, settings)
+    problem = build_problem(site, plan, lines, settings, power)
+    tours = optimise(problem, settings)
+    chosen = tours[settings.solver]
+    floor = floor_for(plan, settings)
+    routes = split_sorties(problem, chosen.order, site.dem, drone.battery_j,
+                           reserve=settings.reserve, floor_agl=floor, cap_agl=settings.height_cap)
+    baseline = (parallel_grid_baseline(site, plan, lines, problem)
+                if settings.compare and settings.mode != "area" else None)
+    report = build_report(site, settings, drone, plan, lines, problem, tours, routes, baseline,
+                          floor)
+    out = Path(out_dir)
+    with atomic_dir(out) as tmp:
+        write_outputs(tmp, site, drone, routes, report, settings, floor)
+    report["out_dir"] = str(out)
+    return report
+
+
+def build_report(site: Site, settings: MissionSettings, drone: Drone, plan: ImagingPlan,
+                 lines: list[FlightLine], problem: TourProblem, tours: dict[str, TourResult],
+                 routes: list[Route], baseline: dict | None, floor: float) -> dict:
+    chosen = tours[settings.solver]
+    sorties = [{"sortie": r.sortie, **{k: (round(v, 3) if isinstance(v, float) else v)
+                                       for k, v in r.stats.items()}} for r in routes]
+    rep = {
+        "settings": {k: v for k, v in asdict(settings).items()},
+        "drone": drone.name, "camera": drone.camera.name,
+        "energy_model": problem.model.power.source,
+        "imaging": {k: round(v, 4) for k, v in asdict(plan).items()},
+        "lines": {"count": len(lines), "waypoints": int(len(problem.waypoints)),
+                  "by_kind": {k: sum(1 for ln in lines if ln.kind == k)
+                              for k in sorted({ln.kind for ln in lines})}},
+        "home": [round(float(v), 3) for v in problem.home_ground],
+        "tours": {n: {k: v for k, v in t.to_dict().items() if k not in ("order", "history")}
+                  for n, t in tours.items()},
+        "solver": settings.solver,
+        "sorties": sorties,
+        "batteries_needed": len(routes),
+        "total_energy_j": float(sum(r.stats["energy_j"] for r in routes)),
+        "total_time_s": float(sum(r.stats["time_s"] for r in routes)),
+        "checks": report_checks(site, routes, problem, plan, floor, settings.height_cap),
+    }
+    if baseline:
+        rep["parallel_grid_baseline"] = baseline
+        rep["saving_vs_parallel_grid"] = {
+            "energy": 1 - chosen.energy_j / baseline["energy_j"],
+            "time": 1 - chosen.time_s / baseline["time_s"]}
+    return rep
+
+
+def report_markdown(rep: dict) -> str:
+    """A human-readable summary of report.json."""
+    im = rep["imaging"]
+    lines = [f"# Mission report: {rep['drone']}", "",
+             f"- GSD {im['gsd_m'] * 100:.2f} cm/px at {im['height_m']:.1f} m above ground; "
+             f"footprint {im['footprint_across_m']:.1f} x {im['footprint_along_m']:.1f} m; "
+             f"lines {im['spacing_across_m']:.1f} m apart, photos every "
+             f"{im['spacing_along_m']:.1f} m; {im['speed_mps']:.1f} m/s",
+             f"- energy model: {rep['energy_model']}",
+             f"- {rep['lines']['count']} lines, {rep['lines']['waypoints']} photo waypoints "
+             f"({rep['lines']['by_kind']})",
+             f"- batteries needed: {rep['batteries_needed']}; total "
+             f"{rep['total_energy_j'] / 1000:.1f} kJ, {rep['total_time_s'] / 60:.1f} min", "",
+             "## Tours", "", "| solver | energy (kJ) | time (min) | distance (m) | solve (s) |",
+             "|---|---|---|---|---|"]
+    for n, t in rep["tours"].items():
+        lines.append(f"| {n} | {t['energy_j'] / 1000:.1f} | {t['time_s'] / 60:.1f} | "
+                     f"{t['distance_m']:.0f} | {t['solve_time_s']:.2f} |")
+    if "parallel_grid_baseline" in rep:
+        b = rep["parallel_grid_baseline"]
+        s = rep["saving_vs_parallel_grid"]
+        lines += ["", f"Parallel grid over the same benches: {b['waypoints']} waypoints, "
+                      f"{b['energy_j'] / 1000:.1f} kJ, {b['time_s'] / 60:.1f} min; the tour "
+                      f"saves {s['energy'] * 100:.0f}% energy and {s['time'] * 100:.0f}% time."]
+    lines += ["", "## Sorties", "", "| sortie | photos | energy (kJ) | time (min) | battery |",
+              "|---|---|---|---|---|"]
+    for s in rep["sorties"]:
+        lines.append(f"| {s['sortie']} | {s['photos']} | {s['energy_j'] / 1000:.1f} | "
+                     f"{s['time_s'] / 60:.1f} | {s['battery_used'] * 100:.0f}% |")
+    c = rep["checks"]
+    lines += ["", "## Checks", "",
+              f"- nadir photo height error (max): {c['photo_agl_max_error_m']:.2f} m",
+              f"- lowest point of any segment: {c['segment_min_agl_m']:.1f} m above ground "
+              f"(floor {c['agl_floor_m']:.1f} m)",
+              f"- highest: {c['segment_max_agl_m']:.1f} m (cap {c['height_cap_m']:.0f} m)", "",
+              "Altitudes: .plan / .waypoints frame 3 (relative to the planned home: take off "
+              "there); WPML EGM96 / WGS84 ellipsoidal heights; Litchi above take-off.", ""]
+    return "\n".join(lines)
+
+
+def write_outputs(out: Path, site: Site, drone: Drone, routes: list[Route], report: dict,
+                  settings: MissionSettings, floor: float) -> dict[str, list[str]]:
+    """Exports, figures, routes.json and the report into `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = write_all(routes, site.dem, drone, out, settings.firmware)
+    (out / "map.png").write_bytes(plots.map_png(site.dem, routes, site.area))
+    (out / "profile.png").write_bytes(plots.profile_png(site.dem, routes, floor,
+                                                        settings.height_cap))
+    (out / "routes.json").write_text(json.dumps([r.to_dict() for r in routes]))
+    files["figures"] = ["map.png", "profile.png"]
+    report["files"] = files
+    (out / "report.json").write_text(json.dumps(report, indent=2, default=_jsonable))
+    (out / "report.md").write_text(report_markdown(report))
+    return files
+
+
+def _jsonable(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, float) and math.isnan(v):
+        return None
+    return str(v)
+
+
+__all__ = ["MissionSettings", "Site", "load_site", "build_lines", "build_problem", "optimise",
+           "plan_mission"]
