@@ -12,6 +12,8 @@ from aras.errors import ArasError
 COMMAND_MODULES = [
     "aras.commands.synth",
     "aras.commands.extract",
+    "aras.commands.train",
+    "aras.commands.mission",
 ]
 
 

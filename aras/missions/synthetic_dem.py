@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import rasterio
 from pyproj import CRS
-from rasterio.transform import Affine, from_origin
+from rasterio.transform import Affine
 
 from aras.atomic import atomic_path
 
@@ -110,7 +110,7 @@ def make_pit(spec: PitSpec | None = None) -> SyntheticPit:
     rows = int(np.ceil(2 * half_n / spec.pixel))
     west = spec.centre_e - cols * spec.pixel / 2
     north = spec.centre_n + rows * spec.pixel / 2
-    transform = from_origin(west, north, spec.pixel, spec.pixel)
+    transform = Affine(spec.pixel, 0.0, west, 0.0, -spec.pixel, north)
     xc = west + (np.arange(cols) + 0.5) * spec.pixel
     yc = north - (np.arange(rows) + 0.5) * spec.pixel
     xx, yy = np.meshgrid(xc, yc)

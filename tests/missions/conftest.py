@@ -1,0 +1,28 @@
+"""Shared fixtures: one synthetic pit DEM and one planned mission, built once per session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from aras.missions.plan import MissionSettings, plan_mission
+from aras.missions.synthetic_dem import PitSpec, make_pit, write_pit
+
+
+@pytest.fixture(scope="session")
+def pit():
+    return make_pit(PitSpec())
+
+
+@pytest.fixture(scope="session")
+def pit_tif(pit, tmp_path_factory) -> Path:
+    return write_pit(pit, tmp_path_factory.mktemp("dem") / "pit.tif")
+
+
+@pytest.fixture(scope="session")
+def mission(pit_tif, tmp_path_factory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("mission") / "out"
+    rep = plan_mission(pit_tif, out, MissionSettings(gsd=0.01, mode="benches+faces",
+                                                     compare=False))
+    return out, rep

@@ -1,0 +1,192 @@
+"""The files pilots load, checked as their ground stations read them, and the CLI's errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import zipfile
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+
+from aras.cli import main
+from aras.missions.dem import Geodesy, read_dem
+from aras.missions.exports import LITCHI_COLUMNS, LITCHI_MAX_WAYPOINTS
+from aras.missions.synthetic_dem import write_pit
+
+WPML = "{http://www.dji.com/wpmz/1.0.2}"
+KML = "{http://www.opengis.net/kml/2.2}"
+
+
+def test_mission_meets_height_clearance_and_battery(mission, pit):
+    out, rep = mission
+    routes = json.loads((out / "routes.json").read_text())
+    h = rep["imaging"]["height_m"]
+    floor = rep["checks"]["agl_floor_m"]
+    for r in routes:
+        xyz = np.asarray(r["xyz"])
+        photo = np.array([x == "photo" for x in r["role"]]) & (np.asarray(r["pitch"]) < -89.9)
+        true_agl = xyz[photo, 2] - pit.height(xyz[photo, 0], xyz[photo, 1])
+        assert np.abs(true_agl - h).max() < 1.0
+        # every segment, sampled every 25 cm against the true surface, incl. take-off / RTH legs
+        for p0, p1 in zip(xyz[:-1], xyz[1:], strict=True):
+            if np.hypot(*(p1[:2] - p0[:2])) < 1e-6:
+                continue
+            t = np.linspace(0, 1, int(np.hypot(*(p1[:2] - p0[:2])) / 0.25) + 2)[:, None]
+            s = p0 + (p1 - p0) * t
+            agl = s[:, 2] - pit.height(s[:, 0], s[:, 1])
+            assert agl.min() > floor - 0.5
+            assert agl.max() <= 120
+        assert r["stats"]["energy_j"] <= 0.8 * 43.662 * 3600
+    assert rep["batteries_needed"] == len(routes)
+
+
+def test_qgc_plan_has_the_structure_qgc_writes(mission):
+    out, rep = mission
+    plan = json.loads((out / "sortie_01.plan").read_text())
+    assert plan["fileType"] == "Plan" and plan["version"] == 1
+    assert plan["groundStation"] == "QGroundControl"
+    assert set(plan) >= {"geoFence", "rallyPoints", "mission"}
+    m = plan["mission"]
+    assert m["version"] == 2 and m["firmwareType"] == 12 and m["vehicleType"] == 2
+    assert len(m["plannedHomePosition"]) == 3
+    items = m["items"]
+    assert [i["doJumpId"] for i in items] == list(range(1, len(items) + 1))
+    assert items[0]["command"] == 22 and items[-1]["command"] == 21
+    for it in items:
+        assert it["type"] == "SimpleItem" and len(it["params"]) == 7
+        if it["command"] in (16, 21, 22):
+            assert it["frame"] == 3 and it["AltitudeMode"] == 1
+            assert it["Altitude"] == pytest.approx(it["params"][6])
+        else:
+            assert it["frame"] == 2 and "Altitude" not in it
+    n_photos = sum(1 for it in items if it["command"] == 2000)
+    assert n_photos == rep["sorties"][0]["photos"]
+
+
+def test_wpl_and_plan_agree(mission):
+    out, _ = mission
+    lines = (out / "sortie_01.waypoints").read_text().splitlines()
+    assert lines[0] == "QGC WPL 110"
+    rows = [ln.split("\t") for ln in lines[1:]]
+    assert all(len(r) == 12 for r in rows)
+    assert rows[0][2] == "0"  # home, absolute (AMSL)
+    plan = json.loads((out / "sortie_01.plan").read_text())["mission"]
+    assert len(rows) - 1 == len(plan["items"])
+    nav = [r for r in rows[1:] if r[3] == "16"]
+    assert all(r[2] == "3" for r in nav)
+
+
+def test_kmz_holds_wellformed_kml_and_wpml_with_matching_counts(mission):
+    out, _ = mission
+    with zipfile.ZipFile(out / "sortie_01.kmz") as z:
+        assert set(z.namelist()) == {"wpmz/template.kml", "wpmz/waylines.wpml"}
+        tpl = ET.fromstring(z.read("wpmz/template.kml"))
+        exe = ET.fromstring(z.read("wpmz/waylines.wpml"))
+    tp = tpl.findall(f".//{KML}Placemark")
+    ep = exe.findall(f".//{KML}Placemark")
+    assert len(tp) == len(ep) > 10
+    assert [p.findtext(f"{WPML}index") for p in tp] == [str(i) for i in range(len(tp))]
+    assert tpl.find(f".//{WPML}heightMode").text == "EGM96"
+    assert exe.find(f".//{WPML}executeHeightMode").text == "WGS84"
+    routes = json.loads((out / "routes.json").read_text())
+    airborne = sum(1 for r in routes[0]["role"] if r not in ("takeoff", "land"))
+    assert len(ep) == airborne
+    photos = sum(1 for p in ep if p.find(f".//{WPML}actionActuatorFunc[.='takePhoto']")
+                 is not None)
+    assert photos == sum(1 for r in routes[0]["role"] if r == "photo")
+
+
+def test_litchi_csv_has_litchi_columns(mission):
+    out, _ = mission
+    files = sorted(out.glob("sortie_01_litchi*.csv"))
+    assert files
+    total = 0
+    for f in files:
+        with f.open() as fh:
+            rows = list(csv.reader(fh))
+        assert rows[0] == LITCHI_COLUMNS
+        assert rows[0][:4] == ["latitude", "longitude", "altitude(m)", "heading(deg)"]
+        assert rows[0][-2:] == ["photo_timeinterval", "photo_distinterval"]
+        assert 0 < len(rows) - 1 <= LITCHI_MAX_WAYPOINTS
+        assert all(len(r) == len(LITCHI_COLUMNS) for r in rows)
+        total += len(rows) - 1
+    routes = json.loads((out / "routes.json").read_text())
+    assert total == sum(1 for r in routes[0]["role"] if r not in ("takeoff", "land"))
+
+
+def test_geojson_and_kml_round_trip_to_the_dem_crs(mission, pit_tif):
+    out, _ = mission
+    dem = read_dem(pit_tif)
+    geo = Geodesy(dem.crs, dem.vertical_datum)
+    doc = json.loads((out / "mission.geojson").read_text())
+    pts = [f for f in doc["features"] if f["geometry"]["type"] == "Point"]
+    lon, lat, h = np.array([f["geometry"]["coordinates"] for f in pts]).T
+    x, y = geo.from_lonlat(lon, lat)
+    xe = np.array([f["properties"]["x"] for f in pts])
+    ye = np.array([f["properties"]["y"] for f in pts])
+    ze = np.array([f["properties"]["z"] for f in pts])
+    assert np.abs(x - xe).max() < 0.1 and np.abs(y - ye).max() < 0.1
+    assert np.abs(h - ze).max() < 0.01  # DEM heights are EGM96, as GeoJSON heights here
+    kml = ET.parse(out / "mission.kml").getroot()
+    coords = kml.find(f".//{KML}LineString/{KML}coordinates").text.split()
+    first = np.array(coords[0].split(","), float)
+    x0, y0 = geo.from_lonlat(first[:1], first[1:2])
+    r0 = json.loads((out / "routes.json").read_text())[0]["xyz"][0]
+    assert abs(x0[0] - r0[0]) < 0.1 and abs(y0[0] - r0[1]) < 0.1
+
+
+def test_plan_altitudes_are_relative_to_home(mission, pit_tif):
+    out, _ = mission
+    dem = read_dem(pit_tif)
+    plan = json.loads((out / "sortie_01.plan").read_text())["mission"]
+    home_amsl = plan["plannedHomePosition"][2]
+    routes = json.loads((out / "routes.json").read_text())
+    assert home_amsl == pytest.approx(routes[0]["xyz"][0][2], abs=1e-3)  # EGM96 DEM
+    nav = [it for it in plan["items"] if it["command"] == 16]
+    geo = Geodesy(dem.crs, dem.vertical_datum)
+    lat, lon, rel = np.array([it["params"][4:7] for it in nav]).T
+    x, y = geo.from_lonlat(lon, lat)
+    ground = dem.sample(x, y)
+    assert np.all(home_amsl + rel - ground > 10)
+
+
+def test_cli_plans_a_mission(pit_tif, tmp_path, capsys):
+    out = tmp_path / "cli"
+    rc = main(["mission", str(pit_tif), "--gsd", "0.012", "--drone", "phantom-4-pro",
+               "--mode", "benches", "--out", str(out), "--no-compare"])
+    assert rc == 0
+    assert (out / "report.json").exists() and (out / "map.png").exists()
+    assert (out / "sortie_01.plan").exists() and (out / "sortie_01.kmz").exists()
+    assert "sortie" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("case", ["no_crs", "hole", "outside", "gsd"])
+def test_bad_input_is_a_clear_error_and_writes_nothing(case, pit, tmp_path, capsys):
+    dem = tmp_path / "dem.tif"
+    args = ["--gsd", "0.01"]
+    if case == "no_crs":
+        write_pit(pit, dem, with_crs=False)
+        expect = "no CRS"
+    elif case == "hole":
+        write_pit(pit, dem, nodata_holes=[(450_020.0, 4_400_010.0, 4.0)])
+        expect = "nodata cells inside the area"
+    elif case == "outside":
+        write_pit(pit, dem)
+        area = tmp_path / "area.geojson"
+        area.write_text(json.dumps({"type": "Polygon", "crs": {
+            "type": "name", "properties": {"name": "EPSG:32611"}}, "coordinates": [[
+                [450_100, 4_399_900], [450_400, 4_399_900], [450_400, 4_400_100],
+                [450_100, 4_400_100], [450_100, 4_399_900]]]}))
+        args += ["--area", str(area)]
+        expect = "outside the DEM"
+    else:
+        write_pit(pit, dem)
+        args = ["--gsd", "0.06"]
+        expect = "over the 120 m cap"
+    out = tmp_path / "out"
+    rc = main(["mission", str(dem), "--out", str(out), "--no-compare", *args])
+    assert rc == 2
+    assert expect in capsys.readouterr().err
+    assert not out.exists() or not any(out.iterdir())
