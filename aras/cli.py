@@ -12,7 +12,6 @@ from aras.errors import ArasError
 COMMAND_MODULES = [
     "aras.commands.synth",
     "aras.commands.extract",
-    "aras.commands.train",
     "aras.commands.mission",
 ]
 
