@@ -1,0 +1,125 @@
+"""File-backed planning stages for orchestrators: each reads the previous stage's JSON in a
+site's work folder and writes its own, so stages can be re-run one at a time (Dagster assets).
+
+Work folder: lines.json (settings, imaging plan, lines), tour.json (tours), routes.json
+(sorties), and the mission files in mission/.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, fields
+from pathlib import Path
+
+import numpy as np
+
+from aras.atomic import atomic_dir, atomic_path
+from aras.missions import plots
+from aras.missions.camera import ImagingPlan
+from aras.missions.model import FlightLine, Route
+from aras.missions.plan import (
+    MissionSettings,
+    build_lines,
+    build_problem,
+    build_report,
+    floor_for,
+    load_site,
+    optimise,
+    parallel_grid_baseline,
+    write_outputs,
+)
+from aras.missions.profiles import get_drone
+from aras.missions.sorties import split_sorties
+from aras.missions.tour import TourResult
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(doc))
+
+
+def _settings(doc: dict, **overrides) -> MissionSettings:
+    names = {f.name for f in fields(MissionSettings)}
+    merged = {k: v for k, v in {**doc, **overrides}.items() if k in names}
+    if merged.get("home") is not None:
+        merged["home"] = tuple(merged["home"])
+    return MissionSettings(**merged)
+
+
+def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None) -> dict:
+    """Validate DEM and area; return what the DEM is, with a hillshade PNG."""
+    site = load_site(dem, area, vertical_datum)
+    d = site.dem
+    return {"crs": d.crs.name, "vertical_datum": d.vertical_datum, "pixel_m": d.pixel,
+            "shape": list(d.z.shape), "area_m2": float(site.area.area),
+            "height_range_m": [float(np.nanmin(d.z[site.mask])), float(np.nanmax(d.z[site.mask]))],
+            "map_png": plots.map_png(d, [], site.area)}
+
+
+def stage_waypoints(dem: Path, area: Path | None, work: Path, settings: MissionSettings
+                    ) -> dict:
+    site = load_site(dem, area, settings.vertical_datum)
+    plan, lines = build_lines(site, settings)
+    _write_json(work / "lines.json", {"settings": asdict(settings), "imaging": asdict(plan),
+                                      "lines": [ln.to_dict() for ln in lines]})
+    return {"lines": len(lines), "waypoints": int(sum(len(ln) for ln in lines)),
+            "height_m": plan.height_m, "spacing_along_m": plan.spacing_along_m,
+            "spacing_across_m": plan.spacing_across_m, "speed_mps": plan.speed_mps}
+
+
+def _load_lines(work: Path) -> tuple[dict, ImagingPlan, list[FlightLine]]:
+    doc = json.loads((work / "lines.json").read_text())
+    return doc, ImagingPlan(**doc["imaging"]), [FlightLine.from_dict(d) for d in doc["lines"]]
+
+
+def stage_tour(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
+    doc, plan, lines = _load_lines(work)
+    settings = _settings(doc["settings"], **overrides)
+    site = load_site(dem, area, settings.vertical_datum)
+    problem = build_problem(site, plan, lines, settings)
+    tours = optimise(problem, settings)
+    baseline = (parallel_grid_baseline(site, plan, lines, problem)
+                if settings.compare and settings.mode != "area" else None)
+    _write_json(work / "tour.json", {"settings": asdict(settings), "baseline": baseline,
+                                     "tours": {k: t.to_dict() for k, t in tours.items()}})
+    return {"tours": {k: {"energy_kj": t.energy_j / 1000, "time_min": t.time_s / 60,
+                          "solve_s": t.solve_time_s} for k, t in tours.items()},
+            "baseline": baseline}
+
+
+def stage_sorties(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
+    _, plan, lines = _load_lines(work)
+    tdoc = json.loads((work / "tour.json").read_text())
+    settings = _settings(tdoc["settings"], **overrides)
+    site = load_site(dem, area, settings.vertical_datum)
+    problem = build_problem(site, plan, lines, settings)
+    tour = TourResult.from_dict(tdoc["tours"][settings.solver])
+    floor = floor_for(plan, settings)
+    routes = split_sorties(problem, tour.order, site.dem, get_drone(settings.drone).battery_j,
+                           reserve=settings.reserve, floor_agl=floor, cap_agl=settings.height_cap)
+    _write_json(work / "routes.json", {"settings": asdict(settings),
+                                       "routes": [r.to_dict() for r in routes]})
+    return {"sorties": [r.stats for r in routes],
+            "map_png": plots.map_png(site.dem, routes, site.area),
+            "profile_png": plots.profile_png(site.dem, routes, floor, settings.height_cap)}
+
+
+def stage_exports(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
+    _, plan, lines = _load_lines(work)
+    tdoc = json.loads((work / "tour.json").read_text())
+    rdoc = json.loads((work / "routes.json").read_text())
+    settings = _settings(rdoc["settings"], **overrides)
+    site = load_site(dem, area, settings.vertical_datum)
+    problem = build_problem(site, plan, lines, settings)
+    tours = {k: TourResult.from_dict(v) for k, v in tdoc["tours"].items()}
+    routes = [Route.from_dict(r) for r in rdoc["routes"]]
+    drone = get_drone(settings.drone)
+    floor = floor_for(plan, settings)
+    report = build_report(site, settings, drone, plan, lines, problem, tours, routes,
+                          tdoc.get("baseline"), floor)
+    out = work / "mission"
+    with atomic_dir(out) as tmp:
+        files = write_outputs(tmp, site, drone, routes, report, settings, floor)
+    return {"out_dir": str(out), "files": files, "report": report,
+            "map_png": (out / "map.png").read_bytes(),
+            "profile_png": (out / "profile.png").read_bytes()}

@@ -1,0 +1,29 @@
+"""Stage 5: QGC .plan / .waypoints, DJI WPML .kmz, Litchi CSV, GeoJSON, KML and the report."""
+
+# no `from __future__ import annotations`: Dagster reads the config and resource types at
+# definition time.
+
+import dagster as dg
+
+from aras.missions.stages import stage_exports
+from assets.mission.common import GROUP, png_md, site_partitions
+from assets.mission.sorties import mission_sorties
+from resources.mission import MissionStore
+
+
+class ExportConfig(dg.Config):
+    firmware: str = "px4"  # px4 | ardupilot (QGC .plan firmwareType)
+
+
+@dg.asset(partitions_def=site_partitions, group_name=GROUP, deps=[mission_sorties])
+def mission_exports(context: dg.AssetExecutionContext, config: ExportConfig,
+                    mission_store: MissionStore) -> dg.MaterializeResult:
+    site = context.partition_key
+    s = stage_exports(mission_store.dem(site), mission_store.area(site),
+                      mission_store.work(site), **config.model_dump())
+    return dg.MaterializeResult(metadata={
+        "out_dir": dg.MetadataValue.path(s["out_dir"]),
+        "files": dg.MetadataValue.json(s["files"]),
+        "batteries": s["report"]["batteries_needed"],
+        "map": png_md(s["map_png"], "map"),
+        "altitude_profile": png_md(s["profile_png"], "profile")})

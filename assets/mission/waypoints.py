@@ -1,0 +1,32 @@
+"""Stage 2: photo lines (area grid, bench centrelines, face passes) at the target GSD."""
+
+# no `from __future__ import annotations`: Dagster reads the config and resource types at
+# definition time.
+
+import dagster as dg
+
+from aras.missions.plan import MissionSettings
+from aras.missions.stages import stage_waypoints
+from assets.mission.common import GROUP, site_partitions
+from assets.mission.dem import mission_dem
+from resources.mission import MissionStore
+
+
+class WaypointConfig(dg.Config):
+    gsd: float = 0.01
+    drone: str = "mavic-pro"
+    mode: str = "benches"  # area | benches | faces | benches+faces
+    forward_overlap: float = 0.8
+    side_overlap: float = 0.8
+    height_cap: float = 120.0
+    vertical_datum: str | None = None
+
+
+@dg.asset(partitions_def=site_partitions, group_name=GROUP, deps=[mission_dem])
+def mission_waypoints(context: dg.AssetExecutionContext, config: WaypointConfig,
+                      mission_store: MissionStore) -> dg.MaterializeResult:
+    site = context.partition_key
+    s = stage_waypoints(mission_store.dem(site), mission_store.area(site),
+                        mission_store.work(site), MissionSettings(**config.model_dump()))
+    return dg.MaterializeResult(metadata={k: dg.MetadataValue.float(float(v)) if
+                                          isinstance(v, float) else v for k, v in s.items()})

@@ -1,0 +1,28 @@
+"""Where each site's DEM, area and planning work live (one folder per site partition)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import dagster as dg
+
+
+class MissionStore(dg.ConfigurableResource):
+    """Site folders under `root`: <site>/dem.tif, optional <site>/area.geojson, work files."""
+
+    root: str = "data/missions"
+
+    def site_dir(self, site: str) -> Path:
+        return Path(self.root) / site
+
+    def dem(self, site: str) -> Path:
+        return self.site_dir(site) / "dem.tif"
+
+    def area(self, site: str) -> Path | None:
+        p = self.site_dir(site) / "area.geojson"
+        return p if p.exists() else None
+
+    def work(self, site: str) -> Path:
+        p = self.site_dir(site) / "work"
+        p.mkdir(parents=True, exist_ok=True)
+        return p
