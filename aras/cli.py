@@ -12,6 +12,7 @@ from aras.errors import ArasError
 COMMAND_MODULES = [
     "aras.commands.synth",
     "aras.commands.extract",
+    "aras.commands.train",
     "aras.commands.mission",
 ]
 

@@ -56,3 +56,18 @@ class GeometricLabeller:
         agree = features.normal_agreement > np.cos(np.radians(self.min_agreement_deg))
         cls = np.where(planar & agree, JOINT, OTHER_ROCK).astype(np.int32)
         return LabelResult(cls, self.name)
+
+
+def make_labeller(name: str | None = None, weights=None) -> Labeller:  # noqa: ANN001 - a path
+    """`geometric`, `pointnet`, or None / `auto`: PointNet when its weights are available."""
+    if name == "geometric":
+        return GeometricLabeller()
+    try:
+        from aras.pointnet.labeller import default_labeller
+    except ImportError:
+        if name == "pointnet":
+            from aras.errors import ArasError
+
+            raise ArasError("the PointNet labeller is not available in this installation") from None
+        return GeometricLabeller()
+    return default_labeller(weights, required=name == "pointnet")

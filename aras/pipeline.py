@@ -20,7 +20,7 @@ from aras.features import Features, compute_features
 from aras.io import PointCloud
 from aras.labelling import GeometricLabeller, Labeller, LabelResult
 from aras.orientation import axial_mean, dip_and_direction, fisher_statistics, plane_basis
-from aras.planes import fit_plane
+from aras.planes import coplanar_groups, fit_plane
 from aras.segmentation import dbscan_xyz, region_growing
 from aras.sets import dbscan_sin2, watson_mixture
 from aras.spacing import set_spacing
@@ -196,20 +196,94 @@ def grow_joints(local: NDArray, point_joint: NDArray[np.int32], planes: pd.DataF
 
 
 def find_floors(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
-    """Bench floors and roads: near-horizontal planes far larger than a joint exposure."""
+    """Bench floors and roads: near-horizontal planes far larger than a joint exposure.
+
+    Size is judged over all coplanar pieces together, so a floor cut into fragments by a
+    bush or a debris heap is still one floor.
+    """
     if planes.empty:
         return np.zeros(0, dtype=bool)
-    dip, _ = dip_and_direction(np.vstack(planes["normal"]))
-    return (dip <= params.floor_max_dip_deg) & (planes["area_m2"].to_numpy()
-                                                 >= params.floor_min_area_m2)
+    normals = np.vstack(planes["normal"])
+    dip, _ = dip_and_direction(normals)
+    groups = coplanar_groups(normals, planes["d"].to_numpy(), np.vstack(planes["centroid"]),
+                             max_gap_m=params.coplanar_gap_m)
+    group_area = np.bincount(groups, weights=planes["area_m2"].to_numpy())[groups]
+    return (dip <= params.floor_max_dip_deg) & (group_area >= params.floor_min_area_m2)
 
 
-def cluster_sets(normals: NDArray, weights: NDArray, params: ExtractParams) -> NDArray[np.int64]:
+def cluster_sets(normals: NDArray, weights: NDArray, groups: NDArray,
+                 params: ExtractParams) -> NDArray[np.int64]:
+    """Set id per joint. Each plane (a group of coplanar exposures) votes once, with its
+    size-weighted normal; its exposures share its set."""
+    n_groups = int(groups.max()) + 1
+    scatter = np.zeros((n_groups, 3, 3))
+    np.add.at(scatter, groups, weights[:, None, None] * normals[:, :, None] * normals[:, None, :])
+    plane_normals = np.linalg.eigh(scatter)[1][:, :, -1]
     if params.set_method == "watson":
-        return watson_mixture(normals, seed=params.seed)  # one vote per plane
-    if params.set_method == "dbscan":
-        return dbscan_sin2(normals, params.sets_eps, params.sets_min_joints)
-    raise ValueError(f"unknown set method '{params.set_method}' (watson or dbscan)")
+        plane_sets = watson_mixture(plane_normals, seed=params.seed)
+    elif params.set_method == "dbscan":
+        plane_sets = dbscan_sin2(plane_normals, params.sets_eps, params.sets_min_joints)
+    else:
+        raise ValueError(f"unknown set method '{params.set_method}' (watson or dbscan)")
+    return plane_sets[groups]
+
+
+@dataclass
+class JointPlanes:
+    """The planes stage: accepted joint planes (local coordinates) and per-point labels."""
+
+    planes: pd.DataFrame  # normal, d, centroid, n_points, rmse_m, area_m2 (local frame)
+    point_joint: NDArray[np.int32]
+    point_class: NDArray[np.uint8]
+
+
+def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelResult,
+               seg_vox: NDArray[np.int64], params: ExtractParams, source: str = "cloud",
+               progress: Progress | None = None) -> JointPlanes:
+    """Planes per segment, grown to their rims, with floors set apart from joints."""
+    noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
+    planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
+    point_joint = grow_joints(local, point_joint, planes, _ransac_threshold(noise, params),
+                              params.large_radius_voxels * params.voxel_m / 2)
+    point_class = labels.cls[grid.inverse].astype(np.uint8)
+    point_class[point_class == JOINT] = OTHER_ROCK
+    if planes.empty:
+        raise NoResultError(f"{source}: no planar surface found: no joint could be fitted "
+                            "(is this a rock face?)")
+    floors = find_floors(planes, params)
+    point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
+    keep = np.flatnonzero(~floors)
+    remap = np.full(len(planes) + 1, -1, dtype=np.int32)
+    remap[keep] = np.arange(len(keep))
+    point_joint = remap[point_joint]  # -1 stays -1 through the last slot
+    planes = planes.iloc[keep].reset_index(drop=True)
+    point_class[point_joint >= 0] = JOINT
+    if planes.empty:
+        raise NoResultError(f"{source}: only floors were planar; no joint surface found")
+    return JointPlanes(planes, point_joint, point_class)
+
+
+@dataclass
+class JointSets:
+    joints: pd.DataFrame  # JOINT_COLUMNS, input coordinates
+    sets: pd.DataFrame  # SET_COLUMNS
+    spacing: pd.DataFrame  # SPACING_COLUMNS
+    spacing_values: dict[tuple[int, str], NDArray]
+    point_set: NDArray[np.int32]
+
+
+def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams) -> JointSets:
+    """Sets, their Fisher statistics and spacing; tables in the input's coordinates."""
+    normals = np.vstack(jp.planes["normal"])
+    weights = jp.planes["n_points"].to_numpy(dtype=float)
+    groups = coplanar_groups(normals, jp.planes["d"].to_numpy(), np.vstack(jp.planes["centroid"]),
+                             max_gap_m=params.coplanar_gap_m)
+    set_of_joint = cluster_sets(normals, weights, groups, params)
+    sets, spacing, values = _set_tables(jp.planes, normals, weights, set_of_joint, groups)
+    joints = _joint_table(jp.planes, normals, set_of_joint, origin)
+    point_set = np.where(jp.point_joint >= 0, set_of_joint[np.maximum(jp.point_joint, 0)], -1)
+    return JointSets(joints, _to_input_frame_sets(sets), spacing, values,
+                     point_set.astype(np.int32))
 
 
 def extract_joints(
@@ -220,6 +294,7 @@ def extract_joints(
     mapper: Mapper = serial_map,
     progress: Progress | None = None,
 ) -> ExtractionResult:
+    """Every stage in order, as `aras extract` runs it."""
     params = params or ExtractParams()
     labeller = labeller or GeometricLabeller()
     timer = _Timer()
@@ -231,40 +306,14 @@ def extract_joints(
     timer.lap("labelling")
     seg_vox = segment(grid, feats, labels, params)
     timer.lap("segmentation")
-    noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
-    planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
-    point_joint = grow_joints(local, point_joint, planes, _ransac_threshold(noise, params),
-                              params.large_radius_voxels * params.voxel_m / 2)
+    jp = fit_joints(local, grid, feats, labels, seg_vox, params, str(cloud.source or "cloud"),
+                    progress)
     timer.lap("planes")
-    point_class = labels.cls[grid.inverse].astype(np.uint8)
-    point_class[point_class == JOINT] = OTHER_ROCK
-    if planes.empty:
-        raise NoResultError(f"{cloud.source or 'cloud'}: no planar surface found: no joint "
-                            "could be fitted (is this a rock face?)")
-    floors = find_floors(planes, params)
-    floor_ids = np.flatnonzero(floors)
-    point_class[np.isin(point_joint, floor_ids)] = FLOOR
-    keep = np.flatnonzero(~floors)
-    remap = np.full(len(planes) + 1, -1, dtype=np.int32)
-    remap[keep] = np.arange(len(keep))
-    point_joint = remap[point_joint]  # -1 stays -1 through the last slot
-    planes = planes.iloc[keep].reset_index(drop=True)
-    point_class[point_joint >= 0] = JOINT
-    if planes.empty:
-        raise NoResultError(f"{cloud.source or 'cloud'}: only floors were planar; no joint "
-                            "surface found")
-    normals = np.vstack(planes["normal"])
-    weights = planes["n_points"].to_numpy(dtype=float)
-    set_of_joint = cluster_sets(normals, weights, params)
-    timer.lap("sets")
-    sets, spacing, values = _set_tables(planes, normals, weights, set_of_joint, params)
-    timer.lap("spacing")
-    joints = _joint_table(planes, normals, set_of_joint, origin)
-    sets = _to_input_frame_sets(sets)
-    point_set = np.where(point_joint >= 0, set_of_joint[np.maximum(point_joint, 0)], -1)
-    return ExtractionResult(point_class, point_joint.astype(np.int32), point_set.astype(np.int32),
-                            joints, sets, spacing, values, timer.times, labels.labeller,
-                            params.to_dict(), origin)
+    js = group_sets(jp, origin, params)
+    timer.lap("sets_and_spacing")
+    return ExtractionResult(jp.point_class, jp.point_joint.astype(np.int32), js.point_set,
+                            js.joints, js.sets, js.spacing, js.spacing_values, timer.times,
+                            labels.labeller, params.to_dict(), origin)
 
 
 def _joint_table(planes: pd.DataFrame, normals: NDArray, set_of_joint: NDArray,
@@ -282,7 +331,7 @@ def _joint_table(planes: pd.DataFrame, normals: NDArray, set_of_joint: NDArray,
     })[JOINT_COLUMNS]
 
 
-def _set_tables(planes, normals, weights, set_of_joint, params):
+def _set_tables(planes, normals, weights, set_of_joint, groups):
     centroids = np.vstack(planes["centroid"])
     d = planes["d"].to_numpy()
     reference = np.average(centroids, axis=0, weights=weights)
@@ -295,7 +344,7 @@ def _set_tables(planes, normals, weights, set_of_joint, params):
                          "n_points": int(weights[m].sum()), "fisher_k": kappa,
                          "alpha95_deg": a95})
         fp, np_, _ = set_spacing(normals[m], d[m], centroids[m], weights[m], mean, reference,
-                                 merge_gap_m=params.coplanar_gap_m)
+                                 groups[m])
         for stats in (fp, np_):
             spacing_rows.append({"set_id": s, **stats.summary()})
             values[(s, stats.kind)] = stats.values

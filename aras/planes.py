@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from aras.orientation import upward
+from aras.orientation import axial_angle_deg, upward
 
 
 @dataclass
@@ -62,3 +62,23 @@ def fit_plane(
     residual = points[inliers] @ normal + d
     return PlaneFit(normal, d, float(np.sqrt(np.mean(residual**2))),
                     float(inliers.mean()), int(inliers.sum()), centroid, inliers)
+
+
+def coplanar_groups(normals: NDArray, d: NDArray, centroids: NDArray, *, max_gap_m: float = 0.1,
+                    max_angle_deg: float = 5.0) -> NDArray[np.int64]:
+    """Group exposures of one plane: normals within an angle, each centroid on the other plane.
+
+    A plane exposed in several places is one discontinuity: one vote in set clustering and
+    one plane in spacing, not a spacing of zero.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(normals)
+    angle = axial_angle_deg(normals[:, None, :], normals[None, :, :])
+    gap = np.abs(centroids @ normals.T + d[None, :])  # gap[i, j]: centroid i to plane j
+    same = (angle < max_angle_deg) & (gap < max_gap_m) & (gap.T < max_gap_m)
+    i, j = np.nonzero(np.triu(same, 1))
+    _, groups = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)),
+                                     directed=False)
+    return groups.astype(np.int64)

@@ -2,8 +2,7 @@
 
 Each plane's position along the set's mean normal is where it crosses the line through a
 common reference point along that normal, so planes that are not exactly parallel are still
-compared at one place. Exposures of one plane (coplanar joints) are merged first: two facets
-of the same plane are not a spacing of zero.
+compared at one place. Exposures of one plane (aras.planes.coplanar_groups) count once.
 """
 
 from __future__ import annotations
@@ -12,8 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from aras.orientation import axial_angle_deg
 
 
 @dataclass
@@ -54,29 +51,6 @@ def plane_positions(normals: NDArray, d: NDArray, mean: NDArray, reference: NDAr
     return -(normals @ reference + d) / denom
 
 
-def merge_coplanar(
-    t: NDArray, normals: NDArray, centroids: NDArray, d: NDArray,
-    *, max_gap_m: float = 0.1, max_angle_deg: float = 5.0,
-) -> NDArray[np.int64]:
-    """Group planes of one set that are one plane: close in position, normal and offset."""
-    order = np.argsort(t)
-    group = np.empty(len(t), dtype=np.int64)
-    current = -1
-    last = None
-    for idx in order:
-        if last is not None:
-            same = (abs(t[idx] - t[last]) < max_gap_m
-                    and axial_angle_deg(normals[idx], normals[last]) < max_angle_deg
-                    and abs(centroids[idx] @ normals[last] + d[last]) < max_gap_m)
-            if not same:
-                current += 1
-        else:
-            current = 0
-        group[idx] = current
-        last = idx
-    return group
-
-
 def full_persistent(t: NDArray) -> NDArray:
     return np.diff(np.sort(t))
 
@@ -95,11 +69,12 @@ def non_persistent(t: NDArray, centroids: NDArray) -> NDArray:
 
 def set_spacing(
     normals: NDArray, d: NDArray, centroids: NDArray, weights: NDArray, mean: NDArray,
-    reference: NDArray, *, merge_gap_m: float = 0.1,
+    reference: NDArray, groups: NDArray,
 ) -> tuple[SpacingStats, SpacingStats, NDArray]:
-    """FP and NP spacing of one set; also returns the merged plane positions."""
+    """FP and NP spacing of one set, exposures of one plane (`groups`) counted once; also
+    returns the plane positions."""
     t = plane_positions(normals, d, mean, reference)
-    groups = merge_coplanar(t, normals, centroids, d, max_gap_m=merge_gap_m)
+    _, groups = np.unique(groups, return_inverse=True)
     n_groups = groups.max() + 1 if len(groups) else 0
     w = np.bincount(groups, weights=weights, minlength=n_groups)
     tg = np.bincount(groups, weights=weights * t, minlength=n_groups) / w

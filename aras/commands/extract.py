@@ -10,6 +10,7 @@ from pathlib import Path
 
 from aras.commands.progress import ProgressBar
 from aras.io import read_cloud
+from aras.labelling import make_labeller
 from aras.outputs import format_set_table, write_extraction
 from aras.pipeline import ExtractParams, extract_joints
 
@@ -34,26 +35,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def build_labeller(name: str | None, weights: Path | None):
-    from aras.labelling import GeometricLabeller
-
-    try:
-        from aras.pointnet.labeller import default_labeller
-    except ImportError:
-        default_labeller = None
-    if name == "geometric" or (name is None and default_labeller is None):
-        return GeometricLabeller()
-    if default_labeller is None:
-        from aras.errors import ArasError
-
-        raise ArasError("the PointNet labeller is not available in this installation")
-    return default_labeller(weights, required=name == "pointnet")
-
-
 def run(args: argparse.Namespace) -> int:
     params = ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
     cloud = read_cloud(args.cloud)
-    labeller = build_labeller(args.labeller, args.weights)
+    labeller = make_labeller(args.labeller, args.weights)
     bar = None if args.quiet else ProgressBar(len(cloud))
     result = extract_joints(cloud, params, labeller, progress=bar)
     if bar is not None:

@@ -1,0 +1,33 @@
+"""The survey's cloud: read from its folder (or made from its photos)."""
+
+
+from dagster import AssetExecutionContext, asset
+
+from aras.io import PointCloud, read_cloud
+from assets.survey.common import log_progress, survey_partitions, user_errors
+from resources.survey import SurveyRoot
+
+
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> PointCloud:
+    """The point cloud of one survey, in its own coordinates."""
+    survey = context.partition_key
+    with user_errors():
+        source = survey_root.cloud_path(survey)
+        if source.is_dir():  # photos only: structure from motion first
+            from aras.photogrammetry.ingest import ingest_images
+
+            out = survey_root.survey_dir(survey) / ".aras" / "photos_cloud.laz"
+            meta = ingest_images(source, out, progress=log_progress(context))
+            context.log.info(f"photos -> cloud: {meta}")
+            source = out
+        cloud = read_cloud(source)
+    lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
+    context.add_output_metadata({
+        "source": str(source), "n_points": len(cloud), "has_rgb": cloud.rgb is not None,
+        "extent_m": [round(float(v), 2) for v in hi - lo], "crs": cloud.crs_wkt or "not stored",
+    })
+    return cloud
+
+
+

@@ -1,0 +1,23 @@
+"""Joint / non-joint labels per analysis voxel (the labeller slot)."""
+
+
+import numpy as np
+from dagster import AssetExecutionContext, asset
+
+from aras.labelling import LabelResult, make_labeller
+from aras.synthetic.slope import CLASS_NAMES
+from assets.survey.common import survey_partitions
+from resources.settings import ExtractionSettings
+
+
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
+                 extraction: ExtractionSettings) -> LabelResult:
+    labeller = make_labeller(None if extraction.labeller == "auto" else extraction.labeller)
+    result = labeller(analysis_voxels["grid"].centres, analysis_voxels["features"])
+    counts = np.bincount(result.cls, minlength=5)
+    context.add_output_metadata({
+        "labeller": result.labeller, "joint_fraction": float(result.is_joint.mean()),
+        **{f"voxels_{CLASS_NAMES[c]}": int(n) for c, n in enumerate(counts)},
+    })
+    return result

@@ -1,0 +1,20 @@
+"""Joint points into individual joint surfaces."""
+
+
+import numpy as np
+from dagster import AssetExecutionContext, asset
+
+from aras.labelling import LabelResult
+from aras.pipeline import segment
+from assets.survey.common import survey_partitions
+from resources.settings import ExtractionSettings
+
+
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+def joint_segments(context: AssetExecutionContext, analysis_voxels: dict, point_labels: LabelResult,
+                   extraction: ExtractionSettings) -> np.ndarray:
+    """Segment id per analysis voxel (-1 for none)."""
+    params = extraction.params()
+    seg = segment(analysis_voxels["grid"], analysis_voxels["features"], point_labels, params)
+    context.add_output_metadata({"n_segments": int(seg.max() + 1), "method": params.segmentation})
+    return seg

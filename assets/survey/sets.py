@@ -1,0 +1,22 @@
+"""Joint sets: orientation, Fisher statistics and spacing per set."""
+
+
+from dagster import AssetExecutionContext, MetadataValue, asset
+
+from aras.io import PointCloud
+from aras.outputs import format_set_table
+from aras.pipeline import JointPlanes, JointSets, group_sets
+from assets.survey.common import survey_partitions
+from resources.settings import ExtractionSettings
+
+
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
+               extraction: ExtractionSettings) -> JointSets:
+    js = group_sets(joint_planes, survey_cloud.origin, extraction.params())
+    context.add_output_metadata({
+        "n_sets": len(js.sets), "n_joints": len(js.joints),
+        "unassigned_joints": int((js.joints["set_id"] < 0).sum()),
+        "set_table": MetadataValue.md(format_set_table(js.sets, js.spacing)),
+    })
+    return js

@@ -1,0 +1,25 @@
+"""Voxel tiling and local geometry (normals, curvature) of the survey's cloud."""
+
+
+import numpy as np
+from dagster import AssetExecutionContext, asset
+
+from aras.io import PointCloud
+from aras.pipeline import analyse_geometry
+from assets.survey.common import log_progress, survey_partitions
+from resources.compute import TileCompute
+from resources.settings import ExtractionSettings
+
+
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+def analysis_voxels(context: AssetExecutionContext, survey_cloud: PointCloud,
+                    extraction: ExtractionSettings, tile_compute: TileCompute) -> dict:
+    """Analysis voxels with features, computed tile by tile (in-process or on Dask)."""
+    params = extraction.params()
+    grid, feats = analyse_geometry(survey_cloud.local, params, tile_compute.mapper(),
+                                   log_progress(context))
+    context.add_output_metadata({
+        "n_voxels": len(grid.centres), "voxel_m": params.voxel_m, "tile_m": params.tile_m,
+        "median_curvature": float(np.median(feats.curv_small)),
+    })
+    return {"grid": grid, "features": feats}

@@ -1,0 +1,122 @@
+"""Training the PointNet labeller as assets: training set -> model (versioned in the store).
+
+`pointnet_model` and `pointnet_finetuned` publish a new version in the model store; the
+version name is inside the weights, and every survey labelled with it records that name.
+"""
+
+import base64
+import json
+import tempfile
+from pathlib import Path
+
+from dagster import AssetExecutionContext, Config, MetadataValue, asset
+
+from aras.pointnet.dataset import TrainingSet, build_training_set, parse_class_map, user_cloud
+from aras.pointnet.model import load_bundle
+from aras.pointnet.train import TrainConfig, evaluate, plot_history, train_model
+from resources.model import ComputeDevice, ModelStore
+
+VAL_SEED_BASE = 900_000
+
+
+class TrainingSetConfig(Config):
+    """Generated scenes (seeds from `seed`) plus users' labelled clouds."""
+
+    n_scenes: int = 24
+    val_scenes: int = 2
+    seed: int = 0
+    labelled_clouds: list[str] = []
+    label_source: str = "classification"  # or the name of an extra dimension
+    class_map: str = ""  # JSON {source code: ARAS class}; empty: ARAS codes as they are
+
+
+class TrainModelConfig(Config):
+    width: str = "slim"
+    epochs: int = 12
+    lr: float = 1e-3
+    batch_size: int = 12
+    tilt_deg: float = 0.0
+    time_budget_min: float = 0.0
+    seed: int = 0
+
+
+class FinetuneConfig(Config):
+    cloud: str
+    from_model: str = ""  # a model-store name (e.g. pointnet-slim-v1); empty: the latest
+    label_source: str = "classification"
+    class_map: str = ""
+    epochs: int = 6
+    lr: float = 3e-4
+    mix_scenes: int = 4
+    seed: int = 0
+
+
+def _curve_markdown(png: Path) -> MetadataValue:
+    data = base64.b64encode(png.read_bytes()).decode("ascii")
+    return MetadataValue.md(f"![training curve](data:image/png;base64,{data})")
+
+
+def _model_metadata(name: str, path: Path, metrics: dict, png: Path) -> dict:
+    val = metrics.get("val", {})
+    return {"model": name, "weights": MetadataValue.path(str(path)),
+            "val_accuracy": float(val.get("accuracy", float("nan"))),
+            "val_joint_iou": float(val.get("joint_iou", float("nan"))),
+            "train_time_s": float(metrics["train_time_s"]),
+            "metrics": MetadataValue.json(json.loads(json.dumps(metrics, default=str))),
+            "training_curve": _curve_markdown(png)}
+
+
+@asset(group_name="training", code_version="1")
+def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> TrainingSet:
+    """Voxel clouds of generated slopes and users' labelled clouds, with held-out scenes."""
+    mapping = parse_class_map(config.class_map or None)
+    users = [user_cloud(p, config.label_source, mapping) for p in config.labelled_clouds]
+    seeds = range(1000 * config.seed + 1, 1000 * config.seed + 1 + config.n_scenes)
+    val = range(VAL_SEED_BASE + 1, VAL_SEED_BASE + 1 + config.val_scenes)
+    ts = build_training_set(seeds, val, users, progress=context.log.info)
+    context.add_output_metadata({"summary": MetadataValue.json(ts.summary())})
+    return ts
+
+
+@asset(group_name="training", code_version="1")
+def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, training_set: TrainingSet,
+                   model_store: ModelStore, compute_device: ComputeDevice) -> dict:
+    """Train from scratch and publish the next `pointnet-<width>-vN` in the model store."""
+    cfg = TrainConfig(width=config.width, epochs=config.epochs, lr=config.lr,
+                      batch_size=config.batch_size, tilt_deg=config.tilt_deg,
+                      time_budget_s=config.time_budget_min * 60, seed=config.seed,
+                      threads=compute_device.threads)
+    bundle, history = train_model(training_set, cfg, compute_device.torch_device(),
+                                  log=context.log.info)
+    with tempfile.TemporaryDirectory() as tmp:
+        png = plot_history(history, Path(tmp) / "curve.png")
+        name, path = model_store.publish(bundle, f"pointnet-{config.width}", png)
+        context.add_output_metadata(_model_metadata(name, path, bundle.metrics, png))
+    return {"name": name, "path": str(path), "val": bundle.metrics.get("val", {})}
+
+
+@asset(group_name="training", code_version="1")
+def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, model_store: ModelStore,
+                       compute_device: ComputeDevice) -> dict:
+    """Fine-tune a stored model on a user's labelled cloud; publish `<family>-ft-vN`."""
+    device = compute_device.torch_device()
+    src = model_store.path(config.from_model) if config.from_model else model_store.latest()
+    if src is None:
+        raise FileNotFoundError(f"no model in the model store {model_store.root} to fine-tune")
+    init = load_bundle(src, device)
+    cloud = user_cloud(config.cloud, config.label_source, parse_class_map(config.class_map or None))
+    before = evaluate(init.model, [cloud], init.inputs, device)
+    seeds = range(1000 * config.seed + 1, 1000 * config.seed + 1 + config.mix_scenes)
+    ts = build_training_set(seeds, [VAL_SEED_BASE + 1], [cloud])
+    cfg = TrainConfig(epochs=config.epochs, lr=config.lr, seed=config.seed,
+                      threads=compute_device.threads)
+    bundle, history = train_model(ts, cfg, device, init=init, log=context.log.info)
+    bundle.metrics.update({"finetune_cloud": config.cloud, "cloud_fit_before": before,
+                           "cloud_fit_after": evaluate(bundle.model, [cloud], bundle.inputs, device)})
+    family = src.stem.rsplit("-v", 1)[0]
+    family = family if family.endswith("-ft") else family + "-ft"
+    with tempfile.TemporaryDirectory() as tmp:
+        png = plot_history(history, Path(tmp) / "curve.png")
+        name, path = model_store.publish(bundle, family, png)
+        context.add_output_metadata(_model_metadata(name, path, bundle.metrics, png))
+    return {"name": name, "path": str(path), "from": src.stem}

@@ -1,0 +1,53 @@
+"""Run the main job on the embedded sample survey, in-process, and show what it found.
+
+    python -m pipelines.demo
+
+Copies `data/samples/demo/cloud.laz` into the survey root as survey `demo`, registers the
+partition, runs `survey_job` on it and prints the set table and where the Parquet went.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE = REPO / "data" / "samples" / "demo" / "cloud.laz"
+
+
+def main(survey: str = "demo") -> int:
+    os.environ.setdefault("DAGSTER_HOME", str(REPO))
+    os.chdir(REPO)
+    from dagster import DagsterInstance
+
+    from aras.outputs import format_set_table
+    from pipelines.definitions import defs
+    from pipelines.partitions import survey_partitions
+
+    resources = defs.resources
+    survey_dir = Path(resources["survey_root"].root) / survey
+    survey_dir.mkdir(parents=True, exist_ok=True)
+    if not (survey_dir / SAMPLE.name).exists():
+        shutil.copy2(SAMPLE, survey_dir / SAMPLE.name)
+    instance = DagsterInstance.get()
+    instance.add_dynamic_partitions(survey_partitions.name, [survey])
+    job = defs.resolve_job_def("survey_job")
+    result = job.execute_in_process(partition_key=survey, instance=instance)
+    if not result.success:
+        print("survey_job failed", file=sys.stderr)
+        return 1
+    warehouse = resources["warehouse"]
+    sets = warehouse.read("sets", survey)
+    spacing = warehouse.read("spacing", survey)
+    print(f"survey '{survey}': {len(sets)} joint sets")
+    print(format_set_table(sets, spacing))
+    for table in ("sets", "joints", "spacing"):
+        print(f"{table}: {Path(warehouse.root) / table}/survey={survey}/part-0.parquet")
+    print(f"labelled cloud and stereonet: {warehouse.files_dir(survey)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(*sys.argv[1:]))

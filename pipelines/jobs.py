@@ -1,0 +1,10 @@
+"""Jobs: the joint graph per survey."""
+
+from dagster import AssetSelection, define_asset_job
+
+from pipelines.partitions import survey_partitions
+
+survey_job = define_asset_job(
+    "survey_job", selection=AssetSelection.groups("survey"), partitions_def=survey_partitions,
+    description="Cloud to joint sets and spacing for one survey partition.",
+)

@@ -1,0 +1,62 @@
+"""Where surveys come from, where results go, and how tile work runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+from dagster import ConfigurableResource
+
+from aras.errors import InputError
+from aras.io import CLOUD_SUFFIXES
+from aras.warehouse import partition_dir, read_table, write_partition
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+class SurveyRoot(ConfigurableResource):
+    """A folder holding one folder per survey; each holds a cloud file and/or `images/`."""
+
+    root: str = str(REPO / "data" / "surveys")
+
+    def survey_dir(self, survey: str) -> Path:
+        return Path(self.root) / survey
+
+    def list_surveys(self) -> list[str]:
+        base = Path(self.root)
+        return sorted(p.name for p in base.iterdir() if p.is_dir() and not p.name.startswith(".")) \
+            if base.exists() else []
+
+    def cloud_path(self, survey: str) -> Path:
+        """The survey's cloud file, or its `images/` folder when it holds photos only."""
+        folder = self.survey_dir(survey)
+        if not folder.is_dir():
+            raise InputError(folder, "survey folder not found")
+        clouds = sorted(p for p in folder.iterdir()
+                        if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
+                        and not p.name.startswith("."))
+        if clouds:
+            return clouds[0]
+        if (folder / "images").is_dir():
+            return folder / "images"
+        raise InputError(folder, "holds no point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV) and no "
+                                 "images/ folder")
+
+
+class Warehouse(ConfigurableResource):
+    """Partitioned Parquet tables (hive layout `table/survey=<id>/part-0.parquet`)."""
+
+    root: str = str(REPO / "data" / "warehouse")
+
+    def write(self, table: str, survey: str, df: pd.DataFrame,
+              metadata: dict[str, str] | None = None) -> Path:
+        return write_partition(self.root, table, survey, df, metadata)
+
+    def read(self, table: str, survey: str | None = None) -> pd.DataFrame:
+        return read_table(self.root, table, survey)
+
+    def files_dir(self, survey: str) -> Path:
+        """Per-survey files that are not tables: labelled.laz, stereonet.png."""
+        path = partition_dir(self.root, "files", survey)
+        path.mkdir(parents=True, exist_ok=True)
+        return path

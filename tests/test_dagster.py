@@ -1,0 +1,63 @@
+"""The Dagster layer: definitions load, a survey partition materialises in-process."""
+
+import shutil
+
+import duckdb
+import pandas as pd
+from dagster import DagsterInstance, materialize
+
+from pipelines.definitions import defs, survey_assets
+from pipelines.partitions import survey_partitions
+from resources.compute import TileCompute
+from resources.settings import ExtractionSettings
+from resources.survey import SurveyRoot, Warehouse
+
+
+def test_definitions_load():
+    assert defs.resolve_job_def("survey_job") is not None
+    keys = {k.to_user_string() for k in defs.resolve_asset_graph().get_all_asset_keys()}
+    assert {"survey_cloud", "analysis_voxels", "point_labels", "joint_segments", "joint_planes",
+            "joint_sets", "sets", "joints", "spacing", "survey_files"} <= keys
+
+
+def test_partitioned_materialisation_writes_hive_parquet(tmp_path, small_scene_dir):
+    root, wh = tmp_path / "surveys", tmp_path / "warehouse"
+    for survey in ["2026-01-05", "2026-02-09"]:
+        (root / survey).mkdir(parents=True)
+        shutil.copy(small_scene_dir / "cloud.laz", root / survey / "cloud.laz")
+    instance = DagsterInstance.ephemeral()
+    instance.add_dynamic_partitions(survey_partitions.name, ["2026-01-05", "2026-02-09"])
+    resources = {"survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
+                 "extraction": ExtractionSettings(labeller="geometric"),
+                 "tile_compute": TileCompute()}
+    for survey in ["2026-01-05", "2026-02-09"]:
+        result = materialize(survey_assets, partition_key=survey, resources=resources,
+                             instance=instance)
+        assert result.success
+    sets = pd.read_parquet(wh / "sets")  # hive partitions become a `survey` column
+    assert set(sets["survey"].astype(str)) == {"2026-01-05", "2026-02-09"}
+    one = pd.read_parquet(wh / "sets" / "survey=2026-01-05")
+    assert len(one) >= 3
+    n = duckdb.sql(f"select count(distinct survey) from read_parquet('{wh}/joints/*/*.parquet', "
+                   "hive_partitioning=true)").fetchall()[0][0]
+    assert n == 2
+    assert (wh / "files" / "survey=2026-01-05" / "labelled.laz").exists()
+
+
+def test_bad_survey_fails_with_the_file_named(tmp_path):
+    root = tmp_path / "surveys"
+    (root / "broken").mkdir(parents=True)
+    (root / "broken" / "cloud.laz").write_bytes(b"not a las file at all")
+    instance = DagsterInstance.ephemeral()
+    instance.add_dynamic_partitions(survey_partitions.name, ["broken"])
+    result = materialize(survey_assets, partition_key="broken", instance=instance,
+                         raise_on_error=False,
+                         resources={"survey_root": SurveyRoot(root=str(root)),
+                                    "warehouse": Warehouse(root=str(tmp_path / "wh")),
+                                    "extraction": ExtractionSettings(), "tile_compute": TileCompute()})
+    assert not result.success
+    failures = [e for e in result.all_events if e.event_type_value == "STEP_FAILURE"]
+    error = failures[0].event_specific_data.error
+    text = error.message + str(error.cause or "")
+    assert "cloud.laz" in text and "not a readable" in text, text
+    assert not (tmp_path / "wh" / "sets").exists()

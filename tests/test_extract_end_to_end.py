@@ -1,0 +1,77 @@
+"""A generated scene through the whole chain: sets within tolerance of the truth."""
+
+import subprocess
+import sys
+
+import laspy
+import numpy as np
+import pandas as pd
+
+from aras.io import read_cloud
+from aras.orientation import axial_angle_deg
+from aras.pipeline import ExtractParams, extract_joints
+
+
+def _match(found: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Angle from each true set to its nearest found set."""
+    return np.array([axial_angle_deg(found, t).min() for t in truth])
+
+
+def test_sets_match_truth_on_generated_scene(small_scene_dir, small_scene):
+    cloud = read_cloud(small_scene_dir / "cloud.laz")
+    result = extract_joints(cloud)
+    truth = np.array([s["normal"] for s in small_scene.truth["sets"]])
+    found = result.sets[["normal_x", "normal_y", "normal_z"]].to_numpy()
+    errors = _match(found, truth)
+    assert len(found) == len(truth), result.sets
+    assert errors.max() < 3.0, errors
+    assert (result.sets["normal_z"] >= 0).all()
+    # spacing per set within 35% of the exposed truth on this small face
+    for t, s in zip(truth, small_scene.truth["sets"], strict=True):
+        sid = int(np.argmin(axial_angle_deg(found, t)))
+        sp = result.spacing
+        fp = sp[(sp["set_id"] == sid) & (sp["kind"] == "FP")]["mean_m"].iloc[0]
+        assert abs(fp / s["spacing_exposed_mean_m"] - 1) < 0.35, (s, fp)
+
+
+def test_extraction_is_deterministic(small_scene_dir):
+    cloud = read_cloud(small_scene_dir / "cloud.laz")
+    a, b = extract_joints(cloud), extract_joints(cloud)
+    pd.testing.assert_frame_equal(a.sets, b.sets)
+    assert (a.point_joint_id == b.point_joint_id).all()
+
+
+def test_dissertation_methods_run_side_by_side(small_scene_dir, small_scene):
+    cloud = read_cloud(small_scene_dir / "cloud.laz")
+    params = ExtractParams(segmentation="dbscan", set_method="dbscan", dbscan_min_points=30)
+    result = extract_joints(cloud, params)
+    assert len(result.joints) > 0 and (result.joints["rmse_m"] < 0.05).all()
+
+
+def test_cli_writes_tables_that_pandas_and_laspy_read(tmp_path, small_scene_dir):
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract",
+                           str(small_scene_dir / "cloud.laz"), "--out", str(out), "--quiet",
+                           "--labeller", "geometric"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "| set |" in proc.stdout
+    sets = pd.read_parquet(out / "sets.parquet")
+    assert list(sets.columns) == ["set_id", "dip_deg", "dip_direction_deg", "normal_x", "normal_y",
+                                  "normal_z", "n_joints", "n_points", "fisher_k", "alpha95_deg"]
+    joints = pd.read_parquet(out / "joints.parquet")
+    assert {"joint_id", "set_id", "d", "rmse_m", "area_m2"} <= set(joints.columns)
+    # n . p + d = 0 holds in the input's own (UTM) coordinates
+    c = joints[["centroid_x", "centroid_y", "centroid_z"]].to_numpy()
+    n = joints[["normal_x", "normal_y", "normal_z"]].to_numpy()
+    assert np.abs((c * n).sum(axis=1) + joints["d"]).max() < 0.01
+    spacing = pd.read_parquet(out / "spacing.parquet")
+    assert set(spacing["kind"]) == {"FP", "NP"}
+    src = laspy.read(small_scene_dir / "cloud.laz")
+    las = laspy.read(out / "labelled.laz")
+    assert las.header.point_count == src.header.point_count
+    assert np.allclose(las.x, src.x) and np.allclose(las.y, src.y)  # the input's order
+    assert {"joint_id", "set_id"} <= set(las.point_format.extra_dimension_names)
+    # labelled joint points mostly lie on true joints
+    is_joint = np.asarray(las.classification) == 1
+    assert (np.asarray(src.classification)[is_joint] == 1).mean() > 0.85
+    assert (out / "stereonet.png").read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,85 @@
+"""Clouds as users have them, and bad input: one clear error naming the file."""
+
+import subprocess
+import sys
+
+import laspy
+import numpy as np
+import pytest
+
+from aras.errors import InputError
+from aras.io import read_cloud
+from aras.lasout import write_las
+
+
+def _cloud(n=500, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0, 5, (n, 3)) + [700000.0, 4350000.0, 1500.0]
+
+
+def test_las_keeps_rgb_classification_and_precision(tmp_path):
+    xyz = _cloud()
+    rgb = np.tile(np.array([[1000, 2000, 3000]], dtype=np.uint16), (len(xyz), 1))
+    write_las(tmp_path / "c.laz", xyz, rgb=rgb, classification=np.full(len(xyz), 2))
+    cloud = read_cloud(tmp_path / "c.laz")
+    assert np.abs(cloud.xyz - xyz).max() < 0.001  # mm at UTM magnitudes
+    assert (cloud.rgb == rgb).all() and (cloud.classification == 2).all()
+    assert np.abs(cloud.local).max() < 10  # local origin: float32-safe
+
+
+@pytest.mark.parametrize("fmt", ["xyz", "csv", "txt"])
+def test_text_clouds_with_and_without_rgb(tmp_path, fmt):
+    xyz = _cloud()
+    sep = "," if fmt == "csv" else " "
+    with_rgb = np.column_stack([xyz, np.full((len(xyz), 3), 200)])
+    header = "x,y,z,r,g,b\n" if fmt == "csv" else ""
+    body = "\n".join(sep.join(f"{v:.3f}" for v in row) for row in with_rgb)
+    (tmp_path / f"a.{fmt}").write_text(header + body)
+    np.savetxt(tmp_path / f"b.{fmt}", xyz, delimiter=sep, fmt="%.3f")
+    a, b = read_cloud(tmp_path / f"a.{fmt}"), read_cloud(tmp_path / f"b.{fmt}")
+    assert len(b) == len(xyz) and b.rgb is None
+    assert a.rgb is not None and a.rgb[0, 0] == 200 * 257
+
+
+def test_ply_reads_with_open3d(tmp_path):
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(_cloud()))
+    o3d.io.write_point_cloud(str(tmp_path / "c.ply"), pcd)
+    assert len(read_cloud(tmp_path / "c.ply")) == 500
+
+
+def _bad_inputs(tmp_path):
+    (tmp_path / "empty.laz").write_bytes(b"")
+    good = tmp_path / "good.laz"
+    write_las(good, _cloud(5000))
+    (tmp_path / "truncated.laz").write_bytes(good.read_bytes()[:3000])
+    (tmp_path / "notacloud.las").write_text("hello, this is a spreadsheet\n")
+    nan = _cloud()
+    nan[7, 1] = np.nan
+    np.savetxt(tmp_path / "nan.xyz", nan)
+    write_las(tmp_path / "few.laz", _cloud(50))
+    return {"missing.laz": "not found", "empty.laz": "empty", "truncated.laz": "truncated",
+            "notacloud.las": "not a readable", "nan.xyz": "NaN", "few.laz": "only 50 points"}
+
+
+def test_bad_inputs_name_the_file_and_the_cause(tmp_path):
+    for name, cause in _bad_inputs(tmp_path).items():
+        with pytest.raises(InputError) as err:
+            read_cloud(tmp_path / name)
+        assert name in str(err.value) and cause in str(err.value), str(err.value)
+
+
+def test_cli_bad_input_exits_nonzero_and_writes_nothing(tmp_path):
+    _bad_inputs(tmp_path)
+    # random points in a cube: readable, but no planar surface in it
+    laspy_path = tmp_path / "noise.laz"
+    write_las(laspy_path, np.random.default_rng(1).uniform(0, 3, (3000, 3)))
+    for name in ["truncated.laz", "nan.xyz", "noise.laz"]:
+        out = tmp_path / f"out_{name}"
+        proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(tmp_path / name),
+                               "--out", str(out), "--quiet"], capture_output=True, text=True)
+        assert proc.returncode != 0
+        assert name in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert not out.exists() or not any(out.iterdir())
+    assert laspy.read(laspy_path).header.point_count == 3000  # the input is untouched
