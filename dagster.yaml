@@ -22,3 +22,9 @@ run_coordinator:
 
 concurrency:
   default_op_concurrency_limit: 2
+
+compute_logs:
+  module: dagster._core.storage.local_compute_log_manager
+  class: LocalComputeLogManager
+  config:
+    base_dir: data/dagster_home/compute_logs

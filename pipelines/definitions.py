@@ -12,6 +12,7 @@ from dagster import Definitions, load_assets_from_modules
 
 from assets.survey import ingest, labels, planes, segments, sets, tables, tiling
 from pipelines.jobs import survey_job
+from pipelines.mission import mission_assets, mission_jobs, mission_resources
 from resources.compute import TileCompute
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
@@ -29,11 +30,12 @@ def build_resources() -> dict:
         "warehouse": warehouse,
         "extraction": ExtractionSettings(),
         "tile_compute": TileCompute(dask_address=os.environ.get("ARAS_DASK_ADDRESS", "")),
+        **mission_resources,
     }
 
 
 defs = Definitions(
-    assets=[*survey_assets],
-    jobs=[survey_job],
+    assets=[*survey_assets, *mission_assets],
+    jobs=[survey_job, *mission_jobs],
     resources=build_resources(),
 )
