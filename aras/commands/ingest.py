@@ -1,0 +1,74 @@
+"""`aras ingest IMAGES_DIR --out CLOUD.laz`: drone photos to a georeferenced dense cloud."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from aras.commands.progress import ProgressBar
+
+HELP = "reconstruct a folder of geotagged drone photos into a dense point cloud (LAZ + JSON)"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("ingest", help=HELP, description=HELP + ". Runs pycolmap SfM, aligns to the "
+                       "EXIF GPS (gimbal attitude and GCPs where given), then dense stereo.")
+    p.add_argument("images", type=Path, help="folder of JPEG / PNG / TIFF photos with EXIF GPS")
+    p.add_argument("--out", type=Path, required=True, help="output cloud (.laz); its metadata "
+                   "goes beside it as .json")
+    p.add_argument("--gcp", type=Path, default=None,
+                   help="ground control points: CSV name,easting,northing,elevation,image,x,y")
+    p.add_argument("--allow-unreferenced", action="store_true",
+                   help="reconstruct photos without GPS in an arbitrary frame (marked not "
+                        "georeferenced)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+class _StageBars(ProgressBar):
+    """The shared bar, counting images and pairs instead of points."""
+
+    def __init__(self) -> None:
+        super().__init__(0)
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        from tqdm import tqdm
+
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            self.bar = tqdm(total=total, desc=stage, leave=False, dynamic_ncols=True)
+        if self.bar is not None:
+            self.bar.total = total
+            self.bar.n = done
+            self.bar.refresh()
+
+
+def run(args: argparse.Namespace) -> int:
+    from aras.photogrammetry.ingest import ingest_images
+
+    bar = None if args.quiet else _StageBars()
+    try:
+        meta = ingest_images(args.images, args.out, gcp=args.gcp,
+                             allow_unreferenced=args.allow_unreferenced, progress=bar,
+                             seed=args.seed)
+    finally:
+        if bar is not None:
+            bar.close()
+    gps = meta["alignment"].get("gps", {})
+    print(f"{args.images}: {meta['images_registered']} of {meta['images_given']} photos registered; "
+          f"{meta['dense']['n_points']:,} dense points, {meta['density_pts_per_cm2']:.2f} pts/cm^2")
+    if meta["georeferenced"]:
+        print(f"georeference: {meta['crs']['description']}; {meta['alignment']['method']}; "
+              f"GPS residual RMS {gps.get('rms_3d_m', float('nan')):.2f} m")
+        if "gcp" in meta["alignment"]:
+            print(f"GCP residual RMS {meta['alignment']['gcp']['rms_3d_m']:.3f} m "
+                  f"({meta['alignment']['gcps_used']} GCPs)")
+    else:
+        print("NOT georeferenced: arbitrary frame; dip directions from this cloud mean nothing")
+    print("stage times (s): " + json.dumps({k: round(v, 1) for k, v in meta["timings_s"].items()}))
+    print(f"wrote {args.out} and {args.out.with_suffix('.json')}", file=sys.stderr)
+    return 0

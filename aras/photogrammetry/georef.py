@@ -1,0 +1,351 @@
+"""Georeferencing a reconstruction: a similarity transform to the photos' GPS positions.
+
+The target frame is the survey's UTM zone (grid north) or a local East-North-Up frame, both
+through pyproj. GPS alone fixes scale, heading and position, but a survey flown as one near-
+planar sheet of camera positions leaves the model free to tilt by degrees within the GPS
+noise. The gimbal's pitch and roll (DJI XMP) give each photo's gravity direction to a few
+tenths of a degree, so when they are present the tilt comes from gravity and only heading,
+scale and translation from GPS. Ground control points, when given with image observations,
+are triangulated in the model and then fix the transform outright.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aras.errors import ArasError, InputError
+from aras.photogrammetry.exif import PhotoMeta
+from aras.photogrammetry.render import up_in_camera
+
+
+GPS_SIGMA_V_M = 2.0  # a consumer drone's vertical GPS error, for weighting only
+BARO_SIGMA_M = 0.15  # its barometer relative to take-off over one flight
+
+
+@dataclass
+class Similarity:
+    """x_target = scale * R @ x_model + t."""
+
+    scale: float
+    R: NDArray[np.float64]
+    t: NDArray[np.float64]
+
+    def apply(self, x: NDArray) -> NDArray:
+        return self.scale * np.asarray(x) @ self.R.T + self.t
+
+    def to_pycolmap(self):
+        import pycolmap
+
+        return pycolmap.Sim3d(self.scale, pycolmap.Rotation3d(self.R), self.t)
+
+
+@dataclass
+class Frame:
+    """A metric target frame: `name` (utm | enu), CRS WKT, and a function from WGS84 to it."""
+
+    name: str
+    crs_wkt: str | None
+    description: str
+    epsg: int | None = None
+    enu_ref: tuple[float, float, float] | None = None
+
+    def from_wgs84(self, lat: NDArray, lon: NDArray, alt: NDArray) -> NDArray:
+        from pyproj import Transformer
+
+        lat, lon, alt = (np.asarray(a, dtype=np.float64) for a in (lat, lon, alt))
+        if self.name == "utm":
+            tr = Transformer.from_crs("EPSG:4326", f"EPSG:{self.epsg}", always_xy=True)
+            e, n = tr.transform(lon, lat)
+            return np.column_stack([e, n, alt])
+        return _enu(lat, lon, alt, self.enu_ref)
+
+    def from_utm(self, en: NDArray, zone_epsg: int) -> NDArray:
+        """GCPs are surveyed in UTM (easting, northing, elevation); bring them to this frame."""
+        from pyproj import Transformer
+
+        en = np.atleast_2d(np.asarray(en, dtype=np.float64))
+        if self.name == "utm" and zone_epsg == self.epsg:
+            return en.copy()
+        tr = Transformer.from_crs(f"EPSG:{zone_epsg}", "EPSG:4326", always_xy=True)
+        lon, lat = tr.transform(en[:, 0], en[:, 1])
+        return self.from_wgs84(lat, lon, en[:, 2])
+
+
+def utm_epsg(lat: float, lon: float) -> int:
+    zone = int(np.floor((lon + 180.0) / 6.0)) % 60 + 1
+    return (32600 if lat >= 0 else 32700) + zone
+
+
+def _enu(lat, lon, alt, ref) -> NDArray:
+    from pyproj import Transformer
+
+    ecef = Transformer.from_crs("EPSG:4979", "EPSG:4978", always_xy=True)
+    x, y, z = ecef.transform(lon, lat, alt)
+    x0, y0, z0 = ecef.transform(ref[1], ref[0], ref[2])
+    la, lo = np.radians(ref[0]), np.radians(ref[1])
+    rot = np.array([[-np.sin(lo), np.cos(lo), 0],
+                    [-np.sin(la) * np.cos(lo), -np.sin(la) * np.sin(lo), np.cos(la)],
+                    [np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)]])
+    d = np.column_stack([np.asarray(x) - x0, np.asarray(y) - y0, np.asarray(z) - z0])
+    return d @ rot.T
+
+
+def choose_frame(photos: list[PhotoMeta], frame: str = "utm") -> Frame:
+    """The survey's UTM zone (from the mean GPS position), or local ENU about it."""
+    from pyproj import CRS
+
+    lat = float(np.mean([p.lat for p in photos]))
+    lon = float(np.mean([p.lon for p in photos]))
+    alt = float(np.mean([p.alt for p in photos]))
+    epsg = utm_epsg(lat, lon)
+    if frame == "utm":
+        crs = CRS.from_epsg(epsg)
+        return Frame("utm", crs.to_wkt(), f"{crs.name} (EPSG:{epsg}); heights as in EXIF GPS",
+                     epsg=epsg)
+    if frame == "enu":
+        return Frame("enu", None, f"local East-North-Up about lat {lat:.7f}, lon {lon:.7f}, "
+                     f"h {alt:.2f} m (WGS84)", epsg=epsg, enu_ref=(lat, lon, alt))
+    raise ArasError(f"unknown georeference frame '{frame}' (expected utm or enu)")
+
+
+def umeyama(src: NDArray, dst: NDArray, w: NDArray | None = None) -> Similarity:
+    """Weighted least-squares similarity src -> dst (Umeyama 1991)."""
+    w = np.ones(len(src)) if w is None else np.asarray(w, dtype=np.float64)
+    w = w / w.sum()
+    ms, md = w @ src, w @ dst
+    a, b = src - ms, dst - md
+    cov = (b * w[:, None]).T @ a
+    u, s, vt = np.linalg.svd(cov)
+    d = np.eye(3)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:
+        d[2, 2] = -1
+    r = u @ d @ vt
+    var = w @ (a * a).sum(axis=1)
+    scale = float(np.trace(np.diag(s) @ d) / var)
+    return Similarity(scale, r, md - scale * r @ ms)
+
+
+def _rotation_between(a: NDArray, b: NDArray) -> NDArray:
+    """The smallest rotation taking unit vector a onto unit vector b."""
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    v, c = np.cross(a, b), float(a @ b)
+    if c < -1 + 1e-12:
+        axis = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
+        axis /= np.linalg.norm(axis)
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def gravity_similarity(src: NDArray, dst: NDArray, up_model: NDArray,
+                       w: NDArray | None = None, axis_w: tuple[float, float, float] = (1, 1, 1)
+                       ) -> Similarity:
+    """Similarity whose rotation maps `up_model` to +z; heading, scale, shift from the points.
+
+    `axis_w` weighs the axes in the scale estimate (1/sigma^2): a barometric height is far
+    more precise than GPS, so it dominates the scale when it is there.
+    """
+    w = np.ones(len(src)) if w is None else np.asarray(w, dtype=np.float64)
+    w = w / w.sum()
+    tilt = _rotation_between(up_model, np.array([0.0, 0.0, 1.0]))
+    s_l = src @ tilt.T
+    ms, md = w @ s_l, w @ dst
+    a, b = s_l - ms, dst - md
+    # heading: 2D Procrustes on the horizontal components
+    sxx = w @ (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])
+    sxy = w @ (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    th = np.arctan2(sxy, sxx)
+    rz = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1.0]])
+    r = rz @ tilt
+    a_r = a @ rz.T
+    aw = np.asarray(axis_w, dtype=np.float64)
+    scale = float((w @ (a_r * b * aw).sum(axis=1)) / (w @ (a_r * a_r * aw).sum(axis=1)))
+    return Similarity(scale, r, md - scale * r @ (w @ src))
+
+
+def robust_fit(src: NDArray, dst: NDArray, up_model: NDArray | None, *, iterations: int = 5,
+               axis_w: tuple[float, float, float] = (1, 1, 1)
+               ) -> tuple[Similarity, NDArray[np.bool_]]:
+    """Fit, drop GPS outliers beyond 3 robust sigmas (a bad fix, a multipath jump), refit."""
+    keep = np.ones(len(src), dtype=bool)
+    sim = None
+    for _ in range(iterations):
+        sim = umeyama(src[keep], dst[keep]) if up_model is None else \
+            gravity_similarity(src[keep], dst[keep], up_model, axis_w=axis_w)
+        res = np.linalg.norm(sim.apply(src) - dst, axis=1)
+        sigma = 1.4826 * np.median(res[keep]) + 1e-6
+        new = res < max(3 * sigma, 0.5)
+        if new.sum() < 3 or np.array_equal(new, keep):
+            break
+        keep = new
+    return sim, keep
+
+
+def model_up_from_gimbal(recon, photos_by_name: dict[str, PhotoMeta]) -> tuple[NDArray, float, int] | None:
+    """Gravity in model coordinates: each photo's up (from gimbal pitch/roll) through its pose.
+
+    Returns the mean direction, the spread between photos in degrees, and how many photos gave
+    one; None when fewer than 3 registered photos carry gimbal tags.
+    """
+    ups = []
+    for image in recon.images.values():
+        if not image.has_pose:
+            continue
+        meta = photos_by_name.get(image.name)
+        if meta is None or not meta.has_gimbal:
+            continue
+        r_cw = image.cam_from_world().rotation.matrix()
+        ups.append(r_cw.T @ up_in_camera(meta.gimbal_pitch, meta.gimbal_roll))
+    if len(ups) < 3:
+        return None
+    ups = np.array(ups)
+    mean = ups.mean(axis=0)
+    mean /= np.linalg.norm(mean)
+    spread = float(np.degrees(np.median(np.arccos(np.clip(ups @ mean, -1, 1)))))
+    return mean, spread, len(ups)
+
+
+@dataclass
+class GCP:
+    name: str
+    xyz: NDArray[np.float64]  # in the survey's UTM zone (easting, northing, elevation)
+    observations: list[tuple[str, float, float]] = field(default_factory=list)
+
+
+def read_gcp_csv(path: Path) -> list[GCP]:
+    """CSV `name,easting,northing,elevation[,image,x,y]`, one row per observation."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "GCP file not found")
+    gcps: dict[str, GCP] = {}
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as fh:
+            reader = csv.DictReader(fh)
+            fields = {f.strip().lower() for f in (reader.fieldnames or [])}
+            need = {"name", "easting", "northing", "elevation"}
+            if not need <= fields:
+                raise InputError(path, f"GCP CSV needs columns {sorted(need)} (and image, x, y for "
+                                       f"observations); found {sorted(fields)}")
+            for k, row in enumerate(reader, start=2):
+                row = {(key or "").strip().lower(): (v or "").strip() for key, v in row.items()}
+                xyz = np.array([float(row["easting"]), float(row["northing"]),
+                                float(row["elevation"])])
+                g = gcps.setdefault(row["name"], GCP(row["name"], xyz))
+                if np.linalg.norm(g.xyz - xyz) > 1e-3:
+                    raise InputError(path, f"line {k}: GCP {row['name']} has two different "
+                                           "coordinates")
+                if row.get("image"):
+                    g.observations.append((row["image"], float(row["x"]), float(row["y"])))
+    except (ValueError, KeyError) as exc:
+        raise InputError(path, f"malformed GCP CSV: {exc}") from exc
+    if not gcps:
+        raise InputError(path, "GCP CSV holds no points")
+    return list(gcps.values())
+
+
+def triangulate_gcp(recon, gcp: GCP) -> NDArray | None:
+    """Linear multi-view triangulation of a GCP from its image observations (model frame)."""
+    by_name = {im.name: im for im in recon.images.values() if im.has_pose}
+    rows = []
+    for name, x, y in gcp.observations:
+        im = by_name.get(name)
+        if im is None:
+            continue
+        cam = recon.cameras[im.camera_id]
+        xn = cam.cam_from_img(np.array([x, y]))
+        p = im.cam_from_world().matrix()
+        rows.append(xn[0] * p[2] - p[0])
+        rows.append(xn[1] * p[2] - p[1])
+    if len(rows) < 4:
+        return None
+    _, _, vt = np.linalg.svd(np.array(rows))
+    h = vt[-1]
+    return h[:3] / h[3]
+
+
+@dataclass
+class Alignment:
+    similarity: Similarity
+    frame: Frame
+    method: str
+    residuals: dict
+    inliers: list[str]
+
+
+def camera_centres(recon) -> tuple[list[str], NDArray]:
+    names, centres = [], []
+    for im in sorted(recon.images.values(), key=lambda i: i.name):
+        if im.has_pose:
+            names.append(im.name)
+            centres.append(im.projection_center())
+    return names, np.array(centres)
+
+
+def _stats(d: NDArray) -> dict:
+    return {"rms_3d_m": float(np.sqrt((d**2).sum(axis=1).mean())),
+            "rms_horizontal_m": float(np.sqrt((d[:, :2] ** 2).sum(axis=1).mean())),
+            "rms_vertical_m": float(np.sqrt((d[:, 2] ** 2).mean())),
+            "max_3d_m": float(np.linalg.norm(d, axis=1).max())}
+
+
+def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
+          gcps: list[GCP] | None = None, use_gimbal: bool = True) -> Alignment:
+    """Fit the transform model -> (frame - origin) and report GPS (and GCP) residuals."""
+    by_name = {p.path.name: p for p in photos}
+    names, centres = camera_centres(recon)
+    gps = frame.from_wgs84([by_name[n].lat for n in names], [by_name[n].lon for n in names],
+                           [by_name[n].alt for n in names]) - origin
+    if len(names) < 3:
+        raise ArasError("fewer than 3 photos registered; cannot fit a georeference")
+    up = model_up_from_gimbal(recon, by_name) if use_gimbal else None
+    residuals: dict = {}
+    target = gps.copy()
+    axis_w = (1.0, 1.0, 1.0)
+    baro = [by_name[n].relative_altitude for n in names]
+    if up is not None and all(b is not None for b in baro):
+        # barometric heights are precise relative to take-off; GPS gives their common offset
+        baro = np.asarray(baro, dtype=np.float64)
+        target[:, 2] = baro + np.median(gps[:, 2] - baro)
+        axis_w = (1.0, 1.0, (GPS_SIGMA_V_M / BARO_SIGMA_M) ** 2)
+        residuals["barometric_heights"] = True
+    sim, keep = robust_fit(centres, target, None if up is None else up[0], axis_w=axis_w)
+    method = "GPS similarity" if up is None else "GPS heading/scale/position + gimbal gravity"
+    if residuals.get("barometric_heights"):
+        method += " + barometric heights"
+    if up is not None:
+        residuals["gimbal_up_spread_deg"] = up[1]
+        residuals["gimbal_photos"] = up[2]
+    if gcps:
+        zone = frame.epsg if frame.epsg is not None else 0
+        model_pts, target = [], []
+        used = []
+        for g in gcps:
+            x = triangulate_gcp(recon, g)
+            if x is not None:
+                model_pts.append(x)
+                target.append(frame.from_utm(g.xyz, zone)[0] - origin)
+                used.append(g.name)
+        residuals["gcps_given"] = len(gcps)
+        residuals["gcps_used"] = len(used)
+        if len(used) >= 3:
+            model_pts, target = np.array(model_pts), np.array(target)
+            sim = umeyama(model_pts, target) if up is None else \
+                gravity_similarity(model_pts, target, up[0])
+            method = "GCP similarity" + ("" if up is None else " + gimbal gravity")
+            d = sim.apply(model_pts) - target
+            residuals["gcp"] = _stats(d)
+            residuals["gcp_per_point_m"] = {n: float(np.linalg.norm(v)) for n, v in zip(used, d)}
+        elif used:
+            shift = np.mean(np.array(target) - sim.apply(np.array(model_pts)), axis=0)
+            sim = Similarity(sim.scale, sim.R, sim.t + shift)
+            method += f" + shift to {len(used)} GCP(s)"
+    d = sim.apply(centres) - gps
+    residuals["gps"] = _stats(d[keep]) | {"n": int(keep.sum()), "outliers": int((~keep).sum())}
+    residuals["gps_per_image_m"] = {n: float(np.linalg.norm(v)) for n, v in zip(names, d)}
+    residuals["scale"] = sim.scale
+    return Alignment(sim, frame, method, residuals, [n for n, k in zip(names, keep) if k])

@@ -1,0 +1,175 @@
+"""Structure from motion with pycolmap: SIFT, matching, incremental mapping, with progress.
+
+pycolmap's steps are single long calls; they run in a worker thread while this thread polls
+the COLMAP database (keypoints written, pairs verified) so the CLI and Dagster can show
+progress per image and per pair. Matching is exhaustive for small sets and GPS-neighbour
+(spatial) for large ones, or sequential when the photos carry no GPS.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from aras.errors import ArasError
+from aras.photogrammetry.exif import PhotoMeta
+
+Progress = Callable[[str, int, int], None]
+EXHAUSTIVE_MAX_IMAGES = 24
+SPATIAL_NEIGHBOURS = 16
+
+
+@dataclass
+class SfmResult:
+    reconstruction: object  # pycolmap.Reconstruction
+    n_images: int
+    n_registered: int
+    n_verified_pairs: int
+    matcher: str
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def _count(db_path: Path, sql: str, timeout_s: float = 0.2) -> int | None:
+    """A row count read alongside COLMAP's writer; None while the database is locked."""
+    try:
+        con = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=timeout_s)
+        try:
+            return int(con.execute(sql).fetchone()[0])
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return None
+
+
+def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage: str, total: int,
+                 progress: Progress | None, period_s: float = 0.5) -> object:
+    """Run one pycolmap step in a thread; report the database row count as it grows."""
+    box: dict[str, object] = {}
+
+    def work() -> None:
+        try:
+            box["result"] = fn()
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            box["error"] = exc
+
+    th = threading.Thread(target=work, daemon=True)
+    th.start()
+    last = -1
+    while th.is_alive():
+        th.join(period_s)
+        if progress is not None and sql is not None:
+            n = _count(db_path, sql)
+            if n is not None and n != last:
+                last = n
+                progress(stage, min(n, total), total)
+    if "error" in box:
+        raise box["error"]  # type: ignore[misc]
+    return box.get("result")
+
+
+def camera_params(photo: PhotoMeta) -> str:
+    """SIMPLE_RADIAL f, cx, cy, k from the EXIF 35 mm focal length (1.2 x width when absent)."""
+    if photo.focal_35mm:
+        f = photo.focal_35mm / 36.0 * photo.width
+    else:
+        f = 1.2 * max(photo.width, photo.height)
+    return f"{f:.3f},{photo.width / 2:.3f},{photo.height / 2:.3f},0"
+
+
+def run_sfm(images_dir: Path, photos: list[PhotoMeta], work_dir: Path, *,
+            progress: Progress | None = None, seed: int = 0, num_threads: int = 2,
+            max_features: int = 4000) -> SfmResult:
+    """Features, matching and incremental mapping; returns the largest model."""
+    import pycolmap
+
+    pycolmap.set_random_seed(seed)
+    work_dir.mkdir(parents=True, exist_ok=True)
+    db_path = work_dir / "database.db"
+    if db_path.exists():
+        db_path.unlink()
+    names = [p.path.name for p in photos]
+    n = len(names)
+    timings: dict[str, float] = {}
+    sizes = {(p.width, p.height) for p in photos}
+    reader = pycolmap.ImageReaderOptions()
+    reader.camera_model = "SIMPLE_RADIAL"
+    if len(sizes) == 1:
+        reader.camera_params = camera_params(photos[0])
+        mode = pycolmap.CameraMode.SINGLE
+    else:
+        mode = pycolmap.CameraMode.PER_IMAGE
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.num_threads = num_threads
+    extraction.sift.max_num_features = max_features
+    t0 = time.perf_counter()
+    _run_polling(lambda: pycolmap.extract_features(
+        db_path, images_dir, image_names=names, camera_mode=mode, reader_options=reader,
+        extraction_options=extraction, device=pycolmap.Device.cpu),
+        db_path, "SELECT COUNT(*) FROM keypoints", "features", n, progress)
+    timings["features"] = time.perf_counter() - t0
+    if progress is not None:
+        progress("features", n, n)
+
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = num_threads
+    has_gps = all(p.has_gps for p in photos)
+    t0 = time.perf_counter()
+    if n <= EXHAUSTIVE_MAX_IMAGES:
+        matcher, total = "exhaustive", n * (n - 1) // 2
+        fn = lambda: pycolmap.match_exhaustive(db_path, matching_options=matching,  # noqa: E731
+                                               device=pycolmap.Device.cpu)
+    elif has_gps:
+        pairing = pycolmap.SpatialPairingOptions()
+        pairing.max_num_neighbors = SPATIAL_NEIGHBOURS
+        pairing.ignore_z = False
+        pairing.max_distance = 1e6
+        matcher, total = "spatial (GPS neighbours)", min(n * SPATIAL_NEIGHBOURS, n * (n - 1) // 2)
+        fn = lambda: pycolmap.match_spatial(db_path, matching_options=matching,  # noqa: E731
+                                            pairing_options=pairing, device=pycolmap.Device.cpu)
+    else:
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = 12
+        matcher, total = "sequential", n * 12
+        fn = lambda: pycolmap.match_sequential(db_path, matching_options=matching,  # noqa: E731
+                                               pairing_options=pairing, device=pycolmap.Device.cpu)
+    _run_polling(fn, db_path, "SELECT COUNT(*) FROM matches", "matched pairs",
+                 total, progress)
+    timings["matching"] = time.perf_counter() - t0
+    verified = _count(db_path, "SELECT COUNT(*) FROM two_view_geometries WHERE rows >= 15", 30.0) or 0
+    if progress is not None:
+        progress("matched pairs", total, total)
+    if verified == 0:
+        raise ArasError(f"{images_dir}: no two photos share enough features; the photos do not "
+                        "overlap (or show no texture), so no 3D model can be built")
+
+    options = pycolmap.IncrementalPipelineOptions()
+    options.num_threads = num_threads
+    options.random_seed = seed
+    options.multiple_models = True
+    options.min_model_size = 3
+    options.ba_refine_principal_point = False
+    registered = {"n": 0}
+
+    def next_image() -> None:
+        registered["n"] += 1
+        if progress is not None:
+            progress("registered images", min(registered["n"], n), n)
+
+    map_dir = work_dir / "sparse"
+    map_dir.mkdir(exist_ok=True)
+    t0 = time.perf_counter()
+    models = _run_polling(lambda: pycolmap.incremental_mapping(
+        db_path, images_dir, map_dir, options=options, next_image_callback=next_image),
+        db_path, None, "registered images", n, None)
+    timings["mapping"] = time.perf_counter() - t0
+    if not models:
+        raise ArasError(f"{images_dir}: incremental mapping found no model; the photos do not "
+                        "overlap enough to start one")
+    best = max(models.values(), key=lambda r: r.num_reg_images())
+    if progress is not None:
+        progress("registered images", best.num_reg_images(), n)
+    return SfmResult(best, n, best.num_reg_images(), verified, matcher, timings)

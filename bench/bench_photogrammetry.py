@@ -1,0 +1,75 @@
+"""Photos -> cloud -> joint sets on a rendered survey, with time per stage (2 CPU cores).
+
+Renders a facade flight of a generated slope (36 photos, 800x600 by default), runs
+`ingest_images` (with or without the rendered GCPs), then the joint pipeline, and compares
+camera centres and joint-set orientations with the scene's truth. Prints a JSON summary.
+
+    .venv/bin/python bench/bench_photogrammetry.py --out /tmp/pg_bench [--gcp] [--seed 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--cols", type=int, default=12)
+    ap.add_argument("--rows", type=int, default=3)
+    ap.add_argument("--gcp", action="store_true", help="refine with the rendered GCPs")
+    args = ap.parse_args()
+
+    from aras.io import read_cloud
+    from aras.orientation import axial_angle_deg
+    from aras.photogrammetry.ingest import ingest_images
+    from aras.photogrammetry.render import render_survey
+    from aras.pipeline import extract_joints
+
+    t0 = time.perf_counter()
+    survey = render_survey(args.out / "survey", seed=args.seed, n_cols=args.cols, n_rows=args.rows)
+    t_render = time.perf_counter() - t0
+    cloud_path = args.out / "cloud.laz"
+    meta = ingest_images(survey.images_dir, cloud_path, gcp=survey.gcp_path if args.gcp else None,
+                         seed=args.seed)
+    truth = survey.truth
+    tc = {c["name"]: np.array(c["position_real"]) for c in truth["cameras"]}
+    err = np.array([np.linalg.norm(np.array(v) - tc[k]) for k, v in meta["camera_centres"].items()])
+
+    t0 = time.perf_counter()
+    result = extract_joints(read_cloud(cloud_path))
+    t_extract = time.perf_counter() - t0
+    found = result.sets[["normal_x", "normal_y", "normal_z"]].to_numpy()
+    set_err = []
+    for s in truth["sets"]:
+        if s["n_exposed_joints"] < 3:
+            continue
+        ang = axial_angle_deg(found, np.asarray(s["normal"])) if len(found) else np.array([np.inf])
+        k = int(np.argmin(ang))
+        set_err.append({"truth_dip": s["dip"], "truth_dd": s["dip_direction"],
+                        "found_dip": float(result.sets["dip_deg"].iloc[k]) if len(found) else None,
+                        "found_dd": float(result.sets["dip_direction_deg"].iloc[k])
+                        if len(found) else None,
+                        "error_deg": float(ang[k])})
+    summary = {
+        "seed": args.seed, "gcp": args.gcp, "images_given": meta["images_given"],
+        "images_registered": meta["images_registered"],
+        "camera_centre_error_m": {"max": float(err.max()), "median": float(np.median(err))},
+        "alignment": {k: v for k, v in meta["alignment"].items() if not k.endswith("per_image_m")},
+        "dense_points": meta["dense"]["n_points"], "density_pts_per_cm2": meta["density_pts_per_cm2"],
+        "dense_method": meta["dense"]["method"], "sets_found": len(found), "set_errors": set_err,
+        "max_set_error_deg": max((e["error_deg"] for e in set_err), default=None),
+        "timings_s": {"render": t_render, **meta["timings_s"], "extract_joints": t_extract},
+    }
+    print(json.dumps(summary, indent=1))
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+
+
+if __name__ == "__main__":
+    main()
