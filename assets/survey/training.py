@@ -28,12 +28,13 @@ class TrainingSetConfig(Config):
     labelled_clouds: list[str] = []
     label_source: str = "classification"  # or the name of an extra dimension
     class_map: str = ""  # JSON {source code: ARAS class}; empty: ARAS codes as they are
+    scene_width_m: float = 0.0  # 0: the generator's default slope width
 
 
 class TrainModelConfig(Config):
     width: str = "slim"
-    epochs: int = 12
-    lr: float = 1e-3
+    epochs: int = 8
+    lr: float = 3e-3
     batch_size: int = 12
     tilt_deg: float = 0.0
     time_budget_min: float = 0.0
@@ -45,8 +46,8 @@ class FinetuneConfig(Config):
     from_model: str = ""  # a model-store name (e.g. pointnet-slim-v1); empty: the latest
     label_source: str = "classification"
     class_map: str = ""
-    epochs: int = 6
-    lr: float = 3e-4
+    epochs: int = 4
+    lr: float = 5e-4
     mix_scenes: int = 4
     seed: int = 0
 
@@ -73,7 +74,8 @@ def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> T
     users = [user_cloud(p, config.label_source, mapping) for p in config.labelled_clouds]
     seeds = range(1000 * config.seed + 1, 1000 * config.seed + 1 + config.n_scenes)
     val = range(VAL_SEED_BASE + 1, VAL_SEED_BASE + 1 + config.val_scenes)
-    ts = build_training_set(seeds, val, users, progress=context.log.info)
+    over = {"width_m": config.scene_width_m} if config.scene_width_m > 0 else None
+    ts = build_training_set(seeds, val, users, progress=context.log.info, scene_overrides=over)
     context.add_output_metadata({"summary": MetadataValue.json(ts.summary())})
     return ts
 

@@ -1,0 +1,123 @@
+"""`aras train`: train the PointNet labeller, or fine-tune it on a user's labelled cloud.
+
+    aras train --out data/models/pointnet-slim-v1.pt            # the shipped model, seed 0
+    aras train --finetune mine.laz --from data/models/pointnet-slim-v1.pt --out mine.pt
+
+Writes the weights, a metrics JSON beside them (same name, .json) and a training-curve PNG
+(same name, -curve.png).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+HELP = "train the PointNet joint labeller (or fine-tune it on your own labelled cloud)"
+VAL_SEED_BASE = 900_000  # held-out generated scenes: never among the training seeds
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help=HELP, description=HELP + ". Writes WEIGHTS.pt, WEIGHTS.json "
+                       "(metrics) and WEIGHTS-curve.png.")
+    p.add_argument("--out", type=Path, required=True, help="weights file to write (.pt)")
+    p.add_argument("--scenes", type=int, default=24, help="generated training scenes (default 24)")
+    p.add_argument("--val-scenes", type=int, default=2, help="held-out generated scenes (default 2)")
+    p.add_argument("--labelled", type=Path, nargs="*", default=[],
+                   help="your labelled clouds (LAS/LAZ) to add to the training set")
+    p.add_argument("--label-source", default="classification",
+                   help="'classification' or the name of an extra dimension holding the classes")
+    p.add_argument("--class-map", default=None,
+                   help="JSON {source code: ARAS class}; ARAS classes 0 other rock, 1 joint, "
+                        "2 vegetation, 3 debris, 4 road/bench floor, -1 ignore (default: identity)")
+    p.add_argument("--finetune", type=Path, default=None, metavar="CLOUD",
+                   help="fine-tune on this labelled cloud instead of training from scratch")
+    p.add_argument("--from", dest="from_weights", type=Path, default=None, metavar="WEIGHTS",
+                   help="weights to fine-tune (default: the shipped model)")
+    p.add_argument("--mix-scenes", type=int, default=4,
+                   help="generated scenes mixed into fine-tuning so the model keeps what it knew")
+    p.add_argument("--width", choices=["slim", "wide"], default="slim")
+    p.add_argument("--epochs", type=int, default=None,
+                   help="epochs (default 8; 4 when fine-tuning)")
+    p.add_argument("--lr", type=float, default=None, help="learning rate (default 3e-3; 5e-4 "
+                   "when fine-tuning)")
+    p.add_argument("--batch-size", type=int, default=12)
+    p.add_argument("--tilt-deg", type=float, default=0.0,
+                   help="random tilt about horizontal axes in augmentation (default 0)")
+    p.add_argument("--time-budget-min", type=float, default=0.0,
+                   help="stop after the epoch that passes this many minutes (0: no limit)")
+    p.add_argument("--device", default="cpu", help="cpu (default), cuda or auto")
+    p.add_argument("--threads", type=int, default=2, help="CPU threads for torch (default 2)")
+    p.add_argument("--training-set", type=Path, default=None,
+                   help="a saved training set (.npz) to use, or to write when it does not exist")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def _paths(out: Path) -> tuple[Path, Path]:
+    return out.with_suffix(".json"), out.with_name(out.stem + "-curve.png")
+
+
+def run(args: argparse.Namespace) -> int:
+    from aras.errors import InputError
+    from aras.pointnet.dataset import (
+        build_training_set,
+        load_training_set,
+        parse_class_map,
+        save_training_set,
+        user_cloud,
+    )
+    from aras.pointnet.device import resolve_device
+    from aras.pointnet.labeller import SHIPPED_WEIGHTS
+    from aras.pointnet.model import load_bundle, save_bundle
+    from aras.pointnet.train import TrainConfig, plot_history, train_model
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    try:
+        class_map = parse_class_map(args.class_map)
+    except ValueError as exc:
+        raise InputError(None, f"--class-map: {exc}") from exc
+    device = resolve_device(args.device)
+    finetune = args.finetune is not None
+    init = load_bundle(args.from_weights or SHIPPED_WEIGHTS, device) if finetune else None
+    users = [user_cloud(p, args.label_source, class_map) for p in args.labelled]
+    if finetune:
+        users.insert(0, user_cloud(args.finetune, args.label_source, class_map))
+    n_scenes = args.mix_scenes if finetune else args.scenes
+    train_seeds = list(range(1000 * args.seed + 1, 1000 * args.seed + 1 + n_scenes))
+    val_seeds = list(range(VAL_SEED_BASE + 1, VAL_SEED_BASE + 1 + args.val_scenes))
+    if args.training_set is not None and args.training_set.exists() and not finetune:
+        ts = load_training_set(args.training_set)
+        ts.train.extend(users)
+        log(f"training set from {args.training_set}")
+    else:
+        ts = build_training_set(train_seeds, val_seeds, users, progress=log)
+        if args.training_set is not None and not finetune:
+            save_training_set(ts, args.training_set)
+    cfg = TrainConfig(width=args.width, epochs=args.epochs or (4 if finetune else 8),
+                      lr=args.lr or (5e-4 if finetune else 3e-3), batch_size=args.batch_size,
+                      tilt_deg=args.tilt_deg, time_budget_s=args.time_budget_min * 60,
+                      seed=args.seed, threads=args.threads, name=args.out.stem)
+    bundle, history = train_model(ts, cfg, device, init=init, log=log)
+    if finetune:
+        from aras.pointnet.train import evaluate
+
+        bundle.metrics["finetune_cloud"] = str(args.finetune)
+        bundle.metrics["finetune_cloud_fit"] = evaluate(bundle.model, ts.train[:1], bundle.inputs,
+                                                        device)
+    metrics_path, curve_path = _paths(args.out)
+    save_bundle(bundle, args.out)
+    from aras.atomic import atomic_path
+
+    with atomic_path(metrics_path) as tmp:
+        tmp.write_text(json.dumps(bundle.metrics, indent=2))
+    plot_history(history, curve_path)
+    val = bundle.metrics.get("val", {})
+    print(f"{args.out}: {bundle.metrics['epochs_run']} epochs in {bundle.metrics['train_time_s']} s; "
+          f"held-out accuracy {val.get('accuracy', float('nan')):.4f}, joint IoU "
+          f"{val.get('joint_iou', float('nan')):.4f}")
+    print(f"wrote {args.out}, {metrics_path}, {curve_path}", file=sys.stderr)
+    return 0

@@ -1,0 +1,225 @@
+"""Training data for the PointNet labeller: labelled analysis voxels cut into tiles.
+
+A sample is one voxel tile: a cube of `core + 2 * halo` metres (the support of a
+`aras.tiling` tile), holding at least 2048 analysis voxels, of which 2048 are drawn per forward
+pass. Training and inference cut tiles the same way, so the network always sees the context
+size it was trained on. Sources: scenes from the project's generator (randomised set and face
+orientations, noise and clutter) and users' labelled clouds (LAS classification codes or a
+named extra dimension, mapped to ARAS classes).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aras.atomic import atomic_path
+from aras.errors import InputError
+from aras.features import Features
+from aras.io import read_cloud
+from aras.pipeline import ExtractParams, analyse_geometry
+from aras.synthetic.slope import CLASS_NAMES, JOINT, generate_slope, random_spec
+
+N_CLASSES = 5
+POINTS_PER_SAMPLE = 2048
+TILE_CORE_M = 3.0
+TILE_HALO_M = 1.0
+IGNORE = -1
+# Per-point inputs after the 3 normalised coordinates: the pipeline's own features (free at
+# inference: they are computed anyway) plus the small-scale roughness in voxel units.
+FEATURE_INPUTS = ("nx", "ny", "nz", "curv_small", "curv_large", "planarity_small",
+                  "planarity_large", "normal_agreement", "verticality", "rms_small_vox")
+N_INPUTS = 3 + len(FEATURE_INPUTS)
+# ARAS's own codes (what `aras extract` writes) map to themselves.
+IDENTITY_MAP = {c: c for c in CLASS_NAMES}
+
+
+def feature_block(features: Features, voxel_m: float) -> NDArray[np.float32]:
+    """The per-voxel feature columns the network reads (FEATURE_INPUTS order)."""
+    rms = np.clip(features.rms_small / voxel_m, 0.0, 3.0)
+    return np.column_stack([features.matrix(), rms]).astype(np.float32)
+
+
+def tile_geometry(voxel_m: float) -> dict:
+    return {"core_m": TILE_CORE_M, "halo_m": TILE_HALO_M, "points": POINTS_PER_SAMPLE,
+            "voxel_m": voxel_m, "features": list(FEATURE_INPUTS)}
+
+
+def normalise_xyz(xyz: NDArray, box_centre: NDArray, radius: float) -> NDArray[np.float32]:
+    """Centred on the tile's box and scaled so the whole box fits the unit sphere.
+
+    A fixed radius (not each sample's own extent) keeps one metre the same size in every tile.
+    """
+    return ((xyz - box_centre) / radius).astype(np.float32)
+
+
+@dataclass
+class LabelledCloud:
+    """Analysis voxels of one cloud with their features and class (-1: unlabelled)."""
+
+    name: str
+    xyz: NDArray[np.float32]  # local coordinates, metres
+    feats: NDArray[np.float32]  # (V, len(FEATURE_INPUTS))
+    labels: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return len(self.xyz)
+
+
+@dataclass
+class TrainingSet:
+    train: list[LabelledCloud]
+    val: list[LabelledCloud]
+    meta: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        def counts(clouds: list[LabelledCloud]) -> dict:
+            lab = np.concatenate([c.labels for c in clouds]) if clouds else np.zeros(0, int)
+            return {CLASS_NAMES[k]: int((lab == k).sum()) for k in CLASS_NAMES}
+
+        return {"n_train_clouds": len(self.train), "n_val_clouds": len(self.val),
+                "train_voxels": int(sum(len(c) for c in self.train)),
+                "val_voxels": int(sum(len(c) for c in self.val)),
+                "train_class_voxels": counts(self.train), "val_class_voxels": counts(self.val),
+                **self.meta}
+
+
+def voxel_majority(inverse: NDArray[np.int64], point_cls: NDArray, n_voxels: int) -> NDArray[np.int64]:
+    """Class of each voxel: the most common class of its points (ignored points do not vote)."""
+    ok = (point_cls >= 0) & (point_cls < N_CLASSES)
+    votes = np.bincount(inverse[ok] * N_CLASSES + point_cls[ok].astype(np.int64),
+                        minlength=n_voxels * N_CLASSES).reshape(n_voxels, N_CLASSES)
+    out = votes.argmax(axis=1).astype(np.int64)
+    out[votes.sum(axis=1) == 0] = IGNORE
+    return out
+
+
+def labelled_from_points(name: str, xyz: NDArray[np.float64], point_cls: NDArray,
+                         params: ExtractParams | None = None) -> LabelledCloud:
+    """Voxelise and featurise exactly as `aras extract` does, then label each voxel."""
+    params = params or ExtractParams()
+    local = xyz - np.floor(xyz.min(axis=0))
+    grid, feats = analyse_geometry(local, params)
+    labels = voxel_majority(grid.inverse, np.asarray(point_cls), len(grid.centres))
+    return LabelledCloud(name, grid.centres.astype(np.float32), feature_block(feats, params.voxel_m),
+                         labels)
+
+
+def training_spec(seed: int, **overrides):
+    """A generated scene with wider randomisation than the default: noise, clutter, density."""
+    rng = np.random.default_rng(10_000 + seed)
+    spec = random_spec(seed, noise_m=float(rng.uniform(0.002, 0.016)),
+                       rough_fraction=float(rng.uniform(0.2, 0.45)),
+                       debris_height_m=float(rng.uniform(0.5, 2.0)),
+                       density_pts_m2=float(rng.uniform(350, 900)),
+                       n_bushes=int(rng.integers(1, 8)))
+    for k, v in overrides.items():
+        setattr(spec, k, v)
+    return spec
+
+
+def generated_cloud(seed: int, params: ExtractParams | None = None, **overrides) -> LabelledCloud:
+    """One generated scene as labelled voxels; `overrides` set SlopeSpec fields (e.g. width_m)."""
+    scene = generate_slope(training_spec(seed, **overrides))
+    return labelled_from_points(f"generated-{seed}", scene.xyz, scene.cls, params)
+
+
+def parse_class_map(text: str | dict | None) -> dict[int, int]:
+    """'{"2": 4, "5": 2}' or a dict: source code -> ARAS class; codes not named are ignored."""
+    if text is None:
+        return dict(IDENTITY_MAP)
+    raw = json.loads(text) if isinstance(text, str) else text
+    try:
+        mapping = {int(k): int(v) for k, v in raw.items()}
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise ValueError(f"class map must be a JSON object of integer codes, got {text!r}") from exc
+    bad = {v for v in mapping.values() if v not in CLASS_NAMES and v != IGNORE}
+    if bad:
+        raise ValueError(f"class map targets {sorted(bad)} are not ARAS classes "
+                         f"({', '.join(f'{k} {v}' for k, v in CLASS_NAMES.items())}, -1 ignore)")
+    return mapping
+
+
+def user_cloud(path: str | Path, label_source: str = "classification",
+               class_map: dict[int, int] | None = None,
+               params: ExtractParams | None = None) -> LabelledCloud:
+    """A user's labelled cloud: LAS classification codes or a named extra dimension."""
+    path = Path(path)
+    cloud = read_cloud(path)
+    if label_source == "classification":
+        codes = cloud.classification
+        if codes is None:
+            raise InputError(path, "has no classification field to train from")
+    else:
+        if label_source not in cloud.extra:
+            have = ", ".join(sorted(cloud.extra)) or "none"
+            raise InputError(path, f"has no extra dimension '{label_source}' (extra dimensions: "
+                                   f"{have})")
+        codes = cloud.extra[label_source]
+    mapping = IDENTITY_MAP if class_map is None else class_map
+    lut = np.full(256, IGNORE, dtype=np.int64)
+    for src, dst in mapping.items():
+        if 0 <= src < 256:
+            lut[src] = dst
+    codes = np.asarray(codes).astype(np.int64)
+    point_cls = np.where((codes >= 0) & (codes < 256), lut[np.clip(codes, 0, 255)], IGNORE)
+    if not (point_cls >= 0).any():
+        raise InputError(path, f"no point has a class code named in the mapping {mapping}")
+    if not (point_cls == JOINT).any():
+        raise InputError(path, "no point is labelled joint after mapping: nothing to learn joints from")
+    return labelled_from_points(path.stem, cloud.xyz, point_cls, params)
+
+
+def build_training_set(train_seeds: Iterable[int], val_seeds: Iterable[int],
+                       user_clouds: Iterable[LabelledCloud] = (),
+                       params: ExtractParams | None = None,
+                       progress: Callable[[str], None] | None = None,
+                       scene_overrides: dict | None = None) -> TrainingSet:
+    train, val = [], []
+    train_seeds, val_seeds = list(train_seeds), list(val_seeds)
+    over = scene_overrides or {}
+    for seed in train_seeds:
+        train.append(generated_cloud(seed, params, **over))
+        if progress:
+            progress(f"generated training scene {seed}: {len(train[-1])} voxels")
+    for seed in val_seeds:
+        val.append(generated_cloud(seed, params, **over))
+    users = list(user_clouds)
+    train.extend(users)
+    meta = {"train_seeds": train_seeds, "val_seeds": val_seeds, "scene_overrides": over,
+            "user_clouds": [c.name for c in users],
+            "voxel_m": (params or ExtractParams()).voxel_m}
+    return TrainingSet(train, val, meta)
+
+
+def save_training_set(ts: TrainingSet, path: str | Path) -> Path:
+    arrays: dict[str, NDArray] = {}
+    for part in ("train", "val"):
+        for i, c in enumerate(getattr(ts, part)):
+            arrays[f"{part}_{i}_xyz"], arrays[f"{part}_{i}_feats"] = c.xyz, c.feats
+            arrays[f"{part}_{i}_labels"] = c.labels.astype(np.int8)
+    meta = {**ts.meta, "names": {p: [c.name for c in getattr(ts, p)] for p in ("train", "val")}}
+    arrays["meta"] = np.array(json.dumps(meta))
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+    return Path(path)
+
+
+def load_training_set(path: str | Path) -> TrainingSet:
+    path = Path(path)
+    try:
+        data = np.load(path)
+        meta = json.loads(str(data["meta"]))
+        parts = {p: [LabelledCloud(name, data[f"{p}_{i}_xyz"], data[f"{p}_{i}_feats"],
+                                   data[f"{p}_{i}_labels"].astype(np.int64))
+                     for i, name in enumerate(meta["names"][p])] for p in ("train", "val")}
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(path, f"not a readable ARAS training set: {exc}") from exc
+    meta.pop("names")
+    return TrainingSet(parts["train"], parts["val"], meta)

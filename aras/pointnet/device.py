@@ -1,0 +1,35 @@
+"""Which torch device to train and label on: cpu unless cuda is asked for and present."""
+
+from __future__ import annotations
+
+import logging
+
+import torch
+
+log = logging.getLogger(__name__)
+
+CHOICES = ("cpu", "cuda", "auto")
+
+
+def resolve_device(requested: str = "cpu") -> torch.device:
+    """`cpu`; `cuda` (falls back to cpu with a warning when no GPU works); `auto` (cuda if any)."""
+    if requested not in CHOICES and not requested.startswith("cuda:"):
+        raise ValueError(f"unknown device '{requested}' (one of {', '.join(CHOICES)}, or cuda:N)")
+    if requested == "cpu":
+        return torch.device("cpu")
+    if cuda_usable():
+        return torch.device("cuda" if requested == "auto" else requested)
+    if requested != "auto":
+        log.warning("device '%s' asked for but CUDA is not available; using the CPU", requested)
+    return torch.device("cpu")
+
+
+def cuda_usable() -> bool:
+    """True only when a CUDA device exists and a tiny kernel actually runs on it."""
+    if not torch.cuda.is_available():
+        return False
+    try:
+        torch.ones(1, device="cuda").add_(1).item()
+    except (RuntimeError, AssertionError):  # driver / build mismatch: fall back cleanly
+        return False
+    return True

@@ -1,0 +1,140 @@
+"""PointNet segmentation network and its weights file.
+
+Shared per-point MLPs, a global max-pooled feature joined back onto every point, a per-point
+head. The join is done as `W_local @ local + W_global @ global` (the same maths as
+concatenating and applying one layer) so the global half is computed once per sample, not
+once per point: that keeps the slim CPU variant fast.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from aras.atomic import atomic_path
+from aras.errors import InputError
+
+WEIGHTS_FORMAT = "aras-pointnet"
+WEIGHTS_VERSION = 1
+
+
+@dataclass
+class PointNetConfig:
+    """Network shape; `slim` is the CPU default, `wide` the GPU variant."""
+
+    in_features: int
+    n_classes: int = 5
+    local_widths: tuple[int, ...] = (32, 64)
+    global_widths: tuple[int, ...] = (128,)
+    head_widths: tuple[int, ...] = (64,)
+    dropout: float = 0.1
+
+    @classmethod
+    def variant(cls, name: str, in_features: int, n_classes: int = 5) -> PointNetConfig:
+        shapes = {
+            "slim": dict(local_widths=(32, 64), global_widths=(128,), head_widths=(64,)),
+            "wide": dict(local_widths=(64, 64), global_widths=(128, 1024), head_widths=(256, 128)),
+        }
+        if name not in shapes:
+            raise ValueError(f"unknown PointNet width '{name}' (slim or wide)")
+        return cls(in_features=in_features, n_classes=n_classes, **shapes[name])
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PointNetConfig:
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+def _mlp(widths: list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for a, b in zip(widths[:-1], widths[1:], strict=True):
+        layers += [nn.Conv1d(a, b, 1, bias=False), nn.BatchNorm1d(b), nn.ReLU(inplace=True)]
+    return nn.Sequential(*layers)
+
+
+class PointNetSeg(nn.Module):
+    """Input (B, C, N) per-point features; output (B, classes, N) logits."""
+
+    def __init__(self, config: PointNetConfig):
+        super().__init__()
+        self.config = config
+        local = [config.in_features, *config.local_widths]
+        self.local = _mlp(local)
+        self.glob = _mlp([local[-1], *config.global_widths])
+        h0 = config.head_widths[0]
+        self.join_local = nn.Conv1d(local[-1], h0, 1, bias=False)
+        self.join_global = nn.Linear(config.global_widths[-1], h0, bias=False)
+        self.join_norm = nn.BatchNorm1d(h0)
+        rest: list[nn.Module] = [nn.ReLU(inplace=True)]
+        widths = list(config.head_widths)
+        for a, b in zip(widths[:-1], widths[1:], strict=True):
+            rest += [nn.Conv1d(a, b, 1, bias=False), nn.BatchNorm1d(b), nn.ReLU(inplace=True)]
+        rest += [nn.Dropout(config.dropout), nn.Conv1d(widths[-1], config.n_classes, 1)]
+        self.head = nn.Sequential(*rest)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        local = self.local(x)
+        g = self.glob(local).amax(dim=2)  # (B, G): the tile's context
+        joined = self.join_local(local) + self.join_global(g)[:, :, None]
+        return self.head(self.join_norm(joined))
+
+
+def n_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+@dataclass
+class ModelBundle:
+    """A trained network plus what inference needs to feed it exactly as in training."""
+
+    model: PointNetSeg
+    name: str
+    inputs: dict  # tile geometry and feature list used in training
+    metrics: dict = field(default_factory=dict)
+
+
+def save_bundle(bundle: ModelBundle, path: str | Path) -> Path:
+    path = Path(path)
+    payload = {
+        "format": WEIGHTS_FORMAT, "version": WEIGHTS_VERSION, "name": bundle.name,
+        "config": bundle.model.config.to_dict(), "inputs": bundle.inputs,
+        "metrics": bundle.metrics,
+        "state_dict": {k: v.detach().cpu() for k, v in bundle.model.state_dict().items()},
+    }
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+    return path
+
+
+def load_bundle(path: str | Path, device: torch.device | str = "cpu") -> ModelBundle:
+    """Load weights; every failure names the file and says what is wrong with it."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "PointNet weights file not found")
+    if path.is_dir():
+        raise InputError(path, "is a folder, not a PointNet weights file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure means an unusable file
+        raise InputError(path, f"not a readable PointNet weights file (truncated or corrupt?): "
+                               f"{type(exc).__name__}") from exc
+    if not isinstance(payload, dict) or payload.get("format") != WEIGHTS_FORMAT:
+        raise InputError(path, "incompatible weights: not an ARAS PointNet weights file")
+    if payload.get("version") != WEIGHTS_VERSION:
+        raise InputError(path, f"incompatible weights: format version {payload.get('version')}, "
+                               f"this ARAS reads version {WEIGHTS_VERSION}")
+    try:
+        config = PointNetConfig.from_dict(payload["config"])
+        model = PointNetSeg(config)
+        model.load_state_dict(payload["state_dict"], strict=True)
+        inputs = dict(payload["inputs"])
+    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
+        raise InputError(path, f"incompatible weights: {str(exc).splitlines()[0]}") from exc
+    model.to(device).eval()
+    return ModelBundle(model, str(payload.get("name", path.stem)), inputs,
+                       dict(payload.get("metrics", {})))

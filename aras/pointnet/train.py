@@ -1,0 +1,247 @@
+"""Training and fine-tuning the PointNet labeller, and the metrics it is judged by.
+
+Starts from the dissertation's parameters (2048 points, batch 12, Adam, lr 0.001, step decay
+by 0.5) and keeps what measured better (see bench/POINTNET_RESULTS.md). Augmentation: rotation
+about z, mirror, scale, jitter; tilt about horizontal axes is available (`tilt_deg`) but off by
+default because a tilted road looks like a dipping joint: gravity is part of what tells them
+apart.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from aras.orientation import upward
+from aras.pointnet.dataset import (
+    IGNORE,
+    N_CLASSES,
+    N_INPUTS,
+    POINTS_PER_SAMPLE,
+    LabelledCloud,
+    TrainingSet,
+    normalise_xyz,
+    tile_geometry,
+)
+from aras.pointnet.infer import cut_tiles, predict_classes, sample_chunks, tile_radius
+from aras.pointnet.model import ModelBundle, PointNetConfig, PointNetSeg, n_parameters
+from aras.synthetic.slope import CLASS_NAMES, DEBRIS, FLOOR, JOINT, VEGETATION
+
+
+@dataclass
+class TrainConfig:
+    width: str = "slim"
+    epochs: int = 8
+    batch_size: int = 12
+    lr: float = 3e-3
+    lr_decay_epochs: int = 3  # halve the learning rate every this many epochs
+    lr_decay_rate: float = 0.5
+    weight_decay: float = 0.0
+    rotate_z: bool = True
+    mirror: bool = True
+    tilt_deg: float = 0.0
+    scale: tuple[float, float] = (0.9, 1.1)
+    jitter_m: float = 0.005
+    min_tile_points: int = POINTS_PER_SAMPLE
+    samples_per_tile: int = 1
+    time_budget_s: float = 0.0  # 0: no limit; otherwise stop after the epoch that passes it
+    seed: int = 0
+    threads: int = 2
+    name: str = "pointnet-slim-v1"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class History:
+    epochs: list[dict] = field(default_factory=list)
+
+    def add(self, **row) -> None:
+        self.epochs.append(row)
+
+
+def class_metrics(pred: NDArray, truth: NDArray) -> dict:
+    """Accuracy, per-class IoU and the confusions that matter downstream."""
+    ok = truth >= 0
+    p, t = pred[ok], truth[ok]
+    if len(t) == 0:
+        return {}
+    out = {"accuracy": float((p == t).mean()), "n": int(len(t))}
+    for k, name in CLASS_NAMES.items():
+        inter, union = np.sum((p == k) & (t == k)), np.sum((p == k) | (t == k))
+        out[f"iou_{name}"] = float(inter / union) if union else float("nan")
+    for k, name in ((FLOOR, "floor"), (VEGETATION, "vegetation"), (DEBRIS, "debris")):
+        m = t == k
+        out[f"{name}_as_joint"] = float(np.mean(p[m] == JOINT)) if m.any() else float("nan")
+    pj, tj = p == JOINT, t == JOINT
+    out["joint_iou"] = float(np.sum(pj & tj) / max(np.sum(pj | tj), 1))
+    out["binary_accuracy"] = float(np.mean(pj == tj))
+    return out
+
+
+def _rotation(rng: np.random.Generator, cfg: TrainConfig) -> NDArray:
+    r = np.eye(3)
+    if cfg.tilt_deg > 0:
+        ax, ay = np.radians(rng.uniform(-cfg.tilt_deg, cfg.tilt_deg, 2))
+        rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
+        ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
+        r = ry @ rx
+    if cfg.rotate_z:
+        a = rng.uniform(0, 2 * np.pi)
+        r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]) @ r
+    if cfg.mirror and rng.random() < 0.5:
+        r = np.diag([-1.0, 1.0, 1.0]) @ r
+    return r
+
+
+def augment(x: NDArray[np.float32], rng: np.random.Generator, cfg: TrainConfig,
+            radius: float) -> NDArray[np.float32]:
+    """Rotate coordinates and normals together; verticality follows the rotated normal."""
+    x = x.copy()
+    r = _rotation(rng, cfg).astype(np.float32)
+    x[:, 0:3] = x[:, 0:3] @ r.T * rng.uniform(*cfg.scale)
+    x[:, 0:3] += rng.normal(0, cfg.jitter_m / radius, (len(x), 3)).astype(np.float32)
+    n = upward(x[:, 3:6] @ r.T)
+    x[:, 3:6] = n
+    x[:, 11] = 1.0 - np.abs(n[:, 2])  # verticality column (see FEATURE_INPUTS)
+    return x
+
+
+def _epoch_samples(clouds: list[LabelledCloud], cfg: TrainConfig, rng: np.random.Generator,
+                   core: float, halo: float, radius: float):
+    """Tiles of every training cloud on a freshly shifted grid; one 2048-sample per tile."""
+    items = []
+    for ci, c in enumerate(clouds):
+        shift = rng.uniform(0, core, 3)
+        for t in cut_tiles(c.xyz.astype(np.float64), core, halo, cfg.min_tile_points, shift):
+            if (c.labels[t.support] >= 0).sum() < cfg.min_tile_points // 4:
+                continue
+            for _ in range(cfg.samples_per_tile):
+                items.append((ci, t))
+    order = rng.permutation(len(items))
+    for k in order:
+        ci, t = items[k]
+        c = clouds[ci]
+        idx = t.support[sample_chunks(len(t.support), rng)[0]]
+        x = np.concatenate([normalise_xyz(c.xyz[idx].astype(np.float64), t.centre, radius),
+                            c.feats[idx]], axis=1)
+        yield augment(x, rng, cfg, radius), c.labels[idx]
+
+
+def evaluate(model: PointNetSeg, clouds: list[LabelledCloud], inputs: dict,
+             device: torch.device | str = "cpu") -> dict:
+    """Voxel-level metrics of full-coverage inference over whole clouds."""
+    if not clouds:
+        return {}
+    preds = [predict_classes(model, c.xyz, c.feats, inputs, device) for c in clouds]
+    return class_metrics(np.concatenate(preds), np.concatenate([c.labels for c in clouds]))
+
+
+def _step(model: PointNetSeg, opt: torch.optim.Optimizer, loss_fn: nn.Module, xs: list[NDArray],
+          ys: list[NDArray], device: torch.device | str) -> tuple[float, int, int]:
+    """One optimiser step; returns the loss, correct and counted points."""
+    x = torch.from_numpy(np.stack(xs)).to(device).transpose(1, 2)
+    y = torch.from_numpy(np.stack(ys)).to(device)
+    logits = model(x)
+    loss = loss_fn(logits, y)
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    ok = y >= 0
+    return loss.item(), int((logits.argmax(1)[ok] == y[ok]).sum()), int(ok.sum())
+
+
+def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = "cpu",
+                init: ModelBundle | None = None,
+                log: Callable[[str], None] | None = None) -> tuple[ModelBundle, History]:
+    """Train (or fine-tune `init`) and return the bundle with its history and metrics."""
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    voxel_m = float(ts.meta.get("voxel_m", 0.08))
+    inputs = init.inputs if init is not None else tile_geometry(voxel_m)
+    core, halo = float(inputs["core_m"]), float(inputs["halo_m"])
+    radius = tile_radius(core, halo)
+    if init is not None:
+        model = init.model
+    else:
+        model = PointNetSeg(PointNetConfig.variant(cfg.width, N_INPUTS, N_CLASSES))
+    model.to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.StepLR(opt, max(cfg.lr_decay_epochs, 1), cfg.lr_decay_rate)
+    loss_fn = nn.CrossEntropyLoss(ignore_index=IGNORE)
+    history = History()
+    start = time.perf_counter()
+    for epoch in range(cfg.epochs):
+        model.train()
+        t0 = time.perf_counter()
+        losses, correct, seen = [], 0, 0
+        batch_x: list[NDArray] = []
+        batch_y: list[NDArray] = []
+        for x, y in _epoch_samples(ts.train, cfg, rng, core, halo, radius):
+            batch_x.append(x), batch_y.append(y)
+            if len(batch_x) == cfg.batch_size:
+                loss, c, n = _step(model, opt, loss_fn, batch_x, batch_y, device)
+                losses.append(loss), batch_x.clear(), batch_y.clear()
+                correct, seen = correct + c, seen + n
+        if len(batch_x) > 1:  # batch norm needs more than one sample
+            loss, c, n = _step(model, opt, loss_fn, batch_x, batch_y, device)
+            losses.append(loss)
+            correct, seen = correct + c, seen + n
+        sched.step()
+        train_s = time.perf_counter() - t0
+        val = evaluate(model, ts.val, inputs, device)
+        row = {"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else math.nan,
+               "train_accuracy": correct / max(seen, 1), "n_batches": len(losses),
+               "epoch_s": round(train_s, 1), "lr": opt.param_groups[0]["lr"],
+               **{f"val_{k}": v for k, v in val.items() if k in
+                  ("accuracy", "joint_iou", "floor_as_joint", "vegetation_as_joint")}}
+        history.add(**row)
+        if log:
+            log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                         for k, v in row.items()))
+        if cfg.time_budget_s and time.perf_counter() - start > cfg.time_budget_s:
+            break
+    elapsed = time.perf_counter() - start
+    model.eval()
+    metrics = {"train_time_s": round(elapsed, 1), "epochs_run": len(history.epochs),
+               "parameters": n_parameters(model), "device": str(device), "threads": cfg.threads,
+               "config": cfg.to_dict(), "training_set": ts.summary(),
+               "val": evaluate(model, ts.val, inputs, device), "history": history.epochs}
+    if init is not None:
+        metrics["finetuned_from"] = init.name
+    return ModelBundle(model, cfg.name, inputs, metrics), history
+
+
+def plot_history(history: History, path: str | Path) -> Path:
+    """Training curve: loss and accuracies per epoch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from aras.atomic import atomic_path
+
+    ep = [r["epoch"] for r in history.epochs]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.5))
+    a1.plot(ep, [r["loss"] for r in history.epochs], "o-")
+    a1.set_xlabel("epoch"), a1.set_ylabel("training loss"), a1.grid(alpha=0.3)
+    a2.plot(ep, [r["train_accuracy"] for r in history.epochs], "o-", label="train accuracy")
+    if history.epochs and "val_accuracy" in history.epochs[0]:
+        a2.plot(ep, [r["val_accuracy"] for r in history.epochs], "s-", label="val accuracy")
+        a2.plot(ep, [r["val_joint_iou"] for r in history.epochs], "^-", label="val joint IoU")
+    a2.set_xlabel("epoch"), a2.legend(), a2.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(Path(path)) as tmp:
+        fig.savefig(tmp, format="png", dpi=90)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,78 @@
+"""Model store (versioned PointNet weights) and the compute device for training and labelling."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import torch
+from dagster import ConfigurableResource
+from pydantic import PrivateAttr
+
+from aras.atomic import atomic_path
+from aras.errors import InputError
+from aras.pointnet.model import ModelBundle, save_bundle
+
+
+class ModelStore(ConfigurableResource):
+    """A folder of versioned weights: `<family>-v<N>.pt` with `<family>-v<N>.json` metrics.
+
+    Versions only grow and files are never overwritten, so the model name a labelled survey
+    records (e.g. `pointnet-slim-v3`) always points at the weights that labelled it.
+    """
+
+    root: str = "data/models"
+
+    def _root(self) -> Path:
+        return Path(self.root)
+
+    def versions(self, family: str = "pointnet-slim") -> list[int]:
+        pat = re.compile(rf"^{re.escape(family)}-v(\d+)\.pt$")
+        found = (pat.match(p.name) for p in self._root().glob(f"{family}-v*.pt"))
+        return sorted(int(m.group(1)) for m in found if m)
+
+    def latest(self, family: str = "pointnet-slim") -> Path | None:
+        v = self.versions(family)
+        return self._root() / f"{family}-v{v[-1]}.pt" if v else None
+
+    def path(self, name: str) -> Path:
+        p = self._root() / f"{name}.pt"
+        if not p.exists():
+            raise InputError(p, f"model '{name}' is not in the model store {self._root()}")
+        return p
+
+    def next_name(self, family: str = "pointnet-slim") -> str:
+        v = self.versions(family)
+        return f"{family}-v{(v[-1] + 1) if v else 1}"
+
+    def publish(self, bundle: ModelBundle, family: str = "pointnet-slim",
+                curve_png: Path | None = None) -> tuple[str, Path]:
+        """Store a trained model as the next version, named inside the weights too."""
+        name = self.next_name(family)
+        named = ModelBundle(bundle.model, name, bundle.inputs, bundle.metrics)
+        dest = save_bundle(named, self._root() / f"{name}.pt")
+        with atomic_path(dest.with_suffix(".json")) as tmp:
+            tmp.write_text(json.dumps({"name": name, **bundle.metrics}, indent=2, default=str))
+        if curve_png is not None:
+            with atomic_path(self._root() / f"{name}-curve.png") as tmp:
+                shutil.copyfile(curve_png, tmp)
+        return name, dest
+
+
+class ComputeDevice(ConfigurableResource):
+    """`cpu` (default), `cuda` or `auto`; resolved once in setup, cpu when no GPU works."""
+
+    device: str = "cpu"
+    threads: int = 2
+    _resolved: str = PrivateAttr(default="cpu")
+
+    def setup_for_execution(self, context) -> None:  # noqa: ANN001 - dagster's context type
+        from aras.pointnet.device import resolve_device
+
+        self._resolved = str(resolve_device(self.device))
+        torch.set_num_threads(self.threads)
+
+    def torch_device(self) -> torch.device:
+        return torch.device(self._resolved)

@@ -1,0 +1,37 @@
+"""Device choice with a clean CPU fallback; the model store versions what it publishes."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from aras.pointnet.device import resolve_device
+from aras.pointnet.model import load_bundle
+from resources.model import ComputeDevice, ModelStore
+
+
+def test_cpu_by_default_and_cuda_falls_back_cleanly(monkeypatch):
+    assert resolve_device() == torch.device("cpu")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert resolve_device("cuda") == torch.device("cpu")
+    assert resolve_device("auto") == torch.device("cpu")
+    with pytest.raises(ValueError, match="unknown device 'tpu'"):
+        resolve_device("tpu")
+
+
+def test_device_resource_decides_in_setup(monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    res = ComputeDevice(device="cuda")
+    res.setup_for_execution(None)
+    assert res.torch_device() == torch.device("cpu")
+
+
+def test_store_publishes_new_versions_named_inside(tiny_trained, tmp_path):
+    store = ModelStore(root=str(tmp_path))
+    bundle, _ = tiny_trained
+    n1, p1 = store.publish(bundle)
+    n2, p2 = store.publish(bundle)
+    assert (n1, n2) == ("pointnet-slim-v1", "pointnet-slim-v2")
+    assert store.latest() == p2
+    assert load_bundle(p1).name == "pointnet-slim-v1"
+    assert p1.with_suffix(".json").exists()

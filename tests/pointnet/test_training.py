@@ -1,0 +1,60 @@
+"""Training lowers the loss; inference labels every voxel and every input point."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aras.io import PointCloud
+from aras.pipeline import ExtractParams, analyse_geometry, extract_joints
+from aras.pointnet.infer import predict_probabilities
+from aras.pointnet.labeller import PointNetLabeller, shipped_weights
+from aras.synthetic.slope import generate_slope
+
+from .conftest import SMALL
+
+
+def test_tiny_training_lowers_the_loss(tiny_trained):
+    _, history = tiny_trained
+    losses = [row["loss"] for row in history.epochs]
+    assert len(losses) == 3
+    assert losses[-1] < losses[0]
+
+
+def test_inference_gives_every_voxel_a_probability(tiny_trained, tiny_set):
+    bundle, _ = tiny_trained
+    cloud = tiny_set.val[0]
+    prob = predict_probabilities(bundle.model, cloud.xyz, cloud.feats, bundle.inputs)
+    assert prob.shape == (len(cloud), 5)
+    assert np.all(np.isfinite(prob))
+    np.testing.assert_allclose(prob.sum(axis=1), 1.0, rtol=1e-5)
+
+
+def test_pointnet_in_the_pipeline_labels_every_input_point():
+    from aras.pointnet.dataset import training_spec
+
+    weights = shipped_weights()
+    assert weights is not None, "the shipped weights data/models/pointnet-slim-v1.pt are missing"
+    scene = generate_slope(training_spec(424242, **SMALL))
+    labeller = PointNetLabeller.from_file(weights)
+    result = extract_joints(PointCloud(scene.xyz, scene.rgb), ExtractParams(), labeller)
+    assert len(result.point_class) == len(scene.xyz)
+    assert set(np.unique(result.point_class)) <= {0, 1, 2, 3, 4}
+    assert result.labeller == "pointnet-slim-v1"
+    # the shipped model must actually find the joints of a scene it never saw
+    joint = scene.cls == 1
+    iou = np.sum((result.point_class == 1) & joint) / np.sum((result.point_class == 1) | joint)
+    assert iou > 0.6
+
+
+def test_voxel_labels_are_the_same_whichever_way_tiles_fall(tiny_trained):
+    """Shifting the cloud moves every tile boundary; labels must barely change (no seams)."""
+    from aras.pointnet.dataset import training_spec
+
+    bundle, _ = tiny_trained
+    scene = generate_slope(training_spec(7, **SMALL))
+    local = scene.xyz - scene.xyz.min(axis=0)
+    grid, feats = analyse_geometry(local, ExtractParams())
+    labeller = PointNetLabeller(bundle)
+    a = labeller(grid.centres, feats).cls
+    b = labeller(grid.centres + 1.37, feats).cls
+    assert np.mean(a == b) > 0.9

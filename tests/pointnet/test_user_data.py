@@ -1,0 +1,80 @@
+"""Users' labelled clouds (classification codes or an extra dimension) and fine-tuning."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from aras.cli import main
+from aras.errors import InputError
+from aras.lasout import write_las
+from aras.pointnet.dataset import parse_class_map, training_spec, user_cloud
+from aras.pointnet.model import load_bundle
+from aras.synthetic.slope import generate_slope
+
+from .conftest import SMALL
+
+
+@pytest.fixture(scope="module")
+def labelled_las(tmp_path_factory):
+    """A small scene written the way a user would label it: ASPRS-ish codes and an extra dim."""
+    scene = generate_slope(training_spec(31, **SMALL))
+    codes = np.array([1, 20, 5, 8, 2])[scene.cls].astype(np.uint8)  # user's own code list
+    path = tmp_path_factory.mktemp("user") / "labelled.laz"
+    write_las(path, scene.xyz, rgb=scene.rgb, classification=codes,
+              extra={"rockclass": scene.cls.astype(np.uint8)})
+    return path, scene
+
+
+def test_classification_codes_are_mapped(labelled_las):
+    path, scene = labelled_las
+    mapping = parse_class_map('{"1": 0, "20": 1, "5": 2, "8": 3, "2": 4}')
+    cloud = user_cloud(path, "classification", mapping)
+    assert set(np.unique(cloud.labels)) == {0, 1, 2, 3, 4}
+    joint_share = np.mean(cloud.labels == 1)
+    assert 0.1 < joint_share < 0.8
+
+
+def test_extra_dimension_and_unmapped_codes(labelled_las):
+    path, _ = labelled_las
+    cloud = user_cloud(path, "rockclass", {1: 1, 0: 0})  # vegetation, debris, floor ignored
+    assert set(np.unique(cloud.labels)) <= {-1, 0, 1}
+    assert (cloud.labels == -1).any()
+
+
+def test_missing_extra_dimension_names_the_file(labelled_las):
+    path, _ = labelled_las
+    with pytest.raises(InputError, match="labelled.laz: has no extra dimension 'labels'"):
+        user_cloud(path, "labels")
+
+
+def test_bad_class_map_is_refused():
+    with pytest.raises(ValueError, match="not ARAS classes"):
+        parse_class_map('{"2": 9}')
+
+
+def test_finetune_from_the_cli(labelled_las, tiny_trained, tmp_path, capsys):
+    from aras.pointnet.model import save_bundle
+
+    path, _ = labelled_las
+    base = save_bundle(tiny_trained[0], tmp_path / "base.pt")
+    out = tmp_path / "mine.pt"
+    rc = main(["train", "--finetune", str(path), "--from", str(base), "--label-source", "rockclass",
+               "--mix-scenes", "0", "--val-scenes", "0", "--epochs", "2", "--out", str(out)])
+    assert rc == 0
+    tuned = load_bundle(out)
+    assert tuned.name == "mine"
+    metrics = json.loads(out.with_suffix(".json").read_text())
+    assert metrics["finetuned_from"] == tiny_trained[0].name
+    assert 0.0 <= metrics["finetune_cloud_fit"]["accuracy"] <= 1.0
+    assert out.with_name("mine-curve.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cli_reports_unusable_weights(labelled_las, tmp_path, capsys):
+    path, _ = labelled_las
+    rc = main(["train", "--finetune", str(path), "--from", str(tmp_path / "gone.pt"),
+               "--out", str(tmp_path / "x.pt")])
+    assert rc == 2
+    assert "gone.pt: PointNet weights file not found" in capsys.readouterr().err
