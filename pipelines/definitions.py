@@ -11,8 +11,12 @@ import os
 from dagster import Definitions, load_assets_from_modules
 
 from assets.survey import ingest, labels, planes, segments, sets, tables, tiling
+from assets.survey.checks import survey_checks
+from assets.survey.compare import comparison_job, survey_comparison
 from pipelines.jobs import survey_job
 from pipelines.mission import mission_assets, mission_jobs, mission_resources
+from pipelines.schedules import survey_schedules
+from pipelines.sensors import survey_sensors
 from resources.compute import TileCompute
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
@@ -35,7 +39,10 @@ def build_resources() -> dict:
 
 
 defs = Definitions(
-    assets=[*survey_assets, *mission_assets],
-    jobs=[survey_job, *mission_jobs],
+    assets=[*survey_assets, survey_comparison, *mission_assets],
+    asset_checks=survey_checks,
+    jobs=[survey_job, comparison_job, *mission_jobs],
+    schedules=survey_schedules,
+    sensors=survey_sensors,
     resources=build_resources(),
 )

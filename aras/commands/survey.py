@@ -1,0 +1,171 @@
+"""`aras survey register|backfill`: survey partitions and backfills from the command line.
+
+Both work on the Dagster instance of `$DAGSTER_HOME` (the repository root when unset, whose
+`dagster.yaml` keeps SQLite under `data/`), and on the survey root and warehouse the code
+location uses (`ARAS_SURVEY_ROOT`, `ARAS_WAREHOUSE`).
+
+`aras survey backfill` runs `survey_job` (with its asset checks) in this process, one survey
+partition after the other, each run tagged `aras/backfill=<name>`. Run the same command again
+to continue an interrupted backfill: partitions with a successful run of that backfill are
+skipped, the rest run whole. Each warehouse table partition is swapped in whole by rename, so
+an interrupted partition keeps its earlier tables or gets new ones, never half a file, and the
+continued run replaces them all; rows are never appended, so nothing is duplicated. A backfill
+over many surveys through the run queue (two at a time, `dagster.yaml`) is the UI's
+"Materialize" -> partitions -> "Launch backfill", which the daemon of `dagster dev` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from aras.errors import InputError
+
+HELP = "register survey partitions and backfill them (Dagster)"
+BACKFILL_TAG = "aras/backfill"
+PARTITION_TAG = "dagster/partition"
+REPO = Path(__file__).resolve().parents[2]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("survey", help=HELP, description=HELP + ".")
+    cmds = p.add_subparsers(dest="survey_command", metavar="ACTION", required=True)
+    r = cmds.add_parser("register", help="add a survey folder's partition to the Dagster instance",
+                        description="Add ROOT/ID as survey partition ID (and its site's "
+                                    "comparison partition). ROOT must be the configured survey root.")
+    r.add_argument("folder", type=Path, help="the survey folder, ROOT/ID")
+    r.set_defaults(func=run_register)
+    b = cmds.add_parser("backfill", help="run survey_job over surveys, continuing an interrupted run",
+                        description="Run survey_job for each survey in turn. The same command "
+                                    "again continues: partitions already done are skipped.")
+    which = b.add_mutually_exclusive_group(required=True)
+    which.add_argument("--all", action="store_true",
+                       help="every survey folder in the survey root (registered as needed)")
+    which.add_argument("ids", nargs="*", default=[], help="survey ids", metavar="ID")
+    b.add_argument("--name", default="", help="backfill name (default: from the survey ids, so "
+                                              "the same command continues the same backfill)")
+    b.set_defaults(func=run_backfill_command)
+
+
+def _instance():  # noqa: ANN202 - a DagsterInstance, imported late to keep `aras --help` fast
+    os.environ.setdefault("DAGSTER_HOME", str(REPO))
+    from dagster import DagsterInstance
+
+    return DagsterInstance.get()
+
+
+def _definitions():  # noqa: ANN202 - the code location's Definitions
+    from pipelines.definitions import defs
+
+    return defs
+
+
+def _survey_root():  # noqa: ANN202 - a SurveyRoot, as the code location builds it from the env
+    from pipelines.definitions import build_resources
+
+    return build_resources()["survey_root"]
+
+
+def register_survey(instance, survey_root, survey: str) -> tuple[bool, str]:  # noqa: ANN001
+    """Add the survey's partition and its site's; True when the survey was new."""
+    from aras.compare import site_of
+    from assets.survey.common import survey_partitions
+    from assets.survey.compare import site_partitions
+
+    survey_root.cloud_path(survey)  # a clear error when the folder holds no cloud
+    new = not instance.has_dynamic_partition(survey_partitions.name, survey)
+    if new:
+        instance.add_dynamic_partitions(survey_partitions.name, [survey])
+    site = site_of(survey, survey_root.survey_dir(survey))
+    if not instance.has_dynamic_partition(site_partitions.name, site):
+        instance.add_dynamic_partitions(site_partitions.name, [site])
+    return new, site
+
+
+def default_name(surveys: list[str]) -> str:
+    return "cli-" + hashlib.sha256("\n".join(sorted(surveys)).encode()).hexdigest()[:10]
+
+
+def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 - dagster types
+                 tags_for: Callable[[str], dict[str, str]] | None = None,
+                 echo: Callable[[str], None] = print) -> dict[str, str]:
+    """Run `job` for each survey not yet done in backfill `name`: {survey: done|ok|failed}.
+
+    Runs of this backfill left STARTED by a killed process are marked canceled first, so the
+    UI shows what happened; their partitions run again.
+    """
+    from dagster import DagsterRunStatus, RunsFilter
+
+    for run in instance.get_runs(filters=RunsFilter(
+            tags={BACKFILL_TAG: name},
+            statuses=[DagsterRunStatus.STARTED, DagsterRunStatus.STARTING,
+                      DagsterRunStatus.NOT_STARTED])):
+        instance.report_run_canceled(run, message=f"interrupted; backfill {name} continued")
+    status: dict[str, str] = {}
+    for k, survey in enumerate(surveys, 1):
+        done = instance.get_runs(filters=RunsFilter(
+            tags={BACKFILL_TAG: name, PARTITION_TAG: survey}, statuses=[DagsterRunStatus.SUCCESS]),
+            limit=1)
+        if done:
+            status[survey] = "done"
+            echo(f"[{k}/{len(surveys)}] {survey}: already done in backfill {name}")
+            continue
+        tags = {BACKFILL_TAG: name, **(tags_for(survey) if tags_for else {})}
+        result = job.execute_in_process(partition_key=survey, instance=instance, tags=tags,
+                                        raise_on_error=False)
+        status[survey] = "ok" if result.success else "failed"
+        failed_checks = [f"{e.asset_key.to_user_string()}:{e.check_name}"
+                         for e in result.get_asset_check_evaluations() if not e.passed]
+        echo(f"[{k}/{len(surveys)}] {survey}: {status[survey]} (run {result.run_id[:8]})"
+             + (f"; failed checks: {', '.join(failed_checks)}" if failed_checks else ""))
+    return status
+
+
+def run_register(args: argparse.Namespace) -> int:
+    survey_root = _survey_root()
+    folder = args.folder.resolve()
+    if folder.parent != Path(survey_root.root).resolve():
+        raise InputError(folder, f"is not in the survey root {survey_root.root} that the code "
+                                 "location reads (set ARAS_SURVEY_ROOT)")
+    new, site = register_survey(_instance(), survey_root, folder.name)
+    print(f"survey {folder.name}: {'registered' if new else 'already registered'} (site {site})")
+    return 0
+
+
+def run_backfill_command(args: argparse.Namespace) -> int:
+    from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, survey_state
+
+    defs = _definitions()
+    survey_root = _survey_root()
+    instance = _instance()
+    if args.all:
+        surveys = []
+        for survey in survey_root.list_surveys():
+            state = survey_state(survey_root, survey)
+            if state.ready:
+                surveys.append(survey)
+            else:
+                print(f"{survey}: skipped, {state.reason}", file=sys.stderr)
+    else:
+        surveys = list(dict.fromkeys(args.ids))
+    if not surveys:
+        print("no survey to backfill", file=sys.stderr)
+        return 1
+    for survey in surveys:
+        register_survey(instance, survey_root, survey)
+    name = args.name or default_name(surveys)
+    print(f"backfill {name}: {len(surveys)} surveys")
+
+    def tags_for(survey: str) -> dict[str, str]:
+        return {INPUTS_TAG: survey_state(survey_root, survey).fingerprint, TRIGGER_TAG: "backfill"}
+
+    status = run_backfill(instance, defs.resolve_job_def("survey_job"), surveys, name, tags_for)
+    failed = sorted(s for s, v in status.items() if v == "failed")
+    print(f"backfill {name}: {sum(v != 'failed' for v in status.values())} of {len(status)} "
+          "complete" + (f"; failed: {', '.join(failed)} (run the same command to retry)" if failed
+                        else ""))
+    return 1 if failed else 0

@@ -1,0 +1,81 @@
+"""Survey-to-survey comparison per site: drift of each set's orientation and spacing.
+
+Partitioned by site (`survey_site`, a dynamic partition the survey sensor adds alongside each
+survey; `aras.compare.site_of` says how a survey's site is known). It reads the `sets` and
+`spacing` partitions of every survey of the site from the warehouse and writes the drift
+table to `set_drift/site=<site>/part-0.parquet` and its plot to `files/site=<site>/drift.png`.
+It sits in its own group so that `survey_job` (one survey partition) does not include it.
+"""
+
+
+import base64
+import tempfile
+from pathlib import Path
+
+from dagster import (
+    AllPartitionMapping,
+    AssetDep,
+    AssetExecutionContext,
+    DynamicPartitionsDefinition,
+    MaterializeResult,
+    MetadataValue,
+    asset,
+    define_asset_job,
+)
+
+from aras.atomic import atomic_path
+from aras.compare import compare_site, drift_png, site_of, survey_order
+from aras.outputs import write_parquet
+from assets.survey.common import survey_partitions
+from resources.survey import SurveyRoot, Warehouse
+
+site_partitions = DynamicPartitionsDefinition(name="survey_site")
+COMPARISON_GROUP = "survey_comparison"
+
+
+def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,
+                    warehouse: Warehouse) -> list[str]:
+    """The site's surveys whose `sets` and `spacing` partitions are in the warehouse."""
+    root = Path(warehouse.root)
+    have = [s for s in surveys
+            if (root / "sets" / f"survey={s}").is_dir() and (root / "spacing" / f"survey={s}").is_dir()]
+    return survey_order([s for s in have if site_of(s, survey_root.survey_dir(s)) == site])
+
+
+@asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="1",
+       deps=[AssetDep("sets", partition_mapping=AllPartitionMapping()),
+             AssetDep("spacing", partition_mapping=AllPartitionMapping())])
+def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
+                      warehouse: Warehouse) -> MaterializeResult:
+    """Set drift between consecutive surveys of one site: matched, appeared, vanished sets."""
+    site = context.partition_key
+    known = context.instance.get_dynamic_partitions(survey_partitions.name)
+    surveys = surveys_of_site(site, known, survey_root, warehouse)
+    tables = {s: (warehouse.read("sets", s), warehouse.read("spacing", s)) for s in surveys}
+    drift = compare_site(tables)
+    root = Path(warehouse.root)
+    table_path = write_parquet(drift, root / "set_drift" / f"site={site}" / "part-0.parquet")
+    png_path = root / "files" / f"site={site}" / "drift.png"
+    with tempfile.TemporaryDirectory() as tmp, atomic_path(png_path) as staged:
+        drift_png(drift, tables, Path(tmp) / "drift.png", f"site {site}: set drift")
+        staged.write_bytes((Path(tmp) / "drift.png").read_bytes())
+    encoded = base64.b64encode(png_path.read_bytes()).decode()
+    counts = drift["status"].value_counts()
+    matched = drift[drift["status"] == "matched"]
+    context.log.info(f"site {site}: {len(surveys)} surveys, {len(drift)} set comparisons")
+    return MaterializeResult(metadata={
+        "surveys": MetadataValue.json(surveys), "n_surveys": len(surveys),
+        "matched": int(counts.get("matched", 0)), "appeared": int(counts.get("appeared", 0)),
+        "vanished": int(counts.get("vanished", 0)),
+        "max_angle_drift_deg": float(matched["angle_deg"].max()) if len(matched) else 0.0,
+        "drift_table": MetadataValue.md(
+            drift.round(3).to_markdown(index=False) if len(drift) else "fewer than two surveys"),
+        "drift_plot": MetadataValue.md(f"![set drift](data:image/png;base64,{encoded})"),
+        "path": MetadataValue.path(str(table_path)),
+    })
+
+
+comparison_job = define_asset_job(
+    "survey_comparison_job", selection=[survey_comparison], partitions_def=site_partitions,
+    description="Set drift between consecutive surveys of one site.",
+)

@@ -1,0 +1,117 @@
+"""The nightly re-processing schedule: only surveys whose inputs, code or model changed.
+
+For each registered survey that is still in the survey root and ready (see `pipelines.sensors`),
+a run of `survey_job` is requested when any of these holds, read from Dagster's own records:
+- `not processed`: an asset of the job has no materialisation for the partition;
+- `code`: an asset's `code_version` differs from the `dagster/code_version` its latest
+  materialisation recorded (bump `code_version=` on an asset to re-process every survey);
+- `inputs`: the inputs' fingerprint differs from the `aras/inputs` tag of the run that last
+  materialised `survey_cloud`; runs launched without the tag (from the UI) fall back to
+  "an input file is newer than that materialisation";
+- `model`: the labeller that would run now (its name carries the model version, e.g.
+  `pointnet-slim-v2`) differs from the `labeller` recorded on the latest `point_labels`.
+"""
+
+
+from datetime import UTC, datetime
+
+from dagster import (
+    AssetKey,
+    AssetRecordsFilter,
+    DagsterInstance,
+    DefaultScheduleStatus,
+    RunRequest,
+    ScheduleEvaluationContext,
+    SkipReason,
+    schedule,
+)
+
+from assets.survey.common import survey_partitions
+from pipelines.jobs import survey_job
+from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, input_files, survey_state
+from resources.survey import SurveyRoot
+
+CODE_VERSION_TAG = "dagster/code_version"
+
+
+def current_labeller_name(choice: str = "auto") -> str:
+    """The name (model version) of the labeller a run would use now."""
+    from aras.labelling import make_labeller
+
+    return make_labeller(None if choice == "auto" else choice).name
+
+
+def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
+                      code_versions: dict[AssetKey, str | None], labeller: str,
+                      input_mtime: float) -> list[str]:
+    """Why `survey` should be re-processed (empty: it is up to date)."""
+    reasons: list[str] = []
+    latest = {}
+    for key in code_versions:
+        recs = instance.fetch_materializations(
+            AssetRecordsFilter(asset_key=key, asset_partitions=[survey]), limit=1).records
+        if not recs:
+            return ["not processed"]
+        latest[key] = recs[0]
+    changed = sorted(k.to_user_string() for k, v in code_versions.items()
+                     if v is not None and latest[k].asset_materialization.tags.get(CODE_VERSION_TAG) != v)
+    if changed:
+        reasons.append("code: " + ", ".join(changed))
+    cloud = latest.get(AssetKey("survey_cloud"))
+    if cloud is not None:
+        run = instance.get_run_by_id(cloud.run_id)
+        recorded = run.tags.get(INPUTS_TAG) if run is not None else None
+        if (recorded is not None and recorded != fingerprint) or (
+                recorded is None and input_mtime > cloud.timestamp):
+            reasons.append("inputs")
+    labels = latest.get(AssetKey("point_labels"))
+    if labels is not None:
+        meta = labels.asset_materialization.metadata.get("labeller")
+        if meta is not None and meta.value != labeller:
+            reasons.append(f"model: {meta.value} -> {labeller}")
+    return reasons
+
+
+def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
+                      code_versions: dict[AssetKey, str | None], labeller: str,
+                      tick: str) -> list[RunRequest]:
+    """The run requests of one nightly tick, one per survey that needs re-processing."""
+    requests = []
+    for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
+        if not survey_root.survey_dir(survey).is_dir():
+            continue
+        state = survey_state(survey_root, survey)
+        if not state.ready:
+            continue
+        files = input_files(survey_root.survey_dir(survey))
+        newest = max((p.stat().st_mtime for p in files), default=0.0)
+        reasons = reprocess_reasons(instance, survey, state.fingerprint, code_versions, labeller,
+                                    newest)
+        if reasons:
+            requests.append(RunRequest(
+                run_key=f"nightly:{tick}:{survey}", partition_key=survey,
+                tags={INPUTS_TAG: state.fingerprint, TRIGGER_TAG: "nightly",
+                      "aras/reasons": "; ".join(reasons)}))
+    return requests
+
+
+def survey_code_versions(context: ScheduleEvaluationContext) -> dict[AssetKey, str | None]:
+    """The current code version of every asset `survey_job` materialises."""
+    repo = context.repository_def
+    job = repo.get_job(survey_job.name)
+    keys = job.asset_layer.selected_asset_keys
+    graph = repo.asset_graph
+    return {k: graph.get(k).code_version for k in sorted(keys, key=lambda k: k.to_user_string())}
+
+
+@schedule(job=survey_job, cron_schedule="0 2 * * *", execution_timezone="UTC",
+          default_status=DefaultScheduleStatus.RUNNING,
+          description="02:00 UTC: re-process surveys whose inputs, code version or model changed.")
+def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoot):
+    tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
+    requests = plan_reprocessing(context.instance, survey_root, survey_code_versions(context),
+                                 current_labeller_name(), tick)
+    return requests or SkipReason("every survey is up to date")
+
+
+survey_schedules = [nightly_reprocess]

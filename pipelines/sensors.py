@@ -1,0 +1,159 @@
+"""Sensors: the survey root watched for new and changed surveys, comparisons after each run.
+
+A survey folder is *ready* when it holds a cloud (or `images/`) and either
+- a marker file `_SURVEY_COMPLETE` that is at least as new as every input file (the uploader
+  writes it last; a later re-upload makes it stale until it is touched again), or
+- no input file changed for a quiet period (`ARAS_SURVEY_QUIET_S`, default 300 s),
+so a half-copied upload is not processed. Inputs are the folder's files except hidden ones
+(`.aras/` derived files, `.name.tmp` partial copies) and the marker; their fingerprint is a hash
+of (path, size, mtime), cheap enough to take every 30 s on clouds of gigabytes.
+
+The sensor's cursor maps each survey to the fingerprint it last requested a run for: a new
+ready survey adds its `survey` partition (and its `survey_site` partition) and requests
+`survey_job` for it; a changed fingerprint requests it again; an unchanged one requests nothing.
+"""
+
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from dagster import (
+    AddDynamicPartitionsRequest,
+    DagsterRunStatus,
+    DefaultSensorStatus,
+    RunRequest,
+    RunStatusSensorContext,
+    SensorEvaluationContext,
+    SensorResult,
+    SkipReason,
+    run_status_sensor,
+    sensor,
+)
+
+from aras.compare import site_of
+from aras.errors import InputError
+from assets.survey.common import survey_partitions
+from assets.survey.compare import comparison_job, site_partitions
+from pipelines.jobs import survey_job
+from resources.survey import SurveyRoot
+
+MARKER = "_SURVEY_COMPLETE"
+DEFAULT_QUIET_S = 300.0
+INPUTS_TAG = "aras/inputs"
+TRIGGER_TAG = "aras/trigger"
+
+
+@dataclass(frozen=True)
+class SurveyState:
+    """What the sensor sees of one survey folder."""
+
+    survey: str
+    ready: bool
+    fingerprint: str
+    reason: str
+
+
+def quiet_period_s() -> float:
+    return float(os.environ.get("ARAS_SURVEY_QUIET_S", DEFAULT_QUIET_S))
+
+
+def input_files(folder: Path) -> list[Path]:
+    """The survey's input files: everything but hidden paths and the completeness marker."""
+    out = []
+    for dirpath, dirnames, filenames in os.walk(folder):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+        out += [Path(dirpath) / f for f in sorted(filenames) if not f.startswith(".") and f != MARKER]
+    return out
+
+
+def fingerprint(folder: Path, files: list[Path] | None = None) -> str:
+    """A hash of the inputs' relative paths, sizes and modification times (nanoseconds)."""
+    h = hashlib.sha256()
+    for p in files if files is not None else input_files(folder):
+        st = p.stat()
+        h.update(f"{p.relative_to(folder).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()[:16]
+
+
+def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
+                 quiet_s: float | None = None) -> SurveyState:
+    """Whether a survey is ready to process, its inputs' fingerprint, and why."""
+    folder = survey_root.survey_dir(survey)
+    now = time.time() if now is None else now
+    quiet_s = quiet_period_s() if quiet_s is None else quiet_s
+    try:
+        survey_root.cloud_path(survey)
+    except InputError as exc:
+        return SurveyState(survey, False, "", f"not a survey yet: {exc}")
+    files = input_files(folder)
+    fp = fingerprint(folder, files)
+    newest = max((p.stat().st_mtime for p in files), default=0.0)
+    marker = folder / MARKER
+    if marker.is_file() and marker.stat().st_mtime >= newest:
+        return SurveyState(survey, True, fp, "marker")
+    if now - newest >= quiet_s:
+        return SurveyState(survey, True, fp, f"quiet for {now - newest:.0f} s")
+    return SurveyState(survey, False, fp, f"changed {now - newest:.0f} s ago (quiet period "
+                                          f"{quiet_s:.0f} s, no fresh {MARKER})")
+
+
+def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known_sites: set[str],
+         now: float | None = None, quiet_s: float | None = None) -> SensorResult | SkipReason:
+    """One sensor tick over the survey root, as a pure function of the folder and the cursor."""
+    requests, new_surveys, new_sites, seen = [], [], [], dict(cursor)
+    waiting = []
+    for survey in survey_root.list_surveys():
+        state = survey_state(survey_root, survey, now, quiet_s)
+        if not state.ready:
+            waiting.append(f"{survey} ({state.reason})")
+            continue
+        if cursor.get(survey) == state.fingerprint:
+            continue
+        if survey not in known:
+            new_surveys.append(survey)
+        site = site_of(survey, survey_root.survey_dir(survey))
+        if site not in known_sites and site not in new_sites:
+            new_sites.append(site)
+        seen[survey] = state.fingerprint
+        requests.append(RunRequest(
+            run_key=f"{survey}:{state.fingerprint}", partition_key=survey,
+            tags={INPUTS_TAG: state.fingerprint, TRIGGER_TAG: "new" if survey not in cursor else "changed"}))
+    if not requests:
+        return SkipReason("no new or changed ready survey" + (f"; waiting: {', '.join(waiting)}"
+                                                                 if waiting else ""))
+    dyn = []
+    if new_surveys:
+        dyn.append(AddDynamicPartitionsRequest(survey_partitions.name, new_surveys))
+    if new_sites:
+        dyn.append(AddDynamicPartitionsRequest(site_partitions.name, new_sites))
+    return SensorResult(run_requests=requests, dynamic_partitions_requests=dyn,
+                        cursor=json.dumps(seen, sort_keys=True))
+
+
+@sensor(job=survey_job, minimum_interval_seconds=30, default_status=DefaultSensorStatus.RUNNING,
+        description="New or changed, completely uploaded survey folders -> survey_job runs.")
+def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRoot):
+    cursor = json.loads(context.cursor) if context.cursor else {}
+    known = set(context.instance.get_dynamic_partitions(survey_partitions.name))
+    sites = set(context.instance.get_dynamic_partitions(site_partitions.name))
+    return scan(survey_root, cursor, known, sites)
+
+
+@run_status_sensor(run_status=DagsterRunStatus.SUCCESS, monitored_jobs=[survey_job],
+                   request_job=comparison_job, default_status=DefaultSensorStatus.RUNNING,
+                   description="After a survey is processed, refresh its site's comparison.")
+def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyRoot):
+    survey = context.dagster_run.tags.get("dagster/partition")
+    if not survey:
+        return SkipReason("the run has no survey partition")
+    site = site_of(survey, survey_root.survey_dir(survey))
+    if not context.instance.has_dynamic_partition(site_partitions.name, site):
+        context.instance.add_dynamic_partitions(site_partitions.name, [site])
+    return RunRequest(run_key=f"{context.dagster_run.run_id}:{site}", partition_key=site)
+
+
+survey_sensors = [survey_folder_sensor, site_comparison_sensor]

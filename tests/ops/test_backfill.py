@@ -1,0 +1,43 @@
+"""An interrupted two-survey backfill, continued: every partition complete, nothing run twice."""
+
+from __future__ import annotations
+
+import pandas as pd
+from dagster import DagsterRunStatus, RunsFilter
+from ops_support import BAD, A, B
+
+from aras.commands.survey import BACKFILL_TAG, PARTITION_TAG
+
+TABLES = ("sets", "joints", "spacing")
+
+
+def _runs(processed, survey: str) -> list:
+    return processed.instance.get_runs(filters=RunsFilter(
+        tags={BACKFILL_TAG: "historic", PARTITION_TAG: survey}))
+
+
+def test_interrupted_backfill_continues_where_it_stopped(processed):
+    assert processed.first_pass == {A: "ok", BAD: "ok", B: "failed"}
+    assert processed.second_pass == {A: "done", BAD: "done", B: "ok"}
+    assert [r.status for r in _runs(processed, A)] == [DagsterRunStatus.SUCCESS]  # not re-run
+    assert sorted(r.status.value for r in _runs(processed, B)) == ["FAILURE", "SUCCESS"]
+
+
+def test_every_partition_complete_once(processed):
+    for table in TABLES:
+        folder = processed.warehouse / table
+        parts = sorted(p.name for p in folder.iterdir())
+        assert parts == sorted(f"survey={s}" for s in (A, B, BAD)), parts  # no staging leftovers
+        for p in folder.iterdir():
+            assert [f.name for f in p.iterdir()] == ["part-0.parquet"]
+    for survey in (A, B):
+        assert (processed.warehouse / "files" / f"survey={survey}" / "labelled.laz").exists()
+
+
+def test_backfilled_partitions_equal_a_single_run(processed):
+    """A and B hold the same cloud and were processed in separate runs: identical tables."""
+    for table in TABLES:
+        a = pd.read_parquet(processed.warehouse / table / f"survey={A}")
+        b = pd.read_parquet(processed.warehouse / table / f"survey={B}")
+        assert len(a) > 0
+        pd.testing.assert_frame_equal(a, b)

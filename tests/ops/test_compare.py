@@ -1,0 +1,67 @@
+"""Survey-to-survey comparison: drift, appeared and vanished sets, and the site asset."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from dagster import materialize
+from ops_support import A, B
+
+from aras.compare import compare_site, drift_png, site_of, survey_order
+from aras.orientation import normal_from_dip
+from assets.survey.compare import survey_comparison
+
+
+def _tables(orientations: dict[int, tuple[float, float, float]]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    ids = sorted(orientations)
+    n = normal_from_dip([orientations[i][0] for i in ids], [orientations[i][1] for i in ids])
+    sets = pd.DataFrame({"set_id": ids, "dip_deg": [orientations[i][0] for i in ids],
+                         "dip_direction_deg": [orientations[i][1] for i in ids],
+                         "normal_x": n[:, 0], "normal_y": n[:, 1], "normal_z": n[:, 2]})
+    spacing = pd.DataFrame({"set_id": ids, "kind": "FP", "mean_m": [orientations[i][2] for i in ids]})
+    return sets, spacing
+
+
+def test_site_of_rules(tmp_path):
+    assert site_of("quarry-north__2026-03-01") == "quarry-north"
+    assert site_of("2026-03-01") == "default"
+    (tmp_path / "site.txt").write_text("Pit 7\n")
+    assert site_of("quarry-north__2026-03-01", tmp_path) == "Pit-7"
+    assert survey_order(["x__2026-05-01", "x__2025-12-30", "x__2026-01-02"]) == [
+        "x__2025-12-30", "x__2026-01-02", "x__2026-05-01"]
+
+
+def test_drift_appeared_vanished_and_tracks():
+    tables = {"s__2026-02-01": _tables({0: (64, 215, 1.4), 1: (80, 104, 1.5)}),
+              "s__2026-01-01": _tables({0: (60, 210, 1.2), 1: (80, 100, 1.5), 2: (12, 190, 0.9)}),
+              "s__2026-03-01": _tables({5: (64, 215, 1.4), 6: (80, 104, 1.7), 7: (40, 330, 2.0)})}
+    d = compare_site(tables)
+    first = d[d["survey_to"] == "s__2026-02-01"].set_index("status")
+    assert sorted(d[d["survey_to"] == "s__2026-02-01"]["status"]) == ["matched", "matched", "vanished"]
+    assert first.loc["vanished", "set_from"] == 2
+    m = d[(d["survey_to"] == "s__2026-02-01") & (d["set_from"] == 0)].iloc[0]
+    assert 5 < m["angle_deg"] < 7 and np.isclose(m["d_dip_deg"], 4) and np.isclose(m["d_spacing_m"], 0.2)
+    last = d[d["survey_to"] == "s__2026-03-01"]
+    assert sorted(last["status"]) == ["appeared", "matched", "matched"]
+    # a set keeps its track through surveys; a new one gets a new track
+    assert set(d[d["set_from"] == 0]["track"]) == set(d[d["set_to"] == 5]["track"]) == {"T1"}
+    assert last[last["status"] == "appeared"]["track"].item() == "T4"
+
+
+def test_drift_plot_is_a_png(tmp_path):
+    tables = {"a__2026-01-01": _tables({0: (60, 210, 1.2)}), "a__2026-02-01": _tables({0: (62, 212, 1.3)})}
+    png = drift_png(compare_site(tables), tables, tmp_path / "d.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_comparison_asset_for_a_site(processed):
+    result = materialize([survey_comparison], partition_key="siteX", instance=processed.instance,
+                         resources={k: processed.defs.resources[k] for k in ("survey_root", "warehouse")})
+    assert result.success
+    meta = result.get_asset_materialization_events()[0].materialization.metadata
+    assert meta["surveys"].value == [A, B]
+    assert meta["matched"].value >= 3 and meta["appeared"].value == 0 and meta["vanished"].value == 0
+    assert meta["max_angle_drift_deg"].value < 1e-6  # the same cloud twice: no drift
+    assert "data:image/png;base64," in meta["drift_plot"].value
+    drift = pd.read_parquet(processed.warehouse / "set_drift" / "site=siteX")
+    assert (drift["survey_from"] == A).all() and (drift["survey_to"] == B).all()

@@ -1,0 +1,55 @@
+"""The nightly schedule re-processes only surveys whose inputs, code version or model changed."""
+
+from __future__ import annotations
+
+import os
+from datetime import UTC, datetime
+
+from dagster import AssetKey, SkipReason, build_schedule_context
+from ops_support import BAD, A, B
+
+from pipelines.schedules import current_labeller_name, nightly_reprocess, plan_reprocessing
+from resources.survey import SurveyRoot
+
+CODE = {AssetKey(k): "1" for k in ("survey_cloud", "analysis_voxels", "point_labels",
+                                   "joint_segments", "joint_planes", "joint_sets", "sets",
+                                   "joints", "spacing", "survey_files")}
+
+
+LABELLER = current_labeller_name("geometric")  # what the fixture's runs used
+
+
+def _plan(processed, code=CODE, labeller=LABELLER) -> dict[str, str]:
+    reqs = plan_reprocessing(processed.instance, SurveyRoot(root=str(processed.root)), code,
+                             labeller, "2026-12-13")
+    return {r.partition_key: r.tags["aras/reasons"] for r in reqs}
+
+
+def test_nothing_changed_nothing_requested(processed):
+    context = build_schedule_context(
+        instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 2, tzinfo=UTC),
+        resources={"survey_root": SurveyRoot(root=str(processed.root))},
+        repository_def=processed.defs.get_repository_def())
+    assert isinstance(nightly_reprocess(context), SkipReason)
+
+
+def test_changed_inputs_request_that_survey_only(processed):
+    cloud = processed.root / A / "cloud.laz"
+    st = cloud.stat()
+    try:
+        cloud.write_bytes(cloud.read_bytes())  # same bytes, re-uploaded: new mtime
+        (processed.root / A / "_SURVEY_COMPLETE").touch()
+        assert _plan(processed) == {A: "inputs"}
+    finally:
+        os.utime(cloud, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert _plan(processed) == {}
+
+
+def test_code_version_bump_requests_every_survey(processed):
+    bumped = {**CODE, AssetKey("joint_sets"): "2"}
+    assert _plan(processed, bumped) == {s: "code: joint_sets" for s in (A, B, BAD)}
+
+
+def test_new_model_version_requests_every_survey(processed):
+    plan = _plan(processed, labeller="pointnet-slim-v9")
+    assert plan == {s: f"model: {LABELLER} -> pointnet-slim-v9" for s in (A, B, BAD)}

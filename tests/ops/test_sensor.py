@@ -1,0 +1,79 @@
+"""The survey-root sensor: new ready surveys run, half-copied and unchanged ones do not."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+
+import pytest
+from dagster import DagsterInstance, SensorResult, SkipReason, build_sensor_context
+
+from pipelines.sensors import MARKER, survey_folder_sensor
+from resources.survey import SurveyRoot
+
+
+def _tick(instance, root, cursor=None):
+    ctx = build_sensor_context(instance=instance, cursor=cursor,
+                               resources={"survey_root": SurveyRoot(root=str(root))})
+    return survey_folder_sensor(ctx)
+
+
+@pytest.fixture()
+def root(tmp_path):
+    return tmp_path / "surveys"
+
+
+def _upload(root, survey, cloud, marker=True, age_s=0.0):
+    folder = root / survey
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copy(cloud, folder / "cloud.laz")
+    if age_s:
+        old = time.time() - age_s
+        os.utime(folder / "cloud.laz", (old, old))
+    if marker:
+        (folder / MARKER).touch()
+    return folder
+
+
+def test_new_survey_adds_partition_and_requests_a_run(root, small_scene_dir):
+    _upload(root, "pit__2026-03-01", small_scene_dir / "cloud.laz")
+    result = _tick(DagsterInstance.ephemeral(), root)
+    assert isinstance(result, SensorResult)
+    assert [r.partition_key for r in result.run_requests] == ["pit__2026-03-01"]
+    adds = {r.partitions_def_name: r.partition_keys for r in result.dynamic_partitions_requests}
+    assert adds == {"survey": ["pit__2026-03-01"], "survey_site": ["pit"]}
+    assert json.loads(result.cursor).keys() == {"pit__2026-03-01"}
+
+
+def test_half_copied_survey_gives_nothing(root, small_scene_dir):
+    _upload(root, "s1", small_scene_dir / "cloud.laz", marker=False)  # still being written
+    assert isinstance(_tick(DagsterInstance.ephemeral(), root), SkipReason)
+    folder = _upload(root, "s1", small_scene_dir / "cloud.laz", marker=True)
+    old = time.time() - 60
+    os.utime(folder / MARKER, (old, old))  # marker older than the cloud: a re-upload under way
+    assert isinstance(_tick(DagsterInstance.ephemeral(), root), SkipReason)
+
+
+def test_quiet_period_makes_a_survey_ready_without_marker(root, small_scene_dir):
+    _upload(root, "s1", small_scene_dir / "cloud.laz", marker=False, age_s=3600)
+    result = _tick(DagsterInstance.ephemeral(), root)
+    assert [r.partition_key for r in result.run_requests] == ["s1"]
+
+
+def test_unchanged_survey_gives_nothing_changed_one_runs_again(root, small_scene_dir):
+    instance = DagsterInstance.ephemeral()
+    _upload(root, "s1", small_scene_dir / "cloud.laz")
+    first = _tick(instance, root)
+    instance.add_dynamic_partitions("survey", ["s1"])  # as the daemon applies the requests
+    instance.add_dynamic_partitions("survey_site", ["default"])
+    assert isinstance(_tick(instance, root, first.cursor), SkipReason)
+    cloud = root / "s1" / "cloud.laz"
+    cloud.write_bytes(cloud.read_bytes()[:-1000])
+    (root / "s1" / MARKER).touch()
+    again = _tick(instance, root, first.cursor)
+    assert [r.partition_key for r in again.run_requests] == ["s1"]
+    assert again.run_requests[0].tags["aras/trigger"] == "changed"
+    assert again.dynamic_partitions_requests == []  # the partition exists already
+    assert again.run_requests[0].run_key != first.run_requests[0].run_key
