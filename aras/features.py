@@ -28,6 +28,15 @@ class Features:
     planarity_large: NDArray[np.float64]
     normal_agreement: NDArray[np.float64]  # |n_small . n_large|
     rms_small: NDArray[np.float64]  # sqrt(lambda3): out-of-plane scatter, metres
+    rgb: NDArray[np.float64] | None = None  # mean colour per voxel in [0, 1], when the cloud has it
+
+    @property
+    def excess_green(self) -> NDArray[np.float64] | None:
+        """2g - r - b on chromatic coordinates: the standard vegetation index for RGB clouds."""
+        if self.rgb is None:
+            return None
+        chroma = self.rgb / np.maximum(self.rgb.sum(axis=1, keepdims=True), 1e-9)
+        return 2 * chroma[:, 1] - chroma[:, 0] - chroma[:, 2]
 
     def matrix(self) -> NDArray[np.float32]:
         n = self.normals

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aras.features import Features
-from aras.synthetic.slope import JOINT, OTHER_ROCK
+from aras.synthetic.slope import JOINT, OTHER_ROCK, VEGETATION
 
 
 @dataclass
@@ -37,14 +37,17 @@ class GeometricLabeller:
     """Joint points lie on surfaces that are planar at two scales with one normal.
 
     Thresholds adapt to the cloud: the curvature of its flattest surfaces (a low percentile)
-    measures the noise, and a point counts as planar up to `noise_factor` times that.
+    measures the noise, and a point counts as planar up to `noise_factor` times that. Where
+    the cloud has colour, green points (excess green above `max_excess_green`) are
+    vegetation, however flat a canopy looks.
     """
 
     noise_factor: float = 2.6
     min_curvature: float = 0.012
     max_curvature: float = 0.05
     min_agreement_deg: float = 15.0
-    name: str = "geometric-v1"
+    max_excess_green: float = 0.1
+    name: str = "geometric-v2"
 
     def curvature_threshold(self, features: Features) -> float:
         floor = float(np.percentile(features.curv_small, 10))
@@ -55,6 +58,9 @@ class GeometricLabeller:
         planar = (features.curv_small < threshold) & (features.curv_large < 2.0 * threshold)
         agree = features.normal_agreement > np.cos(np.radians(self.min_agreement_deg))
         cls = np.where(planar & agree, JOINT, OTHER_ROCK).astype(np.int32)
+        exg = features.excess_green
+        if exg is not None:
+            cls[exg > self.max_excess_green] = VEGETATION
         return LabelResult(cls, self.name)
 
 

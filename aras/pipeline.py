@@ -53,11 +53,14 @@ class ExtractParams:
     min_joint_points: int = 30
     ransac_threshold_m: float = 0.0  # 0: from the cloud's own noise
     min_inlier_fraction: float = 0.7
+    max_rmse_ratio: float = 1.15  # 0 keeps every plane
     floor_max_dip_deg: float = 10.0
     floor_min_area_m2: float = 25.0
     set_method: str = "watson"  # watson | dbscan
     sets_eps: float = 0.021
     sets_min_joints: int = 5
+    min_set_plane_area_m2: float = 0.5
+    max_set_angle_deg: float = 15.0
     coplanar_gap_m: float = 0.1
     seed: int = 0
 
@@ -92,8 +95,9 @@ class _Timer:
 
 
 def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = serial_map,
-                     progress: Progress | None = None) -> tuple[VoxelGrid, Features]:
-    """Analysis voxels and their features: the input every labeller works on."""
+                     progress: Progress | None = None,
+                     rgb: NDArray | None = None) -> tuple[VoxelGrid, Features]:
+    """Analysis voxels and their features (and mean colour): what every labeller works on."""
     grid = voxel_downsample(local, params.voxel_m)
     total = len(grid.centres)
     done = [0]
@@ -106,6 +110,10 @@ def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = ser
     feats = compute_features(grid.centres, params.small_radius_voxels * params.voxel_m,
                              params.large_radius_voxels * params.voxel_m,
                              tile_size=params.tile_m, mapper=mapper, progress=tick)
+    if rgb is not None:
+        colour = np.zeros((len(grid.centres), 3))
+        np.add.at(colour, grid.inverse, rgb.astype(np.float64) / 65535.0)
+        feats.rgb = colour / grid.counts[:, None]
     return grid, feats
 
 
@@ -131,8 +139,16 @@ def occupied_area(points: NDArray, normal: NDArray, cell: float) -> float:
     """Area a surface covers: its points in plane coordinates, counted on a grid of cells."""
     strike, dip_vec = plane_basis(normal)
     uv = np.column_stack([points @ strike, points @ dip_vec])
-    cells = np.unique(np.floor(uv / cell).astype(np.int64), axis=0)
+    ij = np.floor((uv - uv.min(axis=0)) / cell).astype(np.int64)
+    cells = np.unique(ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1])
     return float(len(cells) * cell * cell)
+
+
+def members_of(labels: NDArray, n: int) -> list[NDArray[np.int64]]:
+    """Indices of the points of each label 0..n-1, in one sort."""
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(n + 1))
+    return [order[bounds[k]:bounds[k + 1]] for k in range(n)]
 
 
 def _ransac_threshold(noise_m: float, params: ExtractParams) -> float:
@@ -143,14 +159,10 @@ def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: Ext
                  progress: Progress | None = None) -> tuple[pd.DataFrame, NDArray[np.int32]]:
     """One plane per segment; returns the accepted planes and the joint id of every point."""
     threshold = _ransac_threshold(noise_m, params)
-    order = np.argsort(point_seg, kind="stable")
-    sorted_seg = point_seg[order]
-    starts = np.searchsorted(sorted_seg, np.arange(point_seg.max() + 2))
     point_joint = np.full(len(local), -1, dtype=np.int32)
     rows = []
     n_seg = int(point_seg.max()) + 1
-    for s in range(n_seg):
-        idx = order[starts[s]:starts[s + 1]]
+    for s, idx in enumerate(members_of(point_seg, n_seg)):
         if len(idx) < params.min_joint_points:
             continue
         fit = fit_plane(local[idx], threshold, seed=params.seed + s)
@@ -160,39 +172,63 @@ def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: Ext
         jid = len(rows)
         point_joint[members] = jid
         rows.append({"segment": s, "normal": fit.normal, "d": fit.d, "centroid": fit.centroid,
-                     "n_points": fit.n_inliers, "rmse_m": fit.rmse,
-                     "area_m2": occupied_area(local[members], fit.normal, params.voxel_m)})
+                     "n_points": fit.n_inliers, "rmse_m": fit.rmse})
         if progress is not None:
             progress("planes", s + 1, n_seg)
     return pd.DataFrame(rows), point_joint
 
 
-def grow_joints(local: NDArray, point_joint: NDArray[np.int32], planes: pd.DataFrame,
-                threshold: float, radius: float, iterations: int = 3) -> NDArray[np.int32]:
+def grow_joints(local: NDArray, grid: VoxelGrid, seg_vox: NDArray[np.int64],
+                point_joint: NDArray[np.int32], planes: pd.DataFrame, threshold: float,
+                radius: float, iterations: int = 3) -> NDArray[np.int32]:
     """Claim unlabelled points next to a joint that lie on its plane.
 
     Neighbourhood features blur at a joint's edges, so its rim is labelled non-joint; the
-    fitted plane decides there instead.
+    fitted plane decides there instead. Growth runs on the analysis voxels, then each point
+    of a claimed voxel is tested against the plane itself.
     """
     if planes.empty:
         return point_joint
     normals = np.vstack(planes["normal"])
     d = planes["d"].to_numpy()
-    out = point_joint.copy()
+    joint_of_segment = np.full(int(seg_vox.max()) + 2, -1, dtype=np.int64)
+    joint_of_segment[planes["segment"].to_numpy()] = np.arange(len(planes))
+    vox = joint_of_segment[seg_vox]  # -1 maps through the last slot
+    centres = grid.centres
     for _ in range(iterations):
-        members = np.flatnonzero(out >= 0)
-        free = np.flatnonzero(out < 0)
+        members, free = np.flatnonzero(vox >= 0), np.flatnonzero(vox < 0)
         if len(members) == 0 or len(free) == 0:
             break
-        dist, nearest = cKDTree(local[members]).query(local[free], distance_upper_bound=radius,
-                                                      workers=-1)
+        dist, nearest = cKDTree(centres[members]).query(centres[free], distance_upper_bound=radius,
+                                                        workers=-1)
         near = np.isfinite(dist)
-        cand, jid = free[near], out[members[nearest[near]]]
-        on_plane = np.abs(np.sum(local[cand] * normals[jid], axis=1) + d[jid]) < threshold
+        cand, jid = free[near], vox[members[nearest[near]]]
+        on_plane = np.abs(np.sum(centres[cand] * normals[jid], axis=1) + d[jid]) < threshold
         if not on_plane.any():
             break
-        out[cand[on_plane]] = jid[on_plane]
+        vox[cand[on_plane]] = jid[on_plane]
+    out = point_joint.copy()
+    cand = np.flatnonzero((out < 0) & (vox[grid.inverse] >= 0))
+    jid = vox[grid.inverse[cand]]
+    on_plane = np.abs(np.sum(local[cand] * normals[jid], axis=1) + d[jid]) < threshold
+    out[cand[on_plane]] = jid[on_plane]
     return out
+
+
+def too_rough(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
+    """Planes whose residual exceeds what the cloud's noise explains: patches of broken rock.
+
+    The reference is the point-weighted median residual of all planes, dominated by the large
+    joints; a plane fit's rmse is tight (a few % for hundreds of points), so a broken-rock
+    patch that is only roughly planar stands out.
+    """
+    if not params.max_rmse_ratio or planes.empty:
+        return np.zeros(len(planes), dtype=bool)
+    rmse = planes["rmse_m"].to_numpy()
+    order = np.argsort(rmse)
+    cum = np.cumsum(planes["n_points"].to_numpy()[order])
+    reference = rmse[order][np.searchsorted(cum, cum[-1] / 2)]
+    return rmse > params.max_rmse_ratio * reference
 
 
 def find_floors(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
@@ -211,20 +247,33 @@ def find_floors(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_
     return (dip <= params.floor_max_dip_deg) & (group_area >= params.floor_min_area_m2)
 
 
-def cluster_sets(normals: NDArray, weights: NDArray, groups: NDArray,
+def cluster_sets(normals: NDArray, weights: NDArray, groups: NDArray, areas: NDArray,
                  params: ExtractParams) -> NDArray[np.int64]:
-    """Set id per joint. Each plane (a group of coplanar exposures) votes once, with its
-    size-weighted normal; its exposures share its set."""
+    """Set id per joint. Each plane (a group of coplanar exposures) of at least
+    `min_set_plane_area_m2` votes once, with its size-weighted normal; smaller planes, too
+    small to orient a set, join the nearest set within `max_set_angle_deg` afterwards."""
     n_groups = int(groups.max()) + 1
     scatter = np.zeros((n_groups, 3, 3))
     np.add.at(scatter, groups, weights[:, None, None] * normals[:, :, None] * normals[:, None, :])
     plane_normals = np.linalg.eigh(scatter)[1][:, :, -1]
+    plane_area = np.bincount(groups, weights=areas, minlength=n_groups)
+    voters = plane_area >= params.min_set_plane_area_m2
+    if voters.sum() < 2:
+        voters[:] = True
+    plane_sets = np.full(n_groups, -1, dtype=np.int64)
     if params.set_method == "watson":
-        plane_sets = watson_mixture(plane_normals, seed=params.seed)
+        plane_sets[voters] = watson_mixture(plane_normals[voters], seed=params.seed)
     elif params.set_method == "dbscan":
-        plane_sets = dbscan_sin2(plane_normals, params.sets_eps, params.sets_min_joints)
+        plane_sets[voters] = dbscan_sin2(plane_normals[voters], params.sets_eps,
+                                         params.sets_min_joints)
     else:
         raise ValueError(f"unknown set method '{params.set_method}' (watson or dbscan)")
+    if plane_sets.max() >= 0 and (~voters).any():
+        means = np.array([axial_mean(plane_normals[plane_sets == s], plane_area[plane_sets == s])
+                          for s in range(plane_sets.max() + 1)])
+        angle = np.degrees(np.arccos(np.clip(np.abs(plane_normals[~voters] @ means.T), 0, 1)))
+        nearest = angle.argmin(axis=1)
+        plane_sets[~voters] = np.where(angle.min(axis=1) < params.max_set_angle_deg, nearest, -1)
     return plane_sets[groups]
 
 
@@ -243,8 +292,14 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     """Planes per segment, grown to their rims, with floors set apart from joints."""
     noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
-    point_joint = grow_joints(local, point_joint, planes, _ransac_threshold(noise, params),
+    point_joint = grow_joints(local, grid, seg_vox, point_joint, planes,
+                              _ransac_threshold(noise, params),
                               params.large_radius_voxels * params.voxel_m / 2)
+    if not planes.empty:
+        groups = members_of(point_joint, len(planes))
+        planes["n_points"] = [len(g) for g in groups]
+        planes["area_m2"] = [occupied_area(local[g], n, params.voxel_m)
+                             for g, n in zip(groups, planes["normal"], strict=True)]
     point_class = labels.cls[grid.inverse].astype(np.uint8)
     point_class[point_class == JOINT] = OTHER_ROCK
     if planes.empty:
@@ -252,7 +307,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                             "(is this a rock face?)")
     floors = find_floors(planes, params)
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
-    keep = np.flatnonzero(~floors)
+    keep = np.flatnonzero(~floors & ~too_rough(planes, params))
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))
     point_joint = remap[point_joint]  # -1 stays -1 through the last slot
@@ -278,7 +333,7 @@ def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams) -> Joint
     weights = jp.planes["n_points"].to_numpy(dtype=float)
     groups = coplanar_groups(normals, jp.planes["d"].to_numpy(), np.vstack(jp.planes["centroid"]),
                              max_gap_m=params.coplanar_gap_m)
-    set_of_joint = cluster_sets(normals, weights, groups, params)
+    set_of_joint = cluster_sets(normals, weights, groups, jp.planes["area_m2"].to_numpy(), params)
     sets, spacing, values = _set_tables(jp.planes, normals, weights, set_of_joint, groups)
     joints = _joint_table(jp.planes, normals, set_of_joint, origin)
     point_set = np.where(jp.point_joint >= 0, set_of_joint[np.maximum(jp.point_joint, 0)], -1)
@@ -300,7 +355,7 @@ def extract_joints(
     timer = _Timer()
     origin = cloud.origin
     local = cloud.xyz - origin
-    grid, feats = analyse_geometry(local, params, mapper, progress)
+    grid, feats = analyse_geometry(local, params, mapper, progress, cloud.rgb)
     timer.lap("features")
     labels = labeller(grid.centres, feats)
     timer.lap("labelling")

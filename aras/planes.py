@@ -29,38 +29,51 @@ def least_squares_plane(points: NDArray[np.float64]) -> tuple[NDArray, float, ND
     return normal, float(-normal @ centroid), centroid
 
 
+def ransac_plane(points: NDArray[np.float64], threshold: float, *, iterations: int = 300,
+                 seed: int = 0, max_score_points: int = 4000) -> tuple[NDArray, float]:
+    """The plane through 3 sampled points that most points lie within `threshold` of.
+
+    Vectorised over hypotheses and seeded, so the same points always give the same plane
+    (open3d's multi-threaded RANSAC does not).
+    """
+    rng = np.random.default_rng(seed)
+    score = points if len(points) <= max_score_points else points[
+        rng.choice(len(points), max_score_points, replace=False)]
+    triples = points[rng.integers(0, len(points), size=(iterations, 3))]
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    length = np.linalg.norm(normals, axis=1)
+    good = length > 1e-12
+    normals = normals[good] / length[good, None]
+    d = -np.sum(normals * triples[good, 0], axis=1)
+    if len(normals) == 0:
+        raise ValueError("all sampled point triples are collinear")
+    counts = (np.abs(score @ normals.T + d) < threshold).sum(axis=0)
+    best = int(np.argmax(counts))
+    return normals[best], float(d[best])
+
+
 def fit_plane(
     points: NDArray[np.float64],
     threshold: float,
     *,
     iterations: int = 300,
     seed: int = 0,
-    max_sample: int = 20000,
 ) -> PlaneFit:
-    """RANSAC (open3d) on at most `max_sample` points, then least squares on all inliers."""
-    import open3d as o3d
-
+    """RANSAC for the inliers, then total least squares on them (twice, to settle)."""
     if len(points) < 3:
         raise ValueError("a plane needs at least 3 points")
-    rng = np.random.default_rng(seed)
-    sample = points if len(points) <= max_sample else points[
-        rng.choice(len(points), max_sample, replace=False)]
-    centre = sample.mean(axis=0)
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample - centre))
-    o3d.utility.random.seed(seed)
-    model, _ = pcd.segment_plane(threshold, 3, iterations)
-    n0 = np.asarray(model[:3], dtype=np.float64)
-    d0 = float(model[3]) - n0 @ centre
-    inliers = np.abs(points @ n0 + d0) < threshold
-    if inliers.sum() < 3:
-        inliers[:] = True
-    normal, d, centroid = least_squares_plane(points[inliers])
-    # one more pass with the refined plane picks up inliers RANSAC's coarse plane missed
-    inliers = np.abs(points @ normal + d) < threshold
-    if inliers.sum() >= 3:
-        normal, d, centroid = least_squares_plane(points[inliers])
-    residual = points[inliers] @ normal + d
-    return PlaneFit(normal, d, float(np.sqrt(np.mean(residual**2))),
+    centre = points.mean(axis=0)
+    local = points - centre
+    normal, d = ransac_plane(local, threshold, iterations=iterations, seed=seed)
+    for _ in range(2):
+        inliers = np.abs(local @ normal + d) < threshold
+        if inliers.sum() < 3:
+            inliers[:] = True
+        normal, d, _ = least_squares_plane(local[inliers])
+    inliers = np.abs(local @ normal + d) < threshold
+    residual = local[inliers] @ normal + d
+    centroid = local[inliers].mean(axis=0) + centre
+    return PlaneFit(normal, float(d - normal @ centre), float(np.sqrt(np.mean(residual**2))),
                     float(inliers.mean()), int(inliers.sum()), centroid, inliers)
 
 

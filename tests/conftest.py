@@ -8,7 +8,7 @@ from aras.synthetic.slope import JointSetSpec, SlopeSpec, generate_slope
 
 # Three sets that a face dipping 75/160 shows well: one steep each side, one gentle.
 SMALL_SETS = [JointSetSpec(65, 215, 150, 1.2), JointSetSpec(80, 105, 150, 1.2),
-              JointSetSpec(12, 190, 150, 1.5)]
+              JointSetSpec(12, 190, 150, 0.9)]
 
 
 def small_spec(seed: int = 3, **kw) -> SlopeSpec:

@@ -48,9 +48,14 @@ class SlopeSpec:
     noise_m: float = 0.005
     joint_roughness_m: float = 0.003
     rough_amp_m: float = 0.08
-    protrusion_m: float = 0.6
-    pluck_depth_m: float = 1.2
-    rough_fraction: float = 0.3
+    protrusion_m: float = 0.8  # rock stands at most this far in front of the design face
+    pluck_depth_m: float = 1.5  # and is excavated at most this far behind it
+    stand_depth_m: tuple[float, float] = (-0.4, 0.8)  # a block stands if its centre is deeper
+    rough_fraction: float = 0.35  # blocks broken through by the blast (rough, not joints)
+    # survey views: (name, yaw deg, pitch deg (down), weight), like a photogrammetric flight
+    views: tuple = (("front", 0.0, 0.0, 0.45), ("above", 0.0, 35.0, 0.2),
+                    ("below", 0.0, -25.0, 0.08), ("left", 30.0, 10.0, 0.135),
+                    ("right", -30.0, 10.0, 0.135))
     n_bushes: int = 3
     debris_height_m: float = 1.2
     origin: tuple[float, float, float] = (612000.0, 4212000.0, 1320.0)
@@ -169,34 +174,42 @@ def generate_slope(spec: SlopeSpec, chunk: int = 40000) -> SyntheticScene:
     pset = np.concatenate(plane_set)
     poffset = np.concatenate(plane_offset)
     persistence = np.array([spec.sets[s].persistence for s in pset])
-    n_sets = len(spec.sets)
     basis = np.array([np.vstack(plane_basis(n)) for n in pn])  # (P, 2, 3)
 
     cut_field = _WaveField(rng, spec.rough_amp_m, (0.08, 2.5))
     joint_field = _WaveField(rng, spec.joint_roughness_m, (0.05, 1.0))
     density_field = _WaveField(rng, 1.0, (3.0, 12.0), n=6)
-    seed_key = np.uint64(spec.seed * 1000003 + 17)
-    primes = np.array([73856093, 19349663, 83492791, 2654435761, 97531], dtype=np.uint64)[:n_sets]
+    order_sets = [np.sort(poffset[pset == k]) for k in range(len(spec.sets))]
+    means = np.array([normal_from_dip(js.dip, js.dip_direction) for js in spec.sets])
+    mass = _RockMass(pn, pd, pset, basis, persistence, order_sets, means, centre, spec,
+                     np.uint64(spec.seed * 1000003 + 17))
 
     xyz_parts, cls_parts, jid_parts = [], [], []
     step = 1.0 / np.sqrt(spec.density_pts_m2)
-    prot, max_t = spec.protrusion_m, spec.protrusion_m + spec.pluck_depth_m
-    for b, toe in enumerate(toes):
+    total_weight = sum(w for _, _, _, w in spec.views)
+    az0 = np.arctan2(-face_n[0], -face_n[1])
+    el0 = np.arcsin(-face_n[2])
+    for toe in toes:
         nu, nv = int(spec.width_m / step), int(face_len / step)
         uu, vv = np.meshgrid((np.arange(nu) + 0.5) * step, (np.arange(nv) + 0.5) * step)
-        uu = uu.ravel() + rng.uniform(-0.5, 0.5, uu.size) * step
-        vv = vv.ravel() + rng.uniform(-0.5, 0.5, vv.size) * step
-        origins = toe + uu[:, None] * strike + vv[:, None] * up_face + prot * face_n
-        keep = _density_keep(origins, density_field, spec.density_variation, rng)
-        origins = origins[keep]
-        direction = -face_n
-        for start in range(0, len(origins), chunk):
-            o = origins[start:start + chunk]
-            pts, jid = _cast(o, direction, pn, pd, pset, basis, persistence, n_sets, primes,
-                             seed_key + np.uint64(b * 7919), prot, max_t, spec, cut_field)
-            xyz_parts.append(pts)
-            jid_parts.append(jid)
-            cls_parts.append(np.where(jid >= 0, JOINT, OTHER_ROCK))
+        for _, yaw, pitch, weight in spec.views:
+            az, el = az0 + np.radians(yaw), el0 - np.radians(pitch)
+            direction = np.array([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)])
+            rate = float(-face_n @ direction)
+            if rate < 0.2:
+                continue
+            take = rng.random(uu.size) < weight / total_weight
+            u = uu.ravel()[take] + rng.uniform(-0.5, 0.5, take.sum()) * step
+            v = vv.ravel()[take] + rng.uniform(-0.5, 0.5, take.sum()) * step
+            on_face = toe + u[:, None] * strike + v[:, None] * up_face
+            origins = on_face - direction * (spec.protrusion_m + 0.5) / rate
+            origins = origins[_density_keep(on_face, density_field, spec.density_variation, rng)]
+            for start in range(0, len(origins), chunk):
+                pts, jid = mass.cast(origins[start:start + chunk], direction, face_n, toe,
+                                     cut_field)
+                xyz_parts.append(pts)
+                jid_parts.append(jid)
+                cls_parts.append(np.where(jid >= 0, JOINT, OTHER_ROCK))
     xyz = np.vstack(xyz_parts)
     jid = np.concatenate(jid_parts)
     cls = np.concatenate(cls_parts).astype(np.int32)
@@ -286,61 +299,92 @@ def _density_keep(p: np.ndarray, fld: _WaveField, variation: float,
     return rng.random(len(p)) < keep_prob
 
 
-def _cast(o, direction, pn, pd, pset, basis, persistence, n_sets, primes, seed_key, prot, max_t,
-          spec, cut_field):
-    """Cast rays into the rock mass; return the first surface point and the joint it lies on."""
-    denom = pn @ direction  # (P,)
-    value0 = o @ pn.T + pd  # (R, P) signed distance at the ray origin
-    with np.errstate(divide="ignore"):
-        t = -value0 / denom
-    valid = (t > 0) & (t < max_t)
-    # finite persistence: a plane is present only in some cells of its own plane coordinates
-    if np.any(persistence < 1.0):
-        hit = o[:, None, :] + t[:, :, None] * direction
-        a = np.einsum("rpk,pk->rp", hit, basis[:, 0])
-        c = np.einsum("rpk,pk->rp", hit, basis[:, 1])
-        cell = (np.floor(a / spec.bridge_cell_m).astype(np.int64) * 1000003
-                + np.floor(c / spec.bridge_cell_m).astype(np.int64) * 7919
-                + np.arange(len(pn))[None, :] * 104729)
-        present = _hash_uniform(cell.astype(np.uint64) ^ seed_key) < persistence[None, :]
-        valid &= present
-    t = np.where(valid, t, np.inf)
-    order = np.argsort(t, axis=1)
-    ts = np.take_along_axis(t, order, axis=1)
-    n_cross = int(np.isfinite(ts).sum(axis=1).max()) if len(ts) else 0
-    order, ts = order[:, :n_cross], ts[:, :n_cross]
-    # cell index per set: how many planes of the set lie on their positive side
-    onehot = np.eye(n_sets, dtype=np.int64)[pset]  # (P, S)
-    counts0 = (value0 > 0).astype(np.int64) @ onehot  # (R, S)
-    toggle = np.where(np.isfinite(ts), np.sign(denom[order]).astype(np.int64), 0)
-    steps = onehot[order] * toggle[:, :, None]  # (R, C, S)
-    counts = np.concatenate([counts0[:, None, :], counts0[:, None, :] + np.cumsum(steps, axis=1)],
-                            axis=1)  # (R, C+1, S)
-    keys = (counts.astype(np.uint64) * primes).sum(axis=2) ^ seed_key
-    # Each block stands behind a depth of its own. Most blocks break along their walls: a
-    # block shows its wall (a joint) where a ray enters it behind that depth. The others
-    # were broken through by the blast: cut parallel to the face at that depth (rough rock).
-    depth = -prot + _hash_uniform(keys) * (prot + spec.pluck_depth_m)
-    broken = _hash_uniform(keys ^ np.uint64(0x5DEECE66D)) < spec.rough_fraction
-    t_start = np.concatenate([np.zeros((len(o), 1)), ts], axis=1)
-    t_end = np.concatenate([ts, np.full((len(o), 1), np.inf)], axis=1)
-    t_cut = np.maximum(t_start, depth + prot)
-    entered = np.isfinite(t_start) & (np.arange(t_start.shape[1]) > 0)[None, :]
-    hits = np.where(broken, (t_cut < t_end) & np.isfinite(t_start),
-                    entered & (t_start - prot >= depth))
-    hits &= t_start < max_t
-    any_hit = hits.any(axis=1)
-    first = np.argmax(hits, axis=1)
-    rows = np.arange(len(o))
-    on_wall = any_hit & (first > 0) & (t_cut[rows, first] <= t_start[rows, first])
-    on_wall |= any_hit & ~broken[rows, first]
-    t_hit = np.where(any_hit, np.where(broken[rows, first], t_cut[rows, first],
-                                       t_start[rows, first]), max_t)
-    jid = np.where(on_wall, order[rows, np.maximum(first - 1, 0)], -1)
-    pts = o + t_hit[:, None] * direction
-    rough = ~on_wall
-    pts[rough] += direction * cut_field(pts[rough])[:, None]
-    return pts, jid
+@dataclass
+class _RockMass:
+    """Joint planes and the blocks between them; a block's fate is a function of the block.
+
+    A block is identified by how many planes of each set lie below it. Its centre is where
+    the mid-planes of its intervals meet; it stands when that centre lies deeper behind the
+    design face than a threshold of its own, so every view of the scene sees one solid.
+    """
+
+    pn: np.ndarray
+    pd: np.ndarray
+    pset: np.ndarray
+    basis: np.ndarray
+    persistence: np.ndarray
+    offsets: list[np.ndarray]  # sorted plane offsets per set, along the set mean
+    set_means: np.ndarray
+    centre: np.ndarray
+    spec: SlopeSpec
+    seed_key: np.uint64
+
+    def cast(self, o: np.ndarray, direction: np.ndarray, face_n: np.ndarray, toe: np.ndarray,
+             cut_field: _WaveField) -> tuple[np.ndarray, np.ndarray]:
+        """First surface point along each ray and the joint plane it lies on (-1: broken rock)."""
+        spec, n_sets = self.spec, len(self.offsets)
+        rate = float(-face_n @ direction)  # depth gained per metre along the ray
+        depth0 = -(o - toe) @ face_n  # (R,)
+        max_t = (spec.pluck_depth_m + spec.protrusion_m + 1.0) / rate
+        denom = self.pn @ direction
+        value0 = o @ self.pn.T + self.pd
+        with np.errstate(divide="ignore"):
+            t = -value0 / denom
+        valid = (t > 0) & (t < max_t)
+        if np.any(self.persistence < 1.0):  # rock bridges: a plane is absent in some cells
+            hit = o[:, None, :] + t[:, :, None] * direction
+            a = np.einsum("rpk,pk->rp", hit, self.basis[:, 0])
+            c = np.einsum("rpk,pk->rp", hit, self.basis[:, 1])
+            cell = (np.floor(a / spec.bridge_cell_m).astype(np.int64) * 1000003
+                    + np.floor(c / spec.bridge_cell_m).astype(np.int64) * 7919
+                    + np.arange(len(self.pn))[None, :] * 104729)
+            valid &= _hash_uniform(cell.astype(np.uint64) ^ self.seed_key) < self.persistence
+        t = np.where(valid, t, np.inf)
+        order = np.argsort(t, axis=1)
+        ts = np.take_along_axis(t, order, axis=1)
+        n_cross = int(np.isfinite(ts).sum(axis=1).max()) if len(ts) else 0
+        order, ts = order[:, :n_cross], ts[:, :n_cross]
+        onehot = np.eye(n_sets, dtype=np.int64)[self.pset]
+        counts0 = (value0 > 0).astype(np.int64) @ onehot
+        toggle = np.where(np.isfinite(ts), np.sign(denom[order]).astype(np.int64), 0)
+        counts = np.concatenate([counts0[:, None, :], counts0[:, None, :]
+                                 + np.cumsum(onehot[order] * toggle[:, :, None], axis=1)], axis=1)
+        primes = np.array([73856093, 19349663, 83492791, 2654435761, 97531, 31337],
+                          dtype=np.uint64)[:n_sets]
+        keys = (counts.astype(np.uint64) * primes).sum(axis=2) ^ self.seed_key
+        # block centres: where the mid-planes of the block's interval in each set meet
+        mids = np.stack([_interval_mid(self.offsets[k], counts[:, :, k]) for k in range(n_sets)],
+                        axis=2)
+        centres = self.centre + mids @ np.linalg.pinv(self.set_means).T
+        centre_depth = -(centres - toe) @ face_n
+        threshold = spec.stand_depth_m[0] + _hash_uniform(keys) * np.ptp(spec.stand_depth_m)
+        standing = centre_depth >= threshold
+        broken = _hash_uniform(keys ^ np.uint64(0x5DEECE66D)) < spec.rough_fraction
+        cut_depth = centre_depth + (_hash_uniform(keys ^ np.uint64(0xB5297A4D)) - 0.5)
+        t_start = np.concatenate([np.zeros((len(o), 1)), ts], axis=1)
+        t_end = np.concatenate([ts, np.full((len(o), 1), np.inf)], axis=1)
+        front = (-spec.protrusion_m - depth0) / rate  # where the ray crosses the front cap
+        t_enter = np.maximum(t_start, front[:, None])
+        t_cut = np.where(broken, np.maximum(t_enter, (cut_depth - depth0[:, None]) / rate), t_enter)
+        hits = standing & (t_cut < t_end) & (t_start < max_t)
+        any_hit = hits.any(axis=1)
+        first = np.argmax(hits, axis=1)
+        rows = np.arange(len(o))
+        t_hit = np.where(any_hit, t_cut[rows, first], max_t)
+        on_wall = any_hit & (first > 0) & (t_hit <= t_start[rows, first])
+        jid = np.where(on_wall, order[rows, np.maximum(first - 1, 0)], -1)
+        pts = o + t_hit[:, None] * direction
+        rough = ~on_wall
+        pts[rough] += direction * cut_field(pts[rough])[:, None]
+        return pts, jid
+
+
+def _interval_mid(offsets: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Middle of the interval between the count-th and the next plane of one set."""
+    gap = np.diff(offsets).mean() if len(offsets) > 1 else 1.0
+    padded = np.concatenate([[offsets[0] - gap], offsets, [offsets[-1] + gap]])
+    c = np.clip(count, 0, len(offsets))
+    return (padded[c] + padded[c + 1]) / 2
 
 
 def _colours(xyz: np.ndarray, cls: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -17,7 +17,7 @@ def analysis_voxels(context: AssetExecutionContext, survey_cloud: PointCloud,
     """Analysis voxels with features, computed tile by tile (in-process or on Dask)."""
     params = extraction.params()
     grid, feats = analyse_geometry(survey_cloud.local, params, tile_compute.mapper(),
-                                   log_progress(context))
+                                   log_progress(context), survey_cloud.rgb)
     context.add_output_metadata({
         "n_voxels": len(grid.centres), "voxel_m": params.voxel_m, "tile_m": params.tile_m,
         "median_curvature": float(np.median(feats.curv_small)),
