@@ -1,0 +1,138 @@
+"""Characterisation beyond orientation, in one call: persistence, roughness, block size, the
+ISRM summary, and the files that carry them to other tools.
+
+Works on what `aras.pipeline.extract_joints` returns (or the same tables from the Dagster
+assets): the joints table, the sets and spacing tables and the joint / set id of every point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import pandas as pd
+from numpy.typing import NDArray
+
+from aras.atomic import atomic_dir
+from aras.blocks import block_size
+from aras.io import PointCloud
+from aras.isrm import IsrmSummary, isrm_summary, write_report
+from aras.persistence import Persistence, PersistenceParams, measure_persistence
+from aras.pipeline import ExtractionResult
+from aras.roughness import Roughness, RoughnessParams, measure_roughness
+
+TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets", "spacing_terzaghi",
+          "blocks", "isrm_sets", "isrm_survey")
+
+
+@dataclass
+class CharacteriseParams:
+    """Every tunable of the characterisation; recorded with its results."""
+
+    persistence: PersistenceParams = field(default_factory=PersistenceParams)
+    roughness: RoughnessParams = field(default_factory=RoughnessParams)
+    scan_azimuth_deg: float | None = None  # None: along the face's strike
+    scan_plunge_deg: float = 0.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Characterisation:
+    persistence: Persistence
+    roughness: Roughness
+    terzaghi: pd.DataFrame
+    blocks: pd.DataFrame
+    summary: IsrmSummary
+    params: dict
+
+    def tables(self) -> dict[str, pd.DataFrame]:
+        """The result tables by name (the warehouse and `aras characterise` use these names)."""
+        return {"persistence": self.persistence.planes, "persistence_sets": self.persistence.sets,
+                "roughness": self.roughness.joints, "roughness_sets": self.roughness.sets,
+                "spacing_terzaghi": self.terzaghi, "blocks": self.blocks,
+                "isrm_sets": self.summary.sets, "isrm_survey": self.summary.survey}
+
+
+def characterise_tables(xyz: NDArray, origin: NDArray, point_joint: NDArray, joints: pd.DataFrame,
+                        sets: pd.DataFrame, spacing: pd.DataFrame,
+                        params: CharacteriseParams | None = None) -> Characterisation:
+    """Persistence, roughness, Terzaghi spacing, blocks and the ISRM summary from the tables."""
+    params = params or CharacteriseParams()
+    pers = measure_persistence(xyz, point_joint, joints, origin, params.persistence)
+    rough = measure_roughness(xyz, point_joint, joints, origin, params.roughness)
+    terz, blocks = block_size(pers.planes, sets, spacing, xyz, origin, params.scan_azimuth_deg,
+                              params.scan_plunge_deg)
+    summary = isrm_summary(joints, sets, spacing, pers.sets, rough.sets, terz, blocks,
+                           params.roughness.sample_m)
+    return Characterisation(pers, rough, terz, blocks, summary, params.to_dict())
+
+
+def characterise(result: ExtractionResult, cloud: PointCloud,
+                 params: CharacteriseParams | None = None) -> Characterisation:
+    """Everything beyond orientation for one extraction of one cloud."""
+    origin = result.origin if result.origin is not None else cloud.origin
+    return characterise_tables(cloud.xyz, origin, result.point_joint_id, result.joints,
+                               result.sets, result.spacing, params)
+
+
+def write_exports(out: Path, char: Characterisation, xyz: NDArray, point_class: NDArray,
+                  point_joint: NDArray, point_set: NDArray, joints: pd.DataFrame, sets: pd.DataFrame,
+                  rgb: NDArray | None = None, crs_wkt: str | None = None) -> dict[str, Path]:
+    """Dips CSVs, the CloudCompare LAS and the GeoPackage of outlines into `out`."""
+    from aras.exports import write_cloudcompare_las, write_dips_csv, write_dips_sets_csv, write_outlines_gpkg
+
+    planes = char.persistence.planes
+    return {
+        "dips_planes.csv": write_dips_csv(out / "dips_planes.csv", joints, planes),
+        "dips_sets.csv": write_dips_sets_csv(out / "dips_sets.csv", sets),
+        "cloudcompare.las": write_cloudcompare_las(out / "cloudcompare.las", xyz, point_class,
+                                                   point_joint, point_set, joints, rgb, crs_wkt),
+        "joint_outlines.gpkg": write_outlines_gpkg(out / "joint_outlines.gpkg",
+                                                   char.persistence.outlines, planes, crs_wkt),
+    }
+
+
+def write_characterisation(char: Characterisation, result: ExtractionResult, cloud: PointCloud,
+                           out_dir: str | Path, *, report: bool = True, exports: bool = True,
+                           duckdb: bool = True, title: str = "") -> dict[str, Path]:
+    """Tables (Parquet), report.html, exports and a DuckDB file of views over the tables,
+    written through a temporary folder: a failed run adds nothing to `out_dir`."""
+    from aras.exports import duckdb_views
+    from aras.outputs import write_parquet
+
+    out_dir = Path(out_dir)
+    meta = {"aras.characterise": str(char.params), "aras.source": str(cloud.source or "")}
+    with atomic_dir(out_dir) as tmp:
+        for name, df in char.tables().items():
+            write_parquet(df, tmp / f"{name}.parquet", meta)
+        if report:
+            write_report(tmp / "report.html", char.summary, result.joints, result.sets,
+                         result.spacing_values, char.blocks, char.terzaghi,
+                         title or f"ARAS: {Path(cloud.source).name if cloud.source else 'survey'}")
+        if exports:
+            write_exports(tmp, char, cloud.xyz, result.point_class, result.point_joint_id,
+                          result.point_set_id, result.joints, result.sets, cloud.rgb, cloud.crs_wkt)
+        if duckdb:
+            for name in ("sets", "joints", "spacing"):
+                write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
+        names = sorted(p.name for p in tmp.iterdir())
+    if duckdb:
+        duckdb_views(out_dir / "aras.duckdb", out_dir)
+        names.append("aras.duckdb")
+    return {n: out_dir / n for n in sorted(names)}
+
+
+def format_summary(char: Characterisation) -> str:
+    """The ISRM summary a person reads in a terminal or the Dagster UI (markdown)."""
+    sv = char.summary.survey.iloc[0]
+    lines = [f"{int(sv.n_sets)} sets ({sv.number_of_sets}); block {sv.block_volume_m3:.3g} m3 "
+             f"({sv.block_size_class}, {sv.block_shape}, sets {sv.block_sets})", "",
+             "| set | dip/dip dir | spacing FP m | Terzaghi m | class | trace m | persistence | JRC |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in char.summary.sets.itertuples():
+        lines.append(f"| {r.set_id} | {r.dip_deg:4.1f}/{r.dip_direction_deg:05.1f} | "
+                     f"{r.spacing_fp_mean_m:.2f} | {r.spacing_terzaghi_m:.2f} | {r.spacing_class} | "
+                     f"{r.trace_length_median_m:.2f} | {r.persistence_class} | {r.jrc_median:.1f} |")
+    return "\n".join(lines)

@@ -1,0 +1,90 @@
+"""`aras characterise CLOUD --out DIR`: persistence, roughness, block size, the ISRM summary
+and the exports (Dips, CloudCompare, GeoPackage, DuckDB), after extracting the joints."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+from aras.characterise import CharacteriseParams, characterise, format_summary, write_characterisation
+from aras.commands.progress import ProgressBar
+from aras.errors import ArasError
+from aras.io import read_cloud
+from aras.labelling import make_labeller
+from aras.persistence import PersistenceParams
+from aras.pipeline import ExtractParams, extract_joints
+from aras.roughness import RoughnessParams
+
+HELP = "describe the rock mass: persistence, roughness, block size, ISRM summary and exports"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "characterise", help=HELP,
+        description=HELP + ". Extracts the joints as `aras extract` does, then writes into DIR: "
+        "persistence, roughness, spacing_terzaghi, blocks, isrm_sets, isrm_survey (+ the "
+        "_sets tables) as Parquet, report.html, dips_planes.csv, dips_sets.csv, "
+        "cloudcompare.las, joint_outlines.gpkg and aras.duckdb (views over the Parquet).")
+    p.add_argument("cloud", type=Path, help="the survey's point cloud")
+    p.add_argument("--out", type=Path, required=True, help="output folder (created)")
+    p.add_argument("--labeller", choices=["geometric", "pointnet"], default=None,
+                   help="joint / non-joint labeller (default: pointnet when its weights exist)")
+    p.add_argument("--weights", type=Path, default=None, help="PointNet weights file")
+    p.add_argument("--sample-interval", type=float, default=RoughnessParams.sample_m,
+                   help="roughness profile sampling interval, m (default %(default)s)")
+    p.add_argument("--profile-width", type=float, default=RoughnessParams.strip_m,
+                   help="roughness profile strip width, m (0: the sampling interval)")
+    p.add_argument("--no-noise-correction", action="store_true",
+                   help="do not subtract the point-noise term from Z2")
+    p.add_argument("--coplanar-gap", type=float, default=PersistenceParams.coplanar_gap_m,
+                   help="exposures within this distance of each other's plane merge, m")
+    p.add_argument("--coplanar-angle", type=float, default=PersistenceParams.coplanar_angle_deg,
+                   help="... and with normals within this angle, degrees")
+    p.add_argument("--outline", choices=["concave", "convex"], default=PersistenceParams.outline,
+                   help="joint outline (area, GeoPackage): concave (exposed surface) or convex hull")
+    p.add_argument("--scan-azimuth", type=float, default=None,
+                   help="Terzaghi scanline azimuth, degrees (default: the face's strike)")
+    p.add_argument("--scan-plunge", type=float, default=0.0, help="scanline plunge, degrees")
+    p.add_argument("--no-report", action="store_true", help="skip report.html")
+    p.add_argument("--no-exports", action="store_true",
+                   help="skip the Dips CSVs, cloudcompare.las and joint_outlines.gpkg")
+    p.add_argument("--no-duckdb", action="store_true", help="skip aras.duckdb")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    defaults = ExtractParams()
+    for f in fields(ExtractParams):
+        flag = "--" + f.name.replace("_", "-")
+        p.add_argument(flag, type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name),
+                       help=f"extraction (see aras extract; default {getattr(defaults, f.name)})")
+    p.set_defaults(func=run)
+
+
+def params_from_args(args: argparse.Namespace) -> CharacteriseParams:
+    if args.sample_interval <= 0 or args.profile_width < 0:
+        raise ArasError("--sample-interval must be > 0 and --profile-width >= 0")
+    return CharacteriseParams(
+        persistence=PersistenceParams(coplanar_gap_m=args.coplanar_gap,
+                                      coplanar_angle_deg=args.coplanar_angle, outline=args.outline),
+        roughness=RoughnessParams(sample_m=args.sample_interval, strip_m=args.profile_width,
+                                  noise_correction=not args.no_noise_correction),
+        scan_azimuth_deg=args.scan_azimuth, scan_plunge_deg=args.scan_plunge)
+
+
+def run(args: argparse.Namespace) -> int:
+    char_params = params_from_args(args)
+    params = ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
+    cloud = read_cloud(args.cloud)
+    labeller = make_labeller(args.labeller, args.weights)
+    bar = None if args.quiet else ProgressBar(len(cloud))
+    result = extract_joints(cloud, params, labeller, progress=bar)
+    if bar is not None:
+        bar.close()
+    char = characterise(result, cloud, char_params)
+    written = write_characterisation(char, result, cloud, args.out, report=not args.no_report,
+                                     exports=not args.no_exports, duckdb=not args.no_duckdb)
+    print(f"{args.cloud}: {len(cloud):,} points, {len(result.joints)} joints, "
+          f"{len(char.persistence.planes)} planes after merging coplanar exposures")
+    print(format_summary(char))
+    print(f"wrote {', '.join(sorted(written))} to {args.out}", file=sys.stderr)
+    return 0

@@ -1,0 +1,244 @@
+"""Exports for the tools engineers use: Rocscience Dips, CloudCompare, GIS, DuckDB.
+
+- Dips: CSV of planes (Dip, Dip Direction, Set) and of set means; sets numbered from 1 as
+  Dips numbers them, a plane in no set has an empty Set.
+- CloudCompare: LAS 1.4 with the classification and scalar fields (extra bytes) joint_id,
+  set_id, dip, dip_direction per point (NaN orientation off joints: CloudCompare hides NaN).
+- GIS: a GeoPackage (OGC 12-128r18, version 1.4) of joint outlines as MultiPolygon Z in the
+  survey's coordinates, written with sqlite3 to the spec (GeoPackage binary header with an
+  XYZ envelope + ISO WKB), so GDAL, QGIS, pyogrio or fiona read it without GDAL at write time.
+- DuckDB: a database file of views over Parquet (hive partitions `survey=<id>` become a
+  VARCHAR `survey` column), so the warehouse is queried in SQL without copying it.
+"""
+
+from __future__ import annotations
+
+import csv
+import sqlite3
+import struct
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from aras.atomic import atomic_path
+from aras.lasout import write_las
+
+GPKG_APPLICATION_ID = 0x47504B47  # "GPKG"
+GPKG_USER_VERSION = 10400  # 1.4.0
+WGS84_WKT = ('GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563,'
+             'AUTHORITY["EPSG","7030"]],AUTHORITY["EPSG","6326"]],PRIMEM["Greenwich",0,'
+             'AUTHORITY["EPSG","8901"]],UNIT["degree",0.0174532925199433,AUTHORITY["EPSG","9122"]],'
+             'AUTHORITY["EPSG","4326"]]')
+CUSTOM_SRS_ID = 100000
+
+
+def _set_label(set_id: int) -> str:
+    return "" if set_id < 0 else str(int(set_id) + 1)
+
+
+def write_dips_csv(path: str | Path, joints: pd.DataFrame,
+                   persistence: pd.DataFrame | None = None) -> Path:
+    """Planes for Dips: one row per joint with Dip, Dip Direction and Set (1-based).
+
+    Extra columns (position, points, area, trace length) import as Dips' extra columns.
+    """
+    trace = {}
+    if persistence is not None and len(persistence):
+        for r in persistence.itertuples():
+            for j in str(r.joint_ids).split(","):
+                if j:
+                    trace[int(j)] = float(r.trace_length_m)
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["ID", "Dip", "Dip Direction", "Set", "Quantity", "X", "Y", "Z", "Points",
+                    "Area m2", "Trace Length m"])
+        for r in joints.itertuples():
+            w.writerow([int(r.joint_id), f"{r.dip_deg:.1f}", f"{r.dip_direction_deg:.1f}",
+                        _set_label(r.set_id), 1, f"{r.centroid_x:.3f}", f"{r.centroid_y:.3f}",
+                        f"{r.centroid_z:.3f}", int(r.n_points), f"{r.area_m2:.3f}",
+                        f"{trace[int(r.joint_id)]:.3f}" if int(r.joint_id) in trace else ""])
+    return Path(path)
+
+
+def write_dips_sets_csv(path: str | Path, sets: pd.DataFrame) -> Path:
+    """Set means for Dips (its Set Window): Set, Dip, Dip Direction, Fisher K, joints."""
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["Set", "Dip", "Dip Direction", "Fisher K", "Alpha95", "Joints"])
+        for r in sets.itertuples():
+            w.writerow([_set_label(r.set_id), f"{r.dip_deg:.1f}", f"{r.dip_direction_deg:.1f}",
+                        f"{r.fisher_k:.1f}", f"{r.alpha95_deg:.2f}", int(r.n_joints)])
+    return Path(path)
+
+
+def write_cloudcompare_las(path: str | Path, xyz: NDArray, point_class: NDArray,
+                           point_joint: NDArray, point_set: NDArray, joints: pd.DataFrame,
+                           rgb: NDArray | None = None, crs_wkt: str | None = None) -> Path:
+    """The cloud with class, joint id, set id, dip and dip direction as scalar fields."""
+    jid = np.asarray(point_joint, dtype=np.int32)
+    on = jid >= 0
+    dip = np.full(len(jid), np.nan, dtype=np.float32)
+    ddir = np.full(len(jid), np.nan, dtype=np.float32)
+    lookup = joints.set_index("joint_id")
+    if len(lookup):
+        dip_of = np.full(int(lookup.index.max()) + 1, np.nan, dtype=np.float32)
+        dd_of = dip_of.copy()
+        dip_of[lookup.index.to_numpy()] = lookup["dip_deg"].to_numpy(np.float32)
+        dd_of[lookup.index.to_numpy()] = lookup["dip_direction_deg"].to_numpy(np.float32)
+        dip[on], ddir[on] = dip_of[jid[on]], dd_of[jid[on]]
+    return write_las(path, xyz, rgb=rgb, classification=np.asarray(point_class, dtype=np.uint8),
+                     extra={"joint_id": jid, "set_id": np.asarray(point_set, dtype=np.int32),
+                            "dip": dip, "dip_direction": ddir}, crs_wkt=crs_wkt)
+
+
+def _srs_row(crs_wkt: str | None) -> tuple[int, str, str, int, str]:
+    """(srs_id, name, organisation, code, definition) for the survey's CRS."""
+    if not crs_wkt:
+        return -1, "Undefined cartesian SRS", "NONE", -1, "undefined"
+    try:
+        from pyproj import CRS
+
+        crs = CRS.from_wkt(crs_wkt)
+        code = crs.to_epsg()
+        wkt1 = crs.to_wkt("WKT1_GDAL")
+        if code:
+            return int(code), crs.name, "EPSG", int(code), wkt1
+        return CUSTOM_SRS_ID, crs.name, "NONE", CUSTOM_SRS_ID, wkt1
+    except Exception:  # noqa: BLE001 - an unreadable CRS still gets the outlines written
+        return CUSTOM_SRS_ID, "survey CRS", "NONE", CUSTOM_SRS_ID, crs_wkt
+
+
+def gpkg_geometry(polygons: list[list[NDArray]], srs_id: int) -> bytes:
+    """GeoPackage binary: header (magic, version 0, little endian, XYZ envelope) + ISO WKB
+    MultiPolygon Z."""
+    import shapely
+
+    geom = shapely.MultiPolygon([shapely.Polygon(rings[0], rings[1:]) for rings in polygons])
+    wkb = shapely.to_wkb(geom, output_dimension=3, byte_order=1, flavor="iso")
+    pts = np.vstack([np.vstack(rings) for rings in polygons])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    flags = 0b0000_0101  # envelope [minx, maxx, miny, maxy, minz, maxz], little endian
+    header = b"GP" + struct.pack("<BBi6d", 0, flags, srs_id, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
+    return header + wkb
+
+
+def _sql_type(series: pd.Series) -> str:
+    if pd.api.types.is_bool_dtype(series):
+        return "BOOLEAN"
+    if pd.api.types.is_integer_dtype(series):
+        return "INTEGER"
+    if pd.api.types.is_float_dtype(series):
+        return "DOUBLE"
+    return "TEXT"
+
+
+def write_outlines_gpkg(path: str | Path, outlines: list[list[list[NDArray]]],
+                        attributes: pd.DataFrame, crs_wkt: str | None = None,
+                        layer: str = "joint_outlines") -> Path:
+    """One feature per plane with an outline: MultiPolygon Z and the attributes' columns."""
+    keep = [i for i, polys in enumerate(outlines) if polys]
+    attrs = attributes.iloc[keep].reset_index(drop=True)
+    srs_id, srs_name, org, code, definition = _srs_row(crs_wkt)
+    blobs = [gpkg_geometry(outlines[i], srs_id) for i in keep]
+    all_pts = [np.vstack([np.vstack(r) for r in outlines[i]]) for i in keep]
+    lo = np.min([p.min(axis=0) for p in all_pts], axis=0) if all_pts else np.zeros(3)
+    hi = np.max([p.max(axis=0) for p in all_pts], axis=0) if all_pts else np.zeros(3)
+    columns = [c for c in attrs.columns if c.lower() not in ("fid", "geom")]
+    with atomic_path(path) as tmp:
+        tmp.unlink()
+        con = sqlite3.connect(tmp)
+        try:
+            con.execute(f"PRAGMA application_id = {GPKG_APPLICATION_ID}")
+            con.execute(f"PRAGMA user_version = {GPKG_USER_VERSION}")
+            con.executescript("""
+                CREATE TABLE gpkg_spatial_ref_sys (srs_name TEXT NOT NULL,
+                  srs_id INTEGER NOT NULL PRIMARY KEY, organization TEXT NOT NULL,
+                  organization_coordsys_id INTEGER NOT NULL, definition TEXT NOT NULL,
+                  description TEXT);
+                CREATE TABLE gpkg_contents (table_name TEXT NOT NULL PRIMARY KEY,
+                  data_type TEXT NOT NULL, identifier TEXT UNIQUE, description TEXT DEFAULT '',
+                  last_change DATETIME NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ','now')),
+                  min_x DOUBLE, min_y DOUBLE, max_x DOUBLE, max_y DOUBLE, srs_id INTEGER,
+                  CONSTRAINT fk_gc_r_srs_id FOREIGN KEY (srs_id)
+                    REFERENCES gpkg_spatial_ref_sys(srs_id));
+                CREATE TABLE gpkg_geometry_columns (table_name TEXT NOT NULL,
+                  column_name TEXT NOT NULL, geometry_type_name TEXT NOT NULL,
+                  srs_id INTEGER NOT NULL, z TINYINT NOT NULL, m TINYINT NOT NULL,
+                  CONSTRAINT pk_geom_cols PRIMARY KEY (table_name, column_name),
+                  CONSTRAINT uk_gc_table_name UNIQUE (table_name),
+                  CONSTRAINT fk_gc_tn FOREIGN KEY (table_name) REFERENCES gpkg_contents(table_name),
+                  CONSTRAINT fk_gc_srs FOREIGN KEY (srs_id) REFERENCES gpkg_spatial_ref_sys (srs_id));
+            """)
+            srs = [("Undefined cartesian SRS", -1, "NONE", -1, "undefined",
+                    "undefined cartesian coordinate reference system"),
+                   ("Undefined geographic SRS", 0, "NONE", 0, "undefined",
+                    "undefined geographic coordinate reference system"),
+                   ("WGS 84 geodetic", 4326, "EPSG", 4326, WGS84_WKT, "longitude/latitude WGS 84")]
+            if srs_id not in (-1, 0, 4326):
+                srs.append((srs_name, srs_id, org, code, definition, "the survey's CRS"))
+            con.executemany("INSERT INTO gpkg_spatial_ref_sys VALUES (?, ?, ?, ?, ?, ?)", srs)
+            col_sql = "".join(f', "{c}" {_sql_type(attrs[c])}' for c in columns)
+            con.execute(f'CREATE TABLE "{layer}" (fid INTEGER PRIMARY KEY AUTOINCREMENT, '
+                        f'geom MULTIPOLYGON{col_sql})')
+            con.execute("INSERT INTO gpkg_contents (table_name, data_type, identifier, description, "
+                        "min_x, min_y, max_x, max_y, srs_id) VALUES (?, 'features', ?, ?, ?, ?, ?, ?, ?)",
+                        (layer, layer, "joint outlines in 3D (ARAS)", float(lo[0]), float(lo[1]),
+                         float(hi[0]), float(hi[1]), srs_id))
+            con.execute("INSERT INTO gpkg_geometry_columns VALUES (?, 'geom', 'MULTIPOLYGON', ?, 1, 0)",
+                        (layer, srs_id))
+            placeholders = ", ".join("?" * (len(columns) + 1))
+            names = ", ".join(["geom", *(f'"{c}"' for c in columns)])
+            rows = [(blob, *(_py(v) for v in rec)) for blob, rec in
+                    zip(blobs, attrs[columns].itertuples(index=False, name=None), strict=True)]
+            con.executemany(f'INSERT INTO "{layer}" ({names}) VALUES ({placeholders})', rows)
+            con.commit()
+        finally:
+            con.close()
+    return Path(path)
+
+
+def _py(value):
+    """numpy scalars to what sqlite3 stores."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def _q(path: Path) -> str:
+    return str(path.resolve()).replace("'", "''")
+
+
+def duckdb_views(db_path: str | Path, root: str | Path) -> list[str]:
+    """A DuckDB database of views over the Parquet under `root`; returns the view names.
+
+    A folder of hive partitions (`TABLE/survey=<id>/*.parquet`, the warehouse) becomes a view
+    `TABLE` with a `survey` column; a Parquet file directly in `root` (an `aras extract` or
+    `aras characterise` folder) becomes a view named after the file.
+    """
+    import duckdb
+
+    root = Path(root)
+    statements = {}
+    for table in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        parts = [d for d in table.iterdir() if d.is_dir() and "=" in d.name and any(d.glob("*.parquet"))]
+        if parts:
+            key = parts[0].name.split("=", 1)[0]
+            statements[table.name] = (
+                f"SELECT * FROM read_parquet('{_q(table)}/*/*.parquet', hive_partitioning = true, "
+                f"union_by_name = true, hive_types = {{'{key}': VARCHAR}})")
+    for file in sorted(root.glob("*.parquet")):
+        statements.setdefault(file.stem, f"SELECT * FROM read_parquet('{_q(file)}')")
+    db_path = Path(db_path)
+    with atomic_path(db_path) as tmp:
+        tmp.unlink()
+        con = duckdb.connect(str(tmp))
+        try:
+            for name, select in statements.items():
+                con.execute(f'CREATE OR REPLACE VIEW "{name}" AS {select}')
+        finally:
+            con.close()
+    return list(statements)

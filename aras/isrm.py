@@ -1,0 +1,238 @@
+"""An ISRM-style description of a survey's rock mass, and its report (HTML, plots inline).
+
+Per set: orientation, spacing (set normal and Terzaghi-corrected scanline), persistence,
+roughness; per survey: number of sets and block size. Descriptive terms follow ISRM (1978)
+"Suggested methods for the quantitative description of discontinuities in rock masses" and
+Palmstrom's block size classes. The report is one self-contained HTML file: a stereonet, a
+rose diagram of strikes and the spacing densities are PNGs embedded as data URIs, so it can
+be mailed or opened offline.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from aras.atomic import atomic_path
+
+SPACING_CLASSES = [(0.02, "extremely close"), (0.06, "very close"), (0.2, "close"),
+                   (0.6, "moderate"), (2.0, "wide"), (6.0, "very wide"), (np.inf, "extremely wide")]
+PERSISTENCE_CLASSES = [(1.0, "very low"), (3.0, "low"), (10.0, "medium"), (20.0, "high"),
+                       (np.inf, "very high")]
+BLOCK_CLASSES = [(0.0002, "very small"), (0.01, "small"), (0.2, "moderate"), (10.0, "large"),
+                 (np.inf, "very large")]
+RANDOM_FRACTION = 0.1  # unassigned joints above this fraction make "plus random" joints
+
+SET_COLUMNS = ["set_id", "dip_deg", "dip_direction_deg", "fisher_k", "alpha95_deg", "n_joints",
+               "spacing_fp_mean_m", "spacing_np_mean_m", "spacing_terzaghi_m", "spacing_class",
+               "trace_length_median_m", "strike_extent_median_m", "dip_extent_median_m",
+               "persistence_class", "jrc_median", "jrc_dip_median", "jrc_strike_median",
+               "asperity_rms_median_m"]
+SURVEY_COLUMNS = ["n_sets", "n_joints", "unassigned_joints", "number_of_sets", "block_sets",
+                  "block_volume_m3", "block_size_class", "block_shape", "roughness_sample_m",
+                  "scan_azimuth_deg"]
+
+
+def classify(value: float, classes: list[tuple[float, str]]) -> str:
+    """The ISRM term of a value (upper bounds in ascending order)."""
+    if value is None or not np.isfinite(value):
+        return "not measured"
+    return next(name for bound, name in classes if value < bound)
+
+
+def number_of_sets_term(n_sets: int, n_joints: int, unassigned: int) -> str:
+    """ISRM (1978) rock mass classes I to VIII by the number of sets (IX, crushed, needs eyes)."""
+    random = n_joints > 0 and unassigned / n_joints > RANDOM_FRACTION
+    if n_sets == 0:
+        return "I: massive, occasional random joints" if n_joints else "I: massive"
+    if n_sets >= 4:
+        return "VIII: four or more sets"
+    roman = {(1, False): "II", (1, True): "III", (2, False): "IV", (2, True): "V",
+             (3, False): "VI", (3, True): "VII"}[(n_sets, random)]
+    words = {1: "one set", 2: "two sets", 3: "three sets"}[n_sets]
+    return f"{roman}: {words}{' plus random joints' if random else ''}"
+
+
+@dataclass
+class IsrmSummary:
+    sets: pd.DataFrame  # SET_COLUMNS
+    survey: pd.DataFrame  # SURVEY_COLUMNS, one row
+
+
+def _by_set(df: pd.DataFrame | None, column: str) -> dict[int, float]:
+    if df is None or df.empty or column not in df:
+        return {}
+    return {int(k): float(v) for k, v in df.set_index("set_id")[column].items()}
+
+
+def isrm_summary(joints: pd.DataFrame, sets: pd.DataFrame, spacing: pd.DataFrame,
+                 persistence_sets: pd.DataFrame | None = None,
+                 roughness_sets: pd.DataFrame | None = None, terzaghi: pd.DataFrame | None = None,
+                 blocks: pd.DataFrame | None = None, roughness_sample_m: float = np.nan) -> IsrmSummary:
+    """Collect the per-set parameters and name them in ISRM terms."""
+    fp = spacing[spacing["kind"] == "FP"] if len(spacing) else spacing
+    np_ = spacing[spacing["kind"] == "NP"] if len(spacing) else spacing
+    fp_mean, np_mean = _by_set(fp, "mean_m"), _by_set(np_, "mean_m")
+    terz = _by_set(terzaghi, "corrected_mean_m")
+    trace = _by_set(persistence_sets, "trace_length_median_m")
+    strike = _by_set(persistence_sets, "strike_extent_median_m")
+    dip_ext = _by_set(persistence_sets, "dip_extent_median_m")
+    jrc, jrc_dip = _by_set(roughness_sets, "jrc_median"), _by_set(roughness_sets, "jrc_dip_median")
+    jrc_strike = _by_set(roughness_sets, "jrc_strike_median")
+    rms = _by_set(roughness_sets, "asperity_rms_median_m")
+    rows = []
+    for r in sets.itertuples():
+        s = int(r.set_id)
+        spacing_best = terz.get(s, np.nan)
+        spacing_best = spacing_best if np.isfinite(spacing_best) else fp_mean.get(s, np.nan)
+        rows.append({
+            "set_id": s, "dip_deg": r.dip_deg, "dip_direction_deg": r.dip_direction_deg,
+            "fisher_k": r.fisher_k, "alpha95_deg": r.alpha95_deg, "n_joints": int(r.n_joints),
+            "spacing_fp_mean_m": fp_mean.get(s, np.nan), "spacing_np_mean_m": np_mean.get(s, np.nan),
+            "spacing_terzaghi_m": terz.get(s, np.nan),
+            "spacing_class": classify(spacing_best, SPACING_CLASSES),
+            "trace_length_median_m": trace.get(s, np.nan),
+            "strike_extent_median_m": strike.get(s, np.nan),
+            "dip_extent_median_m": dip_ext.get(s, np.nan),
+            "persistence_class": classify(trace.get(s, np.nan), PERSISTENCE_CLASSES),
+            "jrc_median": jrc.get(s, np.nan), "jrc_dip_median": jrc_dip.get(s, np.nan),
+            "jrc_strike_median": jrc_strike.get(s, np.nan),
+            "asperity_rms_median_m": rms.get(s, np.nan),
+        })
+    set_table = pd.DataFrame(rows, columns=SET_COLUMNS)
+    set_table["set_id"] = set_table["set_id"].astype(np.int32)
+    unassigned = int((joints["set_id"] < 0).sum())
+    principal = blocks[blocks["principal"]] if blocks is not None and len(blocks) else None
+    has_block = principal is not None and len(principal)
+    volume = float(principal["volume_m3"].iloc[0]) if has_block else np.nan
+    survey = pd.DataFrame([{
+        "n_sets": len(sets), "n_joints": len(joints), "unassigned_joints": unassigned,
+        "number_of_sets": number_of_sets_term(len(sets), len(joints), unassigned),
+        "block_sets": (",".join(str(int(principal[c].iloc[0])) for c in ("set_a", "set_b", "set_c"))
+                       if has_block else ""),
+        "block_volume_m3": volume, "block_size_class": classify(volume, BLOCK_CLASSES),
+        "block_shape": str(principal["shape"].iloc[0]) if has_block else "not measured",
+        "roughness_sample_m": float(roughness_sample_m),
+        "scan_azimuth_deg": float(terzaghi["scan_azimuth_deg"].iloc[0])
+        if terzaghi is not None and len(terzaghi) else np.nan,
+    }], columns=SURVEY_COLUMNS)
+    return IsrmSummary(set_table, survey)
+
+
+def _png(fig) -> str:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def rose_png(joints: pd.DataFrame, title: str = "") -> str:
+    """Rose diagram of joint strikes (both ends, 10 degree petals, weighted by points)."""
+    import matplotlib.pyplot as plt
+
+    strike = (joints["dip_direction_deg"].to_numpy(float) - 90.0) % 180.0
+    w = joints["n_points"].to_numpy(float)
+    bins = np.arange(0, 361, 10)
+    counts, _ = np.histogram(np.concatenate([strike, strike + 180.0]), bins=bins,
+                             weights=np.concatenate([w, w]))
+    fig = plt.figure(figsize=(4.5, 4.5))
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    ax.bar(np.radians(bins[:-1] + 5), counts, width=np.radians(10), color="0.55", edgecolor="black",
+           linewidth=0.4)
+    ax.set_yticklabels([])
+    ax.set_title(title or "strikes (weighted by points)", fontsize=9)
+    return _png(fig)
+
+
+def stereonet_png(joints: pd.DataFrame, sets: pd.DataFrame, title: str = "") -> str:
+    import matplotlib.pyplot as plt
+
+    from aras.stereonet import draw_stereonet
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    draw_stereonet(ax, joints[["normal_x", "normal_y", "normal_z"]].to_numpy(float),
+                   joints["set_id"].to_numpy(), sets[["normal_x", "normal_y", "normal_z"]].to_numpy(float),
+                   joints["n_points"].to_numpy(float), title)
+    return _png(fig)
+
+
+def spacing_png(spacing_values: dict[tuple[int, str], NDArray], kind: str = "FP") -> str:
+    """Kernel density (and histogram) of the spacings of each set."""
+    import matplotlib.pyplot as plt
+
+    from aras.spacing import kde_curve
+
+    keys = sorted(k for k in spacing_values if k[1] == kind and len(spacing_values[k]))
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    colours = plt.get_cmap("tab10")
+    for set_id, _ in keys:
+        v = np.asarray(spacing_values[(set_id, kind)], dtype=float)
+        grid, dens = kde_curve(v)
+        ax.plot(grid, dens, color=colours(set_id % 10), label=f"set {set_id} (n={len(v)})")
+        ax.hist(v, bins=min(12, max(3, len(v))), density=True, alpha=0.2, color=colours(set_id % 10))
+    ax.set_xlabel(f"{kind} spacing along the set normal, m")
+    ax.set_ylabel("density")
+    if keys:
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no set has two planes", ha="center", transform=ax.transAxes)
+    return _png(fig)
+
+
+def _table(df: pd.DataFrame) -> str:
+    return df.to_html(index=False, float_format=lambda v: f"{v:.3g}", border=0, classes="t",
+                      na_rep="-")
+
+
+def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
+                spacing_values: dict[tuple[int, str], NDArray], blocks: pd.DataFrame | None = None,
+                terzaghi: pd.DataFrame | None = None, title: str = "ARAS survey") -> str:
+    """The report as one HTML document with its plots inline."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    sv = summary.survey.iloc[0]
+    img = '<img alt="{0}" src="data:image/png;base64,{1}">'
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'>",
+        f"<title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em}}"
+        "table.t{border-collapse:collapse;font-size:12px}table.t td,table.t th{border:1px solid #ccc;"
+        "padding:3px 6px}.plots img{max-width:32%;vertical-align:top}</style></head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+        f"<p>{int(sv.n_sets)} sets ({html.escape(str(sv.number_of_sets))}), {int(sv.n_joints)} joints "
+        f"({int(sv.unassigned_joints)} in no set). Block volume {sv.block_volume_m3:.3g} m&sup3; "
+        f"({html.escape(str(sv.block_size_class))}, {html.escape(str(sv.block_shape))}, sets "
+        f"{html.escape(str(sv.block_sets))}). Roughness sampled every {sv.roughness_sample_m:g} m.</p>",
+        "<h2>Sets (ISRM)</h2>", _table(summary.sets),
+        "<h2>Plots</h2><div class='plots'>",
+        img.format("stereonet", stereonet_png(joints, sets, "poles, lower hemisphere")),
+        img.format("rose diagram", rose_png(joints)),
+        img.format("spacing density", spacing_png(spacing_values)), "</div>",
+    ]
+    if terzaghi is not None and len(terzaghi):
+        parts += ["<h2>Spacing along the scanline (Terzaghi)</h2>", _table(terzaghi)]
+    if blocks is not None and len(blocks):
+        parts += ["<h2>Blocks (Cai et al. 2004), each combination of three sets</h2>", _table(blocks)]
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def write_report(path: str | Path, summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
+                 spacing_values: dict[tuple[int, str], NDArray], blocks: pd.DataFrame | None = None,
+                 terzaghi: pd.DataFrame | None = None, title: str = "ARAS survey") -> Path:
+    """Write the HTML report atomically."""
+    text = report_html(summary, joints, sets, spacing_values, blocks, terzaghi, title)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)

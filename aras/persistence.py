@@ -1,0 +1,260 @@
+"""Persistence of joints: how far each discontinuity extends in its own plane (ISRM).
+
+Exposures of one plane (coplanar clusters of one set) are merged first, since a plane broken
+by a rock bridge or a bush is one discontinuity. Each merged plane's points are taken into
+plane coordinates (u along strike, v down dip, `aras.orientation.plane_basis`) and measured:
+extent along strike and along dip (ranges of u and v), convex-hull area and the area of its
+concave outline (Delaunay triangles whose edges are no longer than a few point spacings: the
+surface actually exposed, gaps between exposures excluded).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+from scipy.spatial import ConvexHull, Delaunay, cKDTree
+
+from aras.orientation import axial_mean, dip_and_direction, plane_basis
+from aras.planes import coplanar_groups
+
+PLANE_COLUMNS = ["plane_id", "set_id", "joint_ids", "n_joints", "n_points", "dip_deg",
+                 "dip_direction_deg", "normal_x", "normal_y", "normal_z", "d", "strike_extent_m",
+                 "dip_extent_m", "trace_length_m", "area_convex_m2", "area_m2", "outline"]
+SET_STAT_COLUMNS = ["set_id", "n_planes", "strike_extent_mean_m", "strike_extent_median_m",
+                    "strike_extent_max_m", "dip_extent_mean_m", "dip_extent_median_m",
+                    "dip_extent_max_m", "trace_length_median_m", "trace_length_max_m",
+                    "area_mean_m2", "area_median_m2", "area_total_m2"]
+
+
+@dataclass
+class PersistenceParams:
+    """Tunables of the measurement, recorded with its results."""
+
+    coplanar_gap_m: float = 0.1  # centroid of one exposure within this of the other's plane
+    coplanar_angle_deg: float = 5.0  # and normals within this angle
+    outline: str = "concave"  # the outline exported and its area in `area_m2`: concave | convex
+    edge_spacings: float = 2.0  # concave outline: longest edge kept, x the median triangle's
+    min_points: int = 3
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Persistence:
+    planes: pd.DataFrame  # PLANE_COLUMNS; normal and d in the input's coordinates
+    sets: pd.DataFrame  # SET_STAT_COLUMNS
+    joint_plane: NDArray[np.int64]  # merged plane id of each joint
+    outlines: list[NDArray[np.float64]] = field(default_factory=list)  # per plane: rings, 3D
+
+
+def plane_uv(points: NDArray, normal: NDArray) -> NDArray[np.float64]:
+    """Points in plane coordinates: u along strike, v down dip (metres)."""
+    strike, dip_vec = plane_basis(normal)
+    return np.column_stack([points @ strike, points @ dip_vec])
+
+
+def concave_triangles(uv: NDArray, edge_spacings: float) -> tuple[NDArray, NDArray, float]:
+    """Delaunay triangles of the points whose longest edge is at most `edge_spacings` times
+    the median longest edge; returns triangles (vertex indices), their areas and the longest
+    edge allowed.
+
+    The scale is the median triangle's longest edge, not the nearest-neighbour spacing: a
+    joint seen at a grazing angle is sampled far more sparsely along one direction than the
+    other, and a nearest-neighbour scale would cut its surface into strips.
+    """
+    if len(uv) < 3 or np.ptp(uv, axis=0).min() <= 0:
+        return np.empty((0, 3), dtype=np.int64), np.empty(0), 0.0
+    try:
+        tri = Delaunay(uv).simplices
+    except Exception:  # noqa: BLE001 - collinear points have no triangles
+        return np.empty((0, 3), dtype=np.int64), np.empty(0), 0.0
+    a, b, c = uv[tri[:, 0]], uv[tri[:, 1]], uv[tri[:, 2]]
+    longest = np.max(np.stack([np.linalg.norm(a - b, axis=1), np.linalg.norm(b - c, axis=1),
+                               np.linalg.norm(c - a, axis=1)]), axis=0)
+    max_edge = edge_spacings * float(np.median(longest))
+    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    area = 0.5 * np.abs(cross)
+    keep = (longest <= max_edge) & (area > 1e-12 * max_edge**2)
+    return tri[keep], area[keep], max_edge
+
+
+def convex_outline(uv: NDArray) -> tuple[NDArray, float]:
+    """The convex hull ring (closed) and its area."""
+    if len(uv) < 3 or np.ptp(uv, axis=0).min() <= 0:
+        return uv[:0], 0.0
+    try:
+        hull = ConvexHull(uv)
+    except Exception:  # noqa: BLE001 - degenerate (collinear) points
+        return uv[:0], 0.0
+    ring = uv[hull.vertices]
+    return np.vstack([ring, ring[:1]]), float(hull.volume)
+
+
+def concave_outline(uv: NDArray, tri: NDArray) -> list[list[NDArray]]:
+    """The union of the kept triangles as polygons, each a list of closed rings (exterior
+    first, then holes), largest polygon first."""
+    import shapely
+
+    if len(tri) == 0:
+        return []
+    centre = uv.mean(axis=0)  # union near zero: fewer rounding overlaps at UTM magnitudes
+    polys = shapely.polygons(uv[tri] - centre)
+    try:
+        merged = shapely.coverage_union_all(polys)
+    except shapely.errors.GEOSException:  # slivers that overlap by rounding: the general union
+        merged = shapely.union_all(polys, grid_size=1e-6)
+    parts = list(getattr(merged, "geoms", [merged]))
+    parts.sort(key=lambda g: -g.area)
+    return [[np.asarray(p.exterior.coords) + centre] + [np.asarray(r.coords) + centre for r in p.interiors]
+            for p in parts if not p.is_empty and p.geom_type == "Polygon"]
+
+
+def to_3d(rings_uv: NDArray, normal: NDArray, d_local: float, origin: NDArray) -> NDArray:
+    """Plane coordinates back to the input's coordinates: p = u s + v t - d n + origin."""
+    strike, dip_vec = plane_basis(normal)
+    return (rings_uv[:, :1] * strike + rings_uv[:, 1:2] * dip_vec - d_local * normal) + origin
+
+
+@dataclass
+class Outline:
+    strike_extent_m: float
+    dip_extent_m: float
+    area_convex_m2: float
+    area_m2: float  # of the chosen outline
+    polygons: list[list[NDArray]]  # in plane coordinates
+
+
+def measure_outline(points: NDArray, normal: NDArray, params: PersistenceParams) -> Outline:
+    """Extents, areas and outline of one surface's points on the plane with this normal."""
+    if params.outline not in ("concave", "convex"):
+        raise ValueError(f"unknown outline '{params.outline}' (concave or convex)")
+    uv = plane_uv(points, normal)
+    extent = np.ptp(uv, axis=0) if len(uv) else np.zeros(2)
+    ring, area_convex = convex_outline(uv)
+    tri, tri_area, _ = concave_triangles(uv, params.edge_spacings)
+    if params.outline == "concave" and len(tri):
+        polys, area = concave_outline(uv, tri), float(tri_area.sum())
+    else:
+        polys, area = ([[ring]] if len(ring) else []), area_convex
+    return Outline(float(extent[0]), float(extent[1]), area_convex, area, polys)
+
+
+def connected_exposures(uv: NDArray, max_gap_m: float, min_points: int) -> NDArray[np.bool_]:
+    """Points in patches of at least `min_points` whose points are within `max_gap_m` of a
+    neighbour: a surface's fragments too small to be found as joints are dropped."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(uv) == 0:
+        return np.zeros(0, dtype=bool)
+    pairs = cKDTree(uv).query_pairs(max_gap_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(uv), len(uv)))
+    _, labels = connected_components(graph, directed=False)
+    return np.bincount(labels)[labels] >= min_points
+
+
+def merge_coplanar(normals: NDArray, d_local: NDArray, centroids: NDArray, set_ids: NDArray,
+                   params: PersistenceParams) -> NDArray[np.int64]:
+    """Merged-plane id per joint: coplanar clusters within one set; unassigned joints alone."""
+    groups = np.full(len(normals), -1, dtype=np.int64)
+    if len(normals) == 0:
+        return groups
+    offset = 0
+    for s in np.unique(set_ids):
+        idx = np.flatnonzero(set_ids == s)
+        if s < 0:
+            groups[idx] = offset + np.arange(len(idx))
+            offset += len(idx)
+            continue
+        g = coplanar_groups(normals[idx], d_local[idx], centroids[idx],
+                            max_gap_m=params.coplanar_gap_m, max_angle_deg=params.coplanar_angle_deg)
+        groups[idx] = offset + g
+        offset += int(g.max()) + 1
+    _, dense = np.unique(groups, return_inverse=True)  # ids in order of first joint
+    order = np.unique(dense, return_index=True)[1]
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[np.argsort(order)] = np.arange(len(order))
+    return rank[dense]
+
+
+def joint_arrays(joints: pd.DataFrame, origin: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """Normals, plane offsets and centroids of the joints table in local coordinates."""
+    normals = joints[["normal_x", "normal_y", "normal_z"]].to_numpy(dtype=float)
+    d_local = joints["d"].to_numpy(dtype=float) + normals @ origin
+    centroids = joints[["centroid_x", "centroid_y", "centroid_z"]].to_numpy(dtype=float) - origin
+    return normals, d_local, centroids
+
+
+def points_by_joint(point_joint: NDArray, n_joints: int) -> list[NDArray[np.int64]]:
+    """Indices of the points of each joint, in one sort."""
+    order = np.argsort(point_joint, kind="stable")
+    bounds = np.searchsorted(point_joint[order], np.arange(n_joints + 1))
+    return [order[bounds[j]:bounds[j + 1]] for j in range(n_joints)]
+
+
+def measure_persistence(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame,
+                        origin: NDArray | None = None,
+                        params: PersistenceParams | None = None) -> Persistence:
+    """Extent and area of every merged joint plane, and their statistics per set.
+
+    `xyz` are the input's points, `point_joint` the joint id of each (-1 none), `joints` the
+    joints table (normals and d in the input's coordinates).
+    """
+    params = params or PersistenceParams()
+    origin = np.floor(xyz.min(axis=0)) if origin is None else np.asarray(origin, dtype=float)
+    local = xyz - origin
+    normals, d_local, centroids = joint_arrays(joints, origin)
+    set_ids = joints["set_id"].to_numpy(dtype=np.int64)
+    weights = joints["n_points"].to_numpy(dtype=float)
+    joint_plane = merge_coplanar(normals, d_local, centroids, set_ids, params)
+    members = points_by_joint(point_joint, len(joints))
+    rows, outlines = [], []
+    for p in range(int(joint_plane.max()) + 1 if len(joint_plane) else 0):
+        jids = np.flatnonzero(joint_plane == p)
+        idx = np.concatenate([members[j] for j in jids])
+        normal = axial_mean(normals[jids], weights[jids])
+        pts = local[idx]
+        d_p = float(-np.mean(pts @ normal)) if len(pts) else float(np.mean(d_local[jids]))
+        m = measure_outline(pts, normal, params)
+        outlines.append([[to_3d(r, normal, d_p, origin) for r in poly] for poly in m.polygons])
+        extent = np.array([m.strike_extent_m, m.dip_extent_m])
+        area, area_convex = m.area_m2, m.area_convex_m2
+        dip, dd = dip_and_direction(normal)
+        rows.append({
+            "plane_id": p, "set_id": int(set_ids[jids[0]]),
+            "joint_ids": ",".join(str(j) for j in jids), "n_joints": len(jids),
+            "n_points": len(idx), "dip_deg": float(dip), "dip_direction_deg": float(dd),
+            "normal_x": normal[0], "normal_y": normal[1], "normal_z": normal[2],
+            "d": d_p - float(normal @ origin), "strike_extent_m": float(extent[0]),
+            "dip_extent_m": float(extent[1]), "trace_length_m": float(extent.max()),
+            "area_convex_m2": area_convex, "area_m2": area, "outline": params.outline,
+        })
+    planes = pd.DataFrame(rows, columns=PLANE_COLUMNS)
+    return Persistence(planes, set_statistics(planes), joint_plane, outlines)
+
+
+def set_statistics(planes: pd.DataFrame) -> pd.DataFrame:
+    """Persistence per set: extents along strike and dip, trace length, area."""
+    rows = []
+    for s, g in planes[planes["set_id"] >= 0].groupby("set_id"):
+        rows.append({
+            "set_id": int(s), "n_planes": len(g),
+            "strike_extent_mean_m": g["strike_extent_m"].mean(),
+            "strike_extent_median_m": g["strike_extent_m"].median(),
+            "strike_extent_max_m": g["strike_extent_m"].max(),
+            "dip_extent_mean_m": g["dip_extent_m"].mean(),
+            "dip_extent_median_m": g["dip_extent_m"].median(),
+            "dip_extent_max_m": g["dip_extent_m"].max(),
+            "trace_length_median_m": g["trace_length_m"].median(),
+            "trace_length_max_m": g["trace_length_m"].max(),
+            "area_mean_m2": g["area_m2"].mean(), "area_median_m2": g["area_m2"].median(),
+            "area_total_m2": g["area_m2"].sum(),
+        })
+    out = pd.DataFrame(rows, columns=SET_STAT_COLUMNS)
+    out["set_id"] = out["set_id"].astype(np.int32)
+    out["n_planes"] = out["n_planes"].astype(np.int64)
+    return out

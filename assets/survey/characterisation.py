@@ -1,0 +1,120 @@
+"""Beyond orientation, per survey: persistence, roughness, block size, the ISRM summary and
+the exports (Dips, CloudCompare, GeoPackage, DuckDB views over the warehouse)."""
+
+
+from dagster import AssetExecutionContext, MaterializeResult, MetadataValue, asset
+
+from aras import isrm
+from aras.blocks import block_size as measure_block_size
+from aras.characterise import Characterisation, format_summary, write_exports
+from aras.exports import duckdb_views
+from aras.io import PointCloud
+from aras.isrm import IsrmSummary, write_report
+from aras.persistence import Persistence, PersistenceParams, measure_persistence
+from aras.pipeline import JointPlanes, JointSets
+from aras.roughness import Roughness, RoughnessParams, measure_roughness
+from assets.survey.common import survey_partitions
+from resources.survey import Warehouse
+
+GROUP = "characterisation"
+
+
+def _table_meta(path, df) -> dict:
+    return {"path": MetadataValue.path(str(path)), "rows": len(df),
+            "preview": MetadataValue.md(df.head(20).to_markdown(index=False))}
+
+
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
+def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
+                      joint_planes: JointPlanes, joint_sets: JointSets,
+                      warehouse: Warehouse) -> Persistence:
+    """`persistence` (one row per plane, coplanar exposures merged: extents along strike and
+    dip, convex and concave area) and `persistence_sets` tables."""
+    params = PersistenceParams()
+    pers = measure_persistence(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
+                               survey_cloud.origin, params)
+    survey = context.partition_key
+    warehouse.write("persistence", survey, pers.planes)
+    path = warehouse.write("persistence_sets", survey, pers.sets)
+    context.add_output_metadata({**_table_meta(path, pers.sets), "n_planes": len(pers.planes),
+                                 "params": MetadataValue.json(params.to_dict())})
+    return pers
+
+
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
+def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
+                    joint_planes: JointPlanes, joint_sets: JointSets,
+                    warehouse: Warehouse) -> Roughness:
+    """`roughness` (Z2, JRC along dip and strike, asperity amplitude per joint) and
+    `roughness_sets` tables; sampling interval in the metadata."""
+    params = RoughnessParams()
+    rough = measure_roughness(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
+                              survey_cloud.origin, params)
+    survey = context.partition_key
+    warehouse.write("roughness", survey, rough.joints)
+    path = warehouse.write("roughness_sets", survey, rough.sets)
+    context.add_output_metadata({**_table_meta(path, rough.sets), "sample_m": params.sample_m,
+                                 "params": MetadataValue.json(params.to_dict())})
+    return rough
+
+
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
+def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_sets: JointSets,
+               joint_persistence: Persistence, warehouse: Warehouse) -> dict:
+    """`spacing_terzaghi` (apparent and corrected spacing along the face-strike scanline) and
+    `blocks` (Cai et al. volume and shape for each combination of three sets)."""
+    terz, blocks = measure_block_size(joint_persistence.planes, joint_sets.sets, joint_sets.spacing,
+                                      survey_cloud.xyz, survey_cloud.origin)
+    survey = context.partition_key
+    warehouse.write("spacing_terzaghi", survey, terz)
+    path = warehouse.write("blocks", survey, blocks)
+    principal = blocks[blocks["principal"]]
+    context.add_output_metadata({
+        **_table_meta(path, blocks),
+        "block_volume_m3": float(principal["volume_m3"].iloc[0]) if len(principal) else float("nan"),
+        "terzaghi": MetadataValue.md(terz.to_markdown(index=False)),
+    })
+    return {"terzaghi": terz, "blocks": blocks}
+
+
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
+def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
+                       joint_persistence: Persistence, joint_roughness: Roughness, block_size: dict,
+                       warehouse: Warehouse) -> IsrmSummary:
+    """`isrm_sets` and `isrm_survey` tables, and report.html (stereonet, rose diagram,
+    spacing densities) in the survey's files."""
+    summary = isrm.isrm_summary(joint_sets.joints, joint_sets.sets, joint_sets.spacing,
+                           joint_persistence.sets, joint_roughness.sets, block_size["terzaghi"],
+                           block_size["blocks"], RoughnessParams().sample_m)
+    survey = context.partition_key
+    warehouse.write("isrm_sets", survey, summary.sets)
+    warehouse.write("isrm_survey", survey, summary.survey)
+    report = write_report(warehouse.files_dir(survey) / "report.html", summary, joint_sets.joints,
+                          joint_sets.sets, joint_sets.spacing_values, block_size["blocks"],
+                          block_size["terzaghi"], f"ARAS survey {survey}")
+    char = Characterisation(joint_persistence, joint_roughness, block_size["terzaghi"],
+                            block_size["blocks"], summary, {})
+    context.add_output_metadata({"report": MetadataValue.path(str(report)),
+                                 "summary": MetadataValue.md(format_summary(char))})
+    return summary
+
+
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
+def survey_exports(context: AssetExecutionContext, survey_cloud: PointCloud,
+                   joint_planes: JointPlanes, joint_sets: JointSets, joint_persistence: Persistence,
+                   joint_roughness: Roughness, block_size: dict, isrm_summary: IsrmSummary,
+                   warehouse: Warehouse) -> MaterializeResult:
+    """dips_planes.csv, dips_sets.csv, cloudcompare.las, joint_outlines.gpkg in the survey's
+    files, and `aras.duckdb` (views over every warehouse table) at the warehouse root."""
+    out = warehouse.files_dir(context.partition_key)
+    char = Characterisation(joint_persistence, joint_roughness, block_size["terzaghi"],
+                            block_size["blocks"], isrm_summary, {})
+    files = write_exports(out, char, survey_cloud.xyz, joint_planes.point_class,
+                          joint_planes.point_joint, joint_sets.point_set, joint_sets.joints,
+                          joint_sets.sets, survey_cloud.rgb, survey_cloud.crs_wkt)
+    views = duckdb_views(f"{warehouse.root}/aras.duckdb", warehouse.root)
+    return MaterializeResult(metadata={
+        **{name: MetadataValue.path(str(path)) for name, path in files.items()},
+        "duckdb": MetadataValue.path(f"{warehouse.root}/aras.duckdb"),
+        "duckdb_views": MetadataValue.json(views),
+    })

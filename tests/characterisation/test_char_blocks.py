@@ -1,0 +1,76 @@
+"""Block size: Cai et al. volume and shape, and Terzaghi-corrected scanline spacing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from aras.blocks import block_volume, block_volumes, scan_direction, set_normals_table, terzaghi_spacing
+from aras.orientation import normal_from_dip
+
+
+def test_orthogonal_sets_give_the_product_of_spacings():
+    b = block_volume(np.eye(3), [1.0, 2.0, 3.0])
+    assert b["volume_m3"] == pytest.approx(6.0) and b["volume_parallelepiped_m3"] == pytest.approx(6.0)
+    assert (b["edge_short_m"], b["edge_long_m"]) == pytest.approx((1.0, 3.0))
+    assert b["shape"] == "tabular" and b["shape_factor"] == pytest.approx(20 + 7 * 3)
+    assert block_volume(np.eye(3), [1.0, 1.2, 1.1])["shape"] == "blocky"
+    assert block_volume(np.eye(3), [1.0, 1.0, 5.0])["shape"] == "columnar"
+
+
+def test_oblique_sets_follow_cai_formula():
+    normals = np.vstack([normal_from_dip(80, 0), normal_from_dip(80, 50), normal_from_dip(10, 200)])
+    s = np.array([1.0, 1.5, 0.8])
+    b = block_volume(normals, s)
+    a12 = np.arccos(abs(normals[0] @ normals[1]))
+    a23 = np.arccos(abs(normals[1] @ normals[2]))
+    a13 = np.arccos(abs(normals[0] @ normals[2]))
+    assert b["volume_m3"] == pytest.approx(s.prod() / (np.sin(a12) * np.sin(a23) * np.sin(a13)))
+    assert b["volume_parallelepiped_m3"] == pytest.approx(s.prod() / abs(np.linalg.det(normals)))
+    assert b["shape"] == "rhombohedral"  # sets 0 and 1 meet at 50 degrees
+
+
+def test_every_combination_of_three_sets_and_the_principal_block():
+    sets = set_normals_table(np.vstack([np.eye(3), normal_from_dip(45, 45)]))
+    sets["n_points"] = [100, 90, 80, 5]
+    blocks = block_volumes(sets, {0: 1.0, 1: 1.0, 2: 1.0, 3: 0.5})
+    assert len(blocks) == 4
+    principal = blocks[blocks["principal"]].iloc[0]
+    assert (principal.set_a, principal.set_b, principal.set_c) == (0, 1, 2)
+    assert principal.volume_m3 == pytest.approx(1.0)
+
+
+def _parallel_planes(normal, spacing, n=12):
+    d = -spacing * np.arange(n)
+    return pd.DataFrame({"set_id": 0, "normal_x": normal[0], "normal_y": normal[1],
+                         "normal_z": normal[2], "d": d})
+
+
+def test_terzaghi_recovers_the_normal_spacing_from_an_oblique_scanline():
+    normal = normal_from_dip(90, 60)  # vertical set striking 150
+    planes = _parallel_planes(normal, 1.0)
+    sets = set_normals_table(normal[None, :])
+    line = scan_direction(0.0)  # a North scanline: 60 degrees from the set normal
+    t = terzaghi_spacing(planes, sets, line, np.zeros(3)).iloc[0]
+    assert t.apparent_mean_m == pytest.approx(2.0)  # 1 / cos 60
+    assert t.corrected_mean_m == pytest.approx(1.0)
+    assert t.angle_to_planes_deg == pytest.approx(30.0) and not t.blind_zone
+    blind = terzaghi_spacing(planes, sets, scan_direction(150.0 - 5.0), np.zeros(3)).iloc[0]
+    assert blind.blind_zone
+
+
+def test_generated_block_volume_against_the_generators(characterised):
+    """Cai volume of the three generated sets: the generator's spacings and normals vs the
+    extracted ones (Terzaghi-corrected spacing, set-normal spacing where blind)."""
+    truth_sets = characterised.scene.truth["sets"]
+    true_v = block_volume(np.array([s["normal_generating"] for s in truth_sets]),
+                          np.array([s["spacing_mean_m"] for s in truth_sets]))["volume_m3"]
+    blocks = characterised.char.blocks
+    assert blocks["principal"].sum() == 1
+    v = float(blocks.loc[blocks["principal"], "volume_m3"].iloc[0])
+    assert 0.5 * true_v < v < 2.0 * true_v, (v, true_v)
+    terz = characterised.char.terzaghi
+    seen = terz[~terz["blind_zone"]]
+    assert len(seen) >= 2
+    assert (seen["apparent_mean_m"] > seen["corrected_mean_m"]).all()

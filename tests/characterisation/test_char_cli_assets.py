@@ -1,0 +1,83 @@
+"""`aras characterise` on the command line, and the characterisation assets per survey."""
+
+from __future__ import annotations
+
+import shutil
+
+import duckdb
+import pandas as pd
+import pytest
+
+from aras.cli import main
+from aras.synthetic.io import write_scene
+from aras.synthetic.slope import generate_slope
+
+from .conftest import char_spec
+
+
+@pytest.fixture(scope="module")
+def scene_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("scene")
+    write_scene(generate_slope(char_spec(width_m=10)), out)
+    return out
+
+
+def test_cli_characterise_writes_tables_report_and_exports(scene_dir, tmp_path, capsys):
+    out = tmp_path / "char"
+    rc = main(["characterise", str(scene_dir / "cloud.laz"), "--out", str(out), "--quiet",
+               "--sample-interval", "0.08", "--outline", "convex", "--scan-azimuth", "70"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "sets (" in printed and "| set |" in printed
+    for name in ("persistence.parquet", "roughness.parquet", "blocks.parquet", "isrm_survey.parquet",
+                 "report.html", "dips_planes.csv", "cloudcompare.las", "joint_outlines.gpkg",
+                 "aras.duckdb"):
+        assert (out / name).exists(), name
+    assert (pd.read_parquet(out / "roughness.parquet")["sample_m"] == 0.08).all()
+    assert (pd.read_parquet(out / "persistence.parquet")["outline"] == "convex").all()
+    assert pd.read_parquet(out / "spacing_terzaghi.parquet")["scan_azimuth_deg"].iloc[0] == 70.0
+
+
+def test_cli_bad_input_names_the_file_and_writes_nothing(tmp_path, capsys):
+    bad = tmp_path / "broken.laz"
+    bad.write_bytes(b"not a point cloud")
+    rc = main(["characterise", str(bad), "--out", str(tmp_path / "out"), "--quiet"])
+    assert rc == 2
+    assert "broken.laz" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
+    from dagster import DagsterInstance, load_assets_from_modules, materialize
+
+    from assets.survey import characterisation, ingest, labels, planes, segments, sets, tiling
+    from assets.survey.common import survey_partitions
+    from resources.compute import TileCompute
+    from resources.settings import ExtractionSettings
+    from resources.survey import SurveyRoot, Warehouse
+
+    root, wh = tmp_path / "surveys", tmp_path / "warehouse"
+    (root / "2026-03-01").mkdir(parents=True)
+    shutil.copy(scene_dir / "cloud.laz", root / "2026-03-01" / "cloud.laz")
+    instance = DagsterInstance.ephemeral()
+    instance.add_dynamic_partitions(survey_partitions.name, ["2026-03-01"])
+    assets = load_assets_from_modules([ingest, tiling, labels, segments, planes, sets, characterisation])
+    result = materialize(assets, partition_key="2026-03-01", instance=instance, resources={
+        "survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
+        "extraction": ExtractionSettings(labeller="geometric"), "tile_compute": TileCompute()})
+    assert result.success
+    for table in ("persistence", "persistence_sets", "roughness", "roughness_sets", "blocks",
+                  "spacing_terzaghi", "isrm_sets", "isrm_survey"):
+        assert (wh / table / "survey=2026-03-01" / "part-0.parquet").exists(), table
+    files = wh / "files" / "survey=2026-03-01"
+    for name in ("report.html", "dips_planes.csv", "dips_sets.csv", "cloudcompare.las",
+                 "joint_outlines.gpkg"):
+        assert (files / name).exists(), name
+    con = duckdb.connect(str(wh / "aras.duckdb"), read_only=True)
+    try:
+        n_sets = con.execute("SELECT n_sets FROM isrm_survey WHERE survey = '2026-03-01'").fetchone()[0]
+        n_planes = con.execute("SELECT count(*) FROM persistence").fetchone()[0]
+    finally:
+        con.close()
+    assert n_sets == pd.read_parquet(wh / "isrm_survey" / "survey=2026-03-01")["n_sets"].iloc[0] >= 2
+    assert n_planes == len(pd.read_parquet(wh / "persistence" / "survey=2026-03-01"))

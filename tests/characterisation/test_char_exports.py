@@ -1,0 +1,146 @@
+"""Exports read back by the libraries the target tools rest on: laspy (CloudCompare's LAS),
+a GeoPackage reader (GDAL through pyogrio, and the GPKG tables themselves), DuckDB."""
+
+from __future__ import annotations
+
+import csv
+import sqlite3
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from aras.characterise import write_characterisation
+from aras.exports import duckdb_views, write_outlines_gpkg
+from aras.warehouse import write_partition
+
+
+@pytest.fixture(scope="module")
+def written(characterised, tmp_path_factory):
+    out = tmp_path_factory.mktemp("char")
+    files = write_characterisation(characterised.char, characterised.result, characterised.cloud, out)
+    return out, files
+
+
+def test_every_output_is_written(written):
+    out, files = written
+    for name in ("persistence.parquet", "roughness.parquet", "blocks.parquet", "spacing_terzaghi.parquet",
+                 "isrm_sets.parquet", "isrm_survey.parquet", "report.html", "dips_planes.csv",
+                 "dips_sets.csv", "cloudcompare.las", "joint_outlines.gpkg", "aras.duckdb"):
+        assert name in files and (out / name).stat().st_size > 0, name
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_las_scalar_fields_read_back_with_laspy(written, characterised):
+    import laspy
+
+    las = laspy.read(written[0] / "cloudcompare.las")
+    res = characterised.result
+    assert {"joint_id", "set_id", "dip", "dip_direction"} <= set(las.point_format.extra_dimension_names)
+    assert np.array_equal(np.asarray(las.classification), res.point_class)
+    assert np.array_equal(np.asarray(las["joint_id"]), res.point_joint_id)
+    assert np.array_equal(np.asarray(las["set_id"]), res.point_set_id)
+    on = res.point_joint_id >= 0
+    dips = res.joints.set_index("joint_id")["dip_deg"].to_numpy()
+    assert np.allclose(np.asarray(las["dip"])[on], dips[res.point_joint_id[on]], atol=1e-4)
+    assert np.isnan(np.asarray(las["dip_direction"])[~on]).all()
+    assert np.allclose(np.column_stack([las.x, las.y, las.z]), characterised.cloud.xyz, atol=1e-3)
+
+
+def test_geopackage_outlines_read_back_in_3d(written, characterised):
+    pyogrio = pytest.importorskip("pyogrio")
+    import shapely
+
+    path = written[0] / "joint_outlines.gpkg"
+    info = pyogrio.read_info(path)
+    planes = characterised.char.persistence.planes
+    assert info["driver"] == "GPKG" and info["geometry_type"] == "MultiPolygon Z"
+    assert info["features"] == len(planes)
+    meta, _, geometry, fields = pyogrio.raw.read(path)
+    names = list(meta["fields"])
+    plane_id = fields[names.index("plane_id")]
+    for pid, wkb in zip(plane_id, geometry, strict=True):
+        geom = shapely.from_wkb(wkb)
+        assert geom.has_z and geom.is_valid
+        p = planes.iloc[int(pid)]
+        xyz = shapely.get_coordinates(geom, include_z=True)
+        n = p[["normal_x", "normal_y", "normal_z"]].to_numpy(float)
+        assert np.abs(xyz @ n + p["d"]).max() < 1e-3  # outline vertices on the joint's plane
+    areas = fields[names.index("area_m2")]
+    assert np.allclose(areas, planes["area_m2"].to_numpy())
+
+
+def test_geopackage_tables_follow_the_spec(written):
+    con = sqlite3.connect(written[0] / "joint_outlines.gpkg")
+    try:
+        assert con.execute("PRAGMA application_id").fetchone()[0] == 0x47504B47
+        geom_cols = con.execute("SELECT geometry_type_name, z, m FROM gpkg_geometry_columns").fetchall()
+        assert geom_cols == [("MULTIPOLYGON", 1, 0)]
+        blob = con.execute("SELECT geom FROM joint_outlines LIMIT 1").fetchone()[0]
+        assert blob[:2] == b"GP" and blob[2] == 0 and blob[3] & 0b1110 == 0b0100  # XYZ envelope
+        srs = {r[0] for r in con.execute("SELECT srs_id FROM gpkg_spatial_ref_sys")}
+        assert {-1, 0, 4326} <= srs
+    finally:
+        con.close()
+
+
+def test_geopackage_carries_the_survey_crs(tmp_path):
+    pyogrio = pytest.importorskip("pyogrio")
+    from pyproj import CRS
+
+    ring = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 1], [0, 1, 1], [0, 0, 0]], float) + [500000, 4e6, 900]
+    attrs = pd.DataFrame({"plane_id": [0], "area_m2": [1.41]})
+    path = write_outlines_gpkg(tmp_path / "o.gpkg", [[[ring]]], attrs, CRS.from_epsg(32611).to_wkt())
+    assert "32611" in pyogrio.read_info(path)["crs"]
+
+
+def test_dips_csv_has_dip_direction_and_set(written, characterised):
+    with open(written[0] / "dips_planes.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    joints = characterised.result.joints
+    assert len(rows) == len(joints)
+    assert {"Dip", "Dip Direction", "Set"} <= set(rows[0])
+    for row, j in zip(rows, joints.itertuples(), strict=True):
+        assert float(row["Dip"]) == pytest.approx(j.dip_deg, abs=0.06)
+        assert float(row["Dip Direction"]) == pytest.approx(j.dip_direction_deg, abs=0.06)
+        assert row["Set"] == ("" if j.set_id < 0 else str(j.set_id + 1))
+    with open(written[0] / "dips_sets.csv", newline="") as fh:
+        sets = list(csv.DictReader(fh))
+    assert [s["Set"] for s in sets] == [str(s + 1) for s in characterised.result.sets["set_id"]]
+
+
+def test_duckdb_views_over_the_output_folder(written, characterised):
+    import duckdb
+
+    con = duckdb.connect(str(written[0] / "aras.duckdb"), read_only=True)
+    try:
+        n = con.execute("SELECT count(*) FROM persistence").fetchone()[0]
+        assert n == len(characterised.char.persistence.planes)
+        joined = con.execute("SELECT count(*) FROM roughness r JOIN joints j USING (joint_id)").fetchone()[0]
+        assert joined == len(characterised.result.joints)
+    finally:
+        con.close()
+
+
+def test_duckdb_view_over_the_partitioned_warehouse(tmp_path):
+    import duckdb
+
+    wh = tmp_path / "warehouse"
+    for survey, n in (("2026-01-05", 3), ("2026-02-09", 2)):
+        write_partition(wh, "blocks", survey, pd.DataFrame({"set_a": range(n), "volume_m3": 1.5}))
+        write_partition(wh, "isrm_survey", survey, pd.DataFrame({"n_sets": [n]}))
+    views = duckdb_views(wh / "aras.duckdb", wh)
+    assert views == ["blocks", "isrm_survey"]
+    con = duckdb.connect(str(wh / "aras.duckdb"), read_only=True)
+    try:
+        rows = con.execute("SELECT survey, count(*) FROM blocks GROUP BY survey ORDER BY survey").fetchall()
+        assert rows == [("2026-01-05", 3), ("2026-02-09", 2)]  # survey ids stay text
+    finally:
+        con.close()
+
+
+def test_report_embeds_stereonet_rose_and_spacing_plots(written):
+    text = (written[0] / "report.html").read_text()
+    for alt in ("stereonet", "rose diagram", "spacing density"):
+        assert f'<img alt="{alt}" src="data:image/png;base64,' in text
+    assert "Sets (ISRM)" in text and "Cai et al." in text

@@ -1,0 +1,119 @@
+"""Persistence: extents and areas of joints in their own plane, coplanar exposures merged."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from aras.orientation import normal_from_dip, plane_basis
+from aras.persistence import (
+    PersistenceParams,
+    connected_exposures,
+    measure_outline,
+    measure_persistence,
+    plane_uv,
+)
+
+from .conftest import truth_point_rows
+
+
+def _patch(normal, d, u0, u1, v0, v1, spacing=0.04, seed=0, noise=0.002):
+    """Points on a rectangle [u0, u1] x [v0, v1] of the plane n . p + d = 0 (strike, dip)."""
+    rng = np.random.default_rng(seed)
+    s, t = plane_basis(normal)
+    uu, vv = np.meshgrid(np.arange(u0, u1, spacing), np.arange(v0, v1, spacing))
+    uu = uu.ravel() + rng.uniform(0, spacing, uu.size)
+    vv = vv.ravel() + rng.uniform(0, spacing, vv.size)
+    uu, vv = np.clip(uu, u0, u1), np.clip(vv, v0, v1)
+    return (uu[:, None] * s + vv[:, None] * t - d * normal
+            + rng.normal(scale=noise, size=(uu.size, 3)))
+
+
+def _joints(rows):
+    return pd.DataFrame(rows, columns=["joint_id", "set_id", "normal_x", "normal_y", "normal_z",
+                                       "d", "centroid_x", "centroid_y", "centroid_z", "n_points"])
+
+
+def test_rectangle_extents_and_area():
+    n = normal_from_dip(60, 120)
+    pts = _patch(n, -2.0, 0, 2.0, 0, 1.0)
+    m = measure_outline(pts, n, PersistenceParams())
+    assert abs(m.strike_extent_m - 2.0) < 0.05 and abs(m.dip_extent_m - 1.0) < 0.05
+    assert abs(m.area_m2 - 2.0) < 0.1 and abs(m.area_convex_m2 - 2.0) < 0.1
+
+
+def test_l_shaped_joint_concave_area_is_smaller_than_its_hull():
+    n = normal_from_dip(45, 30)
+    pts = np.vstack([_patch(n, 0.0, 0, 3.0, 0, 1.0), _patch(n, 0.0, 0, 1.0, 1.0, 3.0, seed=1)])
+    m = measure_outline(pts, n, PersistenceParams())
+    assert abs(m.area_m2 - 5.0) < 0.3  # 3 x 1 + 1 x 2
+    assert m.area_convex_m2 > 6.5  # the hull fills in the corner
+
+
+def test_coplanar_exposures_of_one_set_merge_before_measuring():
+    n = normal_from_dip(70, 200)
+    a = _patch(n, 1.0, 0, 1.0, 0, 1.0)
+    b = _patch(n, 1.0, 2.0, 3.0, 0, 1.0, seed=1)  # same plane, 1 m bridge between
+    c = _patch(n, 1.5, 0, 1.0, 0, 1.0, seed=2)  # a parallel plane 0.5 m away
+    xyz = np.vstack([a, b, c]) + np.array([500000.0, 4000000.0, 1000.0])
+    origin = np.floor(xyz.min(axis=0))
+    point_joint = np.repeat([0, 1, 2], [len(a), len(b), len(c)])
+    rows = []
+    for j in range(3):
+        real = xyz[point_joint == j]
+        d_real = -float(np.mean(real @ n))
+        rows.append([j, 0, *n, d_real, *real.mean(axis=0), len(real)])
+    pers = measure_persistence(xyz, point_joint, _joints(rows), origin)
+    assert len(pers.planes) == 2
+    assert list(pers.joint_plane) == [0, 0, 1]
+    merged = pers.planes.iloc[0]
+    assert merged["joint_ids"] == "0,1" and merged["n_joints"] == 2
+    assert abs(merged["strike_extent_m"] - 3.0) < 0.1  # spans the bridge
+    assert abs(merged["area_m2"] - 2.0) < 0.15  # the bridge is not joint surface
+    stats = pers.sets.iloc[0]
+    assert stats["n_planes"] == 2 and abs(stats["strike_extent_max_m"] - 3.0) < 0.1
+
+
+def test_outlines_lie_on_their_planes_in_input_coordinates():
+    n = normal_from_dip(35, 300)
+    pts = _patch(n, 0.0, 0, 2.0, 0, 2.0, noise=0.0) + np.array([612000.0, 4212000.0, 1300.0])
+    d = -float(np.mean(pts @ n))
+    joints = _joints([[0, 0, *n, d, *pts.mean(axis=0), len(pts)]])
+    pers = measure_persistence(pts, np.zeros(len(pts), dtype=np.int32), joints)
+    ring = pers.outlines[0][0][0]
+    assert ring.shape[1] == 3 and np.allclose(ring[0], ring[-1])
+    assert np.abs(ring @ n + d).max() < 1e-6
+
+
+def test_extracted_joints_match_generated_extents_within_20_percent(characterised):
+    """Joints of >= 500 points: strike and dip extent and area against the generator's own
+    points of each joint (all its exposures), measured the same way in the true plane."""
+    sc, res, char = characterised.scene, characterised.result, characterised.char
+    plane_of_point = np.where(res.point_joint_id >= 0,
+                              char.persistence.joint_plane[np.maximum(res.point_joint_id, 0)], -1)
+    errors = []
+    for j in sc.truth["joints"]:
+        if j["n_points"] < 500:
+            continue
+        mine = np.flatnonzero(sc.joint_id == j["joint_id"])
+        normal = np.asarray(j["normal"])
+        # the plane's fragments under 30 points (the extractor's smallest joint) are left out
+        keep = connected_exposures(plane_uv(sc.xyz[mine] - res.origin, normal), 0.25, 30)
+        truth = measure_outline(sc.xyz[mine[keep]] - res.origin, normal, PersistenceParams())
+        hit = plane_of_point[mine]
+        assert (hit >= 0).any(), f"truth joint {j['joint_id']} not extracted"
+        p = char.persistence.planes.iloc[int(np.bincount(hit[hit >= 0]).argmax())]
+        errors.append([p.strike_extent_m / truth.strike_extent_m - 1,
+                       p.dip_extent_m / truth.dip_extent_m - 1, p.area_m2 / truth.area_m2 - 1])
+    errors = np.abs(np.array(errors))
+    assert len(errors) >= 8
+    assert np.all(np.median(errors, axis=0) < 0.2), np.median(errors, axis=0)
+    assert (errors < 0.2).mean() >= 0.7, errors
+
+
+def test_truth_helper_maps_points_to_rows(characterised):
+    from .conftest import truth_joint_table
+
+    table = truth_joint_table(characterised.scene)
+    rows = truth_point_rows(characterised.scene, table)
+    assert (rows >= 0).sum() == table["n_points"].sum()
