@@ -14,6 +14,7 @@ COMMAND_MODULES = [
     "aras.commands.extract",
     "aras.commands.train",
     "aras.commands.mission",
+    "aras.commands.characterise",
     "aras.commands.survey",
     "aras.commands.ingest",
 ]
