@@ -59,8 +59,10 @@ def run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     gps = meta["alignment"].get("gps", {})
+    density = meta["density_pts_per_cm2"]
     print(f"{args.images}: {meta['images_registered']} of {meta['images_given']} photos registered; "
-          f"{meta['dense']['n_points']:,} dense points, {meta['density_pts_per_cm2']:.2f} pts/cm^2")
+          f"{meta['dense']['n_points']:,} dense points"
+          + (f", {density:.2f} pts/cm^2" if density is not None else " (density: scale unknown)"))
     if meta["georeferenced"]:
         print(f"georeference: {meta['crs']['description']}; {meta['alignment']['method']}; "
               f"GPS residual RMS {gps.get('rms_3d_m', float('nan')):.2f} m")

@@ -105,7 +105,7 @@ def _pair_depth(vi: _View, vj: _View, sparse_world: NDArray) -> NDArray | None:
     ki, kj = vi.K.copy(), vj.K.copy()
     ki[:2, 2] -= 0.5
     kj[:2, 2] -= 0.5
-    r1, r2, p1, p2, q, _, _ = cv2.stereoRectify(ki, zero, kj, zero, (w, h), r_rel, t_rel,
+    r1, r2, p1, p2, q, _, _ = cv2.stereoRectify(ki, zero, kj, zero, (w, h), r_rel, t_rel.reshape(3, 1),
                                                 flags=cv2.CALIB_ZERO_DISPARITY, alpha=-1)
     m1 = cv2.initUndistortRectifyMap(ki, zero, r1, p1, (w, h), cv2.CV_32FC1)
     m2 = cv2.initUndistortRectifyMap(kj, zero, r2, p2, (w, h), cv2.CV_32FC1)
@@ -157,6 +157,7 @@ def fuse(views: dict[int, _View], depths: dict[int, NDArray], *, min_consistent:
                                (vv + 0.5 - vi.K[1, 2]) / vi.K[1, 1] * z, z])
         world = (cam - vi.t) @ vi.R
         count = np.zeros(len(world), dtype=np.int32)
+        ratio_sum = np.ones(len(world))
         for k, dk in depths.items():
             if k == i:
                 continue
@@ -170,9 +171,13 @@ def fuse(views: dict[int, _View], depths: dict[int, NDArray], *, min_consistent:
             dk_s = np.full(len(world), np.nan, dtype=np.float32)
             dk_s[inside] = dk[v[inside], u[inside]]
             with np.errstate(invalid="ignore"):
-                count += (np.abs(dk_s - zk) < rel_tol * zk).astype(np.int32)
+                agree = np.abs(dk_s - zk) < rel_tol * zk
+            count += agree
+            ratio_sum[agree] += dk_s[agree] / zk[agree]
         keep = count >= min_consistent
-        xyz_parts.append(world[keep])
+        # average the agreeing depths along this photo's ray: independent pairs' noise averages
+        scale = ratio_sum[keep] / (1 + count[keep])
+        xyz_parts.append(vi.centre + (world[keep] - vi.centre) * scale[:, None])
         rgb_parts.append(vi.rgb[vv[keep], uu[keep]])
     if not xyz_parts:
         return np.empty((0, 3)), np.empty((0, 3), dtype=np.uint16)
@@ -191,6 +196,20 @@ def voxel_merge(xyz: NDArray, rgb: NDArray, voxel_m: float) -> tuple[NDArray, ND
     col = np.zeros((len(counts), 3))
     np.add.at(col, inv, rgb.astype(np.float64))
     return out / counts[:, None], (col / counts[:, None]).astype(np.uint16)
+
+
+def remove_outliers(xyz: NDArray, rgb: NDArray, k: int = 16, std_ratio: float = 2.0
+                    ) -> tuple[NDArray, NDArray]:
+    """Statistical outlier removal: drops the mismatches floating off the rock surface."""
+    import open3d as o3d
+
+    if len(xyz) < 4 * k:
+        return xyz, rgb
+    centre = xyz.mean(axis=0)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz - centre))
+    _, keep = pcd.remove_statistical_outlier(k, std_ratio)
+    keep = np.asarray(keep, dtype=np.int64)
+    return xyz[keep], rgb[keep]
 
 
 def density_pts_per_cm2(xyz: NDArray, radius_m: float = 0.05, n_query: int = 20000,
@@ -245,6 +264,7 @@ def densify(recon, images_dir: Path, work_dir: Path, *, progress: Progress | Non
     t0 = time.perf_counter()
     xyz, rgb = fuse(views, depths, min_consistent=min_consistent)
     xyz, rgb = voxel_merge(xyz, rgb, voxel_m)
+    xyz, rgb = remove_outliers(xyz, rgb)
     timings["fusion"] = time.perf_counter() - t0
     if len(xyz) == 0:
         raise ArasError("dense fusion kept no points: the depth maps do not agree with each other")

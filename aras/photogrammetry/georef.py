@@ -22,7 +22,6 @@ from aras.errors import ArasError, InputError
 from aras.photogrammetry.exif import PhotoMeta
 from aras.photogrammetry.render import up_in_camera
 
-
 GPS_SIGMA_V_M = 2.0  # a consumer drone's vertical GPS error, for weighting only
 BARO_SIGMA_M = 0.15  # its barometer relative to take-off over one flight
 
@@ -339,13 +338,13 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
             method = "GCP similarity" + ("" if up is None else " + gimbal gravity")
             d = sim.apply(model_pts) - target
             residuals["gcp"] = _stats(d)
-            residuals["gcp_per_point_m"] = {n: float(np.linalg.norm(v)) for n, v in zip(used, d)}
+            residuals["gcp_per_point_m"] = {n: float(np.linalg.norm(v)) for n, v in zip(used, d, strict=True)}
         elif used:
             shift = np.mean(np.array(target) - sim.apply(np.array(model_pts)), axis=0)
             sim = Similarity(sim.scale, sim.R, sim.t + shift)
             method += f" + shift to {len(used)} GCP(s)"
     d = sim.apply(centres) - gps
     residuals["gps"] = _stats(d[keep]) | {"n": int(keep.sum()), "outliers": int((~keep).sum())}
-    residuals["gps_per_image_m"] = {n: float(np.linalg.norm(v)) for n, v in zip(names, d)}
+    residuals["gps_per_image_m"] = {n: float(np.linalg.norm(v)) for n, v in zip(names, d, strict=True)}
     residuals["scale"] = sim.scale
-    return Alignment(sim, frame, method, residuals, [n for n, k in zip(names, keep) if k])
+    return Alignment(sim, frame, method, residuals, [n for n, k in zip(names, keep, strict=True) if k])

@@ -103,10 +103,12 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
         timings.update({f"dense_{k}": v for k, v in dense.timings_s.items()
                         if isinstance(v, float)})
         t0 = time.perf_counter()
-        density = density_pts_per_cm2(dense.xyz, seed=seed)
+        # without GPS the frame has no metric scale, so a density per cm^2 would be invented
+        density = density_pts_per_cm2(dense.xyz, seed=seed) if georeferenced else None
         meta["dense"] = {"method": dense.method, "n_points": int(len(dense.xyz)),
                          "n_depth_maps": dense.n_depth_maps, "density_pts_per_cm2": density,
-                         "density_note": "median points within a 5 cm disc, per cm^2"}
+                         "density_note": "median points within a 5 cm disc, per cm^2" if georeferenced
+                         else "unknown: the unreferenced frame has no metric scale"}
         meta["density_pts_per_cm2"] = density
         timings["density"] = time.perf_counter() - t0
         timings["total"] = time.perf_counter() - t_start

@@ -165,8 +165,14 @@ def render(mesh: SlopeMesh, cam: SurveyCamera, rng: np.random.Generator) -> NDAr
 
 def plan_facade_survey(scene: SyntheticScene, *, n_cols: int = 12, n_rows: int = 3,
                        standoff_m: float = 11.0, width: int = 800, height: int = 600,
-                       hfov_deg: float = 70.0) -> list[SurveyCamera]:
-    """A facade flight: rows of photos parallel to the face, serpentine, gimbal at the face."""
+                       hfov_deg: float = 70.0,
+                       row_yaw_offsets_deg: tuple[float, ...] = (0.0, 20.0, -20.0)
+                       ) -> list[SurveyCamera]:
+    """A facade flight: rows of photos parallel to the face, serpentine, gimbal at the face.
+
+    Rows after the first look obliquely along the face (yaw offsets), as facade surveys do,
+    so that joint faces turned away from the face's own direction are seen too.
+    """
     truth = scene.truth
     origin = np.asarray(truth["origin_local_to_real"])
     face_n = normal_from_dip(truth["face"]["dip"], truth["face"]["dip_direction"])
@@ -176,17 +182,20 @@ def plan_facade_survey(scene: SyntheticScene, *, n_cols: int = 12, n_rows: int =
     centre = np.asarray(truth["spacing_reference_point"]) - origin
     spec = truth["spec"]
     half = spec["width_m"] / 2 + 1.0
-    yaw = float(np.degrees(np.arctan2(-out[0], -out[1])))
     focal = width / 2 / np.tan(np.radians(hfov_deg / 2))
     target_z = centre[2] - spec["bench_height_m"] / 2 + 3.5
     cams = []
     for r in range(n_rows):
         z = centre[2] - spec["bench_height_m"] / 2 + 3.5 + 4.0 * r
-        pitch = -float(np.degrees(np.arctan2(z - target_z, standoff_m)))
+        off = np.radians(row_yaw_offsets_deg[r % len(row_yaw_offsets_deg)])
+        view = -out * np.cos(off) + np.cross([0.0, 0.0, 1.0], -out) * -np.sin(off)
+        yaw = float(np.degrees(np.arctan2(view[0], view[1])))
+        reach = standoff_m / np.cos(off)
+        pitch = -float(np.degrees(np.arctan2(z - target_z, reach)))
         cols = range(n_cols) if r % 2 == 0 else range(n_cols - 1, -1, -1)
         for c in cols:
             s = -half + 2 * half * c / max(n_cols - 1, 1)
-            pos = centre + out * standoff_m + strike * s
+            pos = centre + strike * s - view * reach
             pos[2] = z
             cams.append(SurveyCamera(f"IMG_{len(cams) + 1:04d}.JPG", tuple(pos.tolist()), yaw,
                                      pitch, 0.0, width, height, float(focal)))

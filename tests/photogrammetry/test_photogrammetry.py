@@ -1,0 +1,181 @@
+"""Photos to cloud: a small rendered survey end to end, alignment to known GPS, bad inputs."""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aras.errors import ArasError, InputError
+from aras.photogrammetry.exif import dji_xmp, exif_bytes, insert_xmp, read_photo_meta
+from aras.photogrammetry.georef import Frame, gravity_similarity, umeyama, utm_epsg
+from aras.photogrammetry.ingest import ingest_images
+from aras.photogrammetry.render import render_survey
+
+
+def _jpeg(path: Path, img: np.ndarray, lat: float | None = 38.05, lon: float = -115.72,
+          alt: float = 1330.0) -> None:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    kw = {} if lat is None else {"exif": exif_bytes(lat, lon, alt, focal_mm=4.4, focal_35mm=26,
+                                                    timestamp="2026:06:01 10:00:00")}
+    Image.fromarray(img).save(buf, format="JPEG", quality=90, **kw)
+    path.write_bytes(buf.getvalue())
+
+
+def _leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir()) if folder.exists() else []
+
+
+@pytest.fixture(scope="module")
+def survey(tmp_path_factory):
+    """Eight 640x480 photos in two rows of four: small enough for a test, real SfM all the same."""
+    return render_survey(tmp_path_factory.mktemp("survey"), seed=3, n_cols=4, n_rows=2,
+                         width=640, height=480, n_gcps=0)
+
+
+@pytest.fixture(scope="module")
+def ingested(survey, tmp_path_factory):
+    out = tmp_path_factory.mktemp("out") / "cloud.laz"
+    seen: dict[str, int] = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        seen[stage] = max(seen.get(stage, 0), done)
+
+    meta = ingest_images(survey.images_dir, out, progress=progress, seed=0)
+    return out, meta, seen
+
+
+def test_exif_gps_and_gimbal_round_trip(tmp_path):
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.zeros((40, 60, 3), np.uint8)).save(
+        buf, format="JPEG", exif=exif_bytes(-33.8688197, 151.2092955, 58.25, focal_mm=4.4,
+                                            focal_35mm=26, timestamp="2026:06:01 10:00:00"))
+    data = insert_xmp(buf.getvalue(), dji_xmp(pitch=-32.5, roll=0.4, yaw=-91.2,
+                                              relative_altitude=12.3, absolute_altitude=58.25))
+    (tmp_path / "a.jpg").write_bytes(data)
+    m = read_photo_meta(tmp_path / "a.jpg")
+    assert (m.width, m.height) == (60, 40)
+    assert m.lat == pytest.approx(-33.8688197, abs=1e-7) and m.lon == pytest.approx(151.2092955, abs=1e-7)
+    assert m.alt == pytest.approx(58.25, abs=1e-3)
+    assert (m.gimbal_pitch, m.gimbal_roll, m.gimbal_yaw) == (-32.5, 0.4, -91.2)
+    assert m.relative_altitude == pytest.approx(12.3) and m.focal_35mm == 26
+
+
+def test_similarity_recovers_known_gps_transform():
+    rng = np.random.default_rng(1)
+    model = rng.normal(size=(30, 3)) * [5, 5, 0.3]  # a near-planar sheet of cameras
+    ang = np.radians(37.0)
+    r = np.array([[np.cos(ang), -np.sin(ang), 0], [np.sin(ang), np.cos(ang), 0], [0, 0, 1]])
+    tilt = np.array([[1, 0, 0], [0, np.cos(0.2), -np.sin(0.2)], [0, np.sin(0.2), np.cos(0.2)]])
+    r_true = r @ tilt
+    gps = 2.5 * model @ r_true.T + [612000.0, 4212000.0, 1300.0]
+    sim = umeyama(model, gps)
+    assert sim.scale == pytest.approx(2.5, rel=1e-9)
+    assert np.allclose(sim.R, r_true, atol=1e-9)
+    # with GPS noise, gravity from the gimbal pins the tilt the sheet cannot
+    noisy = gps + rng.normal(size=gps.shape) * [1.0, 1.0, 1.5]
+    up_model = r_true.T @ [0, 0, 1.0]
+    g = gravity_similarity(model, noisy, up_model)
+    assert np.degrees(np.arccos(np.clip((g.R @ up_model) @ [0, 0, 1.0], -1, 1))) < 1e-6
+    free = umeyama(model, noisy)
+    tilt_free = np.degrees(np.arccos(np.clip((free.R @ up_model)[2], -1, 1)))
+    assert tilt_free > 0.5  # GPS alone leaves the sheet tilted
+
+
+def test_frames_utm_zone_and_enu():
+    assert utm_epsg(38.05, -115.72) == 32611 and utm_epsg(-33.9, 151.2) == 32756
+    enu = Frame("enu", None, "", epsg=32611, enu_ref=(38.05, -115.72, 1300.0))
+    p = enu.from_wgs84([38.05, 38.05 + 1e-4], [-115.72, -115.72], [1300.0, 1310.0])
+    assert np.allclose(p[0], 0, atol=1e-6)
+    assert p[1][1] == pytest.approx(11.1, abs=0.1) and p[1][2] == pytest.approx(10.0, abs=0.01)
+
+
+def test_small_survey_end_to_end(survey, ingested):
+    from aras.io import read_cloud
+
+    out, meta, seen = ingested
+    assert out.exists() and out.with_suffix(".json").exists()
+    assert json.loads(out.with_suffix(".json").read_text())["images_given"] == 8
+    assert meta["georeferenced"] is True and meta["crs"]["epsg"] == 32611
+    assert meta["images_registered"] >= 7
+    assert meta["dense"]["method"].startswith(("CPU", "CUDA"))
+    assert meta["dense"]["n_points"] > 5 * meta["sparse_points"]  # dense, not the sparse cloud
+    assert meta["density_pts_per_cm2"] > 0.05
+    assert "gps" in meta["alignment"] and meta["alignment"]["gps"]["rms_3d_m"] < 4.0
+    truth = {c["name"]: np.array(c["position_real"]) for c in survey.truth["cameras"]}
+    err = [np.linalg.norm(np.array(v) - truth[k]) for k, v in meta["camera_centres"].items()]
+    assert max(err) < 1.5
+    cloud = read_cloud(out)
+    assert len(cloud) == meta["dense"]["n_points"] and cloud.crs_wkt is not None
+    # the cloud sits on the slope: UTM magnitudes, near the cameras
+    assert np.linalg.norm(cloud.xyz.mean(axis=0) - np.mean(list(truth.values()), axis=0)) < 20
+    for stage in ("features", "matched pairs", "registered images", "depth maps"):
+        assert seen.get(stage, 0) > 0, stage
+    assert _leftovers(out.parent) == ["cloud.json", "cloud.laz"]
+
+
+def test_photos_without_gps_refused_then_unreferenced(survey, tmp_path):
+    import piexif
+
+    images = tmp_path / "images"
+    shutil.copytree(survey.images_dir, images)
+    for p in images.iterdir():
+        piexif.remove(str(p))
+    out = tmp_path / "out" / "cloud.laz"
+    with pytest.raises(InputError, match="no EXIF GPS"):
+        ingest_images(images, out)
+    assert _leftovers(out.parent) == []
+    meta = ingest_images(images, out, allow_unreferenced=True)
+    assert meta["georeferenced"] is False and meta["crs"] is None
+    saved = json.loads(out.with_suffix(".json").read_text())
+    assert saved["georeferenced"] is False and "not meaningful" in saved["alignment"]["method"]
+
+
+def test_too_few_photos(survey, tmp_path):
+    images = tmp_path / "images"
+    images.mkdir()
+    for p in sorted(survey.images_dir.iterdir())[:3]:
+        shutil.copy(p, images / p.name)
+    with pytest.raises(InputError, match="only 3 photos"):
+        ingest_images(images, tmp_path / "out" / "c.laz")
+    assert _leftovers(tmp_path / "out") == []
+
+
+def test_corrupt_photo_named(survey, tmp_path):
+    images = tmp_path / "images"
+    shutil.copytree(survey.images_dir, images)
+    bad = sorted(images.iterdir())[2]
+    bad.write_bytes(bad.read_bytes()[:3000])
+    with pytest.raises(InputError, match=bad.name):
+        ingest_images(images, tmp_path / "out" / "c.laz")
+    assert _leftovers(tmp_path / "out") == []
+
+
+def test_photos_that_do_not_overlap(tmp_path):
+    rng = np.random.default_rng(0)
+    images = tmp_path / "images"
+    images.mkdir()
+    for k in range(5):  # unrelated random textures: features, but nothing in common
+        img = rng.integers(0, 255, size=(60, 80, 3)).astype(np.uint8)
+        img = np.kron(img, np.ones((4, 4, 1), np.uint8))
+        _jpeg(images / f"IMG_{k:04d}.JPG", img, lat=38.05 + k * 1e-4)
+    with pytest.raises(ArasError, match="overlap"):
+        ingest_images(images, tmp_path / "out" / "c.laz")
+    assert _leftovers(tmp_path / "out") == []
+
+
+def test_cli_reports_bad_input(tmp_path, capsys):
+    from aras.cli import main
+
+    (tmp_path / "images").mkdir()
+    code = main(["ingest", str(tmp_path / "images"), "--out", str(tmp_path / "c.laz"), "--quiet"])
+    assert code == 2
+    assert "only 0 photos" in capsys.readouterr().err
