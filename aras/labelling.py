@@ -46,7 +46,7 @@ class GeometricLabeller:
     min_curvature: float = 0.012
     max_curvature: float = 0.05
     min_agreement_deg: float = 15.0
-    max_excess_green: float = 0.1
+    max_excess_green: float = 0.15
     name: str = "geometric-v2"
 
     def curvature_threshold(self, features: Features) -> float:

@@ -52,7 +52,8 @@ class ExtractParams:
     min_segment_voxels: int = 30
     min_joint_points: int = 30
     ransac_threshold_m: float = 0.0  # 0: from the cloud's own noise
-    min_inlier_fraction: float = 0.7
+    min_inlier_fraction: float = 0.5  # of a segment, for its first plane
+    max_planes_per_segment: int = 4
     max_rmse_ratio: float = 1.15  # 0 keeps every plane
     floor_max_dip_deg: float = 10.0
     floor_min_area_m2: float = 25.0
@@ -157,30 +158,33 @@ def _ransac_threshold(noise_m: float, params: ExtractParams) -> float:
 
 def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: ExtractParams,
                  progress: Progress | None = None) -> tuple[pd.DataFrame, NDArray[np.int32]]:
-    """One plane per segment; returns the accepted planes and the joint id of every point."""
+    """Planes per segment (sequential RANSAC: a segment that spans two parallel planes, as
+    at a step, gives both); returns the planes and the joint id of every point."""
     threshold = _ransac_threshold(noise_m, params)
     point_joint = np.full(len(local), -1, dtype=np.int32)
     rows = []
     n_seg = int(point_seg.max()) + 1
     for s, idx in enumerate(members_of(point_seg, n_seg)):
-        if len(idx) < params.min_joint_points:
-            continue
-        fit = fit_plane(local[idx], threshold, seed=params.seed + s)
-        if fit.inlier_fraction < params.min_inlier_fraction or fit.n_inliers < params.min_joint_points:
-            continue
-        members = idx[fit.inliers]
-        jid = len(rows)
-        point_joint[members] = jid
-        rows.append({"segment": s, "normal": fit.normal, "d": fit.d, "centroid": fit.centroid,
-                     "n_points": fit.n_inliers, "rmse_m": fit.rmse})
+        remaining = idx
+        for k in range(params.max_planes_per_segment):
+            if len(remaining) < params.min_joint_points:
+                break
+            fit = fit_plane(local[remaining], threshold, seed=params.seed + 7919 * k + s)
+            if fit.n_inliers < max(params.min_joint_points, params.min_inlier_fraction * len(
+                    remaining) if k == 0 else 0.2 * len(idx)):
+                break
+            point_joint[remaining[fit.inliers]] = len(rows)
+            rows.append({"segment": s, "normal": fit.normal, "d": fit.d, "centroid": fit.centroid,
+                         "n_points": fit.n_inliers, "rmse_m": fit.rmse})
+            remaining = remaining[~fit.inliers]
         if progress is not None:
             progress("planes", s + 1, n_seg)
     return pd.DataFrame(rows), point_joint
 
 
-def grow_joints(local: NDArray, grid: VoxelGrid, seg_vox: NDArray[np.int64],
-                point_joint: NDArray[np.int32], planes: pd.DataFrame, threshold: float,
-                radius: float, iterations: int = 3) -> NDArray[np.int32]:
+def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
+                planes: pd.DataFrame, threshold: float, radius: float,
+                iterations: int = 3) -> NDArray[np.int32]:
     """Claim unlabelled points next to a joint that lie on its plane.
 
     Neighbourhood features blur at a joint's edges, so its rim is labelled non-joint; the
@@ -191,9 +195,9 @@ def grow_joints(local: NDArray, grid: VoxelGrid, seg_vox: NDArray[np.int64],
         return point_joint
     normals = np.vstack(planes["normal"])
     d = planes["d"].to_numpy()
-    joint_of_segment = np.full(int(seg_vox.max()) + 2, -1, dtype=np.int64)
-    joint_of_segment[planes["segment"].to_numpy()] = np.arange(len(planes))
-    vox = joint_of_segment[seg_vox]  # -1 maps through the last slot
+    vox = np.full(len(grid.centres), -1, dtype=np.int64)
+    on_joint = point_joint >= 0
+    vox[grid.inverse[on_joint]] = point_joint[on_joint]
     centres = grid.centres
     for _ in range(iterations):
         members, free = np.flatnonzero(vox >= 0), np.flatnonzero(vox < 0)
@@ -292,7 +296,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     """Planes per segment, grown to their rims, with floors set apart from joints."""
     noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
-    point_joint = grow_joints(local, grid, seg_vox, point_joint, planes,
+    point_joint = grow_joints(local, grid, point_joint, planes,
                               _ransac_threshold(noise, params),
                               params.large_radius_voxels * params.voxel_m / 2)
     if not planes.empty:
@@ -307,7 +311,9 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                             "(is this a rock face?)")
     floors = find_floors(planes, params)
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
-    keep = np.flatnonzero(~floors & ~too_rough(planes, params))
+    rough = np.zeros(len(planes), dtype=bool)
+    rough[~floors] = too_rough(planes[~floors], params)  # floors are smoother than any joint
+    keep = np.flatnonzero(~floors & ~rough)
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))
     point_joint = remap[point_joint]  # -1 stays -1 through the last slot

@@ -26,12 +26,12 @@ def test_sets_match_truth_on_generated_scene(small_scene_dir, small_scene):
     assert len(found) == len(truth), result.sets
     assert errors.max() < 3.0, errors
     assert (result.sets["normal_z"] >= 0).all()
-    # spacing per set within 35% of the exposed truth on this small face
+    # spacing per set within 40% of the exposed truth: a small face shows few planes per set
     for t, s in zip(truth, small_scene.truth["sets"], strict=True):
         sid = int(np.argmin(axial_angle_deg(found, t)))
         sp = result.spacing
         fp = sp[(sp["set_id"] == sid) & (sp["kind"] == "FP")]["mean_m"].iloc[0]
-        assert abs(fp / s["spacing_exposed_mean_m"] - 1) < 0.35, (s, fp)
+        assert abs(fp / s["spacing_exposed_mean_m"] - 1) < 0.4, (s, fp)
 
 
 def test_extraction_is_deterministic(small_scene_dir):

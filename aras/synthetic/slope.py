@@ -331,14 +331,6 @@ class _RockMass:
         with np.errstate(divide="ignore"):
             t = -value0 / denom
         valid = (t > 0) & (t < max_t)
-        if np.any(self.persistence < 1.0):  # rock bridges: a plane is absent in some cells
-            hit = o[:, None, :] + t[:, :, None] * direction
-            a = np.einsum("rpk,pk->rp", hit, self.basis[:, 0])
-            c = np.einsum("rpk,pk->rp", hit, self.basis[:, 1])
-            cell = (np.floor(a / spec.bridge_cell_m).astype(np.int64) * 1000003
-                    + np.floor(c / spec.bridge_cell_m).astype(np.int64) * 7919
-                    + np.arange(len(self.pn))[None, :] * 104729)
-            valid &= _hash_uniform(cell.astype(np.uint64) ^ self.seed_key) < self.persistence
         t = np.where(valid, t, np.inf)
         order = np.argsort(t, axis=1)
         ts = np.take_along_axis(t, order, axis=1)
@@ -372,11 +364,29 @@ class _RockMass:
         rows = np.arange(len(o))
         t_hit = np.where(any_hit, t_cut[rows, first], max_t)
         on_wall = any_hit & (first > 0) & (t_hit <= t_start[rows, first])
-        jid = np.where(on_wall, order[rows, np.maximum(first - 1, 0)], -1)
+        wall = order[rows, np.maximum(first - 1, 0)]
+        on_wall &= self._persists(o + t_hit[:, None] * direction, wall)
+        jid = np.where(on_wall, wall, -1)
         pts = o + t_hit[:, None] * direction
         rough = ~on_wall
         pts[rough] += direction * cut_field(pts[rough])[:, None]
         return pts, jid
+
+
+    def _persists(self, points: np.ndarray, plane: np.ndarray) -> np.ndarray:
+        """Whether the joint exists at these points of its plane, or a rock bridge broke there.
+
+        Blocks are cut by whole planes, so every view sees the same solid; a wall that falls on
+        a rock bridge of its plane is broken rock, not a joint surface.
+        """
+        keep = self.persistence[plane]
+        if np.all(keep >= 1.0):
+            return np.ones(len(points), dtype=bool)
+        a = np.einsum("rk,rk->r", points, self.basis[plane, 0])
+        c = np.einsum("rk,rk->r", points, self.basis[plane, 1])
+        cell = (np.floor(a / self.spec.bridge_cell_m).astype(np.int64) * 1000003
+                + np.floor(c / self.spec.bridge_cell_m).astype(np.int64) * 7919 + plane * 104729)
+        return _hash_uniform(cell.astype(np.uint64) ^ self.seed_key) < keep
 
 
 def _interval_mid(offsets: np.ndarray, count: np.ndarray) -> np.ndarray:

@@ -1,0 +1,103 @@
+"""Score `aras extract` on the evaluation scenes and on the project's own generated scenes.
+
+    .venv/bin/python bench/bench_eval.py [--scenes small_a medium_a ...] [--generated 4]
+        [--labeller geometric|pointnet] [--out data/runs/bench_eval]
+
+Runs the CLI as a user would (one process per scene, wall time and peak memory from
+/usr/bin/time), scores each result with ../shared/eval/score.py, and prints a markdown table
+for BENCHMARKS.md. Generated scenes use seeds 1000.. (never used in tests or training).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+EVAL = REPO.parent / "shared" / "eval"
+PY = sys.executable
+
+
+def run_scene(name: str, cloud: Path, truth: Path, out: Path, labeller: str) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    cmd = ["/usr/bin/time", "-f", "%e %M", PY, "-m", "aras.cli", "extract", str(cloud), "--out",
+           str(out / "result"), "--quiet", "--labeller", labeller]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
+    if proc.returncode != 0:
+        return {"scene": name, "error": proc.stderr.strip().splitlines()[-2:]}
+    wall, peak_kb = proc.stderr.strip().splitlines()[-1].split()
+    stages = next((json.loads(ln.split(": ", 1)[1]) for ln in proc.stdout.splitlines()
+                   if ln.startswith("stage times")), {})
+    res = out / "result"
+    score = subprocess.run([PY, str(EVAL / "score.py"), "--truth", str(truth), "--sets",
+                            str(res / "sets.parquet"), "--joints", str(res / "joints.parquet"),
+                            "--spacing", str(res / "spacing.parquet"), "--labels",
+                            str(res / "labelled.laz")], capture_output=True, text=True)
+    s = json.loads(score.stdout)
+    (out / "score.json").write_text(json.dumps(s, indent=1))
+    sets, sp, lab = s["sets"], s.get("spacing", {}), s.get("labels", {})
+    fp = sp.get("FP", {})
+    return {
+        "scene": name, "wall_s": float(wall), "peak_mb": int(peak_kb) / 1024, "stages": stages,
+        "true": sets["n_true_sets"], "found": sets["n_found_matched"],
+        "spurious": sets["n_spurious_sets"], "mean_err": sets["mean_ang_err"],
+        "max_err": sets["max_ang_err"],
+        "fp_err": fp.get("mean_abs_rel_err"), "fp_err_exposed": fp.get("mean_abs_rel_err_vs_exposed"),
+        "np_err_exposed": sp.get("NP", {}).get("mean_abs_rel_err_vs_exposed"),
+        "accuracy": lab.get("accuracy"), "joint_iou": lab.get("joint_class", {}).get("iou"),
+        "joint_recall": s.get("joints", {}).get("recall"),
+    }
+
+
+def generated(n: int, root: Path) -> list[tuple[str, Path, Path]]:
+    from aras.synthetic.io import write_scene
+    from aras.synthetic.slope import generate_slope, random_spec
+
+    scenes = []
+    for seed in range(1000, 1000 + n):
+        folder = root / f"gen_{seed}"
+        if not (folder / "cloud.laz").exists():
+            write_scene(generate_slope(random_spec(seed)), folder)
+        scenes.append((f"gen_{seed}", folder / "cloud.laz", folder / "truth.json"))
+    return scenes
+
+
+def fmt(v, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", nargs="*", default=["small_a", "medium_a", "medium_d",
+                                                     "dissertation_c"])
+    ap.add_argument("--generated", type=int, default=4)
+    ap.add_argument("--labeller", default="geometric")
+    ap.add_argument("--out", type=Path, default=REPO / "data" / "runs" / "bench_eval")
+    args = ap.parse_args()
+    todo = [(s, EVAL / "scenes" / s / "cloud.laz", EVAL / "scenes" / s / "truth.json")
+            for s in args.scenes]
+    todo += generated(args.generated, args.out / "scenes")
+    rows = [run_scene(n, c, t, args.out / args.labeller / n, args.labeller) for n, c, t in todo]
+    print("| scene | sets true/found/spurious | mean / max angle err (deg) | FP spacing err "
+          "(vs all / exposed) | NP err (exposed) | label acc | joint IoU | joint recall | wall s "
+          "| peak MB |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "error" in r:
+            print(f"| {r['scene']} | error: {r['error']} |")
+            continue
+        print(f"| {r['scene']} | {r['true']}/{r['found']}/{r['spurious']} | "
+              f"{fmt(r['mean_err'], '.2f')} / {fmt(r['max_err'], '.2f')} | "
+              f"{fmt(r['fp_err'], '.0%')} / {fmt(r['fp_err_exposed'], '.0%')} | "
+              f"{fmt(r['np_err_exposed'], '.0%')} | {fmt(r['accuracy'], '.3f')} | "
+              f"{fmt(r['joint_iou'], '.3f')} | {fmt(r['joint_recall'], '.2f')} | "
+              f"{r['wall_s']:.1f} | {r['peak_mb']:.0f} |")
+    (args.out / f"summary_{args.labeller}.json").write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
