@@ -95,11 +95,20 @@ class _Timer:
         self._t = now
 
 
+def analysis_voxel_size(local: NDArray, voxel_m: float, sample: int = 20000) -> float:
+    """The requested voxel, or 1.5 x the cloud's point spacing where the cloud is sparser:
+    a voxel smaller than the spacing between points only costs time."""
+    rng = np.random.default_rng(0)
+    pick = local if len(local) <= sample else local[rng.choice(len(local), sample, replace=False)]
+    dist, _ = cKDTree(local).query(pick, k=2, workers=-1)
+    return float(max(voxel_m, 1.5 * np.median(dist[:, 1])))
+
+
 def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = serial_map,
                      progress: Progress | None = None,
                      rgb: NDArray | None = None) -> tuple[VoxelGrid, Features]:
     """Analysis voxels and their features (and mean colour): what every labeller works on."""
-    grid = voxel_downsample(local, params.voxel_m)
+    grid = voxel_downsample(local, analysis_voxel_size(local, params.voxel_m))
     total = len(grid.centres)
     done = [0]
 
@@ -108,8 +117,8 @@ def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = ser
         if progress is not None:
             progress("features", done[0], total)
 
-    feats = compute_features(grid.centres, params.small_radius_voxels * params.voxel_m,
-                             params.large_radius_voxels * params.voxel_m,
+    feats = compute_features(grid.centres, params.small_radius_voxels * grid.size,
+                             params.large_radius_voxels * grid.size,
                              tile_size=params.tile_m, mapper=mapper, progress=tick)
     if rgb is not None:
         colour = np.zeros((len(grid.centres), 3))
@@ -125,9 +134,9 @@ def segment(grid: VoxelGrid, feats: Features, labels: LabelResult,
     seg = np.full(len(grid.centres), -1, dtype=np.int64)
     pts = grid.centres[joint]
     if params.segmentation == "region":
-        seg[joint] = region_growing(pts, feats.normals[joint], 2.0 * params.voxel_m,
+        seg[joint] = region_growing(pts, feats.normals[joint], 2.0 * grid.size,
                                     max_angle_deg=params.region_angle_deg,
-                                    max_offset_m=max(0.4 * params.voxel_m, 0.02),
+                                    max_offset_m=max(0.4 * grid.size, 0.02),
                                     min_points=params.min_segment_voxels)
     elif params.segmentation == "dbscan":
         seg[joint] = dbscan_xyz(pts, params.dbscan_eps_m, params.dbscan_min_points)
@@ -298,11 +307,11 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
     point_joint = grow_joints(local, grid, point_joint, planes,
                               _ransac_threshold(noise, params),
-                              params.large_radius_voxels * params.voxel_m / 2)
+                              params.large_radius_voxels * grid.size / 2)
     if not planes.empty:
         groups = members_of(point_joint, len(planes))
         planes["n_points"] = [len(g) for g in groups]
-        planes["area_m2"] = [occupied_area(local[g], n, params.voxel_m)
+        planes["area_m2"] = [occupied_area(local[g], n, grid.size)
                              for g, n in zip(groups, planes["normal"], strict=True)]
     point_class = labels.cls[grid.inverse].astype(np.uint8)
     point_class[point_class == JOINT] = OTHER_ROCK
