@@ -26,6 +26,7 @@ class PointCloud:
     source: Path | None = None
     crs_wkt: str | None = None
     extra: dict[str, NDArray] = field(default_factory=dict)
+    georeferenced: bool = True  # False: a reconstruction in an arbitrary frame (no north)
 
     @property
     def origin(self) -> NDArray[np.float64]:

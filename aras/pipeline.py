@@ -436,3 +436,14 @@ def _to_input_frame_sets(sets: pd.DataFrame) -> pd.DataFrame:
         "n_joints": sets["n_joints"].astype(np.int64), "n_points": sets["n_points"].astype(np.int64),
         "fisher_k": sets["fisher_k"].astype(float), "alpha95_deg": sets["alpha95_deg"].astype(float),
     })[SET_COLUMNS]
+
+
+def mark_not_georeferenced(*tables: pd.DataFrame) -> None:
+    """A cloud in an arbitrary frame has no north: blank every dip direction.
+
+    Dips hold only if the frame's z is up, which an unreferenced reconstruction does not
+    promise either, so the tables carry `georeferenced = False` for every reader to see.
+    """
+    for table in tables:
+        table["dip_direction_deg"] = np.nan
+        table["georeferenced"] = False

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
+import tempfile
 from dataclasses import fields
 from pathlib import Path
 
@@ -12,7 +14,7 @@ from aras.commands.progress import ProgressBar
 from aras.io import read_cloud
 from aras.labelling import make_labeller
 from aras.outputs import format_set_table, write_extraction
-from aras.pipeline import ExtractParams, extract_joints
+from aras.pipeline import ExtractParams, extract_joints, mark_not_georeferenced
 
 HELP = "find joints, joint sets and spacing in a point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV)"
 
@@ -20,7 +22,9 @@ HELP = "find joints, joint sets and spacing in a point cloud (LAS/LAZ, PLY, PCD,
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("extract", help=HELP, description=HELP + ". Writes sets.parquet, "
                        "joints.parquet, spacing.parquet, labelled.laz and stereonet.png into DIR.")
-    p.add_argument("cloud", type=Path, help="the survey's point cloud")
+    p.add_argument("cloud", type=Path, help="the survey's point cloud, or a folder of geotagged "
+                   "photos (reconstructed first, as `aras ingest` does)")
+    p.add_argument("--gcp", type=Path, default=None, help="ground control points CSV (photos only)")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")
     p.add_argument("--labeller", choices=["geometric", "pointnet"], default=None,
                    help="joint / non-joint labeller (default: pointnet when its weights exist)")
@@ -37,12 +41,26 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     params = ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
-    cloud = read_cloud(args.cloud)
+    if args.cloud.is_dir():
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix=".aras-photos-", dir=args.out.parent) as tmp:
+            cloud, meta = _cloud_from_photos(args.cloud, Path(tmp), args.gcp, quiet=args.quiet)
+            status = _extract_and_write(args, params, cloud, meta)
+            for name in ("cloud.laz", "cloud.json"):  # the dense cloud joins the results
+                if (Path(tmp) / name).exists():
+                    shutil.move(Path(tmp) / name, args.out / name)
+            return status
+    return _extract_and_write(args, params, read_cloud(args.cloud), {})
+
+
+def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud, meta: dict) -> int:
     labeller = make_labeller(args.labeller, args.weights)
     bar = None if args.quiet else ProgressBar(len(cloud))
     result = extract_joints(cloud, params, labeller, progress=bar)
     if bar is not None:
         bar.close()
+    if meta and not meta.get("georeferenced", True):
+        mark_not_georeferenced(result.sets, result.joints)
     written = write_extraction(result, cloud, args.out, labelled_cloud=not args.no_labelled_cloud)
     print(f"{args.cloud}: {len(cloud):,} points, {len(result.joints)} joints, "
           f"{len(result.sets)} sets (labeller {result.labeller})")
@@ -50,3 +68,18 @@ def run(args: argparse.Namespace) -> int:
     print("stage times (s): " + json.dumps(result.timings_s))
     print(f"wrote {', '.join(sorted(written))} to {args.out}", file=sys.stderr)
     return 0
+
+
+def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, quiet: bool):
+    """Photos -> dense cloud (cloud.laz + cloud.json in `out`), read back with its metadata."""
+    from aras.photogrammetry.ingest import ingest_images
+
+    bar = None if quiet else ProgressBar(0)
+    target = out / "cloud.laz"
+    meta = ingest_images(images, target, gcp=gcp, progress=bar)
+    if bar is not None:
+        bar.close()
+    if not meta.get("georeferenced", True):
+        print("warning: the photos carry no GPS; the cloud is in an arbitrary frame and its "
+              "dip directions are not referenced to north", file=sys.stderr)
+    return read_cloud(target), meta

@@ -22,10 +22,13 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
             context.log.info(f"photos -> cloud: {meta}")
             source = out
         cloud = read_cloud(source)
+        if source == out:
+            cloud.georeferenced = bool(meta.get("georeferenced", True))
     lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
     context.add_output_metadata({
         "source": str(source), "n_points": len(cloud), "has_rgb": cloud.rgb is not None,
         "extent_m": [round(float(v), 2) for v in hi - lo], "crs": cloud.crs_wkt or "not stored",
+        "georeferenced": cloud.georeferenced,
     })
     return cloud
 

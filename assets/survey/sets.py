@@ -5,7 +5,7 @@ from dagster import AssetExecutionContext, MetadataValue, asset
 
 from aras.io import PointCloud
 from aras.outputs import format_set_table
-from aras.pipeline import JointPlanes, JointSets, group_sets
+from aras.pipeline import JointPlanes, JointSets, group_sets, mark_not_georeferenced
 from assets.survey.common import survey_partitions
 from resources.settings import ExtractionSettings
 
@@ -14,6 +14,9 @@ from resources.settings import ExtractionSettings
 def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                extraction: ExtractionSettings) -> JointSets:
     js = group_sets(joint_planes, survey_cloud.origin, extraction.params())
+    if not survey_cloud.georeferenced:
+        mark_not_georeferenced(js.sets, js.joints)
+        context.log.warning("cloud not georeferenced: dip directions are left blank")
     context.add_output_metadata({
         "n_sets": len(js.sets), "n_joints": len(js.joints),
         "unassigned_joints": int((js.joints["set_id"] < 0).sum()),
