@@ -1,7 +1,9 @@
 """Persistence of joints: how far each discontinuity extends in its own plane (ISRM).
 
 Exposures of one plane (coplanar clusters of one set) are merged first, since a plane broken
-by a rock bridge or a bush is one discontinuity. Each merged plane's points are taken into
+by a rock bridge or a bush is one discontinuity. Points in no joint that lie on a merged plane
+(within a band of a few plane-fit residuals) and connect to its points are added to it: the
+labelling misses parts of a surface, its extent should not. Each merged plane's points are taken into
 plane coordinates (u along strike, v down dip, `aras.orientation.plane_basis`) and measured:
 extent along strike and along dip (ranges of u and v), convex-hull area and the area of its
 concave outline (Delaunay triangles whose edges are no longer than a few point spacings: the
@@ -17,10 +19,9 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
-from aras.orientation import axial_mean, dip_and_direction, plane_basis
-from aras.planes import coplanar_groups
+from aras.orientation import axial_angle_deg, axial_mean, dip_and_direction, plane_basis
 
-PLANE_COLUMNS = ["plane_id", "set_id", "joint_ids", "n_joints", "n_points", "dip_deg",
+PLANE_COLUMNS = ["plane_id", "set_id", "joint_ids", "n_joints", "n_points", "n_claimed", "dip_deg",
                  "dip_direction_deg", "normal_x", "normal_y", "normal_z", "d", "strike_extent_m",
                  "dip_extent_m", "trace_length_m", "area_convex_m2", "area_m2", "outline"]
 SET_STAT_COLUMNS = ["set_id", "n_planes", "strike_extent_mean_m", "strike_extent_median_m",
@@ -37,7 +38,8 @@ class PersistenceParams:
     coplanar_angle_deg: float = 5.0  # and normals within this angle
     outline: str = "concave"  # the outline exported and its area in `area_m2`: concave | convex
     edge_spacings: float = 2.0  # concave outline: longest edge kept, x the median triangle's
-    min_points: int = 3
+    claim_band_m: float = -1.0  # unlabelled points this close to a plane join it; -1: 2.5 x rmse
+    claim_gap_m: float = 0.15  # ... when linked to its points through gaps no wider than this
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -159,26 +161,66 @@ def connected_exposures(uv: NDArray, max_gap_m: float, min_points: int) -> NDArr
 
 def merge_coplanar(normals: NDArray, d_local: NDArray, centroids: NDArray, set_ids: NDArray,
                    params: PersistenceParams) -> NDArray[np.int64]:
-    """Merged-plane id per joint: coplanar clusters within one set; unassigned joints alone."""
-    groups = np.full(len(normals), -1, dtype=np.int64)
-    if len(normals) == 0:
-        return groups
-    offset = 0
-    for s in np.unique(set_ids):
-        idx = np.flatnonzero(set_ids == s)
-        if s < 0:
-            groups[idx] = offset + np.arange(len(idx))
-            offset += len(idx)
-            continue
-        g = coplanar_groups(normals[idx], d_local[idx], centroids[idx],
-                            max_gap_m=params.coplanar_gap_m, max_angle_deg=params.coplanar_angle_deg)
-        groups[idx] = offset + g
-        offset += int(g.max()) + 1
-    _, dense = np.unique(groups, return_inverse=True)  # ids in order of first joint
-    order = np.unique(dense, return_index=True)[1]
-    rank = np.empty(len(order), dtype=np.int64)
-    rank[np.argsort(order)] = np.arange(len(order))
-    return rank[dense]
+    """Merged-plane id per joint, numbered in order of first joint.
+
+    Exposures of one plane (normals within an angle, each centroid within a distance of the
+    other's plane, as `aras.planes.coplanar_groups`) merge when they are of one set, or when
+    one of them is in no set: a piece the set clustering left out is still part of the plane.
+    Exposures of two different sets never merge.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(normals)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    angle = axial_angle_deg(normals[:, None, :], normals[None, :, :])
+    gap = np.abs(centroids @ normals.T + d_local[None, :])
+    sets_ok = (set_ids[:, None] == set_ids[None, :]) | (set_ids[:, None] < 0) | (set_ids[None, :] < 0)
+    same = ((angle < params.coplanar_angle_deg) & (gap < params.coplanar_gap_m)
+            & (gap.T < params.coplanar_gap_m) & sets_ok)
+    # an unassigned joint must not bridge two sets: keep only its links to one set
+    for j in np.flatnonzero(set_ids < 0):
+        linked = np.flatnonzero(same[j] & (set_ids >= 0))
+        if len(np.unique(set_ids[linked])) > 1:
+            best = set_ids[linked[np.argmin(angle[j, linked])]]
+            drop = linked[set_ids[linked] != best]
+            same[j, drop] = same[drop, j] = False
+    i, k = np.nonzero(np.triu(same, 1))
+    _, groups = connected_components(coo_matrix((np.ones(len(i)), (i, k)), shape=(n, n)),
+                                     directed=False)
+    first = np.unique(groups, return_index=True)[1]
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(first))
+    return rank[groups]
+
+
+def claim_coplanar(local: NDArray, free: NDArray, members: NDArray, normal: NDArray, d: float,
+                   band_m: float, gap_m: float) -> NDArray[np.int64]:
+    """Points in no joint that continue this plane: within `band_m` of it and linked to its
+    points through neighbours at most `gap_m` apart in the plane. Labelling misses parts of
+    a joint's surface (its rim, patches darker or sparser than the rest); the plane's extent
+    is measured on what the cloud shows of it."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(members) == 0 or len(free) == 0 or band_m <= 0:
+        return np.zeros(0, dtype=np.int64)
+    near = free[np.abs(local[free] @ normal + d) < band_m]
+    if len(near) == 0:
+        return near
+    uv_m, uv_n = plane_uv(local[members], normal), plane_uv(local[near], normal)
+    lo, hi = uv_m.min(axis=0) - 50 * gap_m, uv_m.max(axis=0) + 50 * gap_m
+    near = near[np.all((uv_n >= lo) & (uv_n <= hi), axis=1)]
+    if len(near) == 0:
+        return near
+    uv = np.vstack([uv_m, plane_uv(local[near], normal)])
+    pairs = cKDTree(uv).query_pairs(gap_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(uv), len(uv)))
+    _, labels = connected_components(graph, directed=False)
+    joined = np.zeros(labels.max() + 1, dtype=bool)
+    joined[labels[:len(members)]] = True
+    return near[joined[labels[len(members):]]]
 
 
 def joint_arrays(joints: pd.DataFrame, origin: NDArray) -> tuple[NDArray, NDArray, NDArray]:
@@ -212,22 +254,29 @@ def measure_persistence(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame
     weights = joints["n_points"].to_numpy(dtype=float)
     joint_plane = merge_coplanar(normals, d_local, centroids, set_ids, params)
     members = points_by_joint(point_joint, len(joints))
+    rmse = joints["rmse_m"].to_numpy(float) if "rmse_m" in joints else np.full(len(joints), 0.01)
+    free = np.flatnonzero(point_joint < 0)
     rows, outlines = [], []
     for p in range(int(joint_plane.max()) + 1 if len(joint_plane) else 0):
         jids = np.flatnonzero(joint_plane == p)
         idx = np.concatenate([members[j] for j in jids])
         normal = axial_mean(normals[jids], weights[jids])
+        d_p = float(-np.mean(local[idx] @ normal)) if len(idx) else float(np.mean(d_local[jids]))
+        band = (float(np.clip(2.5 * np.average(rmse[jids], weights=weights[jids]), 0.01, 0.05))
+                if params.claim_band_m < 0 else params.claim_band_m)
+        claimed = claim_coplanar(local, free, idx, normal, d_p, band, params.claim_gap_m)
+        idx = np.concatenate([idx, claimed])
         pts = local[idx]
-        d_p = float(-np.mean(pts @ normal)) if len(pts) else float(np.mean(d_local[jids]))
         m = measure_outline(pts, normal, params)
         outlines.append([[to_3d(r, normal, d_p, origin) for r in poly] for poly in m.polygons])
         extent = np.array([m.strike_extent_m, m.dip_extent_m])
         area, area_convex = m.area_m2, m.area_convex_m2
         dip, dd = dip_and_direction(normal)
         rows.append({
-            "plane_id": p, "set_id": int(set_ids[jids[0]]),
+            "plane_id": p, "set_id": _plane_set(set_ids[jids], weights[jids]),
             "joint_ids": ",".join(str(j) for j in jids), "n_joints": len(jids),
-            "n_points": len(idx), "dip_deg": float(dip), "dip_direction_deg": float(dd),
+            "n_points": len(idx), "n_claimed": len(claimed), "dip_deg": float(dip),
+            "dip_direction_deg": float(dd),
             "normal_x": normal[0], "normal_y": normal[1], "normal_z": normal[2],
             "d": d_p - float(normal @ origin), "strike_extent_m": float(extent[0]),
             "dip_extent_m": float(extent[1]), "trace_length_m": float(extent.max()),
@@ -235,6 +284,14 @@ def measure_persistence(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame
         })
     planes = pd.DataFrame(rows, columns=PLANE_COLUMNS)
     return Persistence(planes, set_statistics(planes), joint_plane, outlines)
+
+
+def _plane_set(set_ids: NDArray, weights: NDArray) -> int:
+    """The set of a merged plane: that of its assigned exposures (one set by construction)."""
+    assigned = set_ids >= 0
+    if not assigned.any():
+        return -1
+    return int(set_ids[assigned][np.argmax(weights[assigned])])
 
 
 def set_statistics(planes: pd.DataFrame) -> pd.DataFrame:

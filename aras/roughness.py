@@ -134,9 +134,10 @@ def joint_roughness(points: NDArray, normal: NDArray, d: float, params: Roughnes
         "z2_dip": along_dip.z2, "z2_strike": along_strike.z2,
         "jrc_dip": float(jrc_from_z2(along_dip.z2)), "jrc_strike": float(jrc_from_z2(along_strike.z2)),
         "z2_dip_raw": along_dip.z2_raw, "z2_strike_raw": along_strike.z2_raw,
-        "asperity_rms_m": float(np.nanmean([along_dip.rms, along_strike.rms]))
+        # a wave along one direction is flat along the other: the larger is the amplitude
+        "asperity_rms_m": float(np.nanmax([along_dip.rms, along_strike.rms]))
         if np.isfinite([along_dip.rms, along_strike.rms]).any() else np.nan,
-        "asperity_ptv_m": float(np.nanmean([along_dip.ptv, along_strike.ptv]))
+        "asperity_ptv_m": float(np.nanmax([along_dip.ptv, along_strike.ptv]))
         if np.isfinite([along_dip.ptv, along_strike.ptv]).any() else np.nan,
         "noise_m": float(np.sqrt(np.nanmean([along_dip.noise_var, along_strike.noise_var])))
         if np.isfinite([along_dip.noise_var, along_strike.noise_var]).any() else np.nan,

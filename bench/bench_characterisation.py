@@ -41,7 +41,8 @@ from aras.synthetic.slope import JointSetSpec, SlopeSpec, generate_slope, random
 TRUTH_GAP_M = 0.25  # truth exposures: points linked within this distance in the plane
 MIN_JOINT_POINTS = 30  # ExtractParams.min_joint_points
 # Rough joints need a RANSAC band wider than the roughness: one setting for the whole sweep
-ROUGH_EXTRACT = ExtractParams(ransac_threshold_m=0.06, min_inlier_fraction=0.5)
+# and the residual filter for broken rock off (it takes rough joints for broken rock)
+ROUGH_EXTRACT = ExtractParams(ransac_threshold_m=0.06, min_inlier_fraction=0.5, max_rmse_ratio=0.0)
 SMALL_SETS = [JointSetSpec(65, 215, 150, 1.2), JointSetSpec(80, 105, 150, 1.2),
               JointSetSpec(12, 190, 150, 1.5)]
 
@@ -109,8 +110,9 @@ def persistence_rows(scene, result, char, params: PersistenceParams, min_points:
             continue
         plane = int(np.bincount(hit).argmax())
         p = planes.iloc[plane]
+        recall = float(np.mean(plane_of_point[mine[keep]] == plane))
         rows.append({
-            "joint_id": j["joint_id"], "found": True, "n_points": j["n_points"],
+            "joint_id": j["joint_id"], "found": True, "n_points": j["n_points"], "recall": recall,
             "strike_err": p.strike_extent_m / truth.strike_extent_m - 1,
             "dip_err": p.dip_extent_m / truth.dip_extent_m - 1,
             "area_err": p.area_m2 / truth.area_m2 - 1,
@@ -171,32 +173,38 @@ def spacing_and_block_rows(scene, result, char) -> tuple[list[dict], list[dict],
 
 
 def roughness_rows(amplitudes: list[float], sample_m: float) -> list[dict]:
+    """Each amplitude with the default extraction and with the setting for rough joints."""
     rows = []
     params = RoughnessParams(sample_m=sample_m)
     for amp in amplitudes:
-        spec = small_spec(joint_roughness_m=amp, noise_m=0.005)
-        scene = generate_slope(spec)
-        cloud = PointCloud(scene.xyz)
-        try:
-            result = extract_joints(cloud, ROUGH_EXTRACT)
-        except NoResultError as exc:
-            print(f"amplitude {amp}: {exc}", file=sys.stderr)
-            rows.append({"amplitude_m": amp, "n_joints": 0})
-            continue
-        rough = measure_roughness(cloud.xyz, result.point_joint_id, result.joints, result.origin, params)
+        scene = generate_slope(small_spec(joint_roughness_m=amp, noise_m=0.005))
         clean = generate_slope(small_spec(joint_roughness_m=amp, noise_m=0.0))
         tj = truth_joint_table(clean)
         truth = measure_roughness(clean.xyz, truth_point_rows(clean, tj), tj, None, params)
-        big = rough.joints[rough.joints["n_points"] >= 300]
         tbig = truth.joints[truth.joints["n_points"] >= 300]
-        rows.append({"amplitude_m": amp, "n_joints": len(big),
-                     "z2_raw": float(np.nanmedian(big[["z2_dip_raw", "z2_strike_raw"]])),
-                     "z2": float(np.nanmedian(big[["z2_dip", "z2_strike"]])),
-                     "z2_noise_free_truth": float(np.nanmedian(tbig[["z2_dip", "z2_strike"]])),
-                     "jrc_dip": float(big["jrc_dip"].median()),
-                     "jrc_strike": float(big["jrc_strike"].median()),
-                     "jrc_truth": float(np.nanmedian(tbig[["jrc_dip", "jrc_strike"]])),
-                     "asperity_rms_m": float(big["asperity_rms_m"].median())})
+        cloud = PointCloud(scene.xyz)
+        for setting, extract in (("default", ExtractParams()), ("rough", ROUGH_EXTRACT)):
+            row = {"amplitude_m": amp, "extraction": setting,
+                   "z2_noise_free_truth": float(np.nanmedian(tbig[["z2_dip", "z2_strike"]])),
+                   "jrc_truth": float(np.nanmedian(tbig[["jrc_dip", "jrc_strike"]]))}
+            try:
+                result = extract_joints(cloud, extract)
+            except NoResultError as exc:
+                print(f"amplitude {amp}, {setting}: {exc}", file=sys.stderr)
+                rows.append({**row, "n_joints": 0})
+                continue
+            rough = measure_roughness(cloud.xyz, result.point_joint_id, result.joints, result.origin,
+                                      params)
+            big = rough.joints[rough.joints["n_points"] >= 300]
+            if not len(big):
+                rows.append({**row, "n_joints": 0})
+                continue
+            rows.append({**row, "n_joints": len(big),
+                         "z2_raw": float(np.nanmedian(big[["z2_dip_raw", "z2_strike_raw"]])),
+                         "z2": float(np.nanmedian(big[["z2_dip", "z2_strike"]])),
+                         "jrc_dip": float(big["jrc_dip"].median()),
+                         "jrc_strike": float(big["jrc_strike"].median()),
+                         "asperity_rms_m": float(big["asperity_rms_m"].median())})
     return rows
 
 
@@ -257,6 +265,18 @@ def main() -> None:
             g["area_vs_generator_err" if outline == "concave" else "area_convex_vs_generator_err"].median())
         summary.append(row)
     print(md(pd.DataFrame(summary)) + "\n")
+    conc = found[found["outline"] == "concave"].copy()
+    conc["recall >= 0.8"] = conc["recall"] >= 0.8
+    per = conc.groupby(["scene", "recall >= 0.8"]).agg(
+        joints=("joint_id", "size"), recall=("recall", "median"),
+        strike=("strike_err", lambda e: float(e.abs().median())),
+        dip=("dip_err", lambda e: float(e.abs().median())),
+        area=("area_err", lambda e: float(e.abs().median())),
+        within_20pct_all_three=("strike_err", lambda e: float(
+            ((e.abs() <= 0.2) & (conc.loc[e.index, "dip_err"].abs() <= 0.2)
+             & (conc.loc[e.index, "area_err"].abs() <= 0.2)).mean()))).reset_index()
+    print("### Concave outline per scene, by recall (truth points found in the matched plane); "
+          "median |relative error|\n\n" + md(per) + "\n")
     print("## Spacing per matched set (m)\n\n" + md(pd.DataFrame(spacing)) + "\n")
     print("## Terzaghi on the generator's own exposed planes (m)\n\n" + md(pd.DataFrame(oracle)) + "\n")
     print("## Block volume (m3)\n\n" + md(pd.DataFrame(blocks)) + "\n")

@@ -15,12 +15,12 @@ from aras.synthetic.slope import generate_slope
 from .conftest import char_spec
 
 
-def _wavy(amplitude, wavelength, noise=0.0, seed=0, normal=None):
+def _wavy(amplitude, wavelength, noise=0.0, seed=0, n_points=40000):
     """A 3 x 3 m joint whose surface waves along dip only: z = a sin(2 pi v / wavelength)."""
     rng = np.random.default_rng(seed)
-    n = normal_from_dip(50, 140) if normal is None else normal
+    n = normal_from_dip(50, 140)
     s, t = plane_basis(n)
-    u, v = rng.uniform(0, 3, 40000), rng.uniform(0, 3, 40000)
+    u, v = rng.uniform(0, 3, n_points), rng.uniform(0, 3, n_points)
     w = amplitude * np.sin(2 * np.pi * v / wavelength) + rng.normal(scale=noise, size=u.size)
     return u[:, None] * s + v[:, None] * t + w[:, None] * n, n
 
@@ -44,12 +44,14 @@ def test_sinusoid_z2_matches_the_sampled_profile_analytically():
 
 
 def test_point_noise_is_removed_from_z2():
-    clean, n = _wavy(0.02, 0.8)
-    noisy, _ = _wavy(0.02, 0.8, noise=0.01)
+    """At a drone survey's density (about 500 points per m2), with 1 cm of point noise."""
+    clean, n = _wavy(0.02, 0.8, n_points=4500)
+    noisy, _ = _wavy(0.02, 0.8, noise=0.01, n_points=4500)
     params = RoughnessParams(sample_m=0.1)
     r0, r1 = joint_roughness(clean, n, 0.0, params), joint_roughness(noisy, n, 0.0, params)
-    assert r1["z2_dip_raw"] > 1.3 * r0["z2_dip_raw"]  # noise alone inflates Z2
-    assert r1["z2_dip"] == pytest.approx(r0["z2_dip"], rel=0.1)
+    assert r1["z2_dip_raw"] > 1.15 * r0["z2_dip_raw"]  # noise alone inflates Z2
+    assert r1["z2_dip"] == pytest.approx(r0["z2_dip"], rel=0.05)
+    assert r1["z2_strike_raw"] > 3 * r1["z2_strike"]  # the flat direction: Z2 mostly noise
     assert r1["noise_m"] == pytest.approx(0.01, rel=0.2)
 
 
@@ -69,9 +71,10 @@ def test_joint_table_and_set_statistics_in_input_coordinates():
 
 def test_jrc_increases_with_the_generated_roughness_amplitude():
     """Three generated scenes, joints rougher each time: extracted joints' Z2 and JRC rise."""
-    params = ExtractParams(ransac_threshold_m=0.06, min_inlier_fraction=0.5)
+    # rough joints need a RANSAC band wider than their roughness, and no residual filter
+    params = ExtractParams(ransac_threshold_m=0.06, min_inlier_fraction=0.5, max_rmse_ratio=0.0)
     z2, jrc = [], []
-    for amp in (0.01, 0.025, 0.04):
+    for amp in (0.01, 0.02, 0.03):
         scene = generate_slope(char_spec(joint_roughness_m=amp, noise_m=0.005, width_m=10))
         cloud = PointCloud(scene.xyz)
         res = extract_joints(cloud, params)
