@@ -27,7 +27,6 @@ def main() -> None:
     args = ap.parse_args()
 
     from aras.io import read_cloud
-    from aras.orientation import axial_angle_deg
     from aras.photogrammetry.ingest import ingest_images
     from aras.photogrammetry.render import render_survey
     from aras.pipeline import extract_joints
@@ -45,6 +44,28 @@ def main() -> None:
     t0 = time.perf_counter()
     result = extract_joints(read_cloud(cloud_path))
     t_extract = time.perf_counter() - t0
+    set_err = _set_errors(result, truth)
+    baseline = _set_errors(extract_joints(read_cloud(survey.images_dir.parent / "scene.laz")), truth)
+    summary = {
+        "seed": args.seed, "gcp": args.gcp, "images_given": meta["images_given"],
+        "images_registered": meta["images_registered"],
+        "camera_centre_error_m": {"max": float(err.max()), "median": float(np.median(err))},
+        "alignment": {k: v for k, v in meta["alignment"].items() if not k.endswith("per_image_m")},
+        "dense_points": meta["dense"]["n_points"], "density_pts_per_cm2": meta["density_pts_per_cm2"],
+        "dense_method": meta["dense"]["method"], "sets_found": int(len(result.sets)),
+        "set_errors": set_err,
+        "max_set_error_deg": max((e["error_deg"] for e in set_err), default=None),
+        "baseline_generator_cloud_set_errors_deg": [round(e["error_deg"], 2) for e in baseline],
+        "timings_s": {"render": t_render, **meta["timings_s"], "extract_joints": t_extract},
+    }
+    print(json.dumps(summary, indent=1))
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+
+
+def _set_errors(result, truth: dict) -> list[dict]:
+    """Each exposed truth set against its nearest found set (axial angle of the normals)."""
+    from aras.orientation import axial_angle_deg
+
     found = result.sets[["normal_x", "normal_y", "normal_z"]].to_numpy()
     set_err = []
     for s in truth["sets"]:
@@ -57,18 +78,7 @@ def main() -> None:
                         "found_dd": float(result.sets["dip_direction_deg"].iloc[k])
                         if len(found) else None,
                         "error_deg": float(ang[k])})
-    summary = {
-        "seed": args.seed, "gcp": args.gcp, "images_given": meta["images_given"],
-        "images_registered": meta["images_registered"],
-        "camera_centre_error_m": {"max": float(err.max()), "median": float(np.median(err))},
-        "alignment": {k: v for k, v in meta["alignment"].items() if not k.endswith("per_image_m")},
-        "dense_points": meta["dense"]["n_points"], "density_pts_per_cm2": meta["density_pts_per_cm2"],
-        "dense_method": meta["dense"]["method"], "sets_found": len(found), "set_errors": set_err,
-        "max_set_error_deg": max((e["error_deg"] for e in set_err), default=None),
-        "timings_s": {"render": t_render, **meta["timings_s"], "extract_joints": t_extract},
-    }
-    print(json.dumps(summary, indent=1))
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return set_err
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from aras.lasout import write_las
 from aras.orientation import normal_from_dip, plane_basis
 from aras.photogrammetry.exif import dji_xmp, exif_bytes, insert_xmp
 from aras.synthetic.slope import SyntheticScene, generate_slope, random_spec
@@ -166,8 +167,8 @@ def render(mesh: SlopeMesh, cam: SurveyCamera, rng: np.random.Generator) -> NDAr
 def plan_facade_survey(scene: SyntheticScene, *, n_cols: int = 12, n_rows: int = 3,
                        standoff_m: float = 11.0, width: int = 800, height: int = 600,
                        hfov_deg: float = 70.0,
-                       row_yaw_offsets_deg: tuple[float, ...] = (0.0, 20.0, -20.0)
-                       ) -> list[SurveyCamera]:
+                       row_yaw_offsets_deg: tuple[float, ...] = (0.0, 20.0, -20.0),
+                       span_m: float | None = None) -> list[SurveyCamera]:
     """A facade flight: rows of photos parallel to the face, serpentine, gimbal at the face.
 
     Rows after the first look obliquely along the face (yaw offsets), as facade surveys do,
@@ -181,7 +182,7 @@ def plan_facade_survey(scene: SyntheticScene, *, n_cols: int = 12, n_rows: int =
     out /= np.linalg.norm(out)
     centre = np.asarray(truth["spacing_reference_point"]) - origin
     spec = truth["spec"]
-    half = spec["width_m"] / 2 + 1.0
+    half = (spec["width_m"] + 2.0 if span_m is None else span_m) / 2
     focal = width / 2 / np.tan(np.radians(hfov_deg / 2))
     target_z = centre[2] - spec["bench_height_m"] / 2 + 3.5
     cams = []
@@ -214,7 +215,8 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
                   width: int = 800, height: int = 600, gps_sigma_h_m: float = 1.0,
                   gps_sigma_v_m: float = 1.5, gimbal_sigma_deg: float = 0.3,
                   compass_sigma_deg: float = 3.0, n_gcps: int = 6, with_gps: bool = True,
-                  scene_overrides: dict | None = None) -> RenderedSurvey:
+                  span_m: float | None = None, scene_overrides: dict | None = None
+                  ) -> RenderedSurvey:
     """Render a survey into `out_dir/images` with `truth.json` and `gcp.csv` beside it.
 
     GPS error is independent per photo, Gaussian, `gps_sigma_h_m` per horizontal axis and
@@ -232,7 +234,8 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
     overrides.update(scene_overrides or {})
     scene = generate_slope(random_spec(seed, **overrides))
     mesh = SlopeMesh(scene, seed=seed)
-    cams = plan_facade_survey(scene, n_cols=n_cols, n_rows=n_rows, width=width, height=height)
+    cams = plan_facade_survey(scene, n_cols=n_cols, n_rows=n_rows, width=width, height=height,
+                              span_m=span_m)
     rng = np.random.default_rng(seed + 7001)
     to_geo = Transformer.from_crs(SCENE_CRS, "EPSG:4326", always_xy=True)
     origin = mesh.origin
@@ -272,6 +275,9 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
              "sets": scene.truth["sets"], "face": scene.truth["face"], "seed": seed,
              "gps_sigma_h_m": gps_sigma_h_m, "gps_sigma_v_m": gps_sigma_v_m,
              "gimbal_sigma_deg": gimbal_sigma_deg, "mesh_triangles": int(len(mesh.triangles))}
+    # the generator's own cloud of the same scene: a baseline for what the joint pipeline
+    # reaches without photogrammetry in between
+    write_las(out_dir / "scene.laz", scene.xyz, rgb=scene.rgb, classification=scene.cls)
     truth_path = out_dir / "truth.json"
     truth_path.write_text(json.dumps(truth, indent=1))
     return RenderedSurvey(images, truth_path, gcp_path, truth)

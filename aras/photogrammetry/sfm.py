@@ -116,7 +116,9 @@ def run_sfm(images_dir: Path, photos: list[PhotoMeta], work_dir: Path, *,
 
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = num_threads
-    has_gps = all(p.has_gps for p in photos)
+    # spatial matching needs COLMAP's own GPS priors, which it reads from JPEG EXIF only
+    priors = _count(db_path, "SELECT COUNT(*) FROM pose_priors", 30.0) or 0
+    has_gps = all(p.has_gps for p in photos) and priors >= n
     t0 = time.perf_counter()
     if n <= EXHAUSTIVE_MAX_IMAGES:
         matcher, total = "exhaustive", n * (n - 1) // 2

@@ -34,9 +34,9 @@ def _leftovers(folder: Path) -> list[str]:
 
 @pytest.fixture(scope="module")
 def survey(tmp_path_factory):
-    """Eight 640x480 photos in two rows of four: small enough for a test, real SfM all the same."""
+    """Eight 640x480 photos in two rows of four over 8 m of face: small, real SfM all the same."""
     return render_survey(tmp_path_factory.mktemp("survey"), seed=3, n_cols=4, n_rows=2,
-                         width=640, height=480, n_gcps=0)
+                         width=640, height=480, n_gcps=0, span_m=8.0)
 
 
 @pytest.fixture(scope="module")
