@@ -1,6 +1,21 @@
 # Dagster instance for one machine. DAGSTER_HOME is the repository root (the scripts set it);
-# paths are relative to it. For a shared deployment, replace `storage` with the Postgres block
-# in README.md ("Deploying") and use a run launcher that fits your cluster.
+# paths are relative to it. Everything stays under data/ (gitignored).
+#
+# Shared deployment (several users, or runs on a cluster):
+# - storage: replace the `storage` block with Postgres (pip install dagster-postgres==<the
+#   dagster version>); SQLite reports "database is locked" under parallel writers:
+#     storage:
+#       postgres:
+#         postgres_url: {env: DAGSTER_PG_URL}
+# - runs: pick a run launcher for the cluster instead of the default (a subprocess per run):
+#     run_launcher:                       # dagster-k8s: one pod per run
+#       module: dagster_k8s
+#       class: K8sRunLauncher
+#       config: {service_account_name: dagster, job_namespace: aras, instance_config_map: dagster-instance}
+#   or dagster-celery's CeleryK8sRunLauncher with `celery_k8s_job_executor` set as the
+#   executor of the Definitions (one Celery task per step). Tile work inside a step scales
+#   out on Dask (ARAS_DASK_ADDRESS, resources/compute.py), not on a scheduler of ours.
+# - the run queue below stays: raise max_concurrent_runs to what the cluster holds.
 telemetry:
   enabled: false
 
@@ -14,6 +29,8 @@ local_artifact_storage:
   config:
     base_dir: data/dagster_home
 
+# Runs from the UI, sensors, the nightly schedule and UI backfills wait in this queue; the
+# daemon (`dagster dev` starts it) dequeues them.
 run_coordinator:
   module: dagster._core.run_coordinator
   class: QueuedRunCoordinator
