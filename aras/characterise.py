@@ -127,8 +127,9 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
 def format_summary(char: Characterisation) -> str:
     """The ISRM summary a person reads in a terminal or the Dagster UI (markdown)."""
     sv = char.summary.survey.iloc[0]
-    lines = [f"{int(sv.n_sets)} sets ({sv.number_of_sets}); block {sv.block_volume_m3:.3g} m3 "
-             f"({sv.block_size_class}, {sv.block_shape}, sets {sv.block_sets})", "",
+    block = (f"block {sv.block_volume_m3:.3g} m3 ({sv.block_size_class}, {sv.block_shape}, sets "
+             f"{sv.block_sets})" if sv.block_sets else "no block volume: fewer than three sets")
+    lines = [f"{int(sv.n_sets)} sets ({sv.number_of_sets}); {block}", "",
              "| set | dip/dip dir | spacing FP m | Terzaghi m | class | trace m | persistence | JRC |",
              "|---|---|---|---|---|---|---|---|"]
     for r in char.summary.sets.itertuples():

@@ -80,7 +80,10 @@ def isrm_summary(joints: pd.DataFrame, sets: pd.DataFrame, spacing: pd.DataFrame
     fp = spacing[spacing["kind"] == "FP"] if len(spacing) else spacing
     np_ = spacing[spacing["kind"] == "NP"] if len(spacing) else spacing
     fp_mean, np_mean = _by_set(fp, "mean_m"), _by_set(np_, "mean_m")
-    terz = _by_set(terzaghi, "corrected_mean_m")
+    usable = terzaghi
+    if terzaghi is not None and "block_spacing_source" in terzaghi:
+        usable = terzaghi[terzaghi["block_spacing_source"] == "terzaghi"]  # not blind, >= 3 planes
+    terz = _by_set(usable, "corrected_mean_m")
     trace = _by_set(persistence_sets, "trace_length_median_m")
     strike = _by_set(persistence_sets, "strike_extent_median_m")
     dip_ext = _by_set(persistence_sets, "dip_extent_median_m")
@@ -211,9 +214,11 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
         "padding:3px 6px}.plots img{max-width:32%;vertical-align:top}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
         f"<p>{int(sv.n_sets)} sets ({html.escape(str(sv.number_of_sets))}), {int(sv.n_joints)} joints "
-        f"({int(sv.unassigned_joints)} in no set). Block volume {sv.block_volume_m3:.3g} m&sup3; "
-        f"({html.escape(str(sv.block_size_class))}, {html.escape(str(sv.block_shape))}, sets "
-        f"{html.escape(str(sv.block_sets))}). Roughness sampled every {sv.roughness_sample_m:g} m.</p>",
+        f"({int(sv.unassigned_joints)} in no set). "
+        + (f"Block volume {sv.block_volume_m3:.3g} m&sup3; ({html.escape(str(sv.block_size_class))}, "
+           f"{html.escape(str(sv.block_shape))}, sets {html.escape(str(sv.block_sets))}). "
+           if sv.block_sets else "No block volume: fewer than three sets. ")
+        + f"Roughness sampled every {sv.roughness_sample_m:g} m.</p>",
         "<h2>Sets (ISRM)</h2>", _table(summary.sets),
         "<h2>Plots</h2><div class='plots'>",
         img.format("stereonet", stereonet_png(joints, sets, "poles, lower hemisphere")),
