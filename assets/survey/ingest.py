@@ -14,6 +14,7 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
     survey = context.partition_key
     with user_errors():
         source = survey_root.cloud_path(survey)
+        meta: dict = {}
         if source.is_dir():  # photos only: structure from motion first
             from aras.photogrammetry.ingest import ingest_images
 
@@ -22,8 +23,7 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
             context.log.info(f"photos -> cloud: {meta}")
             source = out
         cloud = read_cloud(source)
-        if source == out:
-            cloud.georeferenced = bool(meta.get("georeferenced", True))
+        cloud.georeferenced = bool(meta.get("georeferenced", True))
     lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
     context.add_output_metadata({
         "source": str(source), "n_points": len(cloud), "has_rgb": cloud.rgb is not None,
