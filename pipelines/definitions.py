@@ -10,10 +10,10 @@ import os
 
 from dagster import Definitions, load_assets_from_modules
 
-from assets.survey import ingest, labels, planes, segments, sets, tables, tiling
+from assets.survey import characterisation, ingest, labels, planes, segments, sets, tables, tiling
 from assets.survey.checks import survey_checks
 from assets.survey.compare import comparison_job, survey_comparison
-from pipelines.jobs import survey_job
+from pipelines.jobs import characterisation_job, survey_job
 from pipelines.mission import mission_assets, mission_jobs, mission_resources
 from pipelines.schedules import survey_schedules
 from pipelines.sensors import survey_sensors
@@ -22,6 +22,7 @@ from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
 survey_assets = load_assets_from_modules([ingest, tiling, labels, segments, planes, sets, tables])
+characterisation_assets = load_assets_from_modules([characterisation])
 
 
 def build_resources() -> dict:
@@ -39,9 +40,9 @@ def build_resources() -> dict:
 
 
 defs = Definitions(
-    assets=[*survey_assets, survey_comparison, *mission_assets],
+    assets=[*survey_assets, *characterisation_assets, survey_comparison, *mission_assets],
     asset_checks=survey_checks,
-    jobs=[survey_job, comparison_job, *mission_jobs],
+    jobs=[survey_job, characterisation_job, comparison_job, *mission_jobs],
     schedules=survey_schedules,
     sensors=survey_sensors,
     resources=build_resources(),
