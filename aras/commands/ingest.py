@@ -25,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "georeferenced)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--colmap-log", action="store_true", help="show COLMAP's own log lines")
     p.set_defaults(func=run)
 
 
@@ -50,6 +51,10 @@ class _StageBars(ProgressBar):
 def run(args: argparse.Namespace) -> int:
     from aras.photogrammetry.ingest import ingest_images
 
+    if not args.colmap_log:
+        import pycolmap
+
+        pycolmap.logging.minloglevel = 2  # COLMAP's per-image INFO lines would bury the bars
     bar = None if args.quiet else _StageBars()
     try:
         meta = ingest_images(args.images, args.out, gcp=args.gcp,

@@ -37,6 +37,9 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
     images_dir, out_cloud = Path(images_dir), Path(out_cloud)
     t_start = time.perf_counter()
     paths = list_photos(images_dir)
+    if not paths and (images_dir / "images").is_dir():  # a survey folder holding images/
+        images_dir = images_dir / "images"
+        paths = list_photos(images_dir)
     if len(paths) < MIN_PHOTOS:
         raise InputError(images_dir, f"only {len(paths)} photos (JPEG, PNG or TIFF) found; at least "
                                      f"{MIN_PHOTOS} overlapping photos are needed to reconstruct")

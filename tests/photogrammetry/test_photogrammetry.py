@@ -12,7 +12,7 @@ import pytest
 
 from aras.errors import ArasError, InputError
 from aras.photogrammetry.exif import dji_xmp, exif_bytes, insert_xmp, read_photo_meta
-from aras.photogrammetry.georef import Frame, gravity_similarity, umeyama, utm_epsg
+from aras.photogrammetry.georef import Frame, gravity_similarity, read_gcp_csv, umeyama, utm_epsg
 from aras.photogrammetry.ingest import ingest_images
 from aras.photogrammetry.render import render_survey
 
@@ -179,3 +179,18 @@ def test_cli_reports_bad_input(tmp_path, capsys):
     code = main(["ingest", str(tmp_path / "images"), "--out", str(tmp_path / "c.laz"), "--quiet"])
     assert code == 2
     assert "only 0 photos" in capsys.readouterr().err
+
+
+def test_gcp_csv_read_and_malformed(tmp_path):
+    good = tmp_path / "gcp.csv"
+    good.write_text("name,easting,northing,elevation,image,x,y\n"
+                    "G1,612001.5,4212002.5,1321.0,IMG_0001.JPG,100.5,200.25\n"
+                    "G1,612001.5,4212002.5,1321.0,IMG_0002.JPG,140.0,210.0\n"
+                    "G2,612010.0,4212003.0,1322.0,,,\n")
+    gcps = read_gcp_csv(good)
+    assert [g.name for g in gcps] == ["G1", "G2"] and len(gcps[0].observations) == 2
+    assert gcps[0].xyz.tolist() == [612001.5, 4212002.5, 1321.0] and gcps[1].observations == []
+    bad = tmp_path / "bad.csv"
+    bad.write_text("name,x,y\nG1,1,2\n")
+    with pytest.raises(InputError, match="easting"):
+        read_gcp_csv(bad)
