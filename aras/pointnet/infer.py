@@ -21,6 +21,9 @@ from aras.pointnet.model import PointNetSeg
 from aras.tiling import make_tiles
 
 HALO_WEIGHT = 0.5
+# Inference tiles keep the training box (core + 2 halo) but step further: a thinner halo
+# halves the work, and the box the network sees is unchanged.
+INFER_HALO_M = 0.5
 
 
 @dataclass
@@ -79,22 +82,29 @@ def _samples(xyz: NDArray, feats: NDArray, tiles: list[TileSample], radius: floa
 @torch.no_grad()
 def predict_probabilities(model: PointNetSeg, xyz: NDArray, feats: NDArray, inputs: dict,
                           device: torch.device | str = "cpu", votes: int = 1, batch: int = 16,
-                          seed: int = 0) -> NDArray[np.float32]:
-    """Summed class probabilities per voxel, normalised to 1 (every voxel gets some)."""
+                          seed: int = 0, halo_m: float | None = INFER_HALO_M) -> NDArray[np.float32]:
+    """Summed class probabilities per voxel, normalised to 1 (every voxel gets some).
+
+    `halo_m` None: the training tiles' own halo; otherwise the same box with this halo.
+    """
     model.eval()
     core, halo = float(inputs["core_m"]), float(inputs["halo_m"])
-    tiles = cut_tiles(np.asarray(xyz, dtype=np.float64), core, halo)
     radius = tile_radius(core, halo)
+    if halo_m is not None:
+        box = core + 2 * halo
+        halo = min(float(halo_m), halo)
+        core = box - 2 * halo
+    tiles = cut_tiles(np.asarray(xyz, dtype=np.float64), core, halo)
     n_classes = model.config.n_classes
-    acc = np.zeros((len(xyz), n_classes), dtype=np.float64)
+    acc = torch.zeros((len(xyz), n_classes), dtype=torch.float64)
     rng = np.random.default_rng(seed)
     xs, idxs, ws = [], [], []
 
     def flush() -> None:
         x = torch.from_numpy(np.stack(xs)).to(device).transpose(1, 2)
-        prob = torch.softmax(model(x), dim=1).transpose(1, 2).cpu().numpy()
-        for p, i, w in zip(prob, idxs, ws, strict=True):
-            np.add.at(acc, i, p * w[:, None])
+        prob = torch.softmax(model(x), dim=1).transpose(1, 2).reshape(-1, n_classes).cpu()
+        w = torch.from_numpy(np.concatenate(ws))[:, None].double()
+        acc.index_add_(0, torch.from_numpy(np.concatenate(idxs)), prob.double() * w)
         xs.clear(), idxs.clear(), ws.clear()
 
     for x, i, w in _samples(np.asarray(xyz, dtype=np.float64), feats, tiles, radius, votes, rng):
@@ -103,6 +113,7 @@ def predict_probabilities(model: PointNetSeg, xyz: NDArray, feats: NDArray, inpu
             flush()
     if xs:
         flush()
+    acc = acc.numpy()
     total = acc.sum(axis=1, keepdims=True)
     if (total <= 0).any():  # cannot happen: every voxel lies in its own tile's core
         raise RuntimeError("PointNet inference left voxels without a vote")

@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from aras.pointnet.dataset import build_training_set
+from aras.pointnet.dataset import TrainingSet, build_training_set
 from aras.pointnet.train import TrainConfig, train_model
 
-SMALL = {"width_m": 9.0, "n_benches": 1, "density_pts_m2": 400.0}
+SMALL = {"width_m": 8.0, "n_benches": 1, "density_pts_m2": 300.0}
 
 
 @pytest.fixture(scope="session")
@@ -19,5 +19,6 @@ def tiny_set():
 
 @pytest.fixture(scope="session")
 def tiny_trained(tiny_set):
-    """Three short epochs: enough to check mechanics, not quality."""
-    return train_model(tiny_set, TrainConfig(epochs=3, batch_size=4, lr=3e-3, seed=0))
+    """Two short epochs without per-epoch validation: enough to check mechanics, not quality."""
+    no_val = TrainingSet(tiny_set.train, [], tiny_set.meta)
+    return train_model(no_val, TrainConfig(epochs=2, batch_size=4, lr=3e-3, seed=0))

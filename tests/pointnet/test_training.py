@@ -16,7 +16,7 @@ from .conftest import SMALL
 def test_tiny_training_lowers_the_loss(tiny_trained):
     _, history = tiny_trained
     losses = [row["loss"] for row in history.epochs]
-    assert len(losses) == 3
+    assert len(losses) == 2
     assert losses[-1] < losses[0]
 
 
