@@ -21,10 +21,11 @@ EVAL = REPO.parent / "shared" / "eval"
 PY = sys.executable
 
 
-def run_scene(name: str, cloud: Path, truth: Path, out: Path, labeller: str) -> dict:
+def run_scene(name: str, cloud: Path, truth: Path, out: Path, labeller: str,
+              extra: list[str]) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     cmd = ["/usr/bin/time", "-f", "%e %M", PY, "-m", "aras.cli", "extract", str(cloud), "--out",
-           str(out / "result"), "--quiet", "--labeller", labeller]
+           str(out / "result"), "--quiet", "--labeller", labeller, *extra]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
     if proc.returncode != 0:
         return {"scene": name, "error": proc.stderr.strip().splitlines()[-2:]}
@@ -76,11 +77,13 @@ def main() -> int:
     ap.add_argument("--generated", type=int, default=4)
     ap.add_argument("--labeller", default="geometric")
     ap.add_argument("--out", type=Path, default=REPO / "data" / "runs" / "bench_eval")
+    ap.add_argument("--extract-args", default="", help="extra `aras extract` flags, quoted")
     args = ap.parse_args()
     todo = [(s, EVAL / "scenes" / s / "cloud.laz", EVAL / "scenes" / s / "truth.json")
             for s in args.scenes]
     todo += generated(args.generated, args.out / "scenes")
-    rows = [run_scene(n, c, t, args.out / args.labeller / n, args.labeller) for n, c, t in todo]
+    rows = [run_scene(n, c, t, args.out / args.labeller / n, args.labeller,
+                      args.extract_args.split()) for n, c, t in todo]
     print("| scene | sets true/found/spurious | mean / max angle err (deg) | FP spacing err "
           "(vs all / exposed) | NP err (exposed) | label acc | joint IoU | joint recall | wall s "
           "| peak MB |")
