@@ -185,6 +185,14 @@ def robust_fit(src: NDArray, dst: NDArray, up_model: NDArray | None, *, iteratio
     return sim, keep
 
 
+def _robust_mean(x: NDArray) -> float:
+    """Mean of the values within 3 robust sigmas of the median: efficient, but not fooled by
+    one bad GPS fix."""
+    med = np.median(x)
+    sigma = 1.4826 * np.median(np.abs(x - med)) + 1e-9
+    return float(np.mean(x[np.abs(x - med) <= 3 * sigma]))
+
+
 def model_up_from_gimbal(recon, photos_by_name: dict[str, PhotoMeta]) -> tuple[NDArray, float, int] | None:
     """Gravity in model coordinates: each photo's up (from gimbal pitch/roll) through its pose.
 
@@ -309,7 +317,7 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
     if up is not None and all(b is not None for b in baro):
         # barometric heights are precise relative to take-off; GPS gives their common offset
         baro = np.asarray(baro, dtype=np.float64)
-        target[:, 2] = baro + np.median(gps[:, 2] - baro)
+        target[:, 2] = baro + _robust_mean(gps[:, 2] - baro)
         axis_w = (1.0, 1.0, (GPS_SIGMA_V_M / BARO_SIGMA_M) ** 2)
         residuals["barometric_heights"] = True
     sim, keep = robust_fit(centres, target, None if up is None else up[0], axis_w=axis_w)

@@ -126,8 +126,7 @@ class SlopeMesh:
         tex = (0.45 * self._value_noise(points, 0.035, self._noise_keys[0])
                + 0.3 * self._value_noise(points, 0.11, self._noise_keys[1])
                + 0.25 * self._value_noise(points, 0.4, self._noise_keys[2]))
-        sun = normal_from_dip(50.0, 0.0)  # a sun 40 deg above the northern... any fixed light
-        sun = sun / np.linalg.norm(sun)
+        sun = normal_from_dip(50.0, 0.0)  # one fixed light, 40 deg above the northern horizon
         lambert = 0.45 + 0.55 * np.clip(self.tri_normals[prim] @ sun, 0, 1)
         return np.clip(base * (0.35 + 1.1 * tex)[:, None] * lambert[:, None] * 1.5, 0, 1)
 
