@@ -57,7 +57,7 @@ def backfill(env: dict, interrupt_after: int | None) -> tuple[float, int, list[s
     lines, finished = [], 0
     for line in proc.stdout:
         lines.append(line.rstrip())
-        if line.startswith("[") and (": ok" in line or ": failed" in line):
+        if line.startswith("[") and (": ok " in line or ": failed " in line):
             finished += 1
             if interrupt_after is not None and finished == interrupt_after:
                 time.sleep(3.0)  # into the next partition's run, then interrupt it

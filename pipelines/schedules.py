@@ -8,8 +8,9 @@ a run of `survey_job` is requested when any of these holds, read from Dagster's 
 - `inputs`: the inputs' fingerprint differs from the `aras/inputs` tag of the run that last
   materialised `survey_cloud`; runs launched without the tag (from the UI) fall back to
   "an input file is newer than that materialisation";
-- `model`: the labeller that would run now (its name carries the model version, e.g.
-  `pointnet-slim-v2`) differs from the `labeller` recorded on the latest `point_labels`.
+- `model`: the labeller that would run now with the `extraction` resource's choice (its name
+  carries the model version, e.g. `pointnet-slim-v2`) differs from the `labeller` recorded on
+  the latest `point_labels`: shipping new weights re-labels every survey once.
 """
 
 
@@ -29,6 +30,7 @@ from dagster import (
 from assets.survey.common import survey_partitions
 from pipelines.jobs import survey_job
 from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, input_files, survey_state
+from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot
 
 CODE_VERSION_TAG = "dagster/code_version"
@@ -107,10 +109,11 @@ def survey_code_versions(context: ScheduleEvaluationContext) -> dict[AssetKey, s
 @schedule(job=survey_job, cron_schedule="0 2 * * *", execution_timezone="UTC",
           default_status=DefaultScheduleStatus.RUNNING,
           description="02:00 UTC: re-process surveys whose inputs, code version or model changed.")
-def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoot):
+def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoot,
+                      extraction: ExtractionSettings):
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
     requests = plan_reprocessing(context.instance, survey_root, survey_code_versions(context),
-                                 current_labeller_name(), tick)
+                                 current_labeller_name(extraction.labeller), tick)
     return requests or SkipReason("every survey is up to date")
 
 

@@ -95,8 +95,10 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
                  echo: Callable[[str], None] = print) -> dict[str, str]:
     """Run `job` for each survey not yet done in backfill `name`: {survey: done|ok|failed}.
 
-    Runs of this backfill left STARTED by a killed process are marked canceled first, so the
-    UI shows what happened; their partitions run again.
+    A failed survey does not stop the others; Ctrl-C does (KeyboardInterrupt, after the
+    interrupted run is recorded as failed). Runs of this backfill left STARTED by a killed
+    process are marked canceled first, so the UI shows what happened; their partitions run
+    again.
     """
     from dagster import DagsterRunStatus, RunsFilter
 
@@ -117,12 +119,40 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
         tags = {BACKFILL_TAG: name, **(tags_for(survey) if tags_for else {})}
         result = job.execute_in_process(partition_key=survey, instance=instance, tags=tags,
                                         raise_on_error=False)
+        if _interrupted(result):
+            status[survey] = "interrupted"
+            echo(f"[{k}/{len(surveys)}] {survey}: interrupted (run {result.run_id[:8]}); run the "
+                 "same command to continue")
+            raise KeyboardInterrupt
         status[survey] = "ok" if result.success else "failed"
         failed_checks = [f"{e.asset_key.to_user_string()}:{e.check_name}"
                          for e in result.get_asset_check_evaluations() if not e.passed]
         echo(f"[{k}/{len(surveys)}] {survey}: {status[survey]} (run {result.run_id[:8]})"
              + (f"; failed checks: {', '.join(failed_checks)}" if failed_checks else ""))
+        echo("    stage times (s): " + stage_times(instance, result.run_id))
     return status
+
+
+def _interrupted(result) -> bool:  # noqa: ANN001 - an ExecuteInProcessResult
+    """Whether Ctrl-C stopped the run: Dagster turns it into a failed step, not an exception."""
+    for event in result.all_events:
+        error = getattr(event.event_specific_data, "error", None)
+        if error is not None and error.cls_name in ("DagsterExecutionInterruptedError",
+                                                    "KeyboardInterrupt"):
+            return True
+    return False
+
+
+def stage_times(instance, run_id: str) -> str:  # noqa: ANN001 - a DagsterInstance
+    """Seconds per step of a run, from the instance's step stats (the UI's run timeline)."""
+    stats = sorted((s for s in instance.get_run_step_stats(run_id) if s.start_time and s.end_time),
+                   key=lambda s: s.start_time)
+    return ", ".join(f"{s.step_key} {s.end_time - s.start_time:.1f}" for s in stats
+                     if not s.step_key.endswith(CHECK_SUFFIXES))
+
+
+CHECK_SUFFIXES = ("_points_present", "_joint_fraction_plausible", "_sets_backed_by_joints",
+                  "_orientations_finite", "_schema_as_documented")
 
 
 def run_register(args: argparse.Namespace) -> int:

@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from dagster import materialize
+from dagster import (
+    DagsterEventType,
+    DagsterRunStatus,
+    RunsFilter,
+    build_run_status_sensor_context,
+    materialize,
+)
 from ops_support import A, B
 
 from aras.compare import compare_site, drift_png, site_of, survey_order
 from aras.orientation import normal_from_dip
 from assets.survey.compare import survey_comparison
+from pipelines.sensors import site_comparison_sensor
 
 
 def _tables(orientations: dict[int, tuple[float, float, float]]) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -65,3 +72,15 @@ def test_comparison_asset_for_a_site(processed):
     assert "data:image/png;base64," in meta["drift_plot"].value
     drift = pd.read_parquet(processed.warehouse / "set_drift" / "site=siteX")
     assert (drift["survey_from"] == A).all() and (drift["survey_to"] == B).all()
+
+
+def test_a_processed_survey_requests_its_site_comparison(processed):
+    run = processed.instance.get_runs(filters=RunsFilter(
+        tags={"dagster/partition": B}, statuses=[DagsterRunStatus.SUCCESS]), limit=1)[0]
+    event = processed.instance.all_logs(run.run_id, of_type=DagsterEventType.RUN_SUCCESS)[0]
+    context = build_run_status_sensor_context(
+        sensor_name="site_comparison_sensor", dagster_event=event.dagster_event,
+        dagster_instance=processed.instance, dagster_run=run,
+        resources={"survey_root": processed.defs.resources["survey_root"]})
+    request = site_comparison_sensor(context)
+    assert request.partition_key == "siteX"

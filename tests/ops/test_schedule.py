@@ -28,7 +28,7 @@ def _plan(processed, code=CODE, labeller=LABELLER) -> dict[str, str]:
 def test_nothing_changed_nothing_requested(processed):
     context = build_schedule_context(
         instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 2, tzinfo=UTC),
-        resources={"survey_root": SurveyRoot(root=str(processed.root))},
+        resources={k: processed.defs.resources[k] for k in ("survey_root", "extraction")},
         repository_def=processed.defs.get_repository_def())
     assert isinstance(nightly_reprocess(context), SkipReason)
 

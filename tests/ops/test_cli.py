@@ -1,0 +1,34 @@
+"""`aras survey register`: the partition lands in the instance of $DAGSTER_HOME."""
+
+from __future__ import annotations
+
+import shutil
+
+from dagster import DagsterInstance
+
+from aras.cli import main
+
+
+def test_register_adds_survey_and_site_partitions(tmp_path, monkeypatch, small_scene_dir, capsys):
+    home, root = tmp_path / "home", tmp_path / "surveys"
+    home.mkdir()
+    (root / "pit__2026-04-01").mkdir(parents=True)
+    shutil.copy(small_scene_dir / "cloud.laz", root / "pit__2026-04-01" / "cloud.laz")
+    monkeypatch.setenv("DAGSTER_HOME", str(home))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(root))
+    assert main(["survey", "register", str(root / "pit__2026-04-01")]) == 0
+    assert main(["survey", "register", str(root / "pit__2026-04-01")]) == 0
+    out = capsys.readouterr().out
+    assert "registered (site pit)" in out and "already registered" in out
+    with DagsterInstance.from_config(str(home)) as instance:
+        assert instance.get_dynamic_partitions("survey") == ["pit__2026-04-01"]
+        assert instance.get_dynamic_partitions("survey_site") == ["pit"]
+
+
+def test_register_refuses_a_folder_outside_the_survey_root(tmp_path, monkeypatch, capsys):
+    (tmp_path / "home").mkdir()
+    (tmp_path / "elsewhere" / "s1").mkdir(parents=True)
+    monkeypatch.setenv("DAGSTER_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(tmp_path / "surveys"))
+    assert main(["survey", "register", str(tmp_path / "elsewhere" / "s1")]) == 2
+    assert "is not in the survey root" in capsys.readouterr().err
