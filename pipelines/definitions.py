@@ -1,26 +1,31 @@
 """The one Dagster code location: both asset graphs, jobs, schedules, sensors, resources.
 
 Resources are chosen per deployment by environment variables (ARAS_SURVEY_ROOT,
-ARAS_WAREHOUSE, ARAS_DASK_ADDRESS), so the same definitions serve a laptop and a cluster.
+ARAS_WAREHOUSE, ARAS_DASK_ADDRESS, ARAS_MODEL_STORE, ARAS_DEVICE), so the same definitions
+serve a laptop and a cluster.
 """
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from dagster import Definitions, load_assets_from_modules
 
 from assets.survey import characterisation, ingest, labels, planes, segments, sets, tables, tiling
 from assets.survey.checks import survey_checks
 from assets.survey.compare import comparison_job, survey_comparison
+from assets.survey.training import pointnet_finetuned, pointnet_model, training_set
 from pipelines.jobs import characterisation_job, survey_job
 from pipelines.mission import mission_assets, mission_jobs, mission_resources
 from pipelines.schedules import survey_schedules
 from pipelines.sensors import survey_sensors
 from resources.compute import TileCompute
+from resources.model import ComputeDevice, ModelStore
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
+REPO = Path(__file__).resolve().parents[1]
 survey_assets = load_assets_from_modules([ingest, tiling, labels, segments, planes, sets, tables])
 characterisation_assets = load_assets_from_modules([characterisation])
 
@@ -35,12 +40,15 @@ def build_resources() -> dict:
         "warehouse": warehouse,
         "extraction": ExtractionSettings(),
         "tile_compute": TileCompute(dask_address=os.environ.get("ARAS_DASK_ADDRESS", "")),
+        "model_store": ModelStore(root=os.environ.get("ARAS_MODEL_STORE", str(REPO / "data" / "models"))),
+        "compute_device": ComputeDevice(device=os.environ.get("ARAS_DEVICE", "cpu")),
         **mission_resources,
     }
 
 
 defs = Definitions(
-    assets=[*survey_assets, *characterisation_assets, survey_comparison, *mission_assets],
+    assets=[*survey_assets, *characterisation_assets, survey_comparison, *mission_assets,
+            training_set, pointnet_model, pointnet_finetuned],
     asset_checks=survey_checks,
     jobs=[survey_job, characterisation_job, comparison_job, *mission_jobs],
     schedules=survey_schedules,
