@@ -426,8 +426,10 @@ def _set_tables(planes, normals, weights, set_of_joint, groups):
 
 
 def _to_input_frame_sets(sets: pd.DataFrame) -> pd.DataFrame:
-    if sets.empty:
-        return pd.DataFrame(columns=SET_COLUMNS)
+    if sets.empty:  # typed, so an empty survey still has the documented schema
+        return pd.DataFrame({c: pd.Series(dtype=np.int32 if c == "set_id" else
+                                          np.int64 if c in ("n_joints", "n_points") else float)
+                             for c in SET_COLUMNS})
     normals = np.vstack(sets["normal"])
     dip, dd = dip_and_direction(normals)
     return pd.DataFrame({

@@ -1,6 +1,8 @@
 """The survey's cloud: read from its folder (or made from its photos)."""
 
 
+import time
+
 from dagster import AssetExecutionContext, asset
 
 from aras.io import PointCloud, read_cloud
@@ -11,6 +13,7 @@ from resources.survey import SurveyRoot
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
 def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> PointCloud:
     """The point cloud of one survey, in its own coordinates."""
+    started = time.perf_counter()
     survey = context.partition_key
     with user_errors():
         source = survey_root.cloud_path(survey)
@@ -26,6 +29,7 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
         cloud.georeferenced = bool(meta.get("georeferenced", True))
     lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
     context.add_output_metadata({
+        "duration_s": round(time.perf_counter() - started, 3),
         "source": str(source), "n_points": len(cloud), "has_rgb": cloud.rgb is not None,
         "extent_m": [round(float(v), 2) for v in hi - lo], "crs": cloud.crs_wkt or "not stored",
         "georeferenced": cloud.georeferenced,

@@ -1,6 +1,8 @@
 """Joint / non-joint labels per analysis voxel (the labeller slot)."""
 
 
+import time
+
 import numpy as np
 from dagster import AssetExecutionContext, asset
 
@@ -13,10 +15,12 @@ from resources.settings import ExtractionSettings
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
 def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
                  extraction: ExtractionSettings) -> LabelResult:
+    started = time.perf_counter()
     labeller = make_labeller(None if extraction.labeller == "auto" else extraction.labeller)
     result = labeller(analysis_voxels["grid"].centres, analysis_voxels["features"])
     counts = np.bincount(result.cls, minlength=5)
     context.add_output_metadata({
+        "duration_s": round(time.perf_counter() - started, 3),
         "labeller": result.labeller, "joint_fraction": float(result.is_joint.mean()),
         **{f"voxels_{CLASS_NAMES[c]}": int(n) for c, n in enumerate(counts)},
     })

@@ -1,6 +1,8 @@
 """Joint points into individual joint surfaces."""
 
 
+import time
+
 import numpy as np
 from dagster import AssetExecutionContext, asset
 
@@ -14,7 +16,10 @@ from resources.settings import ExtractionSettings
 def joint_segments(context: AssetExecutionContext, analysis_voxels: dict, point_labels: LabelResult,
                    extraction: ExtractionSettings) -> np.ndarray:
     """Segment id per analysis voxel (-1 for none)."""
+    started = time.perf_counter()
     params = extraction.params()
     seg = segment(analysis_voxels["grid"], analysis_voxels["features"], point_labels, params)
-    context.add_output_metadata({"n_segments": int(seg.max() + 1), "method": params.segmentation})
+    context.add_output_metadata({
+        "duration_s": round(time.perf_counter() - started, 3), "n_segments": int(seg.max() + 1),
+        "method": params.segmentation})
     return seg

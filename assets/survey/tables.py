@@ -2,6 +2,7 @@
 
 
 import base64
+import time
 
 import numpy as np
 from dagster import AssetExecutionContext, MaterializeResult, MetadataValue, asset
@@ -18,10 +19,12 @@ from resources.survey import Warehouse
 
 def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js: JointSets,
            labels: LabelResult | None = None) -> MaterializeResult:
+    started = time.perf_counter()
     df = getattr(js, table)
     meta = {"aras.labeller": labels.labeller} if labels is not None else None
     path = warehouse.write(table, context.partition_key, df, meta)
     return MaterializeResult(metadata={
+        "duration_s": round(time.perf_counter() - started, 3),
         "path": MetadataValue.path(str(path)), "rows": len(df),
         "preview": MetadataValue.md(df.head(20).to_markdown(index=False)),
     })
@@ -56,6 +59,7 @@ def spacing(context: AssetExecutionContext, joint_sets: JointSets, point_labels:
 def survey_files(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                  joint_sets: JointSets, warehouse: Warehouse) -> MaterializeResult:
     """labelled.laz (class, joint_id, set_id per input point) and stereonet.png."""
+    started = time.perf_counter()
     out = warehouse.files_dir(context.partition_key)
     write_las(out / "labelled.laz", survey_cloud.xyz, rgb=survey_cloud.rgb,
               classification=joint_planes.point_class,
@@ -67,6 +71,7 @@ def survey_files(context: AssetExecutionContext, survey_cloud: PointCloud, joint
                          j["n_points"].to_numpy(dtype=float), f"survey {context.partition_key}")
     encoded = base64.b64encode(png.read_bytes()).decode()
     return MaterializeResult(metadata={
+        "duration_s": round(time.perf_counter() - started, 3),
         "labelled_cloud": MetadataValue.path(str(out / "labelled.laz")),
         "stereonet": MetadataValue.md(f"![stereonet](data:image/png;base64,{encoded})"),
         "n_points": len(survey_cloud),

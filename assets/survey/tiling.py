@@ -1,6 +1,8 @@
 """Voxel tiling and local geometry (normals, curvature) of the survey's cloud."""
 
 
+import time
+
 import numpy as np
 from dagster import AssetExecutionContext, asset
 
@@ -15,10 +17,12 @@ from resources.settings import ExtractionSettings
 def analysis_voxels(context: AssetExecutionContext, survey_cloud: PointCloud,
                     extraction: ExtractionSettings, tile_compute: TileCompute) -> dict:
     """Analysis voxels with features, computed tile by tile (in-process or on Dask)."""
+    started = time.perf_counter()
     params = extraction.params()
     grid, feats = analyse_geometry(survey_cloud.local, params, tile_compute.mapper(),
                                    log_progress(context), survey_cloud.rgb)
     context.add_output_metadata({
+        "duration_s": round(time.perf_counter() - started, 3),
         "n_voxels": len(grid.centres), "voxel_m": params.voxel_m, "tile_m": params.tile_m,
         "median_curvature": float(np.median(feats.curv_small)),
     })
