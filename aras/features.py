@@ -15,9 +15,6 @@ from scipy.spatial import cKDTree
 from aras.orientation import upward
 from aras.tiling import Mapper, make_tiles, serial_map
 
-FEATURE_NAMES = ("nx", "ny", "nz", "curv_small", "curv_large", "planarity_small",
-                 "planarity_large", "normal_agreement", "verticality")
-
 
 @dataclass
 class Features:

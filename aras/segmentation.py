@@ -67,5 +67,3 @@ def dbscan_xyz(
     labels = DBSCAN(eps=eps, min_samples=min(min_points, len(xyz))).fit_predict(xyz)
     return _relabel(labels.astype(np.int64), 1)
 
-
-SEGMENTERS = ("region", "dbscan")

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 from scipy.special import hyp1f1
 
-from aras.orientation import axial_mean, unit
+from aras.orientation import unit
 
 KAPPA_MAX = 200.0  # about 4 deg: tighter sets gain nothing, and duplicates of one plane
 # cannot then pull a set apart
@@ -145,11 +145,3 @@ def dbscan_sin2(normals: NDArray[np.float64], eps: float = 0.021,
     dist = np.clip(1 - (x @ x.T) ** 2, 0, None)  # sin^2 of the angle, n and -n alike
     labels = DBSCAN(eps=eps, min_samples=min_points, metric="precomputed").fit_predict(dist)
     return _prune(labels.astype(np.int64), np.ones(len(x)), 1, 0.0)
-
-
-def set_means(normals: NDArray, labels: NDArray, weights: NDArray | None = None) -> NDArray:
-    return np.array([axial_mean(normals[labels == s], None if weights is None
-                                else weights[labels == s]) for s in range(labels.max() + 1)])
-
-
-SET_METHODS = ("watson", "dbscan")
