@@ -1,7 +1,7 @@
 """Training and fine-tuning the PointNet labeller, and the metrics it is judged by.
 
 Starts from the dissertation's parameters (2048 points, batch 12, Adam, lr 0.001, step decay
-by 0.5) and keeps what measured better (see bench/POINTNET_RESULTS.md). Augmentation: rotation
+by 0.5) and keeps what measured better (see BENCHMARKS.md, section 4). Augmentation: rotation
 about z, mirror, scale, jitter; tilt about horizontal axes is available (`tilt_deg`) but off by
 default because a tilted road looks like a dipping joint: gravity is part of what tells them
 apart.
