@@ -83,3 +83,18 @@ def test_cli_bad_input_exits_nonzero_and_writes_nothing(tmp_path):
         assert name in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
         assert not out.exists() or not any(out.iterdir())
     assert laspy.read(laspy_path).header.point_count == 3000  # the input is untouched
+
+
+def test_e57_reads_points_and_colour(tmp_path):
+    import pye57
+
+    xyz = _cloud() - [700000.0, 4350000.0, 1500.0]
+    e57 = pye57.E57(str(tmp_path / "scan.e57"), mode="w")
+    e57.write_scan_raw({"cartesianX": xyz[:, 0], "cartesianY": xyz[:, 1], "cartesianZ": xyz[:, 2],
+                        "colorRed": np.full(len(xyz), 200, np.uint8),
+                        "colorGreen": np.full(len(xyz), 100, np.uint8),
+                        "colorBlue": np.full(len(xyz), 50, np.uint8)})
+    e57.close()
+    cloud = read_cloud(tmp_path / "scan.e57")
+    assert np.abs(cloud.xyz - xyz).max() < 1e-5
+    assert tuple(cloud.rgb[0]) == (200 * 257, 100 * 257, 50 * 257)
