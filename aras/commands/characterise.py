@@ -5,16 +5,16 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import fields
 from pathlib import Path
 
 from aras.characterise import CharacteriseParams, characterise, format_summary, write_characterisation
+from aras.commands.options import add_extract_options, extract_params
 from aras.commands.progress import ProgressBar
 from aras.errors import ArasError
 from aras.io import read_cloud
 from aras.labelling import make_labeller
 from aras.persistence import PersistenceParams
-from aras.pipeline import ExtractParams, extract_joints
+from aras.pipeline import extract_joints
 from aras.roughness import RoughnessParams
 
 HELP = "describe the rock mass: persistence, roughness, block size, ISRM summary and exports"
@@ -52,11 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="skip the Dips CSVs, cloudcompare.las and joint_outlines.gpkg")
     p.add_argument("--no-duckdb", action="store_true", help="skip aras.duckdb")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    defaults = ExtractParams()
-    for f in fields(ExtractParams):
-        flag = "--" + f.name.replace("_", "-")
-        p.add_argument(flag, type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name),
-                       help=f"extraction (see aras extract; default {getattr(defaults, f.name)})")
+    add_extract_options(p, 'extraction, see aras extract; ')
     p.set_defaults(func=run)
 
 
@@ -73,7 +69,7 @@ def params_from_args(args: argparse.Namespace) -> CharacteriseParams:
 
 def run(args: argparse.Namespace) -> int:
     char_params = params_from_args(args)
-    params = ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
+    params = extract_params(args)
     cloud = read_cloud(args.cloud)
     labeller = make_labeller(args.labeller, args.weights)
     bar = None if args.quiet else ProgressBar(len(cloud))

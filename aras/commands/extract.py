@@ -7,9 +7,9 @@ import json
 import shutil
 import sys
 import tempfile
-from dataclasses import fields
 from pathlib import Path
 
+from aras.commands.options import add_extract_options, extract_params
 from aras.commands.progress import ProgressBar
 from aras.io import read_cloud
 from aras.labelling import make_labeller
@@ -31,16 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", type=Path, default=None, help="PointNet weights file")
     p.add_argument("--no-labelled-cloud", action="store_true", help="skip labelled.laz")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    defaults = ExtractParams()
-    for f in fields(ExtractParams):
-        flag = "--" + f.name.replace("_", "-")
-        p.add_argument(flag, type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name),
-                       help=f"(default {getattr(defaults, f.name)})")
+    add_extract_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    params = ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
+    params = extract_params(args)
     if args.cloud.is_dir():
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(prefix=".aras-photos-", dir=args.out.parent) as tmp:
