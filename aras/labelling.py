@@ -37,16 +37,14 @@ class GeometricLabeller:
     """Joint points lie on surfaces that are planar at two scales with one normal.
 
     Thresholds adapt to the cloud: the curvature of its flattest surfaces (a low percentile)
-    measures the noise, and a point counts as planar up to `noise_factor` times that. Where
-    the cloud has colour, green points (excess green above `max_excess_green`) are
-    vegetation, however flat a canopy looks.
+    measures the noise, and a point counts as planar up to `noise_factor` times that.
+    (Green vegetation is marked for every labeller by `label_voxels`.)
     """
 
     noise_factor: float = 2.6
     min_curvature: float = 0.012
     max_curvature: float = 0.05
     min_agreement_deg: float = 15.0
-    max_excess_green: float = 0.15
     name: str = "geometric-v2"
 
     def curvature_threshold(self, features: Features) -> float:
@@ -58,10 +56,24 @@ class GeometricLabeller:
         planar = (features.curv_small < threshold) & (features.curv_large < 2.0 * threshold)
         agree = features.normal_agreement > np.cos(np.radians(self.min_agreement_deg))
         cls = np.where(planar & agree, JOINT, OTHER_ROCK).astype(np.int32)
-        exg = features.excess_green
-        if exg is not None:
-            cls[exg > self.max_excess_green] = VEGETATION
         return LabelResult(cls, self.name)
+
+
+def mark_green_vegetation(labels: LabelResult, features: Features,
+                          max_excess_green: float = 0.15) -> LabelResult:
+    """Green voxels are vegetation whatever a labeller made of their shape: a flat canopy or
+    lawn is planar, but rock is never green. Needs the cloud's colour; without it, a no-op."""
+    exg = features.excess_green
+    if exg is None:
+        return labels
+    cls = labels.cls.copy()
+    cls[exg > max_excess_green] = VEGETATION
+    return LabelResult(cls, labels.labeller)
+
+
+def label_voxels(labeller: Labeller, xyz: NDArray[np.float64], features: Features) -> LabelResult:
+    """The labelling stage: the labeller's classes, then the colour rule for vegetation."""
+    return mark_green_vegetation(labeller(xyz, features), features)
 
 
 def make_labeller(name: str | None = None, weights=None) -> Labeller:  # noqa: ANN001 - a path

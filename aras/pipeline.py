@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from aras.errors import NoResultError
 from aras.features import Features, compute_features
 from aras.io import PointCloud
-from aras.labelling import GeometricLabeller, Labeller, LabelResult
+from aras.labelling import GeometricLabeller, Labeller, LabelResult, label_voxels
 from aras.orientation import axial_mean, dip_and_direction, fisher_statistics, plane_basis
 from aras.planes import coplanar_groups, fit_plane
 from aras.segmentation import dbscan_xyz, region_growing
@@ -372,7 +372,7 @@ def extract_joints(
     local = cloud.xyz - origin
     grid, feats = analyse_geometry(local, params, mapper, progress, cloud.rgb)
     timer.lap("features")
-    labels = labeller(grid.centres, feats)
+    labels = label_voxels(labeller, grid.centres, feats)
     timer.lap("labelling")
     seg_vox = segment(grid, feats, labels, params)
     timer.lap("segmentation")

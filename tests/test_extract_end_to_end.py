@@ -75,3 +75,20 @@ def test_cli_writes_tables_that_pandas_and_laspy_read(tmp_path, small_scene_dir)
     is_joint = np.asarray(las.classification) == 1
     assert (np.asarray(src.classification)[is_joint] == 1).mean() > 0.85
     assert (out / "stereonet.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_green_vegetation_is_never_a_joint(small_scene):
+    """A flat green canopy is planar, but the colour rule keeps it out of the joints."""
+    from aras.features import Features
+    from aras.labelling import GeometricLabeller, label_voxels
+    from aras.pipeline import ExtractParams, analyse_geometry
+
+    local = small_scene.xyz - small_scene.xyz.min(axis=0)
+    grid, feats = analyse_geometry(local, ExtractParams(), rgb=small_scene.rgb)
+    assert isinstance(feats, Features) and feats.rgb is not None
+    labels = label_voxels(GeometricLabeller(), grid.centres, feats)
+    counts = np.zeros((len(grid.centres), 5))
+    np.add.at(counts, (grid.inverse, small_scene.cls), 1)
+    vegetation = counts.argmax(axis=1) == 2
+    assert (labels.cls[vegetation] == 1).mean() < 0.02
+    assert (labels.cls[vegetation] == 2).mean() > 0.8

@@ -6,7 +6,7 @@ import time
 import numpy as np
 from dagster import AssetExecutionContext, asset
 
-from aras.labelling import LabelResult, make_labeller
+from aras.labelling import LabelResult, label_voxels, make_labeller
 from aras.synthetic.slope import CLASS_NAMES
 from assets.survey.common import survey_partitions
 from resources.settings import ExtractionSettings
@@ -17,7 +17,7 @@ def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
                  extraction: ExtractionSettings) -> LabelResult:
     started = time.perf_counter()
     labeller = make_labeller(None if extraction.labeller == "auto" else extraction.labeller)
-    result = labeller(analysis_voxels["grid"].centres, analysis_voxels["features"])
+    result = label_voxels(labeller, analysis_voxels["grid"].centres, analysis_voxels["features"])
     counts = np.bincount(result.cls, minlength=5)
     context.add_output_metadata({
         "duration_s": round(time.perf_counter() - started, 3),
