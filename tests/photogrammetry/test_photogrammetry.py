@@ -194,3 +194,22 @@ def test_gcp_csv_read_and_malformed(tmp_path):
     bad.write_text("name,x,y\nG1,1,2\n")
     with pytest.raises(InputError, match="easting"):
         read_gcp_csv(bad)
+
+
+def test_extract_takes_a_folder_of_photos(survey, tmp_path):
+    """`aras extract PHOTOS_DIR`: the dense cloud and the joint tables land together in DIR."""
+    import subprocess
+    import sys
+
+    import pandas as pd
+
+    out = tmp_path / "result"
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(survey.images_dir),
+                           "--out", str(out), "--quiet", "--labeller", "geometric"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert {"cloud.laz", "cloud.json", "sets.parquet", "joints.parquet", "spacing.parquet",
+            "labelled.laz"} <= set(_leftovers(out))
+    assert json.loads((out / "cloud.json").read_text())["georeferenced"] is True
+    assert len(pd.read_parquet(out / "joints.parquet")) > 0
+    assert not [p for p in _leftovers(tmp_path) if p.startswith(".aras-photos-")]
