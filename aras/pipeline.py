@@ -418,10 +418,9 @@ def _set_tables(planes, normals, weights, set_of_joint, groups):
         for stats in (fp, np_):
             spacing_rows.append({"set_id": s, **stats.summary()})
             values[(s, stats.kind)] = stats.values
-    spacing = pd.DataFrame(spacing_rows, columns=SPACING_COLUMNS)
-    if not spacing.empty:
-        spacing["set_id"] = spacing["set_id"].astype(np.int32)
-        spacing["n"] = spacing["n"].astype(np.int64)
+    spacing = pd.DataFrame(spacing_rows, columns=SPACING_COLUMNS).astype(
+        {"set_id": np.int32, "kind": str, "mean_m": float, "std_m": float, "min_m": float,
+         "max_m": float, "mode_m": float, "n": np.int64})
     return pd.DataFrame(set_rows), spacing, values
 
 

@@ -98,3 +98,10 @@ def test_e57_reads_points_and_colour(tmp_path):
     cloud = read_cloud(tmp_path / "scan.e57")
     assert np.abs(cloud.xyz - xyz).max() < 1e-5
     assert tuple(cloud.rgb[0]) == (200 * 257, 100 * 257, 50 * 257)
+
+
+def test_cli_rejects_an_unknown_method_with_the_choices(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", "x.laz", "--out",
+                           str(tmp_path / "o"), "--segmentation", "kmeans"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "region" in proc.stderr and "Traceback" not in proc.stderr
