@@ -19,7 +19,9 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
-from aras.orientation import axial_angle_deg, axial_mean, dip_and_direction, plane_basis
+from aras.grouping import members_of
+from aras.orientation import axial_mean, dip_and_direction, plane_basis
+from aras.planes import coplanar_links, linked_groups
 
 PLANE_COLUMNS = ["plane_id", "set_id", "joint_ids", "n_joints", "n_points", "n_claimed", "dip_deg",
                  "dip_direction_deg", "normal_x", "normal_y", "normal_z", "d", "strike_extent_m",
@@ -168,17 +170,11 @@ def merge_coplanar(normals: NDArray, d_local: NDArray, centroids: NDArray, set_i
     one of them is in no set: a piece the set clustering left out is still part of the plane.
     Exposures of two different sets never merge.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    n = len(normals)
-    if n == 0:
+    if len(normals) == 0:
         return np.zeros(0, dtype=np.int64)
-    angle = axial_angle_deg(normals[:, None, :], normals[None, :, :])
-    gap = np.abs(centroids @ normals.T + d_local[None, :])
-    sets_ok = (set_ids[:, None] == set_ids[None, :]) | (set_ids[:, None] < 0) | (set_ids[None, :] < 0)
-    same = ((angle < params.coplanar_angle_deg) & (gap < params.coplanar_gap_m)
-            & (gap.T < params.coplanar_gap_m) & sets_ok)
+    same, angle = coplanar_links(normals, d_local, centroids, max_gap_m=params.coplanar_gap_m,
+                                 max_angle_deg=params.coplanar_angle_deg)
+    same &= (set_ids[:, None] == set_ids[None, :]) | (set_ids[:, None] < 0) | (set_ids[None, :] < 0)
     # an unassigned joint must not bridge two sets: keep only its links to one set
     for j in np.flatnonzero(set_ids < 0):
         linked = np.flatnonzero(same[j] & (set_ids >= 0))
@@ -186,9 +182,7 @@ def merge_coplanar(normals: NDArray, d_local: NDArray, centroids: NDArray, set_i
             best = set_ids[linked[np.argmin(angle[j, linked])]]
             drop = linked[set_ids[linked] != best]
             same[j, drop] = same[drop, j] = False
-    i, k = np.nonzero(np.triu(same, 1))
-    _, groups = connected_components(coo_matrix((np.ones(len(i)), (i, k)), shape=(n, n)),
-                                     directed=False)
+    groups = linked_groups(same)
     first = np.unique(groups, return_index=True)[1]
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(first)] = np.arange(len(first))
@@ -231,13 +225,6 @@ def joint_arrays(joints: pd.DataFrame, origin: NDArray) -> tuple[NDArray, NDArra
     return normals, d_local, centroids
 
 
-def points_by_joint(point_joint: NDArray, n_joints: int) -> list[NDArray[np.int64]]:
-    """Indices of the points of each joint, in one sort."""
-    order = np.argsort(point_joint, kind="stable")
-    bounds = np.searchsorted(point_joint[order], np.arange(n_joints + 1))
-    return [order[bounds[j]:bounds[j + 1]] for j in range(n_joints)]
-
-
 def measure_persistence(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame,
                         origin: NDArray | None = None,
                         params: PersistenceParams | None = None) -> Persistence:
@@ -253,7 +240,7 @@ def measure_persistence(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame
     set_ids = joints["set_id"].to_numpy(dtype=np.int64)
     weights = joints["n_points"].to_numpy(dtype=float)
     joint_plane = merge_coplanar(normals, d_local, centroids, set_ids, params)
-    members = points_by_joint(point_joint, len(joints))
+    members = members_of(point_joint, len(joints))
     rmse = joints["rmse_m"].to_numpy(float) if "rmse_m" in joints else np.full(len(joints), 0.01)
     free = np.flatnonzero(point_joint < 0)
     rows, outlines = [], []

@@ -17,6 +17,7 @@ from scipy.spatial import cKDTree
 
 from aras.errors import NoResultError
 from aras.features import Features, compute_features
+from aras.grouping import members_of
 from aras.io import PointCloud
 from aras.labelling import GeometricLabeller, Labeller, LabelResult, label_voxels
 from aras.orientation import axial_mean, dip_and_direction, fisher_statistics, plane_basis
@@ -153,12 +154,6 @@ def occupied_area(points: NDArray, normal: NDArray, cell: float) -> float:
     cells = np.unique(ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1])
     return float(len(cells) * cell * cell)
 
-
-def members_of(labels: NDArray, n: int) -> list[NDArray[np.int64]]:
-    """Indices of the points of each label 0..n-1, in one sort."""
-    order = np.argsort(labels, kind="stable")
-    bounds = np.searchsorted(labels[order], np.arange(n + 1))
-    return [order[bounds[k]:bounds[k + 1]] for k in range(n)]
 
 
 def _ransac_threshold(noise_m: float, params: ExtractParams) -> float:

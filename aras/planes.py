@@ -77,21 +77,34 @@ def fit_plane(
                     float(inliers.mean()), int(inliers.sum()), centroid, inliers)
 
 
-def coplanar_groups(normals: NDArray, d: NDArray, centroids: NDArray, *, max_gap_m: float = 0.1,
-                    max_angle_deg: float = 5.0) -> NDArray[np.int64]:
-    """Group exposures of one plane: normals within an angle, each centroid on the other plane.
+def coplanar_links(normals: NDArray, d: NDArray, centroids: NDArray, *, max_gap_m: float = 0.1,
+                   max_angle_deg: float = 5.0) -> tuple[NDArray[np.bool_], NDArray]:
+    """Which pairs of exposures lie on one plane (normals within an angle, each centroid on
+    the other's plane), and the angles between them."""
+    angle = axial_angle_deg(normals[:, None, :], normals[None, :, :])
+    gap = np.abs(centroids @ normals.T + d[None, :])  # gap[i, j]: centroid i to plane j
+    return (angle < max_angle_deg) & (gap < max_gap_m) & (gap.T < max_gap_m), angle
 
-    A plane exposed in several places is one discontinuity: one vote in set clustering and
-    one plane in spacing, not a spacing of zero.
-    """
+
+def linked_groups(same: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Connected components of a symmetric link matrix."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    n = len(normals)
-    angle = axial_angle_deg(normals[:, None, :], normals[None, :, :])
-    gap = np.abs(centroids @ normals.T + d[None, :])  # gap[i, j]: centroid i to plane j
-    same = (angle < max_angle_deg) & (gap < max_gap_m) & (gap.T < max_gap_m)
+    n = len(same)
     i, j = np.nonzero(np.triu(same, 1))
     _, groups = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)),
                                      directed=False)
     return groups.astype(np.int64)
+
+
+def coplanar_groups(normals: NDArray, d: NDArray, centroids: NDArray, *, max_gap_m: float = 0.1,
+                    max_angle_deg: float = 5.0) -> NDArray[np.int64]:
+    """Group exposures of one plane.
+
+    A plane exposed in several places is one discontinuity: one vote in set clustering and
+    one plane in spacing, not a spacing of zero.
+    """
+    same, _ = coplanar_links(normals, d, centroids, max_gap_m=max_gap_m,
+                             max_angle_deg=max_angle_deg)
+    return linked_groups(same)

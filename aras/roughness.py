@@ -22,8 +22,9 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from aras.grouping import members_of
 from aras.orientation import plane_basis
-from aras.persistence import joint_arrays, points_by_joint
+from aras.persistence import joint_arrays
 
 JOINT_COLUMNS = ["joint_id", "set_id", "n_points", "sample_m", "n_profiles_dip", "n_profiles_strike",
                  "z2_dip", "z2_strike", "jrc_dip", "jrc_strike", "z2_dip_raw", "z2_strike_raw",
@@ -114,9 +115,7 @@ def profile_stats(along: NDArray, across: NDArray, w: NDArray, params: Roughness
     raw = float(np.mean(dz2))
     corrected = max(raw - float(np.mean(noise)), 0.0) if params.noise_correction else raw
     rms2 = float(np.mean(resid**2) - (np.mean(var / count) if params.noise_correction else 0.0))
-    order = np.argsort(p_dense, kind="stable")
-    bounds = np.searchsorted(p_dense[order], np.arange(p_dense.max() + 2))
-    ptv = [np.ptp(resid[order[bounds[k]:bounds[k + 1]]]) for k in range(p_dense.max() + 1)]
+    ptv = [np.ptp(resid[idx]) for idx in members_of(p_dense, int(p_dense.max()) + 1)]
     return ProfileStats(float(np.sqrt(corrected)) / dx, float(np.sqrt(raw)) / dx,
                         int(p_dense.max() + 1), float(np.sqrt(max(rms2, 0.0))),
                         float(np.median(ptv)), float(np.mean(var)))
@@ -151,7 +150,7 @@ def measure_roughness(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame,
     params = params or RoughnessParams()
     origin = np.floor(xyz.min(axis=0)) if origin is None else np.asarray(origin, dtype=float)
     normals, d_local, _ = joint_arrays(joints, origin)
-    members = points_by_joint(point_joint, len(joints))
+    members = members_of(point_joint, len(joints))
     rows = []
     for j, idx in enumerate(members):
         row = joint_roughness(xyz[idx] - origin, normals[j], d_local[j], params)

@@ -36,34 +36,16 @@ from aras.orientation import axial_angle_deg  # noqa: E402
 from aras.persistence import PersistenceParams, connected_exposures, measure_outline, plane_uv  # noqa: E402
 from aras.pipeline import ExtractParams, extract_joints  # noqa: E402
 from aras.roughness import RoughnessParams, measure_roughness  # noqa: E402
-from aras.synthetic.slope import JointSetSpec, SlopeSpec, generate_slope, random_spec  # noqa: E402
+from aras.synthetic.presets import truth_joints_table, well_exposed_spec  # noqa: E402
+from aras.synthetic.slope import generate_slope, random_spec  # noqa: E402
 
 TRUTH_GAP_M = 0.25  # truth exposures: points linked within this distance in the plane
 MIN_JOINT_POINTS = 30  # ExtractParams.min_joint_points
 # Rough joints need a RANSAC band wider than the roughness: one setting for the whole sweep
 # and the residual filter for broken rock off (it takes rough joints for broken rock)
 ROUGH_EXTRACT = ExtractParams(ransac_threshold_m=0.06, min_inlier_fraction=0.5, max_rmse_ratio=0.0)
-SMALL_SETS = [JointSetSpec(65, 215, 150, 1.2), JointSetSpec(80, 105, 150, 1.2),
-              JointSetSpec(12, 190, 150, 1.5)]
-
-
-def small_spec(seed: int = 3, **kw) -> SlopeSpec:
-    base = dict(sets=SMALL_SETS, face_dip=75, face_dip_direction=160, width_m=14,
-                bench_height_m=6, density_pts_m2=400, seed=seed, n_bushes=2)
-    base.update(kw)
-    return SlopeSpec(**base)
-
-
-def truth_joint_table(scene) -> pd.DataFrame:
-    """The generator's exposed joints as a joints table (input coordinates)."""
-    rows = []
-    for j in scene.truth["joints"]:
-        n = np.asarray(j["normal"])
-        rows.append({"joint_id": j["joint_id"], "set_id": j["set_id"], "normal_x": n[0],
-                     "normal_y": n[1], "normal_z": n[2], "d": j["d"], "centroid_x": j["centroid"][0],
-                     "centroid_y": j["centroid"][1], "centroid_z": j["centroid"][2],
-                     "n_points": j["n_points"]})
-    return pd.DataFrame(rows)
+small_spec = well_exposed_spec
+truth_joint_table = truth_joints_table
 
 
 def truth_point_rows(scene, table: pd.DataFrame) -> np.ndarray:

@@ -4,18 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from aras.synthetic.slope import JointSetSpec, SlopeSpec, generate_slope
-
-# Three sets that a face dipping 75/160 shows well: one steep each side, one gentle.
-SMALL_SETS = [JointSetSpec(65, 215, 150, 1.2), JointSetSpec(80, 105, 150, 1.2),
-              JointSetSpec(12, 190, 150, 0.9)]
+from aras.synthetic.presets import well_exposed_spec
+from aras.synthetic.slope import SlopeSpec, generate_slope
 
 
 def small_spec(seed: int = 3, **kw) -> SlopeSpec:
-    base = dict(sets=SMALL_SETS, face_dip=75, face_dip_direction=160, width_m=14,
-                bench_height_m=6, density_pts_m2=400, seed=seed, n_bushes=2)
-    base.update(kw)
-    return SlopeSpec(**base)
+    """The well-exposed preset with a closely spaced gentle set, so a small face shows it."""
+    return well_exposed_spec(seed, gentle_spacing_m=0.9, **kw)
 
 
 @pytest.fixture(scope="session")

@@ -11,31 +11,11 @@ import pytest
 from aras.characterise import Characterisation, characterise
 from aras.io import PointCloud
 from aras.pipeline import ExtractionResult, extract_joints
-from aras.synthetic.slope import JointSetSpec, SlopeSpec, SyntheticScene, generate_slope
+from aras.synthetic.presets import truth_joints_table, well_exposed_spec
+from aras.synthetic.slope import SyntheticScene, generate_slope
 
-# Three well-exposed sets on a face dipping 75/160 (steep each side, one gentle).
-CHAR_SETS = [JointSetSpec(65, 215, 150, 1.2), JointSetSpec(80, 105, 150, 1.2),
-             JointSetSpec(12, 190, 150, 1.5)]
-
-
-def char_spec(seed: int = 3, **kw) -> SlopeSpec:
-    base = dict(sets=CHAR_SETS, face_dip=75, face_dip_direction=160, width_m=14,
-                bench_height_m=6, density_pts_m2=400, seed=seed, n_bushes=2)
-    base.update(kw)
-    return SlopeSpec(**base)
-
-
-def truth_joint_table(scene: SyntheticScene) -> pd.DataFrame:
-    """The generator's exposed joints as a joints table (input coordinates)."""
-    rows = []
-    for j in scene.truth["joints"]:
-        n = np.asarray(j["normal"])
-        rows.append({"joint_id": j["joint_id"], "set_id": j["set_id"], "normal_x": n[0],
-                     "normal_y": n[1], "normal_z": n[2], "d": j["d"], "centroid_x": j["centroid"][0],
-                     "centroid_y": j["centroid"][1], "centroid_z": j["centroid"][2],
-                     "n_points": j["n_points"], "dip_deg": j["dip"],
-                     "dip_direction_deg": j["dip_direction"], "area_m2": j["area_m2"]})
-    return pd.DataFrame(rows)
+char_spec = well_exposed_spec  # the characterisation tests' scene
+truth_joint_table = truth_joints_table
 
 
 def truth_point_rows(scene: SyntheticScene, table: pd.DataFrame) -> np.ndarray:
