@@ -23,7 +23,7 @@ from aras.labelling import GeometricLabeller, Labeller, LabelResult, label_voxel
 from aras.orientation import axial_mean, dip_and_direction, fisher_statistics, plane_basis
 from aras.planes import coplanar_groups, fit_plane
 from aras.segmentation import dbscan_xyz, region_growing
-from aras.sets import dbscan_sin2, watson_mixture
+from aras.sets import dbscan_sin2, reassign_to_nearest_set, watson_mixture
 from aras.spacing import set_spacing
 from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
 from aras.tiling import Mapper, VoxelGrid, serial_map, voxel_downsample
@@ -259,7 +259,9 @@ def cluster_sets(normals: NDArray, weights: NDArray, groups: NDArray, areas: NDA
                  params: ExtractParams) -> NDArray[np.int64]:
     """Set id per joint. Each plane (a group of coplanar exposures) of at least
     `min_set_plane_area_m2` votes once, with its size-weighted normal; smaller planes, too
-    small to orient a set, join the nearest set within `max_set_angle_deg` afterwards."""
+    small to orient a set, join the nearest set within `max_set_angle_deg` afterwards. The
+    mixture finds how many sets there are; each voter then goes to the nearest set
+    (`aras.sets.reassign_to_nearest_set`)."""
     n_groups = int(groups.max()) + 1
     scatter = np.zeros((n_groups, 3, 3))
     np.add.at(scatter, groups, weights[:, None, None] * normals[:, :, None] * normals[:, None, :])
@@ -270,7 +272,8 @@ def cluster_sets(normals: NDArray, weights: NDArray, groups: NDArray, areas: NDA
         voters[:] = True
     plane_sets = np.full(n_groups, -1, dtype=np.int64)
     if params.set_method == "watson":
-        plane_sets[voters] = watson_mixture(plane_normals[voters], seed=params.seed)
+        plane_sets[voters] = reassign_to_nearest_set(
+            plane_normals[voters], watson_mixture(plane_normals[voters], seed=params.seed))
     elif params.set_method == "dbscan":
         plane_sets[voters] = dbscan_sin2(plane_normals[voters], params.sets_eps,
                                          params.sets_min_joints)

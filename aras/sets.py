@@ -135,6 +135,41 @@ def _prune(labels: NDArray[np.int64], w: NDArray, min_joints: int,
     return out
 
 
+def reassign_to_nearest_set(normals: NDArray[np.float64], labels: NDArray[np.int64],
+                            max_iterations: int = 20) -> NDArray[np.int64]:
+    """Move each plane to the set whose mean, taken without that plane, lies nearest.
+
+    A large plane between two sets pulls the mean of whichever set first holds it towards
+    itself, and so stays there; measured against the means of the other planes alone it goes
+    where its neighbours put it. Planes at -1 stay there; sets left empty are dropped.
+    """
+    x = unit(normals).reshape(-1, 3)
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    member = np.flatnonzero(labels >= 0)
+    if len(member) == 0:
+        return labels
+    outer = x[member, :, None] * x[member, None, :]
+    for _ in range(max_iterations):
+        own = labels[member]
+        k = int(own.max()) + 1
+        scatter = np.zeros((k, 3, 3))
+        np.add.at(scatter, own, outer)
+        count = np.bincount(own, minlength=k)
+        others = np.repeat(scatter[None], len(member), axis=0)
+        alone = count[own] == 1  # a set's only plane keeps the set's own mean
+        rows = np.flatnonzero(~alone)
+        others[rows, own[rows]] -= outer[rows]
+        axes = np.linalg.eigh(others)[1][..., -1]  # (plane, set, 3)
+        cos = np.abs(np.einsum("pj,psj->ps", x[member], axes))
+        cos[:, count == 0] = -1.0
+        new = cos.argmax(axis=1)
+        if np.array_equal(new, own):
+            break
+        labels[member] = new
+    _, labels[member] = np.unique(labels[member], return_inverse=True)
+    return labels
+
+
 def dbscan_sin2(normals: NDArray[np.float64], eps: float = 0.021,
                 min_points: int = 5) -> NDArray[np.int64]:
     from sklearn.cluster import DBSCAN

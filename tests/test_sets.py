@@ -1,0 +1,74 @@
+"""Joint planes into sets: the count found without K, stray planes left out, nearest-set rule."""
+
+import numpy as np
+
+from aras.orientation import axial_angle_deg, axial_mean, normal_from_dip, unit
+from aras.sets import dbscan_sin2, reassign_to_nearest_set, watson_mixture
+from aras.synthetic.slope import _fisher_sample
+
+SETS = [(65.0, 20.0, 60.0), (80.0, 130.0, 80.0), (10.0, 250.0, 100.0)]  # dip, dd, kappa
+
+
+def _planes(n_per_set: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    normals, truth = [], []
+    for s, (dip, dd, kappa) in enumerate(SETS):
+        normals.append(_fisher_sample(normal_from_dip(dip, dd), kappa, n_per_set, rng))
+        truth += [s] * n_per_set
+    return np.vstack(normals), np.array(truth)
+
+
+def _matched_errors(normals, labels, truth) -> list[float]:
+    errors = []
+    for s, (dip, dd, _) in enumerate(SETS):
+        found = max(set(labels[truth == s]) - {-1}, key=lambda k: np.sum(labels[truth == s] == k))
+        errors.append(float(axial_angle_deg(axial_mean(normals[labels == found]),
+                                            normal_from_dip(dip, dd))))
+    return errors
+
+
+def test_watson_mixture_finds_three_sets_without_being_told():
+    normals, truth = _planes(25, seed=1)
+    labels = watson_mixture(normals, seed=0)
+    assert labels.max() + 1 == 3
+    assert max(_matched_errors(normals, labels, truth)) < 3.0
+
+
+def test_stray_planes_fall_to_the_background_not_a_new_set():
+    normals, truth = _planes(25, seed=2)
+    strays = unit(np.random.default_rng(3).normal(size=(4, 3)))
+    labels = watson_mixture(np.vstack([normals, strays]), seed=0)
+    assert labels.max() + 1 == 3
+
+
+def test_steep_set_whose_poles_straddle_the_horizontal_is_one_set():
+    rng = np.random.default_rng(4)
+    normals = _fisher_sample(normal_from_dip(89.0, 90.0), 80.0, 40, rng)
+    normals[normals[:, 2] < 0] *= -1  # upward normals point both east and west
+    assert (watson_mixture(normals, seed=0) == 0).all()
+    assert (dbscan_sin2(normals) == 0).all()
+
+
+def test_a_plane_between_two_sets_joins_the_one_its_neighbours_define():
+    """Seven planes of set A, two of set B, and a plane 12 deg from A's mean and 19 deg from
+    B's mean that started in B: measured against B's other planes alone it belongs to A."""
+    a, b = normal_from_dip(74.0, 243.0), normal_from_dip(77.0, 207.0)
+    rng = np.random.default_rng(5)
+    set_a = _fisher_sample(a, 300.0, 7, rng)
+    set_b = _fisher_sample(b, 300.0, 2, rng)
+    between = normal_from_dip(76.0, 230.5)
+    assert 10 < axial_angle_deg(between, a) < axial_angle_deg(between, b)
+    normals = np.vstack([set_a, set_b, between])
+    labels = np.array([0] * 7 + [1] * 3)
+    out = reassign_to_nearest_set(normals, labels)
+    assert out[-1] == out[0]
+    assert (out[7:9] == 1).all() and (out[:7] == 0).all()
+
+
+def test_background_planes_stay_out_and_sets_stay_numbered_from_zero():
+    normals, truth = _planes(10, seed=6)
+    labels = truth.copy()
+    labels[:10] = -1  # a whole set sent to the background by the caller
+    out = reassign_to_nearest_set(normals, labels)
+    assert (out[:10] == -1).all()
+    assert sorted(set(out[10:])) == [0, 1]
