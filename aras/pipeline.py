@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from aras.errors import NoResultError
@@ -56,7 +58,7 @@ class ExtractParams:
     min_inlier_fraction: float = 0.5  # of a segment, for its first plane
     max_planes_per_segment: int = 4
     max_rmse_ratio: float = 1.15  # 0 keeps every plane
-    floor_max_dip_deg: float = 10.0
+    floor_max_dip_deg: float = 6.0  # a haul ramp is at most 10 % grade (5.7 deg); benches are level
     floor_min_area_m2: float = 25.0
     set_method: str = "watson"  # watson | dbscan
     sets_eps: float = 0.021
@@ -186,6 +188,25 @@ def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: Ext
     return pd.DataFrame(rows), point_joint
 
 
+def _voxel_joints(grid: VoxelGrid, point_joint: NDArray[np.int32]) -> NDArray[np.int64]:
+    vox = np.full(len(grid.centres), -1, dtype=np.int64)
+    on_joint = point_joint >= 0
+    vox[grid.inverse[on_joint]] = point_joint[on_joint]
+    return vox
+
+
+def _claim_points(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
+                  vox: NDArray[np.int64], normals: NDArray, d: NDArray,
+                  threshold: float) -> NDArray[np.int32]:
+    """Free points of claimed voxels join the voxel's joint where they lie on its plane."""
+    out = point_joint.copy()
+    cand = np.flatnonzero((out < 0) & (vox[grid.inverse] >= 0))
+    jid = vox[grid.inverse[cand]]
+    on_plane = np.abs(np.sum(local[cand] * normals[jid], axis=1) + d[jid]) < threshold
+    out[cand[on_plane]] = jid[on_plane]
+    return out
+
+
 def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
                 planes: pd.DataFrame, threshold: float, radius: float,
                 iterations: int = 3) -> NDArray[np.int32]:
@@ -199,9 +220,7 @@ def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
         return point_joint
     normals = np.vstack(planes["normal"])
     d = planes["d"].to_numpy()
-    vox = np.full(len(grid.centres), -1, dtype=np.int64)
-    on_joint = point_joint >= 0
-    vox[grid.inverse[on_joint]] = point_joint[on_joint]
+    vox = _voxel_joints(grid, point_joint)
     centres = grid.centres
     for _ in range(iterations):
         members, free = np.flatnonzero(vox >= 0), np.flatnonzero(vox < 0)
@@ -215,12 +234,49 @@ def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
         if not on_plane.any():
             break
         vox[cand[on_plane]] = jid[on_plane]
-    out = point_joint.copy()
-    cand = np.flatnonzero((out < 0) & (vox[grid.inverse] >= 0))
-    jid = vox[grid.inverse[cand]]
-    on_plane = np.abs(np.sum(local[cand] * normals[jid], axis=1) + d[jid]) < threshold
-    out[cand[on_plane]] = jid[on_plane]
-    return out
+    return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
+
+
+def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelResult,
+                 point_joint: NDArray[np.int32], planes: pd.DataFrame, threshold: float,
+                 max_angle_deg: float = 12.0, reach_m: float = 3.0,
+                 min_voxels: int = 10) -> NDArray[np.int32]:
+    """Claim other exposures of a fitted joint plane: patches of rock that lie on the plane,
+    face its way, and are big enough not to be a chance crossing (a rough surface meets a
+    plane along a line, not over a patch)."""
+    if planes.empty:
+        return point_joint
+    normals = np.vstack(planes["normal"])
+    d = planes["d"].to_numpy()
+    vox = _voxel_joints(grid, point_joint)
+    free = np.flatnonzero((vox < 0) & np.isin(labels.cls, (JOINT, OTHER_ROCK)))
+    if len(free) == 0:
+        return point_joint
+    centres, vn = grid.centres[free], feats.normals[free]
+    best = np.full(len(free), -1, dtype=np.int64)
+    best_dist = np.full(len(free), np.inf)
+    cos_max = np.cos(np.radians(max_angle_deg))
+    for j, group in enumerate(members_of(vox, len(planes))):
+        if len(group) == 0:
+            continue
+        pts = grid.centres[group]
+        lo, hi = pts.min(axis=0) - reach_m, pts.max(axis=0) + reach_m
+        near = np.flatnonzero(np.all((centres >= lo) & (centres <= hi), axis=1))
+        dist = np.abs(centres[near] @ normals[j] + d[j])
+        ok = ((dist < threshold) & (np.abs(vn[near] @ normals[j]) > cos_max)
+              & (dist < best_dist[near]))
+        best[near[ok]], best_dist[near[ok]] = j, dist[ok]
+    claimed = np.flatnonzero(best >= 0)
+    if len(claimed) == 0:
+        return point_joint
+    pairs = cKDTree(centres[claimed]).query_pairs(2.0 * grid.size, output_type="ndarray")
+    pairs = pairs[best[claimed[pairs[:, 0]]] == best[claimed[pairs[:, 1]]]]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(claimed), len(claimed)))
+    _, comp = connected_components(graph, directed=False)
+    big = np.bincount(comp)[comp] >= min_voxels
+    vox[free[claimed[big]]] = best[claimed[big]]
+    return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
 
 
 def too_rough(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
@@ -306,6 +362,8 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     point_joint = grow_joints(local, grid, point_joint, planes,
                               _ransac_threshold(noise, params),
                               params.large_radius_voxels * grid.size / 2)
+    point_joint = claim_facets(local, grid, feats, labels, point_joint, planes,
+                               _ransac_threshold(noise, params))
     if not planes.empty:
         groups = members_of(point_joint, len(planes))
         planes["n_points"] = [len(g) for g in groups]

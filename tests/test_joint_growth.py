@@ -1,0 +1,40 @@
+"""A joint plane exposed in two places is one joint, and rough rock crossing it is not."""
+
+import numpy as np
+import pandas as pd
+
+from aras.labelling import LabelResult
+from aras.orientation import normal_from_dip, plane_basis
+from aras.pipeline import ExtractParams, analyse_geometry, claim_facets
+from aras.synthetic.slope import JOINT, OTHER_ROCK
+
+
+def _patch(normal, centre, size, rng, density=1500, roughness=0.0):
+    u, v = plane_basis(normal)
+    n = int(size * size * density)
+    a, b = rng.uniform(-size / 2, size / 2, (2, n))
+    w = roughness * np.sin(a * 9.0) * np.cos(b * 7.0)
+    return centre + a[:, None] * u + b[:, None] * v + (w + rng.normal(0, 0.002, n))[:, None] * normal
+
+
+def test_second_exposure_of_a_plane_is_claimed_and_rough_rock_is_not():
+    rng = np.random.default_rng(0)
+    normal = normal_from_dip(60.0, 135.0)
+    u, _ = plane_basis(normal)
+    first = _patch(normal, np.zeros(3), 1.2, rng)  # labelled joint
+    second = _patch(normal, 2.0 * u, 0.8, rng)  # same plane, 1.4 m of missing rock between
+    # broken rock across the plane: a surface at 70 deg to it, wavy, through the plane
+    rough = _patch(normal_from_dip(20.0, 300.0), -2.0 * u, 1.0, rng, roughness=0.05)
+    xyz = np.vstack([first, second, rough])
+    part = np.repeat([0, 1, 2], [len(first), len(second), len(rough)])
+    grid, feats = analyse_geometry(xyz, ExtractParams())
+    vox_part = np.zeros(len(grid.centres), dtype=int)
+    vox_part[grid.inverse] = part
+    labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
+    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
+
+    out = claim_facets(xyz, grid, feats, labels, point_joint, planes, threshold=0.015)
+
+    assert (out[part == 1] == 0).mean() > 0.9
+    assert (out[part == 2] == 0).mean() < 0.01
