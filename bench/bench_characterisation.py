@@ -32,6 +32,7 @@ from aras.blocks import block_volume, terzaghi_spacing  # noqa: E402
 from aras.characterise import characterise  # noqa: E402
 from aras.errors import NoResultError  # noqa: E402
 from aras.io import PointCloud  # noqa: E402
+from aras.labelling import Labeller, make_labeller  # noqa: E402
 from aras.orientation import axial_angle_deg  # noqa: E402
 from aras.persistence import PersistenceParams, connected_exposures, measure_outline, plane_uv  # noqa: E402
 from aras.pipeline import ExtractParams, extract_joints  # noqa: E402
@@ -154,7 +155,7 @@ def spacing_and_block_rows(scene, result, char) -> tuple[list[dict], list[dict],
     return spacing_rows, oracle_rows, block_rows
 
 
-def roughness_rows(amplitudes: list[float], sample_m: float) -> list[dict]:
+def roughness_rows(amplitudes: list[float], sample_m: float, labeller: Labeller) -> list[dict]:
     """Each amplitude with the default extraction and with the setting for rough joints."""
     rows = []
     params = RoughnessParams(sample_m=sample_m)
@@ -170,7 +171,7 @@ def roughness_rows(amplitudes: list[float], sample_m: float) -> list[dict]:
                    "z2_noise_free_truth": float(np.nanmedian(tbig[["z2_dip", "z2_strike"]])),
                    "jrc_truth": float(np.nanmedian(tbig[["jrc_dip", "jrc_strike"]]))}
             try:
-                result = extract_joints(cloud, extract)
+                result = extract_joints(cloud, extract, labeller)
             except NoResultError as exc:
                 print(f"amplitude {amp}, {setting}: {exc}", file=sys.stderr)
                 rows.append({**row, "n_joints": 0})
@@ -199,7 +200,10 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3, 4])
     ap.add_argument("--amplitudes", type=float, nargs="*", default=[0.003, 0.01, 0.02, 0.03, 0.045])
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--labeller", choices=("auto", "geometric", "pointnet"), default="auto",
+                    help="as `aras extract --labeller` (auto: PointNet when its weights exist)")
     args = ap.parse_args()
+    labeller = make_labeller(None if args.labeller == "auto" else args.labeller)
     t0 = time.perf_counter()
     pers, spacing, oracle, blocks, timings = [], [], [], [], []
     scenes = [("small_spec(3)", small_spec())] + [(f"random_spec({s}, width 16 m)",
@@ -210,7 +214,7 @@ def main() -> None:
         scene = generate_slope(spec)
         cloud = PointCloud(scene.xyz)
         t = time.perf_counter()
-        result = extract_joints(cloud)
+        result = extract_joints(cloud, labeller=labeller)
         t_extract = time.perf_counter() - t
         t = time.perf_counter()
         char = characterise(result, cloud)
@@ -229,7 +233,7 @@ def main() -> None:
         blocks += [{"scene": name, **r} for r in b_rows]
         timings.append({"scene": name, "points": len(cloud), "joints": len(result.joints),
                         "sets": len(result.sets), "extract_s": t_extract, "characterise_s": t_char})
-    rough = roughness_rows(args.amplitudes, RoughnessParams().sample_m)
+    rough = roughness_rows(args.amplitudes, RoughnessParams().sample_m, labeller)
     out = {"persistence": pers, "spacing": spacing, "terzaghi_truth_planes": oracle,
            "blocks": blocks, "roughness": rough, "timings": timings,
            "total_s": time.perf_counter() - t0}
@@ -243,6 +247,9 @@ def main() -> None:
         for k in ("strike_err", "dip_err", "area_err"):
             row[f"{k} median |e|"] = float(g[k].abs().median())
             row[f"{k} within 20%"] = float((g[k].abs() <= 0.2).mean())
+        row["all three within 20%"] = float(((g["strike_err"].abs() <= 0.2)
+                                              & (g["dip_err"].abs() <= 0.2)
+                                              & (g["area_err"].abs() <= 0.2)).mean())
         row["truth area vs generator count-area, median e"] = float(
             g["area_vs_generator_err" if outline == "concave" else "area_convex_vs_generator_err"].median())
         summary.append(row)

@@ -24,30 +24,43 @@ def main() -> None:
     ap.add_argument("--cols", type=int, default=12)
     ap.add_argument("--rows", type=int, default=3)
     ap.add_argument("--gcp", action="store_true", help="refine with the rendered GCPs")
+    ap.add_argument("--labeller", choices=("auto", "geometric", "pointnet"), default="auto",
+                    help="as `aras extract --labeller` (auto: PointNet when its weights exist)")
+    ap.add_argument("--reuse", action="store_true",
+                    help="keep the survey and dense cloud already in --out; rerun the joints only")
     args = ap.parse_args()
 
     from aras.io import read_cloud
+    from aras.labelling import make_labeller
     from aras.photogrammetry.ingest import ingest_images
     from aras.photogrammetry.render import render_survey
     from aras.pipeline import extract_joints
 
-    t0 = time.perf_counter()
-    survey = render_survey(args.out / "survey", seed=args.seed, n_cols=args.cols, n_rows=args.rows)
-    t_render = time.perf_counter() - t0
+    labeller = make_labeller(None if args.labeller == "auto" else args.labeller)
     cloud_path = args.out / "cloud.laz"
-    meta = ingest_images(survey.images_dir, cloud_path, gcp=survey.gcp_path if args.gcp else None,
-                         seed=args.seed)
-    truth = survey.truth
+    scene_path = args.out / "survey" / "scene.laz"
+    if args.reuse and cloud_path.exists():
+        meta = json.loads(cloud_path.with_suffix(".json").read_text())
+        truth = json.loads((args.out / "survey" / "truth.json").read_text())
+        t_render = None
+    else:
+        t0 = time.perf_counter()
+        survey = render_survey(args.out / "survey", seed=args.seed, n_cols=args.cols,
+                               n_rows=args.rows)
+        t_render = time.perf_counter() - t0
+        meta = ingest_images(survey.images_dir, cloud_path,
+                             gcp=survey.gcp_path if args.gcp else None, seed=args.seed)
+        truth = survey.truth
     tc = {c["name"]: np.array(c["position_real"]) for c in truth["cameras"]}
     err = np.array([np.linalg.norm(np.array(v) - tc[k]) for k, v in meta["camera_centres"].items()])
 
     t0 = time.perf_counter()
-    result = extract_joints(read_cloud(cloud_path))
+    result = extract_joints(read_cloud(cloud_path), labeller=labeller)
     t_extract = time.perf_counter() - t0
     set_err = _set_errors(result, truth)
-    baseline = _set_errors(extract_joints(read_cloud(survey.images_dir.parent / "scene.laz")), truth)
+    baseline = _set_errors(extract_joints(read_cloud(scene_path), labeller=labeller), truth)
     summary = {
-        "seed": args.seed, "gcp": args.gcp, "images_given": meta["images_given"],
+        "seed": args.seed, "gcp": args.gcp, "labeller": result.labeller, "images_given": meta["images_given"],
         "images_registered": meta["images_registered"],
         "camera_centre_error_m": {"max": float(err.max()), "median": float(np.median(err))},
         "alignment": {k: v for k, v in meta["alignment"].items() if not k.endswith("per_image_m")},
