@@ -279,6 +279,32 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, labels: Label
     return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
 
 
+def grow_rim_points(local: NDArray, point_joint: NDArray[np.int32], planes: pd.DataFrame,
+                    free: NDArray[np.bool_], threshold: float, radius: float,
+                    iterations: int = 2) -> NDArray[np.int32]:
+    """Points at a joint's edge whose analysis voxel straddles joint and rock: the voxel's
+    centre is off the plane, so voxel-level growth leaves them; each is tested alone."""
+    if planes.empty:
+        return point_joint
+    normals = np.vstack(planes["normal"])
+    d = planes["d"].to_numpy()
+    out = point_joint.copy()
+    for _ in range(iterations):
+        members = np.flatnonzero(out >= 0)
+        cand = np.flatnonzero((out < 0) & free)
+        if len(members) == 0 or len(cand) == 0:
+            break
+        dist, nearest = cKDTree(local[members]).query(local[cand], distance_upper_bound=radius,
+                                                      workers=-1)
+        near = np.isfinite(dist)
+        cand, jid = cand[near], out[members[nearest[near]]]
+        on_plane = np.abs(np.sum(local[cand] * normals[jid], axis=1) + d[jid]) < threshold
+        if not on_plane.any():
+            break
+        out[cand[on_plane]] = jid[on_plane]
+    return out
+
+
 def too_rough(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
     """Planes whose residual exceeds what the cloud's noise explains: patches of broken rock.
 
@@ -356,7 +382,7 @@ class JointPlanes:
 def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelResult,
                seg_vox: NDArray[np.int64], params: ExtractParams, source: str = "cloud",
                progress: Progress | None = None) -> JointPlanes:
-    """Planes per segment, grown to their rims, with floors set apart from joints."""
+    """Planes per segment, grown to their rims and other exposures, floors set apart."""
     noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
     point_joint = grow_joints(local, grid, point_joint, planes,
@@ -364,6 +390,9 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                               params.large_radius_voxels * grid.size / 2)
     point_joint = claim_facets(local, grid, feats, labels, point_joint, planes,
                                _ransac_threshold(noise, params))
+    point_joint = grow_rim_points(local, point_joint, planes,
+                                  np.isin(labels.cls[grid.inverse], (JOINT, OTHER_ROCK)),
+                                  _ransac_threshold(noise, params), 1.5 * grid.size)
     if not planes.empty:
         groups = members_of(point_joint, len(planes))
         planes["n_points"] = [len(g) for g in groups]

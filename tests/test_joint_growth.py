@@ -5,7 +5,7 @@ import pandas as pd
 
 from aras.labelling import LabelResult
 from aras.orientation import normal_from_dip, plane_basis
-from aras.pipeline import ExtractParams, analyse_geometry, claim_facets
+from aras.pipeline import ExtractParams, analyse_geometry, claim_facets, grow_rim_points
 from aras.synthetic.slope import JOINT, OTHER_ROCK
 
 
@@ -38,3 +38,25 @@ def test_second_exposure_of_a_plane_is_claimed_and_rough_rock_is_not():
 
     assert (out[part == 1] == 0).mean() > 0.9
     assert (out[part == 2] == 0).mean() < 0.01
+
+
+def test_rim_points_join_their_joint_and_rock_beside_it_does_not():
+    rng = np.random.default_rng(1)
+    normal = normal_from_dip(70.0, 200.0)
+    u, v = plane_basis(normal)
+    a, b = rng.uniform(0, 1.0, (2, 20000))
+    plane = a[:, None] * u + b[:, None] * v + rng.normal(0, 0.002, len(a))[:, None] * normal
+    inner = a < 0.8  # what the labeller and voxel growth gave the joint
+    rock = (rng.uniform(0.8, 1.0, 3000)[:, None] * u + rng.uniform(0, 1, 3000)[:, None] * v
+            + 0.06 * normal)  # broken rock standing 6 cm proud of the plane at the edge
+    xyz = np.vstack([plane, rock])
+    point_joint = np.r_[np.where(inner, 0, -1), np.full(len(rock), -1)].astype(np.int32)
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
+
+    out = grow_rim_points(xyz, point_joint, planes, np.ones(len(xyz), bool), threshold=0.015,
+                          radius=0.12, iterations=2)
+
+    rim = np.flatnonzero(~inner)
+    near_edge = rim[a[rim] < 0.8 + 2 * 0.12]  # two steps of growth reach this far
+    assert (out[near_edge] == 0).mean() > 0.95
+    assert (out[len(plane):] == -1).all()
