@@ -55,7 +55,8 @@ class ExtractParams:
     min_segment_voxels: int = 30
     min_joint_points: int = 30
     ransac_threshold_m: float = 0.0  # 0: from the cloud's own noise
-    min_inlier_fraction: float = 0.5  # of a segment, for its first plane
+    min_inlier_fraction: float = 0.3  # of a segment, for its first plane: a segment chained
+    # across two joints (a rounded edge) holds each at under half
     max_planes_per_segment: int = 4
     max_rmse_ratio: float = 1.15  # 0 keeps every plane
     floor_max_dip_deg: float = 6.0  # a haul ramp is at most 10 % grade (5.7 deg); benches are level

@@ -4,8 +4,14 @@ import numpy as np
 import pandas as pd
 
 from aras.labelling import LabelResult
-from aras.orientation import normal_from_dip, plane_basis
-from aras.pipeline import ExtractParams, analyse_geometry, claim_facets, grow_rim_points
+from aras.orientation import axial_angle_deg, normal_from_dip, plane_basis
+from aras.pipeline import (
+    ExtractParams,
+    analyse_geometry,
+    claim_facets,
+    fit_segments,
+    grow_rim_points,
+)
 from aras.synthetic.slope import JOINT, OTHER_ROCK
 
 
@@ -60,3 +66,23 @@ def test_rim_points_join_their_joint_and_rock_beside_it_does_not():
     near_edge = rim[a[rim] < 0.8 + 2 * 0.12]  # two steps of growth reach this far
     assert (out[near_edge] == 0).mean() > 0.95
     assert (out[len(plane):] == -1).all()
+
+
+def test_a_segment_chained_across_two_joints_gives_both_planes():
+    """Region growing can chain two joints through a rounded edge (photogrammetric clouds
+    round them); neither joint holds half the segment, and both must still be fitted."""
+    rng = np.random.default_rng(2)
+    n1, n2 = normal_from_dip(70.0, 35.0), normal_from_dip(68.0, 124.0)
+    pts = []
+    for n, share in ((n1, 0.42), (n2, 0.38)):
+        u, v = plane_basis(n)
+        a, b = rng.uniform(-1.5, 1.5, (2, int(20000 * share)))
+        pts.append(a[:, None] * u + b[:, None] * v + rng.normal(0, 0.003, len(a))[:, None] * n)
+    pts.append(rng.uniform(-1.5, 1.5, (4000, 3)))  # the rounded edge and rough rock between
+    xyz = np.vstack(pts)
+    planes, point_joint = fit_segments(xyz, np.zeros(len(xyz), dtype=np.int64), 0.003,
+                                       ExtractParams())
+    found = np.vstack(planes["normal"])
+    assert len(found) >= 2
+    for n in (n1, n2):
+        assert axial_angle_deg(found, n).min() < 1.0
