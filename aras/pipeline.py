@@ -282,17 +282,31 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, labels: Label
 
 def grow_rim_points(local: NDArray, point_joint: NDArray[np.int32], planes: pd.DataFrame,
                     free: NDArray[np.bool_], threshold: float, radius: float,
-                    iterations: int = 2) -> NDArray[np.int32]:
+                    iterations: int = 2, grid: VoxelGrid | None = None) -> NDArray[np.int32]:
     """Points at a joint's edge whose analysis voxel straddles joint and rock: the voxel's
-    centre is off the plane, so voxel-level growth leaves them; each is tested alone."""
+    centre is off the plane, so voxel-level growth leaves them; each is tested alone. With
+    the analysis `grid`, only points in voxels near a joint's edge are looked at (faster)."""
     if planes.empty:
         return point_joint
     normals = np.vstack(planes["normal"])
     d = planes["d"].to_numpy()
     out = point_joint.copy()
-    for _ in range(iterations):
-        members = np.flatnonzero(out >= 0)
-        cand = np.flatnonzero((out < 0) & free)
+    near_edge = np.ones(len(local), dtype=bool)
+    if grid is not None:
+        vox = _voxel_joints(grid, point_joint)
+        reach = radius * iterations + np.sqrt(3) * grid.size
+        joint_v, free_v = np.flatnonzero(vox >= 0), np.flatnonzero(vox < 0)
+        if len(joint_v) == 0 or len(free_v) == 0:
+            return out
+        edge = np.zeros(len(grid.centres), dtype=bool)
+        edge[free_v[np.isfinite(cKDTree(grid.centres[joint_v]).query(
+            grid.centres[free_v], distance_upper_bound=reach, workers=-1)[0])]] = True
+        edge[joint_v[np.isfinite(cKDTree(grid.centres[free_v]).query(
+            grid.centres[joint_v], distance_upper_bound=reach, workers=-1)[0])]] = True
+        near_edge = edge[grid.inverse]
+    members = np.flatnonzero((out >= 0) & near_edge)
+    for _ in range(iterations):  # each pass grows from the points the last one claimed
+        cand = np.flatnonzero((out < 0) & free & near_edge)
         if len(members) == 0 or len(cand) == 0:
             break
         dist, nearest = cKDTree(local[members]).query(local[cand], distance_upper_bound=radius,
@@ -303,6 +317,7 @@ def grow_rim_points(local: NDArray, point_joint: NDArray[np.int32], planes: pd.D
         if not on_plane.any():
             break
         out[cand[on_plane]] = jid[on_plane]
+        members = cand[on_plane]
     return out
 
 
@@ -393,7 +408,8 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                                _ransac_threshold(noise, params))
     point_joint = grow_rim_points(local, point_joint, planes,
                                   np.isin(labels.cls[grid.inverse], (JOINT, OTHER_ROCK)),
-                                  _ransac_threshold(noise, params), 1.5 * grid.size)
+                                  _ransac_threshold(noise, params), 1.5 * grid.size,
+                                  grid=grid)
     if not planes.empty:
         groups = members_of(point_joint, len(planes))
         planes["n_points"] = [len(g) for g in groups]
