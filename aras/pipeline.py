@@ -401,15 +401,13 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     """Planes per segment, grown to their rims and other exposures, floors set apart."""
     noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
-    point_joint = grow_joints(local, grid, point_joint, planes,
-                              _ransac_threshold(noise, params),
+    band = _ransac_threshold(noise, params)
+    point_joint = grow_joints(local, grid, point_joint, planes, band,
                               params.large_radius_voxels * grid.size / 2)
-    point_joint = claim_facets(local, grid, feats, labels, point_joint, planes,
-                               _ransac_threshold(noise, params))
+    point_joint = claim_facets(local, grid, feats, labels, point_joint, planes, band)
     point_joint = grow_rim_points(local, point_joint, planes,
-                                  np.isin(labels.cls[grid.inverse], (JOINT, OTHER_ROCK)),
-                                  _ransac_threshold(noise, params), 1.5 * grid.size,
-                                  grid=grid)
+                                  np.isin(labels.cls[grid.inverse], (JOINT, OTHER_ROCK)), band,
+                                  1.5 * grid.size, grid=grid)
     if not planes.empty:
         groups = members_of(point_joint, len(planes))
         planes["n_points"] = [len(g) for g in groups]
