@@ -25,6 +25,8 @@ def main() -> None:
     ap.add_argument("--rows", type=int, default=3)
     ap.add_argument("--width", type=int, default=800, help="photo width in pixels")
     ap.add_argument("--height", type=int, default=600, help="photo height in pixels")
+    ap.add_argument("--up-row", type=float, default=None, metavar="PITCH_DEG",
+                    help="add a low row with the gimbal raised by PITCH_DEG (overhang undersides)")
     ap.add_argument("--gcp", action="store_true", help="refine with the rendered GCPs")
     ap.add_argument("--labeller", choices=("auto", "geometric", "pointnet"), default="auto",
                     help="as `aras extract --labeller` (auto: PointNet when its weights exist)")
@@ -48,7 +50,8 @@ def main() -> None:
     else:
         t0 = time.perf_counter()
         survey = render_survey(args.out / "survey", seed=args.seed, n_cols=args.cols,
-                               n_rows=args.rows, width=args.width, height=args.height)
+                               n_rows=args.rows, width=args.width, height=args.height,
+                               up_row_pitch_deg=args.up_row)
         t_render = time.perf_counter() - t0
         meta = ingest_images(survey.images_dir, cloud_path,
                              gcp=survey.gcp_path if args.gcp else None, seed=args.seed)
@@ -63,6 +66,7 @@ def main() -> None:
     baseline = _set_errors(extract_joints(read_cloud(scene_path), labeller=labeller), truth)
     summary = {
         "seed": args.seed, "gcp": args.gcp, "photo_px": [args.width, args.height],
+        "up_row_pitch_deg": args.up_row,
         "labeller": result.labeller, "images_given": meta["images_given"],
         "images_registered": meta["images_registered"],
         "camera_centre_error_m": {"max": float(err.max()), "median": float(np.median(err))},

@@ -167,11 +167,14 @@ def plan_facade_survey(scene: SyntheticScene, *, n_cols: int = 12, n_rows: int =
                        standoff_m: float = 11.0, width: int = 800, height: int = 600,
                        hfov_deg: float = 70.0,
                        row_yaw_offsets_deg: tuple[float, ...] = (0.0, 20.0, -20.0),
-                       span_m: float | None = None) -> list[SurveyCamera]:
+                       span_m: float | None = None,
+                       up_row_pitch_deg: float | None = None) -> list[SurveyCamera]:
     """A facade flight: rows of photos parallel to the face, serpentine, gimbal at the face.
 
     Rows after the first look obliquely along the face (yaw offsets), as facade surveys do,
-    so that joint faces turned away from the face's own direction are seen too.
+    so that joint faces turned away from the face's own direction are seen too. With
+    `up_row_pitch_deg`, one more row flies low (1.5 m above the toe) with the gimbal raised
+    by that much: the only view of the undersides of overhangs.
     """
     truth = scene.truth
     origin = np.asarray(truth["origin_local_to_real"])
@@ -199,6 +202,15 @@ def plan_facade_survey(scene: SyntheticScene, *, n_cols: int = 12, n_rows: int =
             pos[2] = z
             cams.append(SurveyCamera(f"IMG_{len(cams) + 1:04d}.JPG", tuple(pos.tolist()), yaw,
                                      pitch, 0.0, width, height, float(focal)))
+    if up_row_pitch_deg is not None:
+        view = -out
+        yaw = float(np.degrees(np.arctan2(view[0], view[1])))
+        for c in range(n_cols - 1, -1, -1) if n_rows % 2 else range(n_cols):
+            s = -half + 2 * half * c / max(n_cols - 1, 1)
+            pos = centre + strike * s - view * standoff_m
+            pos[2] = centre[2] - spec["bench_height_m"] / 2 + 1.5
+            cams.append(SurveyCamera(f"IMG_{len(cams) + 1:04d}.JPG", tuple(pos.tolist()), yaw,
+                                     float(up_row_pitch_deg), 0.0, width, height, float(focal)))
     return cams
 
 
@@ -214,8 +226,8 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
                   width: int = 800, height: int = 600, gps_sigma_h_m: float = 1.0,
                   gps_sigma_v_m: float = 1.5, gimbal_sigma_deg: float = 0.3,
                   compass_sigma_deg: float = 3.0, n_gcps: int = 6, with_gps: bool = True,
-                  span_m: float | None = None, scene_overrides: dict | None = None
-                  ) -> RenderedSurvey:
+                  span_m: float | None = None, scene_overrides: dict | None = None,
+                  up_row_pitch_deg: float | None = None) -> RenderedSurvey:
     """Render a survey into `out_dir/images` with `truth.json` and `gcp.csv` beside it.
 
     GPS error is independent per photo, Gaussian, `gps_sigma_h_m` per horizontal axis and
@@ -234,6 +246,7 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
     scene = generate_slope(random_spec(seed, **overrides))
     mesh = SlopeMesh(scene, seed=seed)
     cams = plan_facade_survey(scene, n_cols=n_cols, n_rows=n_rows, width=width, height=height,
+                              up_row_pitch_deg=up_row_pitch_deg,
                               span_m=span_m)
     rng = np.random.default_rng(seed + 7001)
     to_geo = Transformer.from_crs(SCENE_CRS, "EPSG:4326", always_xy=True)

@@ -213,3 +213,20 @@ def test_extract_takes_a_folder_of_photos(survey, tmp_path):
     assert json.loads((out / "cloud.json").read_text())["georeferenced"] is True
     assert len(pd.read_parquet(out / "joints.parquet")) > 0
     assert not [p for p in _leftovers(tmp_path) if p.startswith(".aras-photos-")]
+
+
+def test_an_up_looking_row_flies_low_and_looks_up():
+    from aras.photogrammetry.render import plan_facade_survey, world_from_camera
+    from aras.synthetic.slope import generate_slope, random_spec
+
+    scene = generate_slope(random_spec(3, n_benches=1, n_bushes=0, density_pts_m2=60.0))
+    plain = plan_facade_survey(scene, n_cols=6, n_rows=3)
+    cams = plan_facade_survey(scene, n_cols=6, n_rows=3, up_row_pitch_deg=20.0)
+    assert len(cams) == len(plain) + 6
+    up = cams[len(plain):]
+    assert max(c.position[2] for c in up) < min(c.position[2] for c in plain)
+    for c in up:  # the optical axis (camera +z) points above the horizon
+        assert (world_from_camera(c.yaw_deg, c.pitch_deg, c.roll_deg) @ [0, 0, 1.0])[2] > 0.3
+    # serpentine: the extra row starts at the end where the last row ended
+    last = np.asarray(plain[-1].position[:2])
+    assert np.linalg.norm(up[0].position[:2] - last) < np.linalg.norm(up[-1].position[:2] - last)
