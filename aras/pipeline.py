@@ -238,19 +238,28 @@ def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
     return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
 
 
-def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelResult,
+def claimable_voxels(labels: LabelResult, feats: Features,
+                     params: ExtractParams) -> NDArray[np.bool_]:
+    """Voxels a fitted joint plane may take over: rock and joint, and what the labeller
+    called road or floor but that dips more than a floor can (a gently dipping joint)."""
+    dip, _ = dip_and_direction(feats.normals)
+    return (np.isin(labels.cls, (JOINT, OTHER_ROCK))
+            | ((labels.cls == FLOOR) & (dip > params.floor_max_dip_deg)))
+
+
+def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: NDArray[np.bool_],
                  point_joint: NDArray[np.int32], planes: pd.DataFrame, threshold: float,
                  max_angle_deg: float = 12.0, reach_m: float = 3.0,
                  min_voxels: int = 10) -> NDArray[np.int32]:
-    """Claim other exposures of a fitted joint plane: patches of rock that lie on the plane,
-    face its way, and are big enough not to be a chance crossing (a rough surface meets a
-    plane along a line, not over a patch)."""
+    """Claim other exposures of a fitted joint plane: patches of `claimable` voxels that lie
+    on the plane, face its way, and are big enough not to be a chance crossing (a rough
+    surface meets a plane along a line, not over a patch)."""
     if planes.empty:
         return point_joint
     normals = np.vstack(planes["normal"])
     d = planes["d"].to_numpy()
     vox = _voxel_joints(grid, point_joint)
-    free = np.flatnonzero((vox < 0) & np.isin(labels.cls, (JOINT, OTHER_ROCK)))
+    free = np.flatnonzero((vox < 0) & claimable)
     if len(free) == 0:
         return point_joint
     centres, vn = grid.centres[free], feats.normals[free]
@@ -404,9 +413,9 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     band = _ransac_threshold(noise, params)
     point_joint = grow_joints(local, grid, point_joint, planes, band,
                               params.large_radius_voxels * grid.size / 2)
-    point_joint = claim_facets(local, grid, feats, labels, point_joint, planes, band)
-    point_joint = grow_rim_points(local, point_joint, planes,
-                                  np.isin(labels.cls[grid.inverse], (JOINT, OTHER_ROCK)), band,
+    claimable = claimable_voxels(labels, feats, params)
+    point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band)
+    point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse], band,
                                   1.5 * grid.size, grid=grid)
     if not planes.empty:
         groups = members_of(point_joint, len(planes))

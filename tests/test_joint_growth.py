@@ -9,10 +9,11 @@ from aras.pipeline import (
     ExtractParams,
     analyse_geometry,
     claim_facets,
+    claimable_voxels,
     fit_segments,
     grow_rim_points,
 )
-from aras.synthetic.slope import JOINT, OTHER_ROCK
+from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
 
 
 def _patch(normal, centre, size, rng, density=1500, roughness=0.0):
@@ -40,7 +41,8 @@ def test_second_exposure_of_a_plane_is_claimed_and_rough_rock_is_not():
     point_joint = np.where(part == 0, 0, -1).astype(np.int32)
     planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
 
-    out = claim_facets(xyz, grid, feats, labels, point_joint, planes, threshold=0.015)
+    out = claim_facets(xyz, grid, feats, np.isin(labels.cls, (JOINT, OTHER_ROCK)), point_joint,
+                       planes, threshold=0.015)
 
     assert (out[part == 1] == 0).mean() > 0.9
     assert (out[part == 2] == 0).mean() < 0.01
@@ -86,3 +88,28 @@ def test_a_segment_chained_across_two_joints_gives_both_planes():
     assert len(found) >= 2
     for n in (n1, n2):
         assert axial_angle_deg(found, n).min() < 1.0
+
+
+def test_gently_dipping_joint_called_road_is_claimed_but_the_road_is_not():
+    """The labeller may call a 12 deg joint 'road'; a horizontal road stays road even where
+    the joint's plane runs into it."""
+    rng = np.random.default_rng(3)
+    normal = normal_from_dip(12.0, 110.0)
+    u, _ = plane_basis(normal)
+    first = _patch(normal, np.zeros(3), 1.2, rng)  # labelled joint
+    second = _patch(normal, 2.0 * u, 1.0, rng)  # same joint, labelled road by the labeller
+    road = _patch(np.array([0.0, 0.0, 1.0]), -2.2 * u, 1.6, rng)  # level, through the plane
+    xyz = np.vstack([first, second, road])
+    part = np.repeat([0, 1, 2], [len(first), len(second), len(road)])
+    grid, feats = analyse_geometry(xyz, ExtractParams())
+    vox_part = np.zeros(len(grid.centres), dtype=int)
+    vox_part[grid.inverse] = part
+    labels = LabelResult(np.where(vox_part == 0, JOINT, FLOOR).astype(np.int32), "test")
+    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
+
+    out = claim_facets(xyz, grid, feats, claimable_voxels(labels, feats, ExtractParams()),
+                       point_joint, planes, threshold=0.015)
+
+    assert (out[part == 1] == 0).mean() > 0.9
+    assert (out[part == 2] == 0).mean() < 0.01
