@@ -1,4 +1,4 @@
-"""A joint plane exposed in two places is one joint, and rough rock crossing it is not."""
+"""The plane stage: every exposure and rim of a joint is that joint; rock and road beside it are not."""
 
 import numpy as np
 import pandas as pd
