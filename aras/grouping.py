@@ -1,9 +1,11 @@
-"""Grouping indices by label: one sort instead of one mask per label."""
+"""Grouping indices by label (one sort instead of one mask per label) and by links."""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 
 def members_of(labels: NDArray, n: int) -> list[NDArray[np.int64]]:
@@ -11,3 +13,12 @@ def members_of(labels: NDArray, n: int) -> list[NDArray[np.int64]]:
     order = np.argsort(labels, kind="stable")
     bounds = np.searchsorted(labels[order], np.arange(n + 1))
     return [order[bounds[k]:bounds[k + 1]] for k in range(n)]
+
+
+def pair_components(pairs: NDArray, n: int) -> NDArray[np.int64]:
+    """Component label of each of `n` items linked by index `pairs` (k, 2), as from
+    `cKDTree.query_pairs(..., output_type="ndarray")`."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])),
+                       shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)

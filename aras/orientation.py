@@ -124,3 +124,10 @@ def plane_basis(normal: ArrayLike) -> tuple[FloatArray, FloatArray]:
     if dip_vec[2] > 0:
         dip_vec = -dip_vec
     return unit(strike), unit(dip_vec)
+
+
+def plane_uv(points: ArrayLike, normal: ArrayLike) -> FloatArray:
+    """Points in plane coordinates: u along strike, v down dip (metres)."""
+    strike, dip_vec = plane_basis(normal)
+    p = np.asarray(points, dtype=np.float64)
+    return np.column_stack([p @ strike, p @ dip_vec])

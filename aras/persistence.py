@@ -19,8 +19,8 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
-from aras.grouping import members_of
-from aras.orientation import axial_mean, dip_and_direction, plane_basis
+from aras.grouping import members_of, pair_components
+from aras.orientation import axial_mean, dip_and_direction, plane_basis, plane_uv
 from aras.planes import coplanar_links, linked_groups
 
 PLANE_COLUMNS = ["plane_id", "set_id", "joint_ids", "n_joints", "n_points", "n_claimed", "dip_deg",
@@ -53,12 +53,6 @@ class Persistence:
     sets: pd.DataFrame  # SET_STAT_COLUMNS
     joint_plane: NDArray[np.int64]  # merged plane id of each joint
     outlines: list[NDArray[np.float64]] = field(default_factory=list)  # per plane: rings, 3D
-
-
-def plane_uv(points: NDArray, normal: NDArray) -> NDArray[np.float64]:
-    """Points in plane coordinates: u along strike, v down dip (metres)."""
-    strike, dip_vec = plane_basis(normal)
-    return np.column_stack([points @ strike, points @ dip_vec])
 
 
 def concave_triangles(uv: NDArray, edge_spacings: float) -> tuple[NDArray, NDArray, float]:
@@ -150,14 +144,9 @@ def measure_outline(points: NDArray, normal: NDArray, params: PersistenceParams)
 def connected_exposures(uv: NDArray, max_gap_m: float, min_points: int) -> NDArray[np.bool_]:
     """Points in patches of at least `min_points` whose points are within `max_gap_m` of a
     neighbour: a surface's fragments too small to be found as joints are dropped."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     if len(uv) == 0:
         return np.zeros(0, dtype=bool)
-    pairs = cKDTree(uv).query_pairs(max_gap_m, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(uv), len(uv)))
-    _, labels = connected_components(graph, directed=False)
+    labels = pair_components(cKDTree(uv).query_pairs(max_gap_m, output_type="ndarray"), len(uv))
     return np.bincount(labels)[labels] >= min_points
 
 
@@ -195,9 +184,6 @@ def claim_coplanar(local: NDArray, free: NDArray, members: NDArray, normal: NDAr
     points through neighbours at most `gap_m` apart in the plane. Labelling misses parts of
     a joint's surface (its rim, patches darker or sparser than the rest); the plane's extent
     is measured on what the cloud shows of it."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     if len(members) == 0 or len(free) == 0 or band_m <= 0:
         return np.zeros(0, dtype=np.int64)
     near = free[np.abs(local[free] @ normal + d) < band_m]
@@ -205,13 +191,12 @@ def claim_coplanar(local: NDArray, free: NDArray, members: NDArray, normal: NDAr
         return near
     uv_m, uv_n = plane_uv(local[members], normal), plane_uv(local[near], normal)
     lo, hi = uv_m.min(axis=0) - 50 * gap_m, uv_m.max(axis=0) + 50 * gap_m
-    near = near[np.all((uv_n >= lo) & (uv_n <= hi), axis=1)]
+    inside = np.all((uv_n >= lo) & (uv_n <= hi), axis=1)
+    near = near[inside]
     if len(near) == 0:
         return near
-    uv = np.vstack([uv_m, plane_uv(local[near], normal)])
-    pairs = cKDTree(uv).query_pairs(gap_m, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(uv), len(uv)))
-    _, labels = connected_components(graph, directed=False)
+    uv = np.vstack([uv_m, uv_n[inside]])
+    labels = pair_components(cKDTree(uv).query_pairs(gap_m, output_type="ndarray"), len(uv))
     joined = np.zeros(labels.max() + 1, dtype=bool)
     joined[labels[:len(members)]] = True
     return near[joined[labels[len(members):]]]

@@ -13,16 +13,20 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from aras.errors import NoResultError
 from aras.features import Features, compute_features
-from aras.grouping import members_of
+from aras.grouping import members_of, pair_components
 from aras.io import PointCloud
 from aras.labelling import GeometricLabeller, Labeller, LabelResult, label_voxels
-from aras.orientation import axial_mean, dip_and_direction, fisher_statistics, plane_basis
+from aras.orientation import (
+    axial_angle_deg,
+    axial_mean,
+    dip_and_direction,
+    fisher_statistics,
+    plane_uv,
+)
 from aras.planes import coplanar_groups, fit_plane
 from aras.segmentation import dbscan_xyz, region_growing
 from aras.sets import dbscan_sin2, reassign_to_nearest_set, watson_mixture
@@ -151,8 +155,7 @@ def segment(grid: VoxelGrid, feats: Features, labels: LabelResult,
 
 def occupied_area(points: NDArray, normal: NDArray, cell: float) -> float:
     """Area a surface covers: its points in plane coordinates, counted on a grid of cells."""
-    strike, dip_vec = plane_basis(normal)
-    uv = np.column_stack([points @ strike, points @ dip_vec])
+    uv = plane_uv(points, normal)
     ij = np.floor((uv - uv.min(axis=0)) / cell).astype(np.int64)
     cells = np.unique(ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1])
     return float(len(cells) * cell * cell)
@@ -196,6 +199,24 @@ def _voxel_joints(grid: VoxelGrid, point_joint: NDArray[np.int32]) -> NDArray[np
     return vox
 
 
+def _on_plane(xyz: NDArray, jid: NDArray, normals: NDArray, d: NDArray,
+              threshold: float) -> NDArray[np.bool_]:
+    """Whether each point lies within `threshold` of the plane of its joint `jid`."""
+    return np.abs(np.sum(xyz * normals[jid], axis=1) + d[jid]) < threshold
+
+
+def _grow_step(xyz: NDArray, joint: NDArray, members: NDArray, cand: NDArray, radius: float,
+               normals: NDArray, d: NDArray, threshold: float) -> tuple[NDArray, NDArray]:
+    """Candidates within `radius` of a member that lie on that member's joint plane, and
+    that joint: one step of growth, for voxels or for points alike."""
+    dist, nearest = cKDTree(xyz[members]).query(xyz[cand], distance_upper_bound=radius,
+                                                workers=-1)
+    near = np.isfinite(dist)
+    cand, jid = cand[near], joint[members[nearest[near]]]
+    on = _on_plane(xyz[cand], jid, normals, d, threshold)
+    return cand[on], jid[on]
+
+
 def _claim_points(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
                   vox: NDArray[np.int64], normals: NDArray, d: NDArray,
                   threshold: float) -> NDArray[np.int32]:
@@ -203,7 +224,7 @@ def _claim_points(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32
     out = point_joint.copy()
     cand = np.flatnonzero((out < 0) & (vox[grid.inverse] >= 0))
     jid = vox[grid.inverse[cand]]
-    on_plane = np.abs(np.sum(local[cand] * normals[jid], axis=1) + d[jid]) < threshold
+    on_plane = _on_plane(local[cand], jid, normals, d, threshold)
     out[cand[on_plane]] = jid[on_plane]
     return out
 
@@ -222,19 +243,14 @@ def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
     normals = np.vstack(planes["normal"])
     d = planes["d"].to_numpy()
     vox = _voxel_joints(grid, point_joint)
-    centres = grid.centres
     for _ in range(iterations):
         members, free = np.flatnonzero(vox >= 0), np.flatnonzero(vox < 0)
         if len(members) == 0 or len(free) == 0:
             break
-        dist, nearest = cKDTree(centres[members]).query(centres[free], distance_upper_bound=radius,
-                                                        workers=-1)
-        near = np.isfinite(dist)
-        cand, jid = free[near], vox[members[nearest[near]]]
-        on_plane = np.abs(np.sum(centres[cand] * normals[jid], axis=1) + d[jid]) < threshold
-        if not on_plane.any():
+        grown, jid = _grow_step(grid.centres, vox, members, free, radius, normals, d, threshold)
+        if len(grown) == 0:
             break
-        vox[cand[on_plane]] = jid[on_plane]
+        vox[grown] = jid
     return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
 
 
@@ -280,10 +296,8 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
     if len(claimed) == 0:
         return point_joint
     pairs = cKDTree(centres[claimed]).query_pairs(2.0 * grid.size, output_type="ndarray")
-    pairs = pairs[best[claimed[pairs[:, 0]]] == best[claimed[pairs[:, 1]]]]
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
-                       shape=(len(claimed), len(claimed)))
-    _, comp = connected_components(graph, directed=False)
+    comp = pair_components(pairs[best[claimed[pairs[:, 0]]] == best[claimed[pairs[:, 1]]]],
+                           len(claimed))
     big = np.bincount(comp)[comp] >= min_voxels
     vox[free[claimed[big]]] = best[claimed[big]]
     return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
@@ -318,15 +332,10 @@ def grow_rim_points(local: NDArray, point_joint: NDArray[np.int32], planes: pd.D
         cand = np.flatnonzero((out < 0) & free & near_edge)
         if len(members) == 0 or len(cand) == 0:
             break
-        dist, nearest = cKDTree(local[members]).query(local[cand], distance_upper_bound=radius,
-                                                      workers=-1)
-        near = np.isfinite(dist)
-        cand, jid = cand[near], out[members[nearest[near]]]
-        on_plane = np.abs(np.sum(local[cand] * normals[jid], axis=1) + d[jid]) < threshold
-        if not on_plane.any():
+        members, jid = _grow_step(local, out, members, cand, radius, normals, d, threshold)
+        if len(members) == 0:
             break
-        out[cand[on_plane]] = jid[on_plane]
-        members = cand[on_plane]
+        out[members] = jid
     return out
 
 
@@ -389,7 +398,7 @@ def cluster_sets(normals: NDArray, weights: NDArray, groups: NDArray, areas: NDA
     if plane_sets.max() >= 0 and (~voters).any():
         means = np.array([axial_mean(plane_normals[plane_sets == s], plane_area[plane_sets == s])
                           for s in range(plane_sets.max() + 1)])
-        angle = np.degrees(np.arccos(np.clip(np.abs(plane_normals[~voters] @ means.T), 0, 1)))
+        angle = axial_angle_deg(plane_normals[~voters][:, None, :], means[None, :, :])
         nearest = angle.argmin(axis=1)
         plane_sets[~voters] = np.where(angle.min(axis=1) < params.max_set_angle_deg, nearest, -1)
     return plane_sets[groups]

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from aras.grouping import pair_components
 from aras.orientation import axial_angle_deg, upward
 
 
@@ -88,14 +89,7 @@ def coplanar_links(normals: NDArray, d: NDArray, centroids: NDArray, *, max_gap_
 
 def linked_groups(same: NDArray[np.bool_]) -> NDArray[np.int64]:
     """Connected components of a symmetric link matrix."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    n = len(same)
-    i, j = np.nonzero(np.triu(same, 1))
-    _, groups = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)),
-                                     directed=False)
-    return groups.astype(np.int64)
+    return pair_components(np.argwhere(np.triu(same, 1)), len(same))
 
 
 def coplanar_groups(normals: NDArray, d: NDArray, centroids: NDArray, *, max_gap_m: float = 0.1,

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from aras.grouping import pair_components
 
 
 def _relabel(labels: NDArray[np.int64], min_points: int) -> NDArray[np.int64]:
@@ -50,10 +50,7 @@ def region_growing(
     off_i = np.abs(np.sum(delta * normals[i], axis=1))
     off_j = np.abs(np.sum(delta * normals[j], axis=1))
     keep = (cos > np.cos(np.radians(max_angle_deg))) & (np.maximum(off_i, off_j) < max_offset_m)
-    n = len(xyz)
-    graph = coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (i[keep], j[keep])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    return _relabel(labels.astype(np.int64), min_points)
+    return _relabel(pair_components(pairs[keep], len(xyz)), min_points)
 
 
 def dbscan_xyz(
