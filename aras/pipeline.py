@@ -460,8 +460,10 @@ class JointSets:
     point_set: NDArray[np.int32]
 
 
-def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams) -> JointSets:
-    """Sets, their Fisher statistics and spacing; tables in the input's coordinates."""
+def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams,
+               georeferenced: bool = True) -> JointSets:
+    """Sets, their Fisher statistics and spacing; tables in the input's coordinates. A cloud
+    that is not georeferenced gets no dip directions (`mark_not_georeferenced`)."""
     normals = np.vstack(jp.planes["normal"])
     weights = jp.planes["n_points"].to_numpy(dtype=float)
     groups = coplanar_groups(normals, jp.planes["d"].to_numpy(), np.vstack(jp.planes["centroid"]),
@@ -470,8 +472,10 @@ def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams) -> Joint
     sets, spacing, values = _set_tables(jp.planes, normals, weights, set_of_joint, groups)
     joints = _joint_table(jp.planes, normals, set_of_joint, origin)
     point_set = np.where(jp.point_joint >= 0, set_of_joint[np.maximum(jp.point_joint, 0)], -1)
-    return JointSets(joints, _to_input_frame_sets(sets), spacing, values,
-                     point_set.astype(np.int32))
+    sets = _to_input_frame_sets(sets)
+    if not georeferenced:
+        mark_not_georeferenced(sets, joints)
+    return JointSets(joints, sets, spacing, values, point_set.astype(np.int32))
 
 
 def extract_joints(
@@ -497,7 +501,7 @@ def extract_joints(
     jp = fit_joints(local, grid, feats, labels, seg_vox, params, str(cloud.source or "cloud"),
                     progress)
     timer.lap("planes")
-    js = group_sets(jp, origin, params)
+    js = group_sets(jp, origin, params, cloud.georeferenced)
     timer.lap("sets_and_spacing")
     return ExtractionResult(jp.point_class, jp.point_joint.astype(np.int32), js.point_set,
                             js.joints, js.sets, js.spacing, js.spacing_values, timer.times,

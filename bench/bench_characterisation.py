@@ -37,7 +37,7 @@ from aras.orientation import axial_angle_deg  # noqa: E402
 from aras.persistence import PersistenceParams, connected_exposures, measure_outline, plane_uv  # noqa: E402
 from aras.pipeline import ExtractParams, extract_joints  # noqa: E402
 from aras.roughness import RoughnessParams, measure_roughness  # noqa: E402
-from aras.synthetic.presets import truth_joints_table, well_exposed_spec  # noqa: E402
+from aras.synthetic.presets import truth_joints_table, truth_point_rows, well_exposed_spec  # noqa: E402
 from aras.synthetic.slope import generate_slope, random_spec  # noqa: E402
 
 TRUTH_GAP_M = 0.25  # truth exposures: points linked within this distance in the plane
@@ -45,15 +45,6 @@ MIN_JOINT_POINTS = 30  # ExtractParams.min_joint_points
 # Rough joints need a RANSAC band wider than the roughness: one setting for the whole sweep
 # and the residual filter for broken rock off (it takes rough joints for broken rock)
 ROUGH_EXTRACT = ExtractParams(ransac_threshold_m=0.06, min_inlier_fraction=0.5, max_rmse_ratio=0.0)
-small_spec = well_exposed_spec
-truth_joint_table = truth_joints_table
-
-
-def truth_point_rows(scene, table: pd.DataFrame) -> np.ndarray:
-    """Per point, the row of `table` of its truth joint (-1 none)."""
-    remap = np.full(int(scene.joint_id.max()) + 2, -1)
-    remap[table["joint_id"].to_numpy()] = np.arange(len(table))
-    return remap[scene.joint_id]
 
 
 def match_sets(measured: pd.DataFrame, truth_sets: list[dict], max_deg: float = 15.0) -> dict[int, int]:
@@ -123,7 +114,7 @@ def spacing_and_block_rows(scene, result, char) -> tuple[list[dict], list[dict],
             "blind": bool(terz.loc[m, "blind_zone"]),
         })
     # the correction alone: the generator's exposed planes on the same scanline
-    tj = truth_joint_table(scene)
+    tj = truth_joints_table(scene)
     tset_table = pd.DataFrame([{"set_id": s["set_id"], "normal_x": s["normal_generating"][0],
                                 "normal_y": s["normal_generating"][1],
                                 "normal_z": s["normal_generating"][2]} for s in tsets])
@@ -160,9 +151,9 @@ def roughness_rows(amplitudes: list[float], sample_m: float, labeller: Labeller)
     rows = []
     params = RoughnessParams(sample_m=sample_m)
     for amp in amplitudes:
-        scene = generate_slope(small_spec(joint_roughness_m=amp, noise_m=0.005))
-        clean = generate_slope(small_spec(joint_roughness_m=amp, noise_m=0.0))
-        tj = truth_joint_table(clean)
+        scene = generate_slope(well_exposed_spec(joint_roughness_m=amp, noise_m=0.005))
+        clean = generate_slope(well_exposed_spec(joint_roughness_m=amp, noise_m=0.0))
+        tj = truth_joints_table(clean)
         truth = measure_roughness(clean.xyz, truth_point_rows(clean, tj), tj, None, params)
         tbig = truth.joints[truth.joints["n_points"] >= 300]
         cloud = PointCloud(scene.xyz)
@@ -206,7 +197,7 @@ def main() -> None:
     labeller = make_labeller(None if args.labeller == "auto" else args.labeller)
     t0 = time.perf_counter()
     pers, spacing, oracle, blocks, timings = [], [], [], [], []
-    scenes = [("small_spec(3)", small_spec())] + [(f"random_spec({s}, width 16 m)",
+    scenes = [("small_spec(3)", well_exposed_spec())] + [(f"random_spec({s}, width 16 m)",
                                                    random_spec(s, width_m=16.0, n_benches=1))
                                                   for s in args.seeds]
     for name, spec in scenes:

@@ -92,3 +92,13 @@ def test_green_vegetation_is_never_a_joint(small_scene):
     vegetation = counts.argmax(axis=1) == 2
     assert (labels.cls[vegetation] == 1).mean() < 0.02
     assert (labels.cls[vegetation] == 2).mean() > 0.8
+
+
+def test_a_cloud_without_north_reports_no_dip_directions(small_scene_dir):
+    cloud = read_cloud(small_scene_dir / "cloud.laz")
+    cloud.georeferenced = False  # as a reconstruction from photos without GPS
+    result = extract_joints(cloud)
+    for table in (result.sets, result.joints):
+        assert table["dip_direction_deg"].isna().all()
+        assert (~table["georeferenced"]).all()
+    assert result.sets["dip_deg"].notna().all()

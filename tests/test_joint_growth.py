@@ -24,6 +24,22 @@ def _patch(normal, centre, size, rng, density=1500, roughness=0.0):
     return centre + a[:, None] * u + b[:, None] * v + (w + rng.normal(0, 0.002, n))[:, None] * normal
 
 
+def _claim(parts, other_class, normal):
+    """Claim on the one plane `normal . p = 0`: the first part labelled joint and already
+    fitted, the others labelled `other_class`; returns the joint id per point and its part."""
+    xyz = np.vstack(parts)
+    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    grid, feats = analyse_geometry(xyz, ExtractParams())
+    vox_part = np.zeros(len(grid.centres), dtype=int)
+    vox_part[grid.inverse] = part
+    labels = LabelResult(np.where(vox_part == 0, JOINT, other_class).astype(np.int32), "test")
+    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
+    out = claim_facets(xyz, grid, feats, claimable_voxels(labels, feats, ExtractParams()),
+                       point_joint, planes, threshold=0.015)
+    return out, part
+
+
 def test_second_exposure_of_a_plane_is_claimed_and_rough_rock_is_not():
     rng = np.random.default_rng(0)
     normal = normal_from_dip(60.0, 135.0)
@@ -32,17 +48,7 @@ def test_second_exposure_of_a_plane_is_claimed_and_rough_rock_is_not():
     second = _patch(normal, 2.0 * u, 0.8, rng)  # same plane, 1.4 m of missing rock between
     # broken rock across the plane: a surface at 70 deg to it, wavy, through the plane
     rough = _patch(normal_from_dip(20.0, 300.0), -2.0 * u, 1.0, rng, roughness=0.05)
-    xyz = np.vstack([first, second, rough])
-    part = np.repeat([0, 1, 2], [len(first), len(second), len(rough)])
-    grid, feats = analyse_geometry(xyz, ExtractParams())
-    vox_part = np.zeros(len(grid.centres), dtype=int)
-    vox_part[grid.inverse] = part
-    labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
-    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
-    planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
-
-    out = claim_facets(xyz, grid, feats, np.isin(labels.cls, (JOINT, OTHER_ROCK)), point_joint,
-                       planes, threshold=0.015)
+    out, part = _claim([first, second, rough], OTHER_ROCK, normal)
 
     assert (out[part == 1] == 0).mean() > 0.9
     assert (out[part == 2] == 0).mean() < 0.01
@@ -99,17 +105,7 @@ def test_gently_dipping_joint_called_road_is_claimed_but_the_road_is_not():
     first = _patch(normal, np.zeros(3), 1.2, rng)  # labelled joint
     second = _patch(normal, 2.0 * u, 1.0, rng)  # same joint, labelled road by the labeller
     road = _patch(np.array([0.0, 0.0, 1.0]), -2.2 * u, 1.6, rng)  # level, through the plane
-    xyz = np.vstack([first, second, road])
-    part = np.repeat([0, 1, 2], [len(first), len(second), len(road)])
-    grid, feats = analyse_geometry(xyz, ExtractParams())
-    vox_part = np.zeros(len(grid.centres), dtype=int)
-    vox_part[grid.inverse] = part
-    labels = LabelResult(np.where(vox_part == 0, JOINT, FLOOR).astype(np.int32), "test")
-    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
-    planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
-
-    out = claim_facets(xyz, grid, feats, claimable_voxels(labels, feats, ExtractParams()),
-                       point_joint, planes, threshold=0.015)
+    out, part = _claim([first, second, road], FLOOR, normal)
 
     assert (out[part == 1] == 0).mean() > 0.9
     assert (out[part == 2] == 0).mean() < 0.01

@@ -14,7 +14,7 @@ from aras.commands.progress import ProgressBar
 from aras.io import read_cloud
 from aras.labelling import make_labeller
 from aras.outputs import format_set_table, write_extraction
-from aras.pipeline import ExtractParams, extract_joints, mark_not_georeferenced
+from aras.pipeline import ExtractParams, extract_joints
 
 HELP = "find joints, joint sets and spacing in a point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV)"
 
@@ -40,23 +40,21 @@ def run(args: argparse.Namespace) -> int:
     if args.cloud.is_dir():
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(prefix=".aras-photos-", dir=args.out.parent) as tmp:
-            cloud, meta = _cloud_from_photos(args.cloud, Path(tmp), args.gcp, quiet=args.quiet)
-            status = _extract_and_write(args, params, cloud, meta)
+            cloud = _cloud_from_photos(args.cloud, Path(tmp), args.gcp, quiet=args.quiet)
+            status = _extract_and_write(args, params, cloud)
             for name in ("cloud.laz", "cloud.json"):  # the dense cloud joins the results
                 if (Path(tmp) / name).exists():
                     shutil.move(Path(tmp) / name, args.out / name)
             return status
-    return _extract_and_write(args, params, read_cloud(args.cloud), {})
+    return _extract_and_write(args, params, read_cloud(args.cloud))
 
 
-def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud, meta: dict) -> int:
+def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud) -> int:
     labeller = make_labeller(args.labeller, args.weights)
     bar = None if args.quiet else ProgressBar(len(cloud))
     result = extract_joints(cloud, params, labeller, progress=bar)
     if bar is not None:
         bar.close()
-    if meta and not meta.get("georeferenced", True):
-        mark_not_georeferenced(result.sets, result.joints)
     written = write_extraction(result, cloud, args.out, labelled_cloud=not args.no_labelled_cloud)
     print(f"{args.cloud}: {len(cloud):,} points, {len(result.joints)} joints, "
           f"{len(result.sets)} sets (labeller {result.labeller})")
@@ -67,7 +65,8 @@ def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud, m
 
 
 def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, quiet: bool):
-    """Photos -> dense cloud (cloud.laz + cloud.json in `out`), read back with its metadata."""
+    """Photos -> dense cloud (cloud.laz + cloud.json in `out`), read back and marked
+    georeferenced or not."""
     from aras.photogrammetry.ingest import ingest_images
 
     bar = None if quiet else ProgressBar(0)
@@ -78,4 +77,6 @@ def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, quiet: bool):
     if not meta.get("georeferenced", True):
         print("warning: the photos carry no GPS; the cloud is in an arbitrary frame and its "
               "dip directions are not referenced to north", file=sys.stderr)
-    return read_cloud(target), meta
+    cloud = read_cloud(target)
+    cloud.georeferenced = bool(meta.get("georeferenced", True))
+    return cloud

@@ -29,3 +29,10 @@ def truth_joints_table(scene: SyntheticScene) -> pd.DataFrame:
                      "n_points": j["n_points"], "dip_deg": j["dip"],
                      "dip_direction_deg": j["dip_direction"], "area_m2": j["area_m2"]})
     return pd.DataFrame(rows)
+
+
+def truth_point_rows(scene: SyntheticScene, table: pd.DataFrame) -> np.ndarray:
+    """Per point, the row of `table` (a `truth_joints_table`) holding its truth joint (-1 none)."""
+    remap = np.full(int(scene.joint_id.max()) + 2, -1)
+    remap[table["joint_id"].to_numpy()] = np.arange(len(table))
+    return remap[scene.joint_id]

@@ -24,6 +24,17 @@ def _table_meta(path, df) -> dict:
             "preview": MetadataValue.md(df.head(20).to_markdown(index=False))}
 
 
+def _write_with_sets(context: AssetExecutionContext, warehouse: Warehouse, table: str,
+                     rows, sets, params, **extra) -> None:
+    """A per-plane table and its per-set statistics (`<table>_sets`) into the survey's
+    partition, with the measurement's parameters in the metadata."""
+    survey = context.partition_key
+    warehouse.write(table, survey, rows)
+    path = warehouse.write(f"{table}_sets", survey, sets)
+    context.add_output_metadata({**_table_meta(path, sets), **extra,
+                                 "params": MetadataValue.json(params.to_dict())})
+
+
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
 def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
                       joint_planes: JointPlanes, joint_sets: JointSets,
@@ -33,11 +44,8 @@ def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
     params = PersistenceParams()
     pers = measure_persistence(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                                survey_cloud.origin, params)
-    survey = context.partition_key
-    warehouse.write("persistence", survey, pers.planes)
-    path = warehouse.write("persistence_sets", survey, pers.sets)
-    context.add_output_metadata({**_table_meta(path, pers.sets), "n_planes": len(pers.planes),
-                                 "params": MetadataValue.json(params.to_dict())})
+    _write_with_sets(context, warehouse, "persistence", pers.planes, pers.sets, params,
+                     n_planes=len(pers.planes))
     return pers
 
 
@@ -50,11 +58,8 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
     params = RoughnessParams()
     rough = measure_roughness(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                               survey_cloud.origin, params)
-    survey = context.partition_key
-    warehouse.write("roughness", survey, rough.joints)
-    path = warehouse.write("roughness_sets", survey, rough.sets)
-    context.add_output_metadata({**_table_meta(path, rough.sets), "sample_m": params.sample_m,
-                                 "params": MetadataValue.json(params.to_dict())})
+    _write_with_sets(context, warehouse, "roughness", rough.joints, rough.sets, params,
+                     sample_m=params.sample_m)
     return rough
 
 

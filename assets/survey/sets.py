@@ -7,7 +7,7 @@ from dagster import AssetExecutionContext, MetadataValue, asset
 
 from aras.io import PointCloud
 from aras.outputs import format_set_table
-from aras.pipeline import JointPlanes, JointSets, group_sets, mark_not_georeferenced
+from aras.pipeline import JointPlanes, JointSets, group_sets
 from assets.survey.common import survey_partitions
 from resources.settings import ExtractionSettings
 
@@ -16,9 +16,9 @@ from resources.settings import ExtractionSettings
 def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                extraction: ExtractionSettings) -> JointSets:
     started = time.perf_counter()
-    js = group_sets(joint_planes, survey_cloud.origin, extraction.params())
+    js = group_sets(joint_planes, survey_cloud.origin, extraction.params(),
+                    survey_cloud.georeferenced)
     if not survey_cloud.georeferenced:
-        mark_not_georeferenced(js.sets, js.joints)
         context.log.warning("cloud not georeferenced: dip directions are left blank")
     context.add_output_metadata({
         "duration_s": round(time.perf_counter() - started, 3),

@@ -13,8 +13,7 @@ from aras.persistence import (
     measure_persistence,
     plane_uv,
 )
-
-from .conftest import truth_point_rows
+from aras.synthetic.presets import truth_joints_table, truth_point_rows
 
 
 def _patch(normal, d, u0, u1, v0, v1, spacing=0.04, seed=0, noise=0.002):
@@ -112,8 +111,7 @@ def test_extracted_joints_match_generated_extents_within_20_percent(characterise
 
 
 def test_truth_helper_maps_points_to_rows(characterised):
-    from .conftest import truth_joint_table
 
-    table = truth_joint_table(characterised.scene)
+    table = truth_joints_table(characterised.scene)
     rows = truth_point_rows(characterised.scene, table)
     assert (rows >= 0).sum() == table["n_points"].sum()

@@ -32,7 +32,7 @@ def test_bad_survey_fails_its_checks_without_stopping_its_run(processed):
     assert checks["point_labels:joint_fraction_plausible"] is False
     assert checks["sets:sets_backed_by_joints"] is False
     assert checks["joints:orientations_finite"] is True
-    assert processed.first_pass[A] == "ok"
+    assert processed.first_pass[BAD] == "ok"
 
 
 def test_schema_and_orientation_checks_catch_corrupt_tables(processed):
