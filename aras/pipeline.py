@@ -161,6 +161,17 @@ def occupied_area(points: NDArray, normal: NDArray, cell: float) -> float:
     return float(len(cells) * cell * cell)
 
 
+def surface_noise(rms_small: NDArray[np.float64]) -> float:
+    """The scatter of a joint surface about its plane, from the voxels labelled joint.
+
+    A low quantile, scaled to the median of clean joint voxels (1.18 to 1.27 times their
+    first quartile on seven of eight benchmark scenes, BENCHMARKS.md): when the labeller calls
+    broken rock joint, those voxels fill the upper half and a plain median would take their
+    scatter for the cloud's noise, widening every plane's band and dropping smooth joints
+    as too rough.
+    """
+    return 1.2 * float(np.quantile(rms_small, 0.25)) if len(rms_small) else 0.01
+
 
 def _ransac_threshold(noise_m: float, params: ExtractParams) -> float:
     return params.ransac_threshold_m or float(np.clip(3.0 * noise_m, 0.015, 0.08))
@@ -417,7 +428,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                seg_vox: NDArray[np.int64], params: ExtractParams, source: str = "cloud",
                progress: Progress | None = None) -> JointPlanes:
     """Planes per segment, grown to their rims and other exposures, floors set apart."""
-    noise = float(np.median(feats.rms_small[labels.is_joint])) if labels.is_joint.any() else 0.01
+    noise = surface_noise(feats.rms_small[labels.is_joint])
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
     band = _ransac_threshold(noise, params)
     point_joint = grow_joints(local, grid, point_joint, planes, band,

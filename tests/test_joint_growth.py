@@ -12,6 +12,7 @@ from aras.pipeline import (
     claimable_voxels,
     fit_segments,
     grow_rim_points,
+    surface_noise,
 )
 from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
 
@@ -109,3 +110,25 @@ def test_gently_dipping_joint_called_road_is_claimed_but_the_road_is_not():
 
     assert (out[part == 1] == 0).mean() > 0.9
     assert (out[part == 2] == 0).mean() < 0.01
+
+
+def test_noise_of_the_joints_is_not_taken_from_rock_the_labeller_called_joint():
+    """The RANSAC band comes from the joints' scatter about their planes; when the labeller
+    calls broken rock joint (over half the voxels here), the estimate must stay the joints'."""
+    rng = np.random.default_rng(4)
+    joints = [_patch(normal_from_dip(dip, dd), np.array([5.0 * k, 0.0, 0.0]), 2.0, rng, 600)
+              for k, (dip, dd) in enumerate(((55, 30), (70, 160)))]
+    rock = []
+    for k, (dip, dd) in enumerate(((25, 300), (40, 90))):
+        normal = normal_from_dip(dip, dd)
+        patch = _patch(normal, np.array([5.0 * k, 5.0, 0.0]), 2.0, rng, 900)
+        rock.append(patch + rng.normal(0.0, 0.03, len(patch))[:, None] * normal)
+    xyz = np.vstack(joints + rock)
+    on_joint = np.r_[np.ones(sum(map(len, joints)), bool), np.zeros(sum(map(len, rock)), bool)]
+    grid, feats = analyse_geometry(xyz, ExtractParams())
+    joint_voxel = np.zeros(len(grid.centres), bool)
+    joint_voxel[grid.inverse[on_joint]] = True
+    assert (~joint_voxel).mean() > 0.55
+
+    truth = np.median(feats.rms_small[joint_voxel])
+    assert 0.8 * truth < surface_noise(feats.rms_small) < 1.5 * truth  # the rock's is 20 x
