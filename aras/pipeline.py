@@ -164,13 +164,18 @@ def occupied_area(points: NDArray, normal: NDArray, cell: float) -> float:
 def surface_noise(rms_small: NDArray[np.float64]) -> float:
     """The scatter of a joint surface about its plane, from the voxels labelled joint.
 
-    A low quantile, scaled to the median of clean joint voxels (1.18 to 1.27 times their
-    first quartile on seven of eight benchmark scenes, BENCHMARKS.md): when the labeller calls
-    broken rock joint, those voxels fill the upper half and a plain median would take their
-    scatter for the cloud's noise, widening every plane's band and dropping smooth joints
-    as too rough.
+    Their median, unless the labeller called so much broken rock joint that the upper half
+    is rock. Where the labels are mostly right the median is 1.0 to 1.5 times 1.2 x the first
+    quartile (nine clouds, photogrammetric ones included, BENCHMARKS.md); over twice that,
+    the upper half is another population and the quartile estimate is used. A median taken
+    from rock widens every plane's RANSAC band and lets rock into the planes of smooth
+    joints, which are then dropped as too rough.
     """
-    return 1.2 * float(np.quantile(rms_small, 0.25)) if len(rms_small) else 0.01
+    if not len(rms_small):
+        return 0.01
+    median = float(np.median(rms_small))
+    low = 1.2 * float(np.quantile(rms_small, 0.25))
+    return low if median > 2.0 * low else median
 
 
 def _ransac_threshold(noise_m: float, params: ExtractParams) -> float:
