@@ -30,10 +30,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aras.blocks import block_volume, terzaghi_spacing  # noqa: E402
 from aras.characterise import characterise  # noqa: E402
+from aras.compare import match_sets  # noqa: E402
 from aras.errors import NoResultError  # noqa: E402
 from aras.io import PointCloud  # noqa: E402
 from aras.labelling import Labeller, make_labeller  # noqa: E402
-from aras.orientation import axial_angle_deg  # noqa: E402
 from aras.persistence import PersistenceParams, connected_exposures, measure_outline, plane_uv  # noqa: E402
 from aras.pipeline import ExtractParams, extract_joints  # noqa: E402
 from aras.roughness import RoughnessParams, measure_roughness  # noqa: E402
@@ -47,20 +47,12 @@ MIN_JOINT_POINTS = 30  # ExtractParams.min_joint_points
 ROUGH_EXTRACT = ExtractParams(ransac_threshold_m=0.06, min_inlier_fraction=0.5, max_rmse_ratio=0.0)
 
 
-def match_sets(measured: pd.DataFrame, truth_sets: list[dict], max_deg: float = 15.0) -> dict[int, int]:
-    """Measured set id -> truth set id, nearest generating normal within `max_deg`, one to one."""
-    out: dict[int, int] = {}
-    pairs = []
-    for r in measured.itertuples():
-        for t in truth_sets:
-            a = float(axial_angle_deg([r.normal_x, r.normal_y, r.normal_z], t["normal"]))
-            pairs.append((a, int(r.set_id), int(t["set_id"])))
-    used = set()
-    for a, m, t in sorted(pairs):
-        if a <= max_deg and m not in out and t not in used:
-            out[m] = t
-            used.add(t)
-    return out
+def matched_truth_sets(measured: pd.DataFrame, truth_sets: list[dict],
+                       max_deg: float = 15.0) -> dict[int, int]:
+    """Measured set id -> truth set index, one to one (`aras.compare.match_sets`)."""
+    n = np.array([t["normal"] for t in truth_sets]).reshape(-1, 3)
+    truth = pd.DataFrame({"normal_x": n[:, 0], "normal_y": n[:, 1], "normal_z": n[:, 2]})
+    return {int(measured["set_id"].iloc[i]): j for i, j in match_sets(measured, truth, max_deg)}
 
 
 def persistence_rows(scene, result, char, params: PersistenceParams, min_points: int = 500) -> list[dict]:
@@ -99,7 +91,7 @@ def persistence_rows(scene, result, char, params: PersistenceParams, min_points:
 
 def spacing_and_block_rows(scene, result, char) -> tuple[list[dict], list[dict], list[dict]]:
     tsets = scene.truth["sets"]
-    match = match_sets(result.sets, tsets)
+    match = matched_truth_sets(result.sets, tsets)
     terz = char.terzaghi.set_index("set_id")
     fp = result.spacing[result.spacing["kind"] == "FP"].set_index("set_id")["mean_m"]
     spacing_rows = []

@@ -64,9 +64,12 @@ def main() -> None:
     t_extract = time.perf_counter() - t0
     set_err = _set_errors(result, truth)
     baseline = _set_errors(extract_joints(read_cloud(scene_path), labeller=labeller), truth)
+    cams = truth["cameras"]  # what was flown, read from the survey (also under --reuse)
+    up_pitch = [c["pitch_deg"] for c in cams if c["pitch_deg"] > 0]
     summary = {
-        "seed": args.seed, "gcp": args.gcp, "photo_px": [args.width, args.height],
-        "up_row_pitch_deg": args.up_row,
+        "seed": truth["seed"], "gcp": "gcps_used" in meta["alignment"],
+        "photo_px": [cams[0]["width"], cams[0]["height"]],
+        "up_row_pitch_deg": up_pitch[0] if up_pitch else None,
         "labeller": result.labeller, "images_given": meta["images_given"],
         "images_registered": meta["images_registered"],
         "camera_centre_error_m": {"max": float(err.max()), "median": float(np.median(err))},

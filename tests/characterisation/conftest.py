@@ -12,8 +12,6 @@ from aras.pipeline import ExtractionResult, extract_joints
 from aras.synthetic.presets import well_exposed_spec
 from aras.synthetic.slope import SyntheticScene, generate_slope
 
-char_spec = well_exposed_spec  # the characterisation tests' scene
-
 
 @dataclass
 class Characterised:
@@ -25,7 +23,7 @@ class Characterised:
 
 @pytest.fixture(scope="session")
 def characterised() -> Characterised:
-    scene = generate_slope(char_spec())
+    scene = generate_slope(well_exposed_spec())
     cloud = PointCloud(scene.xyz, rgb=scene.rgb)
     result = extract_joints(cloud)
     return Characterised(scene, cloud, result, characterise(result, cloud))

@@ -10,15 +10,14 @@ import pytest
 
 from aras.cli import main
 from aras.synthetic.io import write_scene
+from aras.synthetic.presets import well_exposed_spec
 from aras.synthetic.slope import generate_slope
-
-from .conftest import char_spec
 
 
 @pytest.fixture(scope="module")
 def scene_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("scene")
-    write_scene(generate_slope(char_spec(width_m=10)), out)
+    write_scene(generate_slope(well_exposed_spec(width_m=10)), out)
     return out
 
 

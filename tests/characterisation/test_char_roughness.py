@@ -10,9 +10,8 @@ from aras.io import PointCloud
 from aras.orientation import normal_from_dip, plane_basis
 from aras.pipeline import ExtractParams, extract_joints
 from aras.roughness import RoughnessParams, joint_roughness, jrc_from_z2, measure_roughness
+from aras.synthetic.presets import well_exposed_spec
 from aras.synthetic.slope import generate_slope
-
-from .conftest import char_spec
 
 
 def _wavy(amplitude, wavelength, noise=0.0, seed=0, n_points=40000):
@@ -75,7 +74,7 @@ def test_jrc_increases_with_the_generated_roughness_amplitude():
     params = ExtractParams(ransac_threshold_m=0.06, min_inlier_fraction=0.5, max_rmse_ratio=0.0)
     z2, jrc = [], []
     for amp in (0.01, 0.02, 0.03):
-        scene = generate_slope(char_spec(joint_roughness_m=amp, noise_m=0.005, width_m=10))
+        scene = generate_slope(well_exposed_spec(joint_roughness_m=amp, noise_m=0.005, width_m=10))
         cloud = PointCloud(scene.xyz)
         res = extract_joints(cloud, params)
         rough = measure_roughness(cloud.xyz, res.point_joint_id, res.joints, res.origin)
