@@ -1,13 +1,14 @@
 """Persistence of joints: how far each discontinuity extends in its own plane (ISRM).
 
 Exposures of one plane (coplanar clusters of one set) are merged first, since a plane broken
-by a rock bridge or a bush is one discontinuity. Points in no joint that lie on a merged plane
-(within a band of a few plane-fit residuals) and connect to its points are added to it: the
-labelling misses parts of a surface, its extent should not. Each merged plane's points are taken into
-plane coordinates (u along strike, v down dip, `aras.orientation.plane_basis`) and measured:
-extent along strike and along dip (ranges of u and v), convex-hull area and the area of its
-concave outline (Delaunay triangles whose edges are no longer than a few point spacings: the
-surface actually exposed, gaps between exposures excluded).
+by a rock bridge or a bush is one discontinuity. Each merged plane is measured on its joints'
+points only: the extraction has already grown them to their rims (`aras.pipeline`), and points
+merely inside a band of the plane are mostly other surfaces crossing it (measured: 40 % of
+such points belonged to the plane's joint). The points are taken into plane coordinates (u
+along strike, v down dip, `aras.orientation.plane_basis`) and measured: extent along strike
+and along dip (ranges of u and v), convex-hull area and the area of its concave outline
+(Delaunay triangles whose edges are no longer than a few point spacings: the surface actually
+exposed, gaps between exposures excluded).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from aras.grouping import members_of, pair_components
 from aras.orientation import axial_mean, dip_and_direction, plane_basis, plane_uv
 from aras.planes import coplanar_links, linked_groups
 
-PLANE_COLUMNS = ["plane_id", "set_id", "joint_ids", "n_joints", "n_points", "n_claimed", "dip_deg",
+PLANE_COLUMNS = ["plane_id", "set_id", "joint_ids", "n_joints", "n_points", "dip_deg",
                  "dip_direction_deg", "normal_x", "normal_y", "normal_z", "d", "strike_extent_m",
                  "dip_extent_m", "trace_length_m", "area_convex_m2", "area_m2", "outline"]
 SET_STAT_COLUMNS = ["set_id", "n_planes", "strike_extent_mean_m", "strike_extent_median_m",
@@ -40,8 +41,6 @@ class PersistenceParams:
     coplanar_angle_deg: float = 5.0  # and normals within this angle
     outline: str = "concave"  # the outline exported and its area in `area_m2`: concave | convex
     edge_spacings: float = 2.0  # concave outline: longest edge kept, x the median triangle's
-    claim_band_m: float = -1.0  # unlabelled points this close to a plane join it; -1: 2.5 x rmse
-    claim_gap_m: float = 0.15  # ... when linked to its points through gaps no wider than this
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -178,30 +177,6 @@ def merge_coplanar(normals: NDArray, d_local: NDArray, centroids: NDArray, set_i
     return rank[groups]
 
 
-def claim_coplanar(local: NDArray, free: NDArray, members: NDArray, normal: NDArray, d: float,
-                   band_m: float, gap_m: float) -> NDArray[np.int64]:
-    """Points in no joint that continue this plane: within `band_m` of it and linked to its
-    points through neighbours at most `gap_m` apart in the plane. Labelling misses parts of
-    a joint's surface (its rim, patches darker or sparser than the rest); the plane's extent
-    is measured on what the cloud shows of it."""
-    if len(members) == 0 or len(free) == 0 or band_m <= 0:
-        return np.zeros(0, dtype=np.int64)
-    near = free[np.abs(local[free] @ normal + d) < band_m]
-    if len(near) == 0:
-        return near
-    uv_m, uv_n = plane_uv(local[members], normal), plane_uv(local[near], normal)
-    lo, hi = uv_m.min(axis=0) - 50 * gap_m, uv_m.max(axis=0) + 50 * gap_m
-    inside = np.all((uv_n >= lo) & (uv_n <= hi), axis=1)
-    near = near[inside]
-    if len(near) == 0:
-        return near
-    uv = np.vstack([uv_m, uv_n[inside]])
-    labels = pair_components(cKDTree(uv).query_pairs(gap_m, output_type="ndarray"), len(uv))
-    joined = np.zeros(labels.max() + 1, dtype=bool)
-    joined[labels[:len(members)]] = True
-    return near[joined[labels[len(members):]]]
-
-
 def joint_arrays(joints: pd.DataFrame, origin: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     """Normals, plane offsets and centroids of the joints table in local coordinates."""
     normals = joints[["normal_x", "normal_y", "normal_z"]].to_numpy(dtype=float)
@@ -226,20 +201,13 @@ def measure_persistence(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame
     weights = joints["n_points"].to_numpy(dtype=float)
     joint_plane = merge_coplanar(normals, d_local, centroids, set_ids, params)
     members = members_of(point_joint, len(joints))
-    rmse = joints["rmse_m"].to_numpy(float) if "rmse_m" in joints else np.full(len(joints), 0.01)
-    free = np.flatnonzero(point_joint < 0)
     rows, outlines = [], []
     for p in range(int(joint_plane.max()) + 1 if len(joint_plane) else 0):
         jids = np.flatnonzero(joint_plane == p)
         idx = np.concatenate([members[j] for j in jids])
         normal = axial_mean(normals[jids], weights[jids])
         d_p = float(-np.mean(local[idx] @ normal)) if len(idx) else float(np.mean(d_local[jids]))
-        band = (float(np.clip(2.5 * np.average(rmse[jids], weights=weights[jids]), 0.01, 0.05))
-                if params.claim_band_m < 0 else params.claim_band_m)
-        claimed = claim_coplanar(local, free, idx, normal, d_p, band, params.claim_gap_m)
-        idx = np.concatenate([idx, claimed])
-        pts = local[idx]
-        m = measure_outline(pts, normal, params)
+        m = measure_outline(local[idx], normal, params)
         outlines.append([[to_3d(r, normal, d_p, origin) for r in poly] for poly in m.polygons])
         extent = np.array([m.strike_extent_m, m.dip_extent_m])
         area, area_convex = m.area_m2, m.area_convex_m2
@@ -247,7 +215,7 @@ def measure_persistence(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame
         rows.append({
             "plane_id": p, "set_id": _plane_set(set_ids[jids], weights[jids]),
             "joint_ids": ",".join(str(j) for j in jids), "n_joints": len(jids),
-            "n_points": len(idx), "n_claimed": len(claimed), "dip_deg": float(dip),
+            "n_points": len(idx), "dip_deg": float(dip),
             "dip_direction_deg": float(dd),
             "normal_x": normal[0], "normal_y": normal[1], "normal_z": normal[2],
             "d": d_p - float(normal @ origin), "strike_extent_m": float(extent[0]),
