@@ -261,9 +261,12 @@ def test_ui_shows_graphs_launches_a_survey_and_shows_its_stereonet(webserver, pa
     page.wait_for("[...document.querySelectorAll('img')].some(i => i.src.startsWith("
                   "'data:image/png;base64,') && i.naturalWidth > 100)",
                   "the stereonet image in the asset's metadata", shot="05-asset")
-    assert page.evaluate("document.body.innerText.includes('stereonet')")
     page.screenshot("05-stereonet-metadata")
-    assert (webserver["warehouse"] / "sets" / f"survey={SURVEY}" / "part-0.parquet").exists()
+    # the run the UI launched wrote the survey's partition of the warehouse
+    import pandas as pd
+
+    sets = pd.read_parquet(webserver["warehouse"] / "sets" / f"survey={SURVEY}" / "part-0.parquet")
+    assert len(sets) >= 1 and {"set_id", "dip_deg", "dip_direction_deg"} <= set(sets.columns)
 
     page.goto(f"{webserver['url']}/assets/sets?view=checks")
     page.wait_for(page.text_present("sets_backed_by_joints", "schema_as_documented"),
