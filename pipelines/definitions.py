@@ -22,7 +22,7 @@ from pipelines.schedules import survey_schedules
 from pipelines.sensors import survey_sensors
 from resources.compute import TileCompute
 from resources.model import ComputeDevice, ModelStore
-from resources.settings import ExtractionSettings
+from resources.settings import CharacterisationSettings, ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
 REPO = Path(__file__).resolve().parents[1]
@@ -39,6 +39,7 @@ def build_resources() -> dict:
         "survey_root": survey_root,
         "warehouse": warehouse,
         "extraction": ExtractionSettings(),
+        "characterisation": CharacterisationSettings(),
         "tile_compute": TileCompute(dask_address=os.environ.get("ARAS_DASK_ADDRESS", "")),
         "model_store": ModelStore(root=os.environ.get("ARAS_MODEL_STORE", str(REPO / "data" / "models"))),
         "compute_device": ComputeDevice(device=os.environ.get("ARAS_DEVICE", "cpu")),

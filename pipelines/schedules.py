@@ -11,6 +11,11 @@ a run of `survey_job` is requested when any of these holds, read from Dagster's 
 - `model`: the labeller that would run now with the `extraction` resource's choice (its name
   carries the model version, e.g. `pointnet-slim-v2`) differs from the `labeller` recorded on
   the latest `point_labels`: shipping new weights re-labels every survey once.
+
+`nightly_recharacterise` (04:00 UTC) does the same for `characterisation_job` (persistence,
+roughness, blocks, report, exports) on the surveys whose joint sets are in the warehouse:
+`not processed` or `code` (a characterisation asset's version bumped). A survey that
+`survey_job` re-processed is characterised again by `characterisation_sensor` straight after.
 """
 
 
@@ -28,7 +33,7 @@ from dagster import (
 )
 
 from assets.survey.common import survey_partitions
-from pipelines.jobs import survey_job
+from pipelines.jobs import characterisation_job, survey_job
 from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, input_files, survey_state
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot
@@ -44,7 +49,7 @@ def current_labeller_name(choice: str = "auto") -> str:
 
 
 def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
-                      code_versions: dict[AssetKey, str | None], labeller: str,
+                      code_versions: dict[AssetKey, str | None], labeller: str | None,
                       input_mtime: float) -> list[str]:
     """Why `survey` should be re-processed (empty: it is up to date)."""
     reasons: list[str] = []
@@ -67,7 +72,7 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
                 recorded is None and input_mtime > cloud.timestamp):
             reasons.append("inputs")
     labels = latest.get(AssetKey("point_labels"))
-    if labels is not None:
+    if labels is not None and labeller is not None:
         meta = labels.asset_materialization.metadata.get("labeller")
         if meta is not None and meta.value != labeller:
             reasons.append(f"model: {meta.value} -> {labeller}")
@@ -75,12 +80,16 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
 
 
 def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
-                      code_versions: dict[AssetKey, str | None], labeller: str,
-                      tick: str) -> list[RunRequest]:
-    """The run requests of one nightly tick, one per survey that needs re-processing."""
+                      code_versions: dict[AssetKey, str | None], labeller: str | None,
+                      tick: str, requires: AssetKey | None = None) -> list[RunRequest]:
+    """The run requests of one nightly tick, one per survey that needs re-processing; with
+    `requires`, only surveys for which that asset has been materialised."""
     requests = []
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
         if not survey_root.survey_dir(survey).is_dir():
+            continue
+        if requires is not None and not instance.fetch_materializations(
+                AssetRecordsFilter(asset_key=requires, asset_partitions=[survey]), limit=1).records:
             continue
         state = survey_state(survey_root, survey)
         if not state.ready:
@@ -97,10 +106,11 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     return requests
 
 
-def survey_code_versions(context: ScheduleEvaluationContext) -> dict[AssetKey, str | None]:
-    """The current code version of every asset `survey_job` materialises."""
+def job_code_versions(context: ScheduleEvaluationContext,
+                      job_name: str = survey_job.name) -> dict[AssetKey, str | None]:
+    """The current code version of every asset the job materialises."""
     repo = context.repository_def
-    job = repo.get_job(survey_job.name)
+    job = repo.get_job(job_name)
     keys = job.asset_layer.selected_asset_keys
     graph = repo.asset_graph
     return {k: graph.get(k).code_version for k in sorted(keys, key=lambda k: k.to_user_string())}
@@ -112,9 +122,21 @@ def survey_code_versions(context: ScheduleEvaluationContext) -> dict[AssetKey, s
 def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoot,
                       extraction: ExtractionSettings):
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
-    requests = plan_reprocessing(context.instance, survey_root, survey_code_versions(context),
+    requests = plan_reprocessing(context.instance, survey_root, job_code_versions(context),
                                  current_labeller_name(extraction.labeller), tick)
     return requests or SkipReason("every survey is up to date")
 
 
-survey_schedules = [nightly_reprocess]
+@schedule(job=characterisation_job, cron_schedule="0 4 * * *", execution_timezone="UTC",
+          default_status=DefaultScheduleStatus.RUNNING,
+          description="04:00 UTC: characterise processed surveys not yet characterised with "
+                      "the current code.")
+def nightly_recharacterise(context: ScheduleEvaluationContext, survey_root: SurveyRoot):
+    tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
+    requests = plan_reprocessing(context.instance, survey_root,
+                                 job_code_versions(context, characterisation_job.name), None, tick,
+                                 requires=AssetKey("joint_sets"))
+    return requests or SkipReason("every processed survey is characterised")
+
+
+survey_schedules = [nightly_reprocess, nightly_recharacterise]

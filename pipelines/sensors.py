@@ -1,4 +1,5 @@
-"""Sensors: the survey root watched for new and changed surveys, comparisons after each run.
+"""Sensors: the survey root watched for new and changed surveys; after each processed survey,
+its characterisation and its site's comparison.
 
 A survey folder is *ready* when it holds a cloud (or `images/`) and either
 - a marker file `_SURVEY_COMPLETE` that is at least as new as every input file (the uploader
@@ -38,7 +39,7 @@ from aras.compare import site_of
 from aras.errors import InputError
 from assets.survey.common import survey_partitions
 from assets.survey.compare import comparison_job, site_partitions
-from pipelines.jobs import survey_job
+from pipelines.jobs import characterisation_job, survey_job
 from resources.survey import SurveyRoot
 
 MARKER = "_SURVEY_COMPLETE"
@@ -156,4 +157,16 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
     return RunRequest(run_key=f"{context.dagster_run.run_id}:{site}", partition_key=site)
 
 
-survey_sensors = [survey_folder_sensor, site_comparison_sensor]
+@run_status_sensor(run_status=DagsterRunStatus.SUCCESS, monitored_jobs=[survey_job],
+                   request_job=characterisation_job, default_status=DefaultSensorStatus.RUNNING,
+                   description="After a survey is processed, characterise it: persistence, "
+                               "roughness, blocks, the ISRM report and the exports.")
+def characterisation_sensor(context: RunStatusSensorContext):
+    survey = context.dagster_run.tags.get("dagster/partition")
+    if not survey:
+        return SkipReason("the run has no survey partition")
+    return RunRequest(run_key=f"{context.dagster_run.run_id}:characterisation",
+                      partition_key=survey)
+
+
+survey_sensors = [survey_folder_sensor, site_comparison_sensor, characterisation_sensor]

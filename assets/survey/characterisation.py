@@ -10,10 +10,11 @@ from aras.characterise import Characterisation, format_summary, write_exports
 from aras.exports import duckdb_views
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary, write_report
-from aras.persistence import Persistence, PersistenceParams, measure_persistence
+from aras.persistence import Persistence, measure_persistence
 from aras.pipeline import JointPlanes, JointSets
-from aras.roughness import Roughness, RoughnessParams, measure_roughness
+from aras.roughness import Roughness, measure_roughness
 from assets.survey.common import survey_partitions
+from resources.settings import CharacterisationSettings
 from resources.survey import Warehouse
 
 GROUP = "characterisation"
@@ -35,13 +36,13 @@ def _write_with_sets(context: AssetExecutionContext, warehouse: Warehouse, table
                                  "params": MetadataValue.json(params.to_dict())})
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="2")
 def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
-                      joint_planes: JointPlanes, joint_sets: JointSets,
-                      warehouse: Warehouse) -> Persistence:
+                      joint_planes: JointPlanes, joint_sets: JointSets, warehouse: Warehouse,
+                      characterisation: CharacterisationSettings) -> Persistence:
     """`persistence` (one row per plane, coplanar exposures merged: extents along strike and
     dip, convex and concave area) and `persistence_sets` tables."""
-    params = PersistenceParams()
+    params = characterisation.params().persistence
     pers = measure_persistence(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                                survey_cloud.origin, params)
     _write_with_sets(context, warehouse, "persistence", pers.planes, pers.sets, params,
@@ -51,11 +52,11 @@ def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
 
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
 def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
-                    joint_planes: JointPlanes, joint_sets: JointSets,
-                    warehouse: Warehouse) -> Roughness:
+                    joint_planes: JointPlanes, joint_sets: JointSets, warehouse: Warehouse,
+                    characterisation: CharacterisationSettings) -> Roughness:
     """`roughness` (Z2, JRC along dip and strike, asperity amplitude per joint) and
     `roughness_sets` tables; sampling interval in the metadata."""
-    params = RoughnessParams()
+    params = characterisation.params().roughness
     rough = measure_roughness(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                               survey_cloud.origin, params)
     _write_with_sets(context, warehouse, "roughness", rough.joints, rough.sets, params,
@@ -65,11 +66,15 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
 
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
 def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_sets: JointSets,
-               joint_persistence: Persistence, warehouse: Warehouse) -> dict:
-    """`spacing_terzaghi` (apparent and corrected spacing along the face-strike scanline) and
-    `blocks` (Cai et al. volume and shape for each combination of three sets)."""
+               joint_persistence: Persistence, warehouse: Warehouse,
+               characterisation: CharacterisationSettings) -> dict:
+    """`spacing_terzaghi` (apparent and corrected spacing along the scanline: the face's
+    strike unless the resource names one) and `blocks` (Cai et al. volume and shape for each
+    combination of three sets)."""
     terz, blocks = measure_block_size(joint_persistence.planes, joint_sets.sets, joint_sets.spacing,
-                                      survey_cloud.xyz, survey_cloud.origin)
+                                      survey_cloud.xyz, survey_cloud.origin,
+                                      characterisation.scan_azimuth_deg,
+                                      characterisation.scan_plunge_deg)
     survey = context.partition_key
     warehouse.write("spacing_terzaghi", survey, terz)
     path = warehouse.write("blocks", survey, blocks)
@@ -78,19 +83,21 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_s
         **_table_meta(path, blocks),
         "block_volume_m3": float(principal["volume_m3"].iloc[0]) if len(principal) else float("nan"),
         "terzaghi": MetadataValue.md(terz.to_markdown(index=False)),
+        "scanline": MetadataValue.json({"azimuth_deg": characterisation.scan_azimuth_deg,
+                                        "plunge_deg": characterisation.scan_plunge_deg}),
     })
     return {"terzaghi": terz, "blocks": blocks}
 
 
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="1")
 def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
-                       joint_persistence: Persistence, joint_roughness: Roughness, block_size: dict,
-                       warehouse: Warehouse) -> IsrmSummary:
+                 joint_persistence: Persistence, joint_roughness: Roughness, block_size: dict,
+                 warehouse: Warehouse, characterisation: CharacterisationSettings) -> IsrmSummary:
     """`isrm_sets` and `isrm_survey` tables, and report.html (stereonet, rose diagram,
     spacing densities) in the survey's files."""
     summary = isrm.isrm_summary(joint_sets.joints, joint_sets.sets, joint_sets.spacing,
-                           joint_persistence.sets, joint_roughness.sets, block_size["terzaghi"],
-                           block_size["blocks"], RoughnessParams().sample_m)
+                                joint_persistence.sets, joint_roughness.sets, block_size["terzaghi"],
+                                block_size["blocks"], characterisation.sample_m)
     survey = context.partition_key
     warehouse.write("isrm_sets", survey, summary.sets)
     warehouse.write("isrm_survey", survey, summary.survey)

@@ -52,7 +52,7 @@ def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
     from assets.survey import characterisation, ingest, labels, planes, segments, sets, tiling
     from assets.survey.common import survey_partitions
     from resources.compute import TileCompute
-    from resources.settings import ExtractionSettings
+    from resources.settings import CharacterisationSettings, ExtractionSettings
     from resources.survey import SurveyRoot, Warehouse
 
     root, wh = tmp_path / "surveys", tmp_path / "warehouse"
@@ -63,7 +63,8 @@ def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
     assets = load_assets_from_modules([ingest, tiling, labels, segments, planes, sets, characterisation])
     result = materialize(assets, partition_key="2026-03-01", instance=instance, resources={
         "survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
-        "extraction": ExtractionSettings(labeller="geometric"), "tile_compute": TileCompute()})
+        "extraction": ExtractionSettings(labeller="geometric"), "tile_compute": TileCompute(),
+        "characterisation": CharacterisationSettings(sample_m=0.05)})
     assert result.success
     for table in ("persistence", "persistence_sets", "roughness", "roughness_sets", "blocks",
                   "spacing_terzaghi", "isrm_sets", "isrm_survey"):
@@ -78,5 +79,7 @@ def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
         n_planes = con.execute("SELECT count(*) FROM persistence").fetchone()[0]
     finally:
         con.close()
-    assert n_sets == pd.read_parquet(wh / "isrm_survey" / "survey=2026-03-01")["n_sets"].iloc[0] >= 2
+    survey = pd.read_parquet(wh / "isrm_survey" / "survey=2026-03-01")
+    assert n_sets == survey["n_sets"].iloc[0] >= 2
+    assert survey["roughness_sample_m"].iloc[0] == 0.05  # the resource's setting, not the default
     assert n_planes == len(pd.read_parquet(wh / "persistence" / "survey=2026-03-01"))

@@ -10,12 +10,12 @@ from dagster import Definitions
 from aras.lasout import write_las
 from assets.survey.checks import survey_checks
 from assets.survey.compare import comparison_job, survey_comparison
-from pipelines.definitions import survey_assets
-from pipelines.jobs import survey_job
-from pipelines.schedules import nightly_reprocess
+from pipelines.definitions import characterisation_assets, survey_assets
+from pipelines.jobs import characterisation_job, survey_job
+from pipelines.schedules import nightly_recharacterise, nightly_reprocess
 from pipelines.sensors import survey_sensors
 from resources.compute import TileCompute
-from resources.settings import ExtractionSettings
+from resources.settings import CharacterisationSettings, ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
 A, B, BAD = "siteX__2026-01-05", "siteX__2026-02-09", "bad"
@@ -33,10 +33,13 @@ def write_wall(folder: Path, n: int = 4000) -> Path:
 def make_resources(root: Path, wh: Path, tile_compute: TileCompute | None = None) -> dict:
     return {"survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
             "extraction": ExtractionSettings(labeller="geometric"),
+            "characterisation": CharacterisationSettings(),
             "tile_compute": tile_compute or TileCompute()}
 
 
 def make_defs(resources: dict) -> Definitions:
-    return Definitions(assets=[*survey_assets, survey_comparison], asset_checks=survey_checks,
-                       jobs=[survey_job, comparison_job], schedules=[nightly_reprocess],
+    return Definitions(assets=[*survey_assets, *characterisation_assets, survey_comparison],
+                       asset_checks=survey_checks,
+                       jobs=[survey_job, characterisation_job, comparison_job],
+                       schedules=[nightly_reprocess, nightly_recharacterise],
                        sensors=survey_sensors, resources=resources)

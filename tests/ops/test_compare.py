@@ -78,9 +78,9 @@ def test_a_processed_survey_requests_its_site_comparison(processed):
     run = processed.instance.get_runs(filters=RunsFilter(
         tags={"dagster/partition": B}, statuses=[DagsterRunStatus.SUCCESS]), limit=1)[0]
     event = processed.instance.all_logs(run.run_id, of_type=DagsterEventType.RUN_SUCCESS)[0]
-    context = build_run_status_sensor_context(
-        sensor_name="site_comparison_sensor", dagster_event=event.dagster_event,
-        dagster_instance=processed.instance, dagster_run=run,
-        resources={"survey_root": processed.defs.resources["survey_root"]})
-    request = site_comparison_sensor(context)
+    with build_run_status_sensor_context(
+            sensor_name="site_comparison_sensor", dagster_event=event.dagster_event,
+            dagster_instance=processed.instance, dagster_run=run,
+            resources={"survey_root": processed.defs.resources["survey_root"]}) as context:
+        request = site_comparison_sensor(context)
     assert request.partition_key == "siteX"

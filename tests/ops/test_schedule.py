@@ -26,11 +26,11 @@ def _plan(processed, code=CODE, labeller=LABELLER) -> dict[str, str]:
 
 
 def test_nothing_changed_nothing_requested(processed):
-    context = build_schedule_context(
-        instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 2, tzinfo=UTC),
-        resources={k: processed.defs.resources[k] for k in ("survey_root", "extraction")},
-        repository_def=processed.defs.get_repository_def())
-    assert isinstance(nightly_reprocess(context), SkipReason)
+    with build_schedule_context(
+            instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 2, tzinfo=UTC),
+            resources={k: processed.defs.resources[k] for k in ("survey_root", "extraction")},
+            repository_def=processed.defs.get_repository_def()) as context:
+        assert isinstance(nightly_reprocess(context), SkipReason)
 
 
 def test_changed_inputs_request_that_survey_only(processed):

@@ -15,9 +15,11 @@ from resources.survey import SurveyRoot
 
 
 def _tick(instance, root, cursor=None):
-    ctx = build_sensor_context(instance=instance, cursor=cursor,
-                               resources={"survey_root": SurveyRoot(root=str(root))})
-    return survey_folder_sensor(ctx)
+    # closed after the tick: a context left open keeps Dagster's current-instance state
+    # pointing at an instance that is gone, and later definition loads fail on it
+    with build_sensor_context(instance=instance, cursor=cursor,
+                              resources={"survey_root": SurveyRoot(root=str(root))}) as ctx:
+        return survey_folder_sensor(ctx)
 
 
 @pytest.fixture()

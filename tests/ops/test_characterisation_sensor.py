@@ -1,0 +1,72 @@
+"""A processed survey is characterised without anyone launching it: the sensor's request,
+run, fills the survey's persistence, roughness, block and ISRM partitions; the nightly
+schedule then leaves it alone until a characterisation asset's code version changes."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+import pandas as pd
+from dagster import (
+    AssetKey,
+    DagsterEventType,
+    DagsterRunStatus,
+    RunsFilter,
+    SkipReason,
+    build_run_status_sensor_context,
+    build_schedule_context,
+)
+from ops_support import BAD, A, B
+
+from pipelines.schedules import job_code_versions, nightly_recharacterise, plan_reprocessing
+from pipelines.sensors import characterisation_sensor
+from resources.survey import SurveyRoot
+
+
+def _schedule_context(processed):
+    return build_schedule_context(
+        instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 4, tzinfo=UTC),
+        resources={"survey_root": processed.defs.resources["survey_root"]},
+        repository_def=processed.defs.get_repository_def())
+
+
+def _planned(processed, code) -> dict[str, str]:
+    reqs = plan_reprocessing(processed.instance, SurveyRoot(root=str(processed.root)), code,
+                             None, "2026-12-13", requires=AssetKey("joint_sets"))
+    return {r.partition_key: r.tags["aras/reasons"] for r in reqs}
+
+
+def test_a_processed_survey_is_characterised_then_left_alone(processed):
+    with _schedule_context(processed) as context:  # closed: it may hold an instance open
+        code = job_code_versions(context, "characterisation_job")
+    assert AssetKey("joint_persistence") in code
+    assert _planned(processed, code) == {s: "not processed" for s in (A, B, BAD)}
+
+    run = processed.instance.get_runs(filters=RunsFilter(
+        tags={"dagster/partition": B}, statuses=[DagsterRunStatus.SUCCESS]), limit=1)[0]
+    assert run.job_name == "survey_job"
+    event = processed.instance.all_logs(run.run_id, of_type=DagsterEventType.RUN_SUCCESS)[0]
+    with build_run_status_sensor_context(
+            sensor_name="characterisation_sensor", dagster_event=event.dagster_event,
+            dagster_instance=processed.instance, dagster_run=run) as context:
+        request = characterisation_sensor(context)
+    assert request.partition_key == B
+
+    job = processed.defs.resolve_job_def("characterisation_job")
+    assert job.execute_in_process(partition_key=request.partition_key,
+                                  instance=processed.instance).success
+    part = f"survey={B}"
+    sets = pd.read_parquet(processed.warehouse / "sets" / part)
+    summary = pd.read_parquet(processed.warehouse / "isrm_survey" / part)
+    assert int(summary["n_sets"].iloc[0]) == len(sets) >= 2
+    persistence = pd.read_parquet(processed.warehouse / "persistence" / part)
+    assert len(persistence) > 0 and (persistence["area_m2"] > 0).all()
+    assert (processed.warehouse / "files" / part / "report.html").exists()
+
+    assert _planned(processed, code) == {A: "not processed", BAD: "not processed"}
+    bumped = {**code, AssetKey("joint_persistence"): "99"}
+    assert _planned(processed, bumped)[B] == "code: joint_persistence"
+    with _schedule_context(processed) as context:
+        requests = nightly_recharacterise(context)
+    assert not isinstance(requests, SkipReason)
+    assert sorted(r.partition_key for r in requests) == sorted([A, BAD])
