@@ -9,7 +9,7 @@ from pathlib import Path
 
 from aras.characterise import CharacteriseParams, characterise, format_summary, write_characterisation
 from aras.commands.options import add_extract_options, extract_params
-from aras.commands.progress import ProgressBar
+from aras.commands.progress import progress_bar
 from aras.errors import ArasError
 from aras.io import read_cloud
 from aras.labelling import make_labeller
@@ -72,10 +72,8 @@ def run(args: argparse.Namespace) -> int:
     params = extract_params(args)
     cloud = read_cloud(args.cloud)
     labeller = make_labeller(args.labeller, args.weights)
-    bar = None if args.quiet else ProgressBar(len(cloud))
-    result = extract_joints(cloud, params, labeller, progress=bar)
-    if bar is not None:
-        bar.close()
+    with progress_bar(args.quiet) as bar:
+        result = extract_joints(cloud, params, labeller, progress=bar)
     char = characterise(result, cloud, char_params)
     written = write_characterisation(char, result, cloud, args.out, report=not args.no_report,
                                      exports=not args.no_exports, duckdb=not args.no_duckdb)

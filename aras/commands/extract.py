@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 from aras.commands.options import add_extract_options, extract_params
-from aras.commands.progress import ProgressBar
+from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 from aras.io import read_cloud
 from aras.labelling import make_labeller
 from aras.outputs import format_set_table, write_extraction
@@ -51,10 +51,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud) -> int:
     labeller = make_labeller(args.labeller, args.weights)
-    bar = None if args.quiet else ProgressBar(len(cloud))
-    result = extract_joints(cloud, params, labeller, progress=bar)
-    if bar is not None:
-        bar.close()
+    with progress_bar(args.quiet) as bar:
+        result = extract_joints(cloud, params, labeller, progress=bar)
     written = write_extraction(result, cloud, args.out, labelled_cloud=not args.no_labelled_cloud)
     print(f"{args.cloud}: {len(cloud):,} points, {len(result.joints)} joints, "
           f"{len(result.sets)} sets (labeller {result.labeller})")
@@ -69,11 +67,10 @@ def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, quiet: bool):
     georeferenced or not."""
     from aras.photogrammetry.ingest import ingest_images
 
-    bar = None if quiet else ProgressBar(0)
+    quiet_colmap()
     target = out / "cloud.laz"
-    meta = ingest_images(images, target, gcp=gcp, progress=bar)
-    if bar is not None:
-        bar.close()
+    with progress_bar(quiet, PHOTO_UNITS) as bar:
+        meta = ingest_images(images, target, gcp=gcp, progress=bar)
     if not meta.get("georeferenced", True):
         print("warning: the photos carry no GPS; the cloud is in an arbitrary frame and its "
               "dip directions are not referenced to north", file=sys.stderr)

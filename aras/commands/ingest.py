@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from aras.commands.progress import ProgressBar
+from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 
 HELP = "reconstruct a folder of geotagged drone photos into a dense point cloud (LAZ + JSON)"
 
@@ -29,40 +29,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-class _StageBars(ProgressBar):
-    """The shared bar, counting images and pairs instead of points."""
-
-    def __init__(self) -> None:
-        super().__init__(0)
-
-    def __call__(self, stage: str, done: int, total: int) -> None:
-        from tqdm import tqdm
-
-        if stage != self.stage:
-            self.close()
-            self.stage = stage
-            self.bar = tqdm(total=total, desc=stage, leave=False, dynamic_ncols=True)
-        if self.bar is not None:
-            self.bar.total = total
-            self.bar.n = done
-            self.bar.refresh()
-
-
 def run(args: argparse.Namespace) -> int:
     from aras.photogrammetry.ingest import ingest_images
 
     if not args.colmap_log:
-        import pycolmap
-
-        pycolmap.logging.minloglevel = 2  # COLMAP's per-image INFO lines would bury the bars
-    bar = None if args.quiet else _StageBars()
-    try:
+        quiet_colmap()
+    with progress_bar(args.quiet, PHOTO_UNITS) as bar:
         meta = ingest_images(args.images, args.out, gcp=args.gcp,
                              allow_unreferenced=args.allow_unreferenced, progress=bar,
                              seed=args.seed)
-    finally:
-        if bar is not None:
-            bar.close()
     gps = meta["alignment"].get("gps", {})
     density = meta["density_pts_per_cm2"]
     print(f"{args.images}: {meta['images_registered']} of {meta['images_given']} photos registered; "

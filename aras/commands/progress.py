@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+
 from tqdm import tqdm
+
+CLOUD_UNITS = {"features": "pt", "planes": "seg"}  # aras.pipeline's stages
+PHOTO_UNITS = {"reading photos": "img", "features": "img", "matched pairs": "pair",
+               "registered images": "img", "depth maps": "pair"}  # aras.photogrammetry's
 
 
 class ProgressBar:
-    """One bar per stage: points done of the analysis cloud, with time left."""
+    """One bar per stage, with its unit, done of total and time left; a stage whose total
+    grows as it goes (registered images) updates it."""
 
-    def __init__(self, n_points: int) -> None:
-        self.n_points = n_points
+    def __init__(self, units: Mapping[str, str] = CLOUD_UNITS) -> None:
+        self.units = units
         self.stage: str | None = None
         self.bar: tqdm | None = None
 
@@ -17,13 +25,32 @@ class ProgressBar:
         if stage != self.stage:
             self.close()
             self.stage = stage
-            self.bar = tqdm(total=total, desc=stage, unit="pt" if stage == "features" else "seg",
+            self.bar = tqdm(total=total, desc=stage, unit=self.units.get(stage, "it"),
                             leave=False, dynamic_ncols=True)
         if self.bar is not None:
-            self.bar.n = done
-            self.bar.refresh()
+            self.bar.total = total
+            self.bar.update(done - self.bar.n)  # through update, so tqdm's rate is right
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
+
+
+@contextmanager
+def progress_bar(quiet: bool, units: Mapping[str, str] = CLOUD_UNITS) -> Iterator[ProgressBar | None]:
+    """The bar for one command (None when quiet), closed however the command ends."""
+    bar = None if quiet else ProgressBar(units)
+    try:
+        yield bar
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def quiet_colmap() -> None:
+    """COLMAP's per-image INFO lines would bury the bars (`aras ingest --colmap-log` keeps
+    them)."""
+    import pycolmap
+
+    pycolmap.logging.minloglevel = 2
