@@ -34,7 +34,7 @@ from dagster import (
 
 from assets.survey.common import survey_partitions
 from pipelines.jobs import characterisation_job, survey_job
-from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, input_files, survey_state
+from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, survey_state
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot
 
@@ -94,10 +94,8 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
         state = survey_state(survey_root, survey)
         if not state.ready:
             continue
-        files = input_files(survey_root.survey_dir(survey))
-        newest = max((p.stat().st_mtime for p in files), default=0.0)
         reasons = reprocess_reasons(instance, survey, state.fingerprint, code_versions, labeller,
-                                    newest)
+                                    state.newest_input_mtime)
         if reasons:
             requests.append(RunRequest(
                 run_key=f"nightly:{tick}:{survey}", partition_key=survey,

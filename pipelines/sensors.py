@@ -56,6 +56,7 @@ class SurveyState:
     ready: bool
     fingerprint: str
     reason: str
+    newest_input_mtime: float = 0.0
 
 
 def quiet_period_s() -> float:
@@ -71,11 +72,10 @@ def input_files(folder: Path) -> list[Path]:
     return out
 
 
-def fingerprint(folder: Path, files: list[Path] | None = None) -> str:
+def fingerprint(folder: Path, stats: list[tuple[Path, os.stat_result]]) -> str:
     """A hash of the inputs' relative paths, sizes and modification times (nanoseconds)."""
     h = hashlib.sha256()
-    for p in files if files is not None else input_files(folder):
-        st = p.stat()
+    for p, st in stats:
         h.update(f"{p.relative_to(folder).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
     return h.hexdigest()[:16]
 
@@ -90,16 +90,16 @@ def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
         survey_root.cloud_path(survey)
     except InputError as exc:
         return SurveyState(survey, False, "", f"not a survey yet: {exc}")
-    files = input_files(folder)
-    fp = fingerprint(folder, files)
-    newest = max((p.stat().st_mtime for p in files), default=0.0)
+    stats = [(p, p.stat()) for p in input_files(folder)]  # one stat per file per tick
+    fp = fingerprint(folder, stats)
+    newest = max((st.st_mtime for _, st in stats), default=0.0)
     marker = folder / MARKER
     if marker.is_file() and marker.stat().st_mtime >= newest:
-        return SurveyState(survey, True, fp, "marker")
+        return SurveyState(survey, True, fp, "marker", newest)
     if now - newest >= quiet_s:
-        return SurveyState(survey, True, fp, f"quiet for {now - newest:.0f} s")
+        return SurveyState(survey, True, fp, f"quiet for {now - newest:.0f} s", newest)
     return SurveyState(survey, False, fp, f"changed {now - newest:.0f} s ago (quiet period "
-                                          f"{quiet_s:.0f} s, no fresh {MARKER})")
+                                          f"{quiet_s:.0f} s, no fresh {MARKER})", newest)
 
 
 def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known_sites: set[str],
