@@ -103,12 +103,25 @@ class _Timer:
         self._t = now
 
 
-def analysis_voxel_size(local: NDArray, voxel_m: float, sample: int = 20000) -> float:
+def analysis_voxel_size(local: NDArray, voxel_m: float, sample: int = 20000,
+                        block_m: float = 1.0, n_blocks: int = 64) -> float:
     """The requested voxel, or 1.5 x the cloud's point spacing where the cloud is sparser:
-    a voxel smaller than the spacing between points only costs time."""
+    a voxel smaller than the spacing between points only costs time.
+
+    The spacing is the median nearest-neighbour distance of sampled points. In a large
+    cloud they are looked up among the points of `n_blocks` cubes of `block_m` around
+    random points, not in a tree of the whole cloud: its memory is what tiling bounds,
+    and it cost 2 to 10 x the time for the same spacing (BENCHMARKS.md section 2).
+    """
     rng = np.random.default_rng(0)
-    pick = local if len(local) <= sample else local[rng.choice(len(local), sample, replace=False)]
-    dist, _ = cKDTree(local).query(pick, k=2, workers=-1)
+    near = local
+    if len(local) > 10 * sample:
+        cell = np.floor(local / block_m).astype(np.int64)
+        key = (cell[:, 0] * 73856093) ^ (cell[:, 1] * 19349663) ^ (cell[:, 2] * 83492791)
+        chosen = np.unique(key[rng.choice(len(local), n_blocks, replace=False)])
+        near = local[np.isin(key, chosen)]
+    pick = near if len(near) <= sample else near[rng.choice(len(near), sample, replace=False)]
+    dist, _ = cKDTree(near).query(pick, k=2, workers=-1)
     return float(max(voxel_m, 1.5 * np.median(dist[:, 1])))
 
 
