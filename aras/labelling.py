@@ -76,8 +76,10 @@ def label_voxels(labeller: Labeller, xyz: NDArray[np.float64], features: Feature
     return mark_green_vegetation(labeller(xyz, features), features)
 
 
-def make_labeller(name: str | None = None, weights=None) -> Labeller:  # noqa: ANN001 - a path
-    """`geometric`, `pointnet`, or None / `auto`: PointNet when its weights are available."""
+def make_labeller(name: str | None = None, weights=None,  # noqa: ANN001 - a path
+                  device: str = "cpu") -> Labeller:
+    """`geometric`, `pointnet`, or None / `auto`: PointNet when its weights are available,
+    on `device` (cpu, cuda or auto: `aras.pointnet.device.resolve_device`)."""
     if name == "geometric":
         return GeometricLabeller()
     try:
@@ -88,4 +90,4 @@ def make_labeller(name: str | None = None, weights=None) -> Labeller:  # noqa: A
 
             raise ArasError("the PointNet labeller is not available in this installation") from None
         return GeometricLabeller()
-    return default_labeller(weights, required=name == "pointnet")
+    return default_labeller(weights, required=name == "pointnet", device=device)

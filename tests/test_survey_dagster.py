@@ -9,6 +9,7 @@ from dagster import DagsterInstance, materialize
 from pipelines.definitions import defs, survey_assets
 from pipelines.partitions import survey_partitions
 from resources.compute import TileCompute
+from resources.model import ComputeDevice
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
@@ -29,7 +30,7 @@ def test_partitioned_materialisation_writes_hive_parquet(tmp_path, small_scene_d
     instance.add_dynamic_partitions(survey_partitions.name, ["2026-01-05", "2026-02-09"])
     resources = {"survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
                  "extraction": ExtractionSettings(labeller="geometric"),
-                 "tile_compute": TileCompute()}
+                 "tile_compute": TileCompute(), "compute_device": ComputeDevice()}
     for survey in ["2026-01-05", "2026-02-09"]:
         result = materialize(survey_assets, partition_key=survey, resources=resources,
                              instance=instance)
@@ -54,7 +55,8 @@ def test_bad_survey_fails_with_the_file_named(tmp_path):
                          raise_on_error=False,
                          resources={"survey_root": SurveyRoot(root=str(root)),
                                     "warehouse": Warehouse(root=str(tmp_path / "wh")),
-                                    "extraction": ExtractionSettings(), "tile_compute": TileCompute()})
+                                    "extraction": ExtractionSettings(), "tile_compute": TileCompute(),
+                                    "compute_device": ComputeDevice()})
     assert not result.success
     failures = [e for e in result.all_events if e.event_type_value == "STEP_FAILURE"]
     error = failures[0].event_specific_data.error

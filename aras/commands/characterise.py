@@ -8,11 +8,15 @@ import sys
 from pathlib import Path
 
 from aras.characterise import CharacteriseParams, characterise, format_summary, write_characterisation
-from aras.commands.options import add_extract_options, extract_params
+from aras.commands.options import (
+    add_extract_options,
+    add_labeller_options,
+    extract_params,
+    labeller_from_args,
+)
 from aras.commands.progress import progress_bar
 from aras.errors import ArasError
 from aras.io import read_cloud
-from aras.labelling import make_labeller
 from aras.persistence import PersistenceParams
 from aras.pipeline import extract_joints
 from aras.roughness import RoughnessParams
@@ -29,9 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "cloudcompare.las, joint_outlines.gpkg and aras.duckdb (views over the Parquet).")
     p.add_argument("cloud", type=Path, help="the survey's point cloud")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")
-    p.add_argument("--labeller", choices=["geometric", "pointnet"], default=None,
-                   help="joint / non-joint labeller (default: pointnet when its weights exist)")
-    p.add_argument("--weights", type=Path, default=None, help="PointNet weights file")
+    add_labeller_options(p)
     p.add_argument("--sample-interval", type=float, default=RoughnessParams.sample_m,
                    help="roughness profile sampling interval, m (default %(default)s)")
     p.add_argument("--profile-width", type=float, default=RoughnessParams.strip_m,
@@ -71,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     char_params = params_from_args(args)
     params = extract_params(args)
     cloud = read_cloud(args.cloud)
-    labeller = make_labeller(args.labeller, args.weights)
+    labeller = labeller_from_args(args)
     with progress_bar(args.quiet) as bar:
         result = extract_joints(cloud, params, labeller, progress=bar)
     char = characterise(result, cloud, char_params)

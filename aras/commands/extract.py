@@ -9,10 +9,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-from aras.commands.options import add_extract_options, extract_params
+from aras.commands.options import (
+    add_extract_options,
+    add_labeller_options,
+    extract_params,
+    labeller_from_args,
+)
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 from aras.io import read_cloud
-from aras.labelling import make_labeller
 from aras.outputs import format_set_table, write_extraction
 from aras.pipeline import ExtractParams, extract_joints
 
@@ -26,9 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "photos (reconstructed first, as `aras ingest` does)")
     p.add_argument("--gcp", type=Path, default=None, help="ground control points CSV (photos only)")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")
-    p.add_argument("--labeller", choices=["geometric", "pointnet"], default=None,
-                   help="joint / non-joint labeller (default: pointnet when its weights exist)")
-    p.add_argument("--weights", type=Path, default=None, help="PointNet weights file")
+    add_labeller_options(p)
     p.add_argument("--no-labelled-cloud", action="store_true", help="skip labelled.laz")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_extract_options(p)
@@ -50,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud) -> int:
-    labeller = make_labeller(args.labeller, args.weights)
+    labeller = labeller_from_args(args)
     with progress_bar(args.quiet) as bar:
         result = extract_joints(cloud, params, labeller, progress=bar)
     written = write_extraction(result, cloud, args.out, labelled_cloud=not args.no_labelled_cloud)

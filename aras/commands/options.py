@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import fields
+from pathlib import Path
 
 from aras.pipeline import ExtractParams
 
@@ -17,6 +18,23 @@ def add_extract_options(parser: argparse.ArgumentParser, note: str = "") -> None
         value = getattr(defaults, f.name)
         parser.add_argument("--" + f.name.replace("_", "-"), type=type(value), default=value,
                             choices=CHOICES.get(f.name), help=f"{note}(default {value})")
+
+
+def add_labeller_options(parser: argparse.ArgumentParser) -> None:
+    """--labeller, --weights and --device: which labeller, and where PointNet runs."""
+    parser.add_argument("--labeller", choices=["geometric", "pointnet"], default=None,
+                        help="joint / non-joint labeller (default: pointnet when its weights "
+                             "exist)")
+    parser.add_argument("--weights", type=Path, default=None, help="PointNet weights file")
+    parser.add_argument("--device", default="cpu",
+                        help="where PointNet labels: cpu (default), cuda (cpu, with a warning, "
+                             "when no GPU works) or auto")
+
+
+def labeller_from_args(args: argparse.Namespace):  # noqa: ANN201 - aras.labelling.Labeller
+    from aras.labelling import make_labeller
+
+    return make_labeller(args.labeller, args.weights, args.device)
 
 
 def extract_params(args: argparse.Namespace) -> ExtractParams:

@@ -9,19 +9,23 @@ from dagster import AssetExecutionContext, asset
 from aras.labelling import LabelResult, label_voxels, make_labeller
 from aras.synthetic.slope import CLASS_NAMES
 from assets.survey.common import survey_partitions
+from resources.model import ComputeDevice
 from resources.settings import ExtractionSettings
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
 def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
-                 extraction: ExtractionSettings) -> LabelResult:
+                 extraction: ExtractionSettings, compute_device: ComputeDevice) -> LabelResult:
+    """The labeller's class per analysis voxel, on the `compute_device` resource's device."""
     started = time.perf_counter()
-    labeller = make_labeller(None if extraction.labeller == "auto" else extraction.labeller)
+    labeller = make_labeller(None if extraction.labeller == "auto" else extraction.labeller,
+                             device=str(compute_device.torch_device()))
     result = label_voxels(labeller, analysis_voxels["grid"].centres, analysis_voxels["features"])
     counts = np.bincount(result.cls, minlength=5)
     context.add_output_metadata({
         "duration_s": round(time.perf_counter() - started, 3),
-        "labeller": result.labeller, "joint_fraction": float(result.is_joint.mean()),
+        "labeller": result.labeller, "device": str(compute_device.torch_device()),
+        "joint_fraction": float(result.is_joint.mean()),
         **{f"voxels_{CLASS_NAMES[c]}": int(n) for c, n in enumerate(counts)},
     })
     return result

@@ -35,3 +35,19 @@ def test_store_publishes_new_versions_named_inside(tiny_trained, tmp_path):
     assert store.latest() == p2
     assert load_bundle(p1).name == "pointnet-slim-v1"
     assert p1.with_suffix(".json").exists()
+
+
+def test_pointnet_asked_for_cuda_without_one_labels_on_the_cpu(monkeypatch, small_scene_dir):
+    import numpy as np
+
+    from aras.io import read_cloud
+    from aras.labelling import make_labeller
+    from aras.pipeline import ExtractParams, analyse_geometry
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    cloud = read_cloud(small_scene_dir / "cloud.laz")
+    grid, feats = analyse_geometry(cloud.xyz - cloud.origin, ExtractParams())
+    asked_cuda = make_labeller("pointnet", device="cuda")
+    assert asked_cuda.device == torch.device("cpu")
+    np.testing.assert_array_equal(asked_cuda(grid.centres, feats).cls,
+                                  make_labeller("pointnet")(grid.centres, feats).cls)
