@@ -129,7 +129,9 @@ def block_volumes(sets: pd.DataFrame, spacing_m: dict[int, float], source: str =
                   weight_column: str = "n_points") -> pd.DataFrame:
     """One row per combination of three sets with a spacing; the principal block is the one
     of the three sets with the most weight (points, by default)."""
-    usable = sets[sets["set_id"].map(lambda s: np.isfinite(spacing_m.get(int(s), np.nan)))]
+    with_spacing = np.array([np.isfinite(spacing_m.get(int(s), np.nan)) for s in sets["set_id"]],
+                            dtype=bool)  # a mask even when there is no set
+    usable = sets[with_spacing]
     rows = []
     for trio in combinations(usable["set_id"].astype(int).tolist(), 3):
         sub = usable.set_index("set_id").loc[list(trio)]

@@ -74,3 +74,23 @@ def test_generated_block_volume_against_the_generators(characterised):
     seen = terz[~terz["blind_zone"]]
     assert len(seen) >= 2
     assert (seen["apparent_mean_m"] > seen["corrected_mean_m"]).all()
+
+
+def test_a_face_with_no_joint_set_is_characterised_without_blocks():
+    """A smooth wall (one plane, no set) is a survey the nightly characterisation meets too:
+    it must come out as zero sets and no block, not as a crash."""
+    from aras.characterise import characterise
+    from aras.io import PointCloud
+    from aras.labelling import GeometricLabeller
+    from aras.pipeline import extract_joints
+
+    rng = np.random.default_rng(0)
+    u, v = rng.uniform(0, 8, 4000), rng.uniform(0, 6, 4000)
+    xyz = np.c_[u, 0.3 * v, v] + rng.normal(0, 0.003, (4000, 3)) + [500000.0, 4000000.0, 300.0]
+    cloud = PointCloud(xyz)
+    result = extract_joints(cloud, labeller=GeometricLabeller())
+    assert len(result.sets) == 0
+    char = characterise(result, cloud)
+    assert len(char.blocks) == 0 and "volume_m3" in char.blocks.columns
+    assert int(char.summary.survey["n_sets"].iloc[0]) == 0
+    assert len(char.persistence.planes) == len(result.joints) >= 1
