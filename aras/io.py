@@ -65,8 +65,27 @@ def read_cloud(path: str | Path) -> PointCloud:
         raise InputError(path, f"not a readable {suffix[1:].upper()} point cloud "
                                f"(truncated or corrupt?): {exc}") from exc
     cloud.source = path
+    cloud.georeferenced = _sidecar_georeferenced(path)
     validate(cloud)
     return cloud
+
+
+def _sidecar_georeferenced(path: Path) -> bool:
+    """False when `aras ingest` left a JSON beside this cloud saying it reconstructed it in an
+    arbitrary frame: the mark must survive a second command (`aras ingest`, then `aras
+    extract` on its cloud), or dip directions would be reported against a north that isn't."""
+    import json
+
+    meta_path = path.with_suffix(".json")
+    if not meta_path.is_file():
+        return True
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError):
+        return True  # somebody else's JSON: not ours to read
+    if not isinstance(meta, dict) or meta.get("cloud") != path.name:
+        return True
+    return bool(meta.get("georeferenced", True))
 
 
 def validate(cloud: PointCloud) -> None:

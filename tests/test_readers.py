@@ -105,3 +105,28 @@ def test_cli_rejects_an_unknown_method_with_the_choices(tmp_path):
                            str(tmp_path / "o"), "--segmentation", "kmeans"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "region" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_cloud_aras_ingest_marked_unreferenced_stays_so_in_aras_extract(tmp_path, small_scene_dir):
+    """`aras ingest --allow-unreferenced` then `aras extract` on its cloud: the JSON beside the
+    cloud carries the mark, so no dip direction is reported against a north that isn't."""
+    import json
+    import shutil
+
+    import pandas as pd
+
+    cloud = tmp_path / "cloud.laz"
+    shutil.copy(small_scene_dir / "cloud.laz", cloud)
+    assert read_cloud(cloud).georeferenced
+    (tmp_path / "cloud.json").write_text(json.dumps({"cloud": "other.laz", "georeferenced": False}))
+    assert read_cloud(cloud).georeferenced  # a JSON about another cloud is not read
+    (tmp_path / "cloud.json").write_text(json.dumps({"cloud": "cloud.laz", "georeferenced": False}))
+    assert not read_cloud(cloud).georeferenced
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(cloud), "--out",
+                           str(out), "--quiet", "--labeller", "geometric"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    sets = pd.read_parquet(out / "sets.parquet")
+    assert len(sets) >= 3 and sets["dip_direction_deg"].isna().all()
+    assert sets["dip_deg"].notna().all() and not sets["georeferenced"].any()

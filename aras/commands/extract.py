@@ -76,6 +76,4 @@ def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, quiet: bool):
     if not meta.get("georeferenced", True):
         print("warning: the photos carry no GPS; the cloud is in an arbitrary frame and its "
               "dip directions are not referenced to north", file=sys.stderr)
-    cloud = read_cloud(target)
-    cloud.georeferenced = bool(meta.get("georeferenced", True))
-    return cloud
+    return read_cloud(target)  # not georeferenced when the JSON beside it says so

@@ -25,8 +25,7 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
             meta = ingest_images(source, out, progress=log_progress(context))
             context.log.info(f"photos -> cloud: {meta}")
             source = out
-        cloud = read_cloud(source)
-        cloud.georeferenced = bool(meta.get("georeferenced", True))
+        cloud = read_cloud(source)  # georeferenced or not, from the ingest's JSON beside it
     lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
     context.add_output_metadata({
         "duration_s": round(time.perf_counter() - started, 3),
