@@ -80,18 +80,21 @@ def characterise(result: ExtractionResult, cloud: PointCloud,
 def write_exports(out: Path, char: Characterisation, xyz: NDArray, point_class: NDArray,
                   point_joint: NDArray, point_set: NDArray, joints: pd.DataFrame, sets: pd.DataFrame,
                   rgb: NDArray | None = None, crs_wkt: str | None = None) -> dict[str, Path]:
-    """Dips CSVs, the CloudCompare LAS and the GeoPackage of outlines into `out`."""
+    """Dips CSVs, the CloudCompare LAS and the GeoPackage of outlines into `out`. A cloud
+    that is not georeferenced gets no Dips files: Dips needs a dip direction for every plane,
+    and such a cloud has none (`aras.pipeline.mark_not_georeferenced`)."""
     from aras.exports import write_cloudcompare_las, write_dips_csv, write_dips_sets_csv, write_outlines_gpkg
 
     planes = char.persistence.planes
-    return {
-        "dips_planes.csv": write_dips_csv(out / "dips_planes.csv", joints, planes),
-        "dips_sets.csv": write_dips_sets_csv(out / "dips_sets.csv", sets),
-        "cloudcompare.las": write_cloudcompare_las(out / "cloudcompare.las", xyz, point_class,
-                                                   point_joint, point_set, joints, rgb, crs_wkt),
-        "joint_outlines.gpkg": write_outlines_gpkg(out / "joint_outlines.gpkg",
-                                                   char.persistence.outlines, planes, crs_wkt),
-    }
+    files = {}
+    if "georeferenced" not in joints or joints["georeferenced"].all():
+        files["dips_planes.csv"] = write_dips_csv(out / "dips_planes.csv", joints, planes)
+        files["dips_sets.csv"] = write_dips_sets_csv(out / "dips_sets.csv", sets)
+    files["cloudcompare.las"] = write_cloudcompare_las(out / "cloudcompare.las", xyz, point_class,
+                                                       point_joint, point_set, joints, rgb, crs_wkt)
+    files["joint_outlines.gpkg"] = write_outlines_gpkg(out / "joint_outlines.gpkg",
+                                                       char.persistence.outlines, planes, crs_wkt)
+    return files
 
 
 def write_characterisation(char: Characterisation, result: ExtractionResult, cloud: PointCloud,

@@ -144,3 +144,21 @@ def test_report_embeds_stereonet_rose_and_spacing_plots(written):
     for alt in ("stereonet", "rose diagram", "spacing density"):
         assert f'<img alt="{alt}" src="data:image/png;base64,' in text
     assert "Sets (ISRM)" in text and "Cai et al." in text
+
+
+def test_a_cloud_without_north_gets_no_dips_files(characterised, tmp_path):
+    """Dips needs a dip direction for every plane; an unreferenced reconstruction has none, so
+    it gets the CloudCompare and GIS exports but no Dips CSV full of blanks."""
+    from aras.characterise import characterise, write_characterisation
+    from aras.io import PointCloud
+    from aras.pipeline import extract_joints
+
+    cloud = PointCloud(characterised.cloud.xyz, georeferenced=False)
+    result = extract_joints(cloud)
+    assert result.joints["dip_direction_deg"].isna().all()
+    files = write_characterisation(characterise(result, cloud), result, cloud, tmp_path / "out",
+                                   report=False, duckdb=False)
+    assert "dips_planes.csv" not in files and not (tmp_path / "out" / "dips_planes.csv").exists()
+    assert "dips_sets.csv" not in files
+    assert (tmp_path / "out" / "cloudcompare.las").exists()
+    assert (tmp_path / "out" / "joint_outlines.gpkg").exists()
