@@ -108,21 +108,36 @@ def analysis_voxel_size(local: NDArray, voxel_m: float, sample: int = 20000,
     """The requested voxel, or 1.5 x the cloud's point spacing where the cloud is sparser:
     a voxel smaller than the spacing between points only costs time.
 
-    The spacing is the median nearest-neighbour distance of sampled points. In a large
-    cloud they are looked up among the points of `n_blocks` cubes of `block_m` around
-    random points, not in a tree of the whole cloud: its memory is what tiling bounds,
-    and it cost 2 to 10 x the time for the same spacing (BENCHMARKS.md section 2).
+    The spacing is the median nearest-neighbour distance of sampled points. In a large cloud
+    they look up their neighbours among the points of `n_blocks` cubes of `block_m` around
+    random points, not in a tree of the whole cloud (its memory is what tiling bounds, and it
+    cost 1.5 to 4 x the time for the same spacing, BENCHMARKS.md section 2); only points in a
+    cube's central half are sampled, so a neighbour nearer than a quarter cube is never cut
+    off by a face. A cloud sparser than that takes the whole tree.
     """
     rng = np.random.default_rng(0)
-    near = local
+    margin = 0.25 * block_m
     if len(local) > 10 * sample:
-        cell = np.floor(local / block_m).astype(np.int64)
-        key = (cell[:, 0] * 73856093) ^ (cell[:, 1] * 19349663) ^ (cell[:, 2] * 83492791)
-        chosen = np.unique(key[rng.choice(len(local), n_blocks, replace=False)])
-        near = local[np.isin(key, chosen)]
-    pick = near if len(near) <= sample else near[rng.choice(len(near), sample, replace=False)]
-    dist, _ = cKDTree(near).query(pick, k=2, workers=-1)
-    return float(max(voxel_m, 1.5 * np.median(dist[:, 1])))
+        ijk = np.floor((local - local.min(axis=0)) / block_m).astype(np.int64)
+        dims = ijk.max(axis=0) + 1
+        flat = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+        chosen = np.isin(flat, flat[rng.choice(len(local), n_blocks, replace=False)])
+        near = local[chosen]
+        offset = (near - local.min(axis=0)) / block_m % 1.0  # position inside its cube
+        central = np.all((offset >= 0.25) & (offset <= 0.75), axis=1)
+        if central.sum() >= 100:
+            spacing = _median_spacing(near, near[central], sample, rng)
+            if spacing < 0.5 * margin:
+                return float(max(voxel_m, 1.5 * spacing))
+    return float(max(voxel_m, 1.5 * _median_spacing(local, local, sample, rng)))
+
+
+def _median_spacing(points: NDArray, queries: NDArray, sample: int,
+                    rng: np.random.Generator) -> float:
+    """Median distance from up to `sample` of the queries to their nearest other point."""
+    pick = queries if len(queries) <= sample else queries[
+        rng.choice(len(queries), sample, replace=False)]
+    return float(np.median(cKDTree(points).query(pick, k=2, workers=-1)[0][:, 1]))
 
 
 def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = serial_map,
