@@ -104,30 +104,30 @@ class _Timer:
 
 
 def analysis_voxel_size(local: NDArray, voxel_m: float, sample: int = 20000,
-                        block_m: float = 1.0, n_blocks: int = 64) -> float:
+                        block_m: float = 1.0, n_blocks: int = 64,
+                        min_queries: int = 2000) -> float:
     """The requested voxel, or 1.5 x the cloud's point spacing where the cloud is sparser:
     a voxel smaller than the spacing between points only costs time.
 
-    The spacing is the median nearest-neighbour distance of sampled points. In a large cloud
-    they look up their neighbours among the points of `n_blocks` cubes of `block_m` around
-    random points, not in a tree of the whole cloud (its memory is what tiling bounds, and it
-    cost 1.5 to 4 x the time for the same spacing, BENCHMARKS.md section 2); only points in a
-    cube's central half are sampled, so a neighbour nearer than a quarter cube is never cut
-    off by a face. A cloud sparser than that takes the whole tree.
+    The spacing is the median nearest-neighbour distance of sampled points. In a large, dense
+    cloud they look up their neighbours among the points of `n_blocks` cubes of `block_m`
+    around random points, not in a tree of the whole cloud (its memory is what tiling bounds,
+    and it cost 1.5 to 4 x the time, BENCHMARKS.md section 2). Only points in a cube's central
+    half are sampled, so a neighbour nearer than a quarter cube is never cut off by a face;
+    a cloud too sparse for that (under `min_queries` such points, or a spacing over an eighth
+    of the cube) takes the whole tree.
     """
     rng = np.random.default_rng(0)
-    margin = 0.25 * block_m
     if len(local) > 10 * sample:
         ijk = np.floor((local - local.min(axis=0)) / block_m).astype(np.int64)
         dims = ijk.max(axis=0) + 1
         flat = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
-        chosen = np.isin(flat, flat[rng.choice(len(local), n_blocks, replace=False)])
-        near = local[chosen]
+        near = local[np.isin(flat, flat[rng.choice(len(local), n_blocks, replace=False)])]
         offset = (near - local.min(axis=0)) / block_m % 1.0  # position inside its cube
         central = np.all((offset >= 0.25) & (offset <= 0.75), axis=1)
-        if central.sum() >= 100:
+        if central.sum() >= min_queries:
             spacing = _median_spacing(near, near[central], sample, rng)
-            if spacing < 0.5 * margin:
+            if spacing < block_m / 8:
                 return float(max(voxel_m, 1.5 * spacing))
     return float(max(voxel_m, 1.5 * _median_spacing(local, local, sample, rng)))
 

@@ -1,0 +1,21 @@
+"""The analysis voxel follows the cloud's point spacing where the cloud is sparser than the
+requested voxel, for large clouds (sampled blocks) as for small ones (every point)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from aras.pipeline import analysis_voxel_size
+
+
+@pytest.mark.parametrize("density", [750.0, 30.0, 0.5])
+def test_voxel_is_one_and_a_half_spacings_of_a_sparse_cloud(density):
+    rng = np.random.default_rng(3)
+    n = 300_000  # large enough for the sampled-block estimate
+    xy = rng.uniform(0, np.sqrt(n / density), (n, 2))
+    xyz = np.c_[xy, 0.3 * xy[:, 1] + rng.normal(0, 0.003, n)]
+    spacing = np.median(cKDTree(xyz).query(xyz[::15], k=2)[0][:, 1])
+    assert analysis_voxel_size(xyz, 0.0) == pytest.approx(1.5 * spacing, rel=0.05)
+    assert analysis_voxel_size(xyz, 0.08) == pytest.approx(max(0.08, 1.5 * spacing), rel=0.05)
