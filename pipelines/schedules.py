@@ -14,8 +14,10 @@ a run of `survey_job` is requested when any of these holds, read from Dagster's 
 
 `nightly_recharacterise` (04:00 UTC) does the same for `characterisation_job` (persistence,
 roughness, blocks, report, exports) on the surveys whose joint sets are in the warehouse:
-`not processed` or `code` (a characterisation asset's version bumped). A survey that
-`survey_job` re-processed is characterised again by `characterisation_sensor` straight after.
+`not processed`, `code` (a characterisation asset's version bumped) or `upstream` (the joint
+sets are newer than the characterisation: a re-processed survey whose follow-up run failed).
+A survey that `survey_job` re-processed is characterised by `characterisation_sensor` straight
+after. Neither schedule requests a survey whose `survey_job` run is queued or running.
 """
 
 
@@ -25,8 +27,10 @@ from dagster import (
     AssetKey,
     AssetRecordsFilter,
     DagsterInstance,
+    DagsterRunStatus,
     DefaultScheduleStatus,
     RunRequest,
+    RunsFilter,
     ScheduleEvaluationContext,
     SkipReason,
     schedule,
@@ -50,8 +54,9 @@ def current_labeller_name(choice: str = "auto") -> str:
 
 def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
                       code_versions: dict[AssetKey, str | None], labeller: str | None,
-                      input_mtime: float) -> list[str]:
-    """Why `survey` should be re-processed (empty: it is up to date)."""
+                      input_mtime: float, upstream_time: float | None = None) -> list[str]:
+    """Why `survey` should be re-processed (empty: it is up to date). With `upstream_time`
+    (when the job's input was last materialised), also `upstream`: an asset older than it."""
     reasons: list[str] = []
     latest = {}
     for key in code_versions:
@@ -61,9 +66,14 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
             return ["not processed"]
         latest[key] = recs[0]
     changed = sorted(k.to_user_string() for k, v in code_versions.items()
-                     if v is not None and latest[k].asset_materialization.tags.get(CODE_VERSION_TAG) != v)
+                     if v is not None
+                     and (latest[k].asset_materialization.tags or {}).get(CODE_VERSION_TAG) != v)
     if changed:
         reasons.append("code: " + ", ".join(changed))
+    if upstream_time is not None:
+        older = sorted(k.to_user_string() for k, rec in latest.items() if rec.timestamp < upstream_time)
+        if older:
+            reasons.append("upstream: " + ", ".join(older))
     cloud = latest.get(AssetKey("survey_cloud"))
     if cloud is not None:
         run = instance.get_run_by_id(cloud.run_id)
@@ -82,26 +92,40 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
 def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
                       code_versions: dict[AssetKey, str | None], labeller: str | None,
                       tick: str, requires: AssetKey | None = None) -> list[RunRequest]:
-    """The run requests of one nightly tick, one per survey that needs re-processing; with
-    `requires`, only surveys for which that asset has been materialised."""
+    """The run requests of one nightly tick, one per survey that needs re-processing. A
+    survey whose `survey_job` run is queued or running is left to it. With `requires`, only
+    surveys for which that asset has been materialised, and also those whose assets are older
+    than its latest materialisation (a re-processed survey whose follow-up run failed)."""
     requests = []
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
-        if not survey_root.survey_dir(survey).is_dir():
+        if not survey_root.survey_dir(survey).is_dir() or _survey_job_in_flight(instance, survey):
             continue
-        if requires is not None and not instance.fetch_materializations(
-                AssetRecordsFilter(asset_key=requires, asset_partitions=[survey]), limit=1).records:
-            continue
+        upstream_time = None
+        if requires is not None:
+            recs = instance.fetch_materializations(
+                AssetRecordsFilter(asset_key=requires, asset_partitions=[survey]), limit=1).records
+            if not recs:
+                continue
+            upstream_time = recs[0].timestamp
         state = survey_state(survey_root, survey)
         if not state.ready:
             continue
         reasons = reprocess_reasons(instance, survey, state.fingerprint, code_versions, labeller,
-                                    state.newest_input_mtime)
+                                    state.newest_input_mtime, upstream_time)
         if reasons:
-            requests.append(RunRequest(
-                run_key=f"nightly:{tick}:{survey}", partition_key=survey,
-                tags={INPUTS_TAG: state.fingerprint, TRIGGER_TAG: "nightly",
-                      "aras/reasons": "; ".join(reasons)}))
+            tags = {TRIGGER_TAG: "nightly", "aras/reasons": "; ".join(reasons)}
+            if requires is None:  # a survey_job run: the inputs it was asked for
+                tags[INPUTS_TAG] = state.fingerprint
+            requests.append(RunRequest(run_key=f"nightly:{tick}:{survey}", partition_key=survey,
+                                       tags=tags))
     return requests
+
+
+def _survey_job_in_flight(instance: DagsterInstance, survey: str) -> bool:
+    return bool(instance.get_runs(filters=RunsFilter(
+        job_name=survey_job.name, tags={"dagster/partition": survey},
+        statuses=[DagsterRunStatus.QUEUED, DagsterRunStatus.NOT_STARTED,
+                  DagsterRunStatus.STARTING, DagsterRunStatus.STARTED]), limit=1))
 
 
 def job_code_versions(context: ScheduleEvaluationContext,

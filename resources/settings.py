@@ -37,15 +37,18 @@ class ExtractionSettings(_ExtractionBase):  # type: ignore[misc, valid-type]
 
 
 _CHAR_DEFAULTS = CharacteriseParams()
-assert not {f.name for f in fields(PersistenceParams)} & {f.name for f in fields(RoughnessParams)}, \
+_CHAR_PARTS = {"persistence": PersistenceParams, "roughness": RoughnessParams}
+_char_fields = {f.name: (part, f) for part, cls in _CHAR_PARTS.items() for f in fields(cls)}
+assert len(_char_fields) == sum(len(fields(c)) for c in _CHAR_PARTS.values()), \
     "persistence and roughness parameters share a name: one resource cannot hold both"
 _CharacterisationBase = create_model(  # type: ignore[call-overload]
     "_CharacterisationBase",
     __base__=ConfigurableResource,
-    **{f.name: (type(getattr(_CHAR_DEFAULTS.persistence, f.name)),
-                getattr(_CHAR_DEFAULTS.persistence, f.name)) for f in fields(PersistenceParams)},
-    **{f.name: (type(getattr(_CHAR_DEFAULTS.roughness, f.name)),
-                getattr(_CHAR_DEFAULTS.roughness, f.name)) for f in fields(RoughnessParams)},
+    **{name: (type(getattr(getattr(_CHAR_DEFAULTS, part), name)),
+              getattr(getattr(_CHAR_DEFAULTS, part), name))
+       for name, (part, _) in _char_fields.items()},
+    scan_azimuth_deg=(float | None, _CHAR_DEFAULTS.scan_azimuth_deg),  # None: the face's strike
+    scan_plunge_deg=(float, _CHAR_DEFAULTS.scan_plunge_deg),
 )
 
 
@@ -54,13 +57,8 @@ class CharacterisationSettings(_CharacterisationBase):  # type: ignore[misc, val
     scanline of the Terzaghi correction (see CharacteriseParams); as `aras characterise`'s
     options."""
 
-    scan_azimuth_deg: float | None = None  # None: along the face's strike
-    scan_plunge_deg: float = 0.0
-
     def params(self) -> CharacteriseParams:
-        return CharacteriseParams(
-            persistence=PersistenceParams(**{f.name: getattr(self, f.name)
-                                             for f in fields(PersistenceParams)}),
-            roughness=RoughnessParams(**{f.name: getattr(self, f.name)
-                                         for f in fields(RoughnessParams)}),
-            scan_azimuth_deg=self.scan_azimuth_deg, scan_plunge_deg=self.scan_plunge_deg)
+        parts = {part: cls(**{f.name: getattr(self, f.name) for f in fields(cls)})
+                 for part, cls in _CHAR_PARTS.items()}
+        return CharacteriseParams(**parts, scan_azimuth_deg=self.scan_azimuth_deg,
+                                  scan_plunge_deg=self.scan_plunge_deg)

@@ -26,9 +26,20 @@ def add_labeller_options(parser: argparse.ArgumentParser) -> None:
                         help="joint / non-joint labeller (default: pointnet when its weights "
                              "exist)")
     parser.add_argument("--weights", type=Path, default=None, help="PointNet weights file")
-    parser.add_argument("--device", default="cpu",
-                        help="where PointNet labels: cpu (default), cuda (cpu, with a warning, "
-                             "when no GPU works) or auto")
+    add_device_option(parser, "where PointNet labels")
+
+
+def device_choice(value: str) -> str:
+    """cpu, cuda, cuda:N or auto: checked when the command line is read, not deep in a run."""
+    if value in ("cpu", "cuda", "auto") or (value.startswith("cuda:") and value[5:].isdigit()):
+        return value
+    raise argparse.ArgumentTypeError(f"unknown device '{value}' (cpu, cuda, cuda:N or auto)")
+
+
+def add_device_option(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument("--device", type=device_choice, default="cpu",
+                        help=f"{what}: cpu (default), cuda (the CPU, with a warning, when no GPU "
+                             "works), cuda:N or auto")
 
 
 def labeller_from_args(args: argparse.Namespace):  # noqa: ANN201 - aras.labelling.Labeller

@@ -13,8 +13,8 @@ PHOTO_UNITS = {"reading photos": "img", "features": "img", "matched pairs": "pai
 
 
 class ProgressBar:
-    """One bar per stage, with its unit, done of total and time left; a stage whose total
-    grows as it goes (registered images) updates it."""
+    """One bar per stage, with its unit, done of total and time left (the total is taken
+    from every call, so a stage may revise it)."""
 
     def __init__(self, units: Mapping[str, str] = CLOUD_UNITS) -> None:
         self.units = units

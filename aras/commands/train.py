@@ -14,6 +14,8 @@ import json
 import sys
 from pathlib import Path
 
+from aras.commands.options import add_device_option
+
 HELP = "train the PointNet joint labeller (or fine-tune it on your own labelled cloud)"
 VAL_SEED_BASE = 900_000  # held-out generated scenes: never among the training seeds
 
@@ -47,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="random tilt about horizontal axes in augmentation (default 0)")
     p.add_argument("--time-budget-min", type=float, default=0.0,
                    help="stop after the epoch that passes this many minutes (0: no limit)")
-    p.add_argument("--device", default="cpu", help="cpu (default), cuda or auto")
+    add_device_option(p, "where it trains")
     p.add_argument("--threads", type=int, default=2, help="CPU threads for torch (default 2)")
     p.add_argument("--training-set", type=Path, default=None,
                    help="a saved training set (.npz) to use, or to write when it does not exist")

@@ -71,10 +71,10 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_s
     """`spacing_terzaghi` (apparent and corrected spacing along the scanline: the face's
     strike unless the resource names one) and `blocks` (Cai et al. volume and shape for each
     combination of three sets)."""
+    params = characterisation.params()
     terz, blocks = measure_block_size(joint_persistence.planes, joint_sets.sets, joint_sets.spacing,
                                       survey_cloud.xyz, survey_cloud.origin,
-                                      characterisation.scan_azimuth_deg,
-                                      characterisation.scan_plunge_deg)
+                                      params.scan_azimuth_deg, params.scan_plunge_deg)
     survey = context.partition_key
     warehouse.write("spacing_terzaghi", survey, terz)
     path = warehouse.write("blocks", survey, blocks)
@@ -83,8 +83,8 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_s
         **_table_meta(path, blocks),
         "block_volume_m3": float(principal["volume_m3"].iloc[0]) if len(principal) else float("nan"),
         "terzaghi": MetadataValue.md(terz.to_markdown(index=False)),
-        "scanline": MetadataValue.json({"azimuth_deg": characterisation.scan_azimuth_deg,
-                                        "plunge_deg": characterisation.scan_plunge_deg}),
+        "scanline": MetadataValue.json({"azimuth_deg": params.scan_azimuth_deg,
+                                        "plunge_deg": params.scan_plunge_deg}),
     })
     return {"terzaghi": terz, "blocks": blocks}
 
@@ -97,7 +97,7 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
     spacing densities) in the survey's files."""
     summary = isrm.isrm_summary(joint_sets.joints, joint_sets.sets, joint_sets.spacing,
                                 joint_persistence.sets, joint_roughness.sets, block_size["terzaghi"],
-                                block_size["blocks"], characterisation.sample_m)
+                                block_size["blocks"], characterisation.params().roughness.sample_m)
     survey = context.partition_key
     warehouse.write("isrm_sets", survey, summary.sets)
     warehouse.write("isrm_survey", survey, summary.survey)

@@ -17,7 +17,6 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
     survey = context.partition_key
     with user_errors():
         source = survey_root.cloud_path(survey)
-        meta: dict = {}
         if source.is_dir():  # photos only: structure from motion first
             from aras.photogrammetry.ingest import ingest_images
 

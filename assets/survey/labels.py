@@ -20,11 +20,12 @@ def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
     started = time.perf_counter()
     labeller = make_labeller(None if extraction.labeller == "auto" else extraction.labeller,
                              device=str(compute_device.torch_device()))
+    device = getattr(labeller, "device", None)  # the geometric labeller runs on no device
     result = label_voxels(labeller, analysis_voxels["grid"].centres, analysis_voxels["features"])
     counts = np.bincount(result.cls, minlength=5)
     context.add_output_metadata({
         "duration_s": round(time.perf_counter() - started, 3),
-        "labeller": result.labeller, "device": str(compute_device.torch_device()),
+        "labeller": result.labeller, "device": str(device) if device is not None else "none",
         "joint_fraction": float(result.is_joint.mean()),
         **{f"voxels_{CLASS_NAMES[c]}": int(n) for c, n in enumerate(counts)},
     })

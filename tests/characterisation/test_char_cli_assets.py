@@ -66,8 +66,12 @@ def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
         "survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
         "extraction": ExtractionSettings(labeller="geometric"), "tile_compute": TileCompute(),
         "compute_device": ComputeDevice(),
-        "characterisation": CharacterisationSettings(sample_m=0.05)})
+        "characterisation": CharacterisationSettings(sample_m=0.05, coplanar_angle_deg=4.0)})
     assert result.success
+    meta = {ev.materialization.asset_key.path[-1]: ev.materialization.metadata
+            for ev in result.get_asset_materialization_events()}
+    assert meta["joint_roughness"]["sample_m"].value == 0.05  # the resource's settings, used
+    assert meta["joint_persistence"]["params"].value["coplanar_angle_deg"] == 4.0
     for table in ("persistence", "persistence_sets", "roughness", "roughness_sets", "blocks",
                   "spacing_terzaghi", "isrm_sets", "isrm_survey"):
         assert (wh / table / "survey=2026-03-01" / "part-0.parquet").exists(), table

@@ -9,6 +9,7 @@ from datetime import UTC, datetime
 import pandas as pd
 from dagster import (
     AssetKey,
+    AssetMaterialization,
     DagsterEventType,
     DagsterRunStatus,
     RunsFilter,
@@ -70,3 +71,15 @@ def test_a_processed_survey_is_characterised_then_left_alone(processed):
         requests = nightly_recharacterise(context)
     assert not isinstance(requests, SkipReason)
     assert sorted(r.partition_key for r in requests) == sorted([A, BAD])
+
+    # an input materialised again after B's characterisation (whose follow-up run then
+    # failed): the characterisation is stale, and the plan says so. A runless report (as the
+    # UI's "Report materialization" makes; it has no tags) stands in for the re-run, on an
+    # asset of its own so the shared instance's joint graph stays as the other tests expect
+    processed.instance.report_runless_asset_event(
+        AssetMaterialization(asset_key="stale_probe", partition=B))
+    reqs = plan_reprocessing(processed.instance, SurveyRoot(root=str(processed.root)), code,
+                             None, "2026-12-14", requires=AssetKey("stale_probe"))
+    assert [r.partition_key for r in reqs] == [B]
+    assert reqs[0].tags["aras/reasons"].startswith("upstream: ")
+    assert "joint_persistence" in reqs[0].tags["aras/reasons"]

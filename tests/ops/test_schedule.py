@@ -53,3 +53,17 @@ def test_code_version_bump_requests_every_survey(processed):
 def test_new_model_version_requests_every_survey(processed):
     plan = _plan(processed, labeller="pointnet-slim-v9")
     assert plan == {s: f"model: {LABELLER} -> pointnet-slim-v9" for s in (A, B, BAD)}
+
+
+def test_a_materialisation_reported_by_hand_counts_as_unknown_code():
+    """The UI's "Report materialization" records an asset with no tags: the plan must read it
+    as an unknown code version (re-process), not stop the nightly tick."""
+    from dagster import AssetMaterialization, DagsterInstance
+
+    from pipelines.schedules import reprocess_reasons
+
+    with DagsterInstance.ephemeral() as instance:
+        instance.report_runless_asset_event(AssetMaterialization(asset_key="joint_sets",
+                                                                 partition="s1"))
+        reasons = reprocess_reasons(instance, "s1", "fp", {AssetKey("joint_sets"): "1"}, None, 0.0)
+    assert reasons == ["code: joint_sets"]

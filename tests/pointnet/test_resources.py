@@ -51,3 +51,15 @@ def test_pointnet_asked_for_cuda_without_one_labels_on_the_cpu(monkeypatch, smal
     assert asked_cuda.device == torch.device("cpu")
     np.testing.assert_array_equal(asked_cuda(grid.centres, feats).cls,
                                   make_labeller("pointnet")(grid.centres, feats).cls)
+    with pytest.raises(ValueError, match="unknown device 'bogus'"):  # the choice reaches torch
+        make_labeller("pointnet", device="bogus")
+
+
+def test_cli_refuses_an_unknown_device_before_doing_anything(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", "missing.laz", "--out",
+                           str(tmp_path / "out"), "--device", "gpu"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "unknown device 'gpu'" in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()
