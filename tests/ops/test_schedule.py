@@ -67,3 +67,26 @@ def test_a_materialisation_reported_by_hand_counts_as_unknown_code():
                                                                  partition="s1"))
         reasons = reprocess_reasons(instance, "s1", "fp", {AssetKey("joint_sets"): "1"}, None, 0.0)
     assert reasons == ["code: joint_sets"]
+
+
+def test_a_survey_whose_run_is_in_flight_is_left_to_it(tmp_path, small_scene_dir):
+    """A survey the sensor launched at 01:59 is not requested again by the 02:00 tick."""
+    import shutil
+
+    from dagster import DagsterInstance, DagsterRunStatus
+    from dagster._core.storage.dagster_run import DagsterRun
+
+    from assets.survey.common import survey_partitions
+    from pipelines.sensors import MARKER
+
+    (tmp_path / "s1").mkdir()
+    shutil.copy(small_scene_dir / "cloud.laz", tmp_path / "s1" / "cloud.laz")
+    (tmp_path / "s1" / MARKER).touch()
+    root = SurveyRoot(root=str(tmp_path))
+    with DagsterInstance.ephemeral() as instance:
+        instance.add_dynamic_partitions(survey_partitions.name, ["s1"])
+        code = {AssetKey("sets"): "1"}
+        assert [r.partition_key for r in plan_reprocessing(instance, root, code, None, "t")] == ["s1"]
+        instance.add_run(DagsterRun(job_name="survey_job", tags={"dagster/partition": "s1"},
+                                    status=DagsterRunStatus.STARTED))
+        assert plan_reprocessing(instance, root, code, None, "t") == []
