@@ -83,3 +83,14 @@ def test_a_processed_survey_is_characterised_then_left_alone(processed):
     assert [r.partition_key for r in reqs] == [B]
     assert reqs[0].tags["aras/reasons"].startswith("upstream: ")
     assert "joint_persistence" in reqs[0].tags["aras/reasons"]
+
+
+def test_a_run_without_a_survey_partition_requests_nothing(processed):
+    run = processed.instance.get_runs(filters=RunsFilter(
+        tags={"dagster/partition": A}, statuses=[DagsterRunStatus.SUCCESS]), limit=1)[0]
+    event = processed.instance.all_logs(run.run_id, of_type=DagsterEventType.RUN_SUCCESS)[0]
+    unpartitioned = run.with_tags({k: v for k, v in run.tags.items() if k != "dagster/partition"})
+    with build_run_status_sensor_context(
+            sensor_name="characterisation_sensor", dagster_event=event.dagster_event,
+            dagster_instance=processed.instance, dagster_run=unpartitioned) as context:
+        assert isinstance(characterisation_sensor(context), SkipReason)
