@@ -6,7 +6,7 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 
@@ -42,3 +42,17 @@ def atomic_dir(target: str | Path) -> Iterator[Path]:
             os.replace(item, target / item.name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def refuse_overwriting(source: str | Path | None, out_dir: str | Path, names: Iterable[str]) -> None:
+    """An output written into `out_dir` must not replace the input it was made from (`aras
+    extract DIR/labelled.laz --out DIR` would): raise before any work is done."""
+    from aras.errors import InputError
+
+    if source is None:
+        return
+    source = Path(source).resolve()
+    for name in names:
+        if (Path(out_dir) / name).resolve() == source:
+            raise InputError(source, f"the output {name} in {out_dir} would overwrite this "
+                                     "input; choose another --out folder")

@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 from numpy.typing import NDArray
 
-from aras.atomic import atomic_dir
+from aras.atomic import atomic_dir, refuse_overwriting
 from aras.blocks import block_size
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary, isrm_summary, write_report
@@ -21,6 +21,7 @@ from aras.persistence import Persistence, PersistenceParams, measure_persistence
 from aras.pipeline import ExtractionResult
 from aras.roughness import Roughness, RoughnessParams, measure_roughness
 
+EXPORT_CLOUD = "cloudcompare.las"
 TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets", "spacing_terzaghi",
           "blocks", "isrm_sets", "isrm_survey")
 
@@ -90,8 +91,8 @@ def write_exports(out: Path, char: Characterisation, xyz: NDArray, point_class: 
     if "georeferenced" not in joints or joints["georeferenced"].all():
         files["dips_planes.csv"] = write_dips_csv(out / "dips_planes.csv", joints, planes)
         files["dips_sets.csv"] = write_dips_sets_csv(out / "dips_sets.csv", sets)
-    files["cloudcompare.las"] = write_cloudcompare_las(out / "cloudcompare.las", xyz, point_class,
-                                                       point_joint, point_set, joints, rgb, crs_wkt)
+    files[EXPORT_CLOUD] = write_cloudcompare_las(out / EXPORT_CLOUD, xyz, point_class,
+                                                 point_joint, point_set, joints, rgb, crs_wkt)
     files["joint_outlines.gpkg"] = write_outlines_gpkg(out / "joint_outlines.gpkg",
                                                        char.persistence.outlines, planes, crs_wkt)
     return files
@@ -106,6 +107,7 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
     from aras.outputs import write_parquet
 
     out_dir = Path(out_dir)
+    refuse_overwriting(cloud.source, out_dir, [EXPORT_CLOUD])
     meta = {"aras.characterise": str(char.params), "aras.source": str(cloud.source or "")}
     with atomic_dir(out_dir) as tmp:
         for name, df in char.tables().items():

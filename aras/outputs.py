@@ -9,13 +9,14 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from aras.atomic import atomic_dir, atomic_path
+from aras.atomic import atomic_dir, atomic_path, refuse_overwriting
 from aras.io import PointCloud
 from aras.lasout import write_las
 from aras.pipeline import ExtractionResult
 from aras.stereonet import save_stereonet
 
 TABLES = ("sets", "joints", "spacing")
+LABELLED_CLOUD = "labelled.laz"
 
 
 def write_parquet(df: pd.DataFrame, path: str | Path, metadata: dict[str, str] | None = None) -> Path:
@@ -46,12 +47,13 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
                      *, labelled_cloud: bool = True) -> dict[str, Path]:
     """Write every output into `out_dir` through a temporary folder, then move them in."""
     out_dir = Path(out_dir)
+    refuse_overwriting(cloud.source, out_dir, [LABELLED_CLOUD])
     meta = {"aras.labeller": result.labeller, "aras.source": str(cloud.source or "")}
     with atomic_dir(out_dir) as tmp:
         for name in TABLES:
             write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
         if labelled_cloud:
-            write_labelled_cloud(result, cloud, tmp / "labelled.laz")
+            write_labelled_cloud(result, cloud, tmp / LABELLED_CLOUD)
         stereonet_for(result, tmp / "stereonet.png",
                       f"{Path(cloud.source).name if cloud.source else ''}: "
                       f"{len(result.joints)} joints, {len(result.sets)} sets")

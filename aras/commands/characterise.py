@@ -7,7 +7,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from aras.characterise import CharacteriseParams, characterise, format_summary, write_characterisation
+from aras.atomic import refuse_overwriting
+from aras.characterise import (
+    EXPORT_CLOUD,
+    CharacteriseParams,
+    characterise,
+    format_summary,
+    write_characterisation,
+)
 from aras.commands.options import (
     add_extract_options,
     add_labeller_options,
@@ -72,6 +79,7 @@ def params_from_args(args: argparse.Namespace) -> CharacteriseParams:
 def run(args: argparse.Namespace) -> int:
     char_params = params_from_args(args)
     params = extract_params(args)
+    refuse_overwriting(args.cloud, args.out, [EXPORT_CLOUD])  # before the work, not after
     cloud = read_cloud(args.cloud)
     labeller = labeller_from_args(args)
     with progress_bar(args.quiet) as bar:

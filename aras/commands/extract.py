@@ -9,6 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from aras.atomic import refuse_overwriting
 from aras.commands.options import (
     add_extract_options,
     add_labeller_options,
@@ -17,7 +18,7 @@ from aras.commands.options import (
 )
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 from aras.io import read_cloud
-from aras.outputs import format_set_table, write_extraction
+from aras.outputs import LABELLED_CLOUD, format_set_table, write_extraction
 from aras.pipeline import ExtractParams, extract_joints
 
 HELP = "find joints, joint sets and spacing in a point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV)"
@@ -48,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
                 if (Path(tmp) / name).exists():
                     shutil.move(Path(tmp) / name, args.out / name)
             return status
+    refuse_overwriting(args.cloud, args.out, [LABELLED_CLOUD])  # before the work, not after
     return _extract_and_write(args, params, read_cloud(args.cloud))
 
 
