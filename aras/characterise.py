@@ -17,6 +17,7 @@ from aras.atomic import atomic_dir, refuse_overwriting
 from aras.blocks import block_size
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary, isrm_summary, write_report
+from aras.orientation import dip_text
 from aras.persistence import Persistence, PersistenceParams, measure_persistence
 from aras.pipeline import ExtractionResult
 from aras.roughness import Roughness, RoughnessParams, measure_roughness
@@ -138,7 +139,7 @@ def format_summary(char: Characterisation) -> str:
              "| set | dip/dip dir | spacing FP m | Terzaghi m | class | trace m | persistence | JRC |",
              "|---|---|---|---|---|---|---|---|"]
     for r in char.summary.sets.itertuples():
-        lines.append(f"| {r.set_id} | {r.dip_deg:4.1f}/{r.dip_direction_deg:05.1f} | "
+        lines.append(f"| {r.set_id} | {dip_text(r.dip_deg, r.dip_direction_deg)} | "
                      f"{r.spacing_fp_mean_m:.2f} | {r.spacing_terzaghi_m:.2f} | {r.spacing_class} | "
                      f"{r.trace_length_median_m:.2f} | {r.persistence_class} | {r.jrc_median:.1f} |")
     return "\n".join(lines)

@@ -47,6 +47,13 @@ def dip_and_direction(normals: ArrayLike) -> tuple[FloatArray, FloatArray]:
     return dip, direction
 
 
+def dip_text(dip_deg: float, dip_direction_deg: float) -> str:
+    """Dip / dip direction as a geologist writes it (72.0/135.5); `---` for a dip direction
+    the cloud cannot give (not georeferenced: no north)."""
+    dd = f"{dip_direction_deg:05.1f}" if np.isfinite(dip_direction_deg) else "---"
+    return f"{dip_deg:4.1f}/{dd}"
+
+
 def normal_from_dip(dip_deg: ArrayLike, dip_direction_deg: ArrayLike) -> FloatArray:
     """Upward unit normal of the plane with this dip / dip direction."""
     dip = np.radians(np.asarray(dip_deg, dtype=np.float64))

@@ -12,6 +12,7 @@ import pyarrow.parquet as pq
 from aras.atomic import atomic_dir, atomic_path, refuse_overwriting
 from aras.io import PointCloud
 from aras.lasout import write_las
+from aras.orientation import dip_text
 from aras.pipeline import ExtractionResult
 from aras.stereonet import save_stereonet
 
@@ -70,6 +71,6 @@ def format_set_table(sets: pd.DataFrame, spacing: pd.DataFrame) -> str:
     for r in sets.itertuples():
         fpv = fp.get(r.set_id, np.nan) if len(spacing) else np.nan
         npv = np_.get(r.set_id, np.nan) if len(spacing) else np.nan
-        lines.append(f"| {r.set_id} | {r.dip_deg:4.1f}/{r.dip_direction_deg:05.1f} | {r.n_joints} | "
+        lines.append(f"| {r.set_id} | {dip_text(r.dip_deg, r.dip_direction_deg)} | {r.n_joints} | "
                      f"{r.n_points} | {r.fisher_k:.0f} | {r.alpha95_deg:.1f} | {fpv:.2f} | {npv:.2f} |")
     return "\n".join(lines)

@@ -127,6 +127,7 @@ def test_a_cloud_aras_ingest_marked_unreferenced_stays_so_in_aras_extract(tmp_pa
                            str(out), "--quiet", "--labeller", "geometric"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+    assert "not georeferenced" in proc.stderr and "/---" in proc.stdout  # said, not "nan"
     sets = pd.read_parquet(out / "sets.parquet")
     assert len(sets) >= 3 and sets["dip_direction_deg"].isna().all()
     assert sets["dip_deg"].notna().all() and not sets["georeferenced"].any()

@@ -20,6 +20,7 @@ from aras.commands.options import (
     add_labeller_options,
     extract_params,
     labeller_from_args,
+    warn_if_unreferenced,
 )
 from aras.commands.progress import progress_bar
 from aras.errors import ArasError
@@ -81,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     params = extract_params(args)
     refuse_overwriting(args.cloud, args.out, [EXPORT_CLOUD])  # before the work, not after
     cloud = read_cloud(args.cloud)
+    warn_if_unreferenced(cloud)
     labeller = labeller_from_args(args)
     with progress_bar(args.quiet) as bar:
         result = extract_joints(cloud, params, labeller, progress=bar)

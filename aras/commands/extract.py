@@ -15,6 +15,7 @@ from aras.commands.options import (
     add_labeller_options,
     extract_params,
     labeller_from_args,
+    warn_if_unreferenced,
 )
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 from aras.io import read_cloud
@@ -55,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud) -> int:
     labeller = labeller_from_args(args)
+    warn_if_unreferenced(cloud)
     with progress_bar(args.quiet) as bar:
         result = extract_joints(cloud, params, labeller, progress=bar)
     written = write_extraction(result, cloud, args.out, labelled_cloud=not args.no_labelled_cloud)
@@ -74,8 +76,5 @@ def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, quiet: bool):
     quiet_colmap()
     target = out / "cloud.laz"
     with progress_bar(quiet, PHOTO_UNITS) as bar:
-        meta = ingest_images(images, target, gcp=gcp, progress=bar)
-    if not meta.get("georeferenced", True):
-        print("warning: the photos carry no GPS; the cloud is in an arbitrary frame and its "
-              "dip directions are not referenced to north", file=sys.stderr)
+        ingest_images(images, target, gcp=gcp, progress=bar)
     return read_cloud(target)  # not georeferenced when the JSON beside it says so

@@ -50,3 +50,12 @@ def labeller_from_args(args: argparse.Namespace):  # noqa: ANN201 - aras.labelli
 
 def extract_params(args: argparse.Namespace) -> ExtractParams:
     return ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
+
+
+def warn_if_unreferenced(cloud) -> None:  # noqa: ANN001 - aras.io.PointCloud
+    """Say it on the terminal too: the tables' blank dip directions are easy to miss."""
+    import sys
+
+    if not cloud.georeferenced:
+        print(f"warning: {cloud.source} is not georeferenced (an arbitrary frame, no north): "
+              "dip directions are left blank", file=sys.stderr)
