@@ -28,6 +28,7 @@ MIN_POINTS = 5_000  # fewer cannot show a joint set on a face of a few metres
 JOINT_FRACTION_RANGE = (0.02, 0.95)  # of analysis voxels; outside: labeller or input broken
 MIN_JOINTS_PER_SET = 3  # a set is a family of planes; fewer is a coincidence, not a set
 
+GEOREFERENCED = "georeferenced"  # added, False, to the sets and joints of a cloud without north
 # The Parquet schemas of README.md ("aras extract" table): column -> numpy dtype kind.
 SCHEMAS: dict[str, dict[str, str]] = {
     "sets": {"set_id": "i", "dip_deg": "f", "dip_direction_deg": "f", "normal_x": "f",
@@ -73,22 +74,30 @@ def check_sets_backed(df: pd.DataFrame) -> AssetCheckResult:
 
 
 def check_orientations(df: pd.DataFrame) -> AssetCheckResult:
+    """Unit normals, dips in 0..90 and dip directions in 0..360; a table marked not
+    georeferenced has no dip directions by design (`aras.pipeline.mark_not_georeferenced`)."""
     n = df[["normal_x", "normal_y", "normal_z"]].to_numpy(dtype=float)
     dip, ddir = df["dip_deg"].to_numpy(dtype=float), df["dip_direction_deg"].to_numpy(dtype=float)
-    bad = ~(np.isfinite(n).all(axis=1) & np.isfinite(dip) & np.isfinite(ddir)
+    no_north = ~df[GEOREFERENCED].to_numpy(dtype=bool) if GEOREFERENCED in df else False
+    ddir_ok = (np.isfinite(ddir) & (ddir >= 0) & (ddir < 360)) | (no_north & np.isnan(ddir))
+    bad = ~(np.isfinite(n).all(axis=1) & np.isfinite(dip)
             & (np.abs(np.linalg.norm(n, axis=1) - 1.0) < 1e-6)
-            & (dip >= 0) & (dip <= 90) & (ddir >= 0) & (ddir < 360))
+            & (dip >= 0) & (dip <= 90) & ddir_ok)
     return _result(not bad.any(), f"{int(bad.sum())} of {len(df)} joints with a non-finite or "
                                   "out-of-range orientation", n_bad=int(bad.sum()), n_joints=len(df))
 
 
 def check_schema(table: str, df: pd.DataFrame) -> AssetCheckResult:
-    want = SCHEMAS[table]
+    """Columns, types and order of README.md; the `georeferenced` column of a cloud without
+    north (README.md) may follow them."""
+    want = dict(SCHEMAS[table])
+    if GEOREFERENCED in df and table in ("sets", "joints"):
+        want[GEOREFERENCED] = "b"
     got = {c: df[c].dtype.kind for c in df.columns}
     problems = [f"missing {c}" for c in want if c not in got]
     problems += [f"unexpected {c}" for c in got if c not in want]
-    problems += [f"{c} is {df[c].dtype} (want {'integer' if k == 'i' else 'float' if k == 'f' else 'text'})"
-                 for c, k in want.items()
+    kinds = {"i": "integer", "f": "float", "O": "text", "b": "boolean"}
+    problems += [f"{c} is {df[c].dtype} (want {kinds[k]})" for c, k in want.items()
                  if c in got and got[c] != k and not (k == "O" and got[c] in "OUT")]
     if not problems and list(df.columns) != list(want):
         problems.append("column order differs from README.md")

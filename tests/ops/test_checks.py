@@ -46,3 +46,14 @@ def test_schema_and_orientation_checks_catch_corrupt_tables(processed):
     bad.loc[0, "normal_x"] = np.nan
     bad.loc[1, "dip_direction_deg"] = 360.5
     assert check_orientations(bad).metadata["n_bad"].value == 2
+
+
+def test_a_survey_without_north_passes_the_checks_its_blank_dip_directions_would_fail(processed):
+    """A cloud reconstructed without GPS has no dip directions by design and says so in a
+    `georeferenced` column; a table that claims north and lacks them still fails."""
+    joints = pd.read_parquet(processed.warehouse / "joints" / f"survey={A}")
+    no_north = joints.assign(dip_direction_deg=np.nan, georeferenced=False)
+    assert check_schema("joints", no_north).passed
+    assert check_orientations(no_north).passed
+    assert not check_orientations(joints.assign(dip_direction_deg=np.nan)).passed
+    assert not check_schema("joints", joints.assign(georeferenced=1.0)).passed
