@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from numpy.typing import NDArray
 
 from aras.atomic import atomic_dir, atomic_path, refuse_overwriting
 from aras.io import PointCloud
@@ -30,17 +31,23 @@ def write_parquet(df: pd.DataFrame, path: str | Path, metadata: dict[str, str] |
     return Path(path)
 
 
-def stereonet_for(result: ExtractionResult, path: str | Path, title: str = "") -> Path:
-    j, s = result.joints, result.sets
-    return save_stereonet(path, j[["normal_x", "normal_y", "normal_z"]].to_numpy(),
-                          j["set_id"].to_numpy(), s[["normal_x", "normal_y", "normal_z"]].to_numpy(),
-                          j["n_points"].to_numpy(dtype=float), title)
+def stereonet_for(joints: pd.DataFrame, sets: pd.DataFrame, path: str | Path,
+                  title: str = "") -> Path:
+    """The stereonet of a joints and sets table; a cloud without north says so in the title,
+    since its poles' azimuths are measured from an arbitrary axis."""
+    if "georeferenced" in joints and not joints["georeferenced"].all():
+        title = f"{title} (NOT georeferenced: north arbitrary)".strip()
+    return save_stereonet(path, joints[["normal_x", "normal_y", "normal_z"]].to_numpy(),
+                          joints["set_id"].to_numpy(), sets[["normal_x", "normal_y", "normal_z"]].to_numpy(),
+                          joints["n_points"].to_numpy(dtype=float), title)
 
 
-def write_labelled_cloud(result: ExtractionResult, cloud: PointCloud, path: str | Path) -> Path:
+def write_labelled_cloud(path: str | Path, cloud: PointCloud, point_class: NDArray,
+                         point_joint: NDArray, point_set: NDArray) -> Path:
     """The input's points in the input's order, with class and joint / set ids."""
-    return write_las(path, cloud.xyz, rgb=cloud.rgb, classification=result.point_class,
-                     extra={"joint_id": result.point_joint_id, "set_id": result.point_set_id},
+    return write_las(path, cloud.xyz, rgb=cloud.rgb, classification=point_class,
+                     extra={"joint_id": np.asarray(point_joint, dtype=np.int32),
+                            "set_id": np.asarray(point_set, dtype=np.int32)},
                      crs_wkt=cloud.crs_wkt)
 
 
@@ -54,8 +61,9 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
         for name in TABLES:
             write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
         if labelled_cloud:
-            write_labelled_cloud(result, cloud, tmp / LABELLED_CLOUD)
-        stereonet_for(result, tmp / "stereonet.png",
+            write_labelled_cloud(tmp / LABELLED_CLOUD, cloud, result.point_class,
+                                 result.point_joint_id, result.point_set_id)
+        stereonet_for(result.joints, result.sets, tmp / "stereonet.png",
                       f"{Path(cloud.source).name if cloud.source else ''}: "
                       f"{len(result.joints)} joints, {len(result.sets)} sets")
         names = sorted(p.name for p in tmp.iterdir())

@@ -83,7 +83,7 @@ def draw_stereonet(ax, joint_normals: NDArray, joint_sets: NDArray, set_normals:
         ax.plot(gc[:, 0], gc[:, 1], color=plt.get_cmap("tab10")(s % 10), lw=1.5)
     if len(joint_normals):
         ax.legend(loc="lower left", fontsize=7, bbox_to_anchor=(-0.1, -0.1))
-    ax.set_title(title, fontsize=9)
+    ax.set_title(title, fontsize=9, pad=22)  # clear of the N label
 
 
 def save_stereonet(path: str | Path, joint_normals: NDArray, joint_sets: NDArray,

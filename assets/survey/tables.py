@@ -4,15 +4,12 @@
 import base64
 import time
 
-import numpy as np
 from dagster import AssetExecutionContext, MaterializeResult, MetadataValue, asset
 
 from aras.io import PointCloud
 from aras.labelling import LabelResult
-from aras.lasout import write_las
-from aras.outputs import format_set_table
+from aras.outputs import LABELLED_CLOUD, format_set_table, stereonet_for, write_labelled_cloud
 from aras.pipeline import JointPlanes, JointSets
-from aras.stereonet import save_stereonet
 from assets.survey.common import survey_partitions
 from resources.survey import Warehouse
 
@@ -61,18 +58,14 @@ def survey_files(context: AssetExecutionContext, survey_cloud: PointCloud, joint
     """labelled.laz (class, joint_id, set_id per input point) and stereonet.png."""
     started = time.perf_counter()
     out = warehouse.files_dir(context.partition_key)
-    write_las(out / "labelled.laz", survey_cloud.xyz, rgb=survey_cloud.rgb,
-              classification=joint_planes.point_class,
-              extra={"joint_id": joint_planes.point_joint.astype(np.int32),
-                     "set_id": joint_sets.point_set}, crs_wkt=survey_cloud.crs_wkt)
-    j, s = joint_sets.joints, joint_sets.sets
-    png = save_stereonet(out / "stereonet.png", j[["normal_x", "normal_y", "normal_z"]].to_numpy(),
-                         j["set_id"].to_numpy(), s[["normal_x", "normal_y", "normal_z"]].to_numpy(),
-                         j["n_points"].to_numpy(dtype=float), f"survey {context.partition_key}")
+    write_labelled_cloud(out / LABELLED_CLOUD, survey_cloud, joint_planes.point_class,
+                         joint_planes.point_joint, joint_sets.point_set)
+    png = stereonet_for(joint_sets.joints, joint_sets.sets, out / "stereonet.png",
+                        f"survey {context.partition_key}")
     encoded = base64.b64encode(png.read_bytes()).decode()
     return MaterializeResult(metadata={
         "duration_s": round(time.perf_counter() - started, 3),
-        "labelled_cloud": MetadataValue.path(str(out / "labelled.laz")),
+        "labelled_cloud": MetadataValue.path(str(out / LABELLED_CLOUD)),
         "stereonet": MetadataValue.md(f"![stereonet](data:image/png;base64,{encoded})"),
         "n_points": len(survey_cloud),
     })
