@@ -19,7 +19,7 @@ from aras.io import PointCloud
 from aras.isrm import IsrmSummary, isrm_summary, write_report
 from aras.orientation import dip_text
 from aras.persistence import Persistence, PersistenceParams, measure_persistence
-from aras.pipeline import ExtractionResult
+from aras.pipeline import ExtractionResult, has_north
 from aras.roughness import Roughness, RoughnessParams, measure_roughness
 
 EXPORT_CLOUD = "cloudcompare.las"
@@ -89,7 +89,7 @@ def write_exports(out: Path, char: Characterisation, xyz: NDArray, point_class: 
 
     planes = char.persistence.planes
     files = {}
-    if "georeferenced" not in joints or joints["georeferenced"].all():
+    if has_north(joints):
         files["dips_planes.csv"] = write_dips_csv(out / "dips_planes.csv", joints, planes)
         files["dips_sets.csv"] = write_dips_sets_csv(out / "dips_sets.csv", sets)
     files[EXPORT_CLOUD] = write_cloudcompare_las(out / EXPORT_CLOUD, xyz, point_class,

@@ -14,7 +14,7 @@ from aras.atomic import atomic_dir, atomic_path, refuse_overwriting
 from aras.io import PointCloud
 from aras.lasout import write_las
 from aras.orientation import dip_text
-from aras.pipeline import ExtractionResult
+from aras.pipeline import ExtractionResult, has_north
 from aras.stereonet import save_stereonet
 
 TABLES = ("sets", "joints", "spacing")
@@ -35,7 +35,7 @@ def stereonet_for(joints: pd.DataFrame, sets: pd.DataFrame, path: str | Path,
                   title: str = "") -> Path:
     """The stereonet of a joints and sets table; a cloud without north says so in the title,
     since its poles' azimuths are measured from an arbitrary axis."""
-    if "georeferenced" in joints and not joints["georeferenced"].all():
+    if not has_north(joints):
         title = f"{title} (NOT georeferenced: north arbitrary)".strip()
     return save_stereonet(path, joints[["normal_x", "normal_y", "normal_z"]].to_numpy(),
                           joints["set_id"].to_numpy(), sets[["normal_x", "normal_y", "normal_z"]].to_numpy(),

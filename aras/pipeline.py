@@ -605,6 +605,14 @@ def _to_input_frame_sets(sets: pd.DataFrame) -> pd.DataFrame:
     })[SET_COLUMNS]
 
 
+GEOREFERENCED = "georeferenced"  # the column a table without north carries, False
+
+
+def has_north(table: pd.DataFrame) -> bool:
+    """Whether the table's dip directions are measured from north (see mark_not_georeferenced)."""
+    return GEOREFERENCED not in table or bool(table[GEOREFERENCED].all())
+
+
 def mark_not_georeferenced(*tables: pd.DataFrame) -> None:
     """A cloud in an arbitrary frame has no north: blank every dip direction.
 
@@ -613,4 +621,4 @@ def mark_not_georeferenced(*tables: pd.DataFrame) -> None:
     """
     for table in tables:
         table["dip_direction_deg"] = np.nan
-        table["georeferenced"] = False
+        table[GEOREFERENCED] = False

@@ -18,6 +18,7 @@ from dagster import (
 
 from aras.io import PointCloud
 from aras.labelling import LabelResult
+from aras.pipeline import GEOREFERENCED
 from assets.survey.common import survey_partitions
 from assets.survey.ingest import survey_cloud
 from assets.survey.labels import point_labels
@@ -28,7 +29,6 @@ MIN_POINTS = 5_000  # fewer cannot show a joint set on a face of a few metres
 JOINT_FRACTION_RANGE = (0.02, 0.95)  # of analysis voxels; outside: labeller or input broken
 MIN_JOINTS_PER_SET = 3  # a set is a family of planes; fewer is a coincidence, not a set
 
-GEOREFERENCED = "georeferenced"  # added, False, to the sets and joints of a cloud without north
 # The Parquet schemas of README.md ("aras extract" table): column -> numpy dtype kind.
 SCHEMAS: dict[str, dict[str, str]] = {
     "sets": {"set_id": "i", "dip_deg": "f", "dip_direction_deg": "f", "normal_x": "f",
