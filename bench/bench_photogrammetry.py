@@ -77,8 +77,11 @@ def main() -> None:
         "dense_points": meta["dense"]["n_points"], "density_pts_per_cm2": meta["density_pts_per_cm2"],
         "dense_method": meta["dense"]["method"], "sets_found": int(len(result.sets)),
         "set_errors": set_err,
-        "max_set_error_deg": max((e["error_deg"] for e in set_err), default=None),
-        "baseline_generator_cloud_set_errors_deg": [round(e["error_deg"], 2) for e in baseline],
+        "max_set_error_deg": max((e["error_deg"] for e in set_err if e["error_deg"] is not None),
+                                 default=None),
+        "truth_sets_missed": sum(e["error_deg"] is None for e in set_err),
+        "baseline_generator_cloud_set_errors_deg": [
+            None if e["error_deg"] is None else round(e["error_deg"], 2) for e in baseline],
         "timings_s": {"render": t_render, **meta["timings_s"], "extract_joints": t_extract},
     }
     print(json.dumps(summary, indent=1))
@@ -86,21 +89,29 @@ def main() -> None:
 
 
 def _set_errors(result, truth: dict) -> list[dict]:
-    """Each exposed truth set against its nearest found set (axial angle of the normals)."""
+    """Each exposed truth set against the found set matched to it one to one
+    (`aras.compare.match_sets`, within 15 deg, as the evaluation scorer matches); a truth set
+    left unmatched is reported missing (error None)."""
+    import pandas as pd
+
+    from aras.compare import match_sets
     from aras.orientation import axial_angle_deg
 
-    found = result.sets[["normal_x", "normal_y", "normal_z"]].to_numpy()
+    exposed = [s for s in truth["sets"] if s["n_exposed_joints"] >= 3]
+    n = np.array([s["normal"] for s in exposed]).reshape(-1, 3)
+    truth_table = pd.DataFrame({"normal_x": n[:, 0], "normal_y": n[:, 1], "normal_z": n[:, 2]})
+    found = result.sets
+    pairs = dict((t, f) for f, t in match_sets(found, truth_table)) if len(found) else {}
     set_err = []
-    for s in truth["sets"]:
-        if s["n_exposed_joints"] < 3:
-            continue
-        ang = axial_angle_deg(found, np.asarray(s["normal"])) if len(found) else np.array([np.inf])
-        k = int(np.argmin(ang))
-        set_err.append({"truth_dip": s["dip"], "truth_dd": s["dip_direction"],
-                        "found_dip": float(result.sets["dip_deg"].iloc[k]) if len(found) else None,
-                        "found_dd": float(result.sets["dip_direction_deg"].iloc[k])
-                        if len(found) else None,
-                        "error_deg": float(ang[k])})
+    for t, s in enumerate(exposed):
+        row = {"truth_dip": s["dip"], "truth_dd": s["dip_direction"], "found_dip": None,
+               "found_dd": None, "error_deg": None}
+        if t in pairs:
+            f = found.iloc[pairs[t]]
+            row.update(found_dip=float(f["dip_deg"]), found_dd=float(f["dip_direction_deg"]),
+                       error_deg=float(axial_angle_deg(
+                           f[["normal_x", "normal_y", "normal_z"]].to_numpy(float), n[t])))
+        set_err.append(row)
     return set_err
 
 
