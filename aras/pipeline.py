@@ -119,11 +119,12 @@ def analysis_voxel_size(local: NDArray, voxel_m: float, sample: int = 20000,
     """
     rng = np.random.default_rng(0)
     if len(local) > 10 * sample:
-        ijk = np.floor((local - local.min(axis=0)) / block_m).astype(np.int64)
+        lo = local.min(axis=0)
+        ijk = np.floor((local - lo) / block_m).astype(np.int64)
         dims = ijk.max(axis=0) + 1
         flat = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
         near = local[np.isin(flat, flat[rng.choice(len(local), n_blocks, replace=False)])]
-        offset = (near - local.min(axis=0)) / block_m % 1.0  # position inside its cube
+        offset = (near - lo) / block_m % 1.0  # position inside its cube
         central = np.all((offset >= 0.25) & (offset <= 0.75), axis=1)
         if central.sum() >= min_queries:
             spacing = _median_spacing(near, near[central], sample, rng)

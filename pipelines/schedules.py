@@ -38,7 +38,7 @@ from dagster import (
 
 from assets.survey.common import survey_partitions
 from pipelines.jobs import characterisation_job, survey_job
-from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, survey_state
+from pipelines.sensors import INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot
 
@@ -97,8 +97,9 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     surveys for which that asset has been materialised, and also those whose assets are older
     than its latest materialisation (a re-processed survey whose follow-up run failed)."""
     requests = []
+    in_flight = _surveys_in_flight(instance)
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
-        if not survey_root.survey_dir(survey).is_dir() or _survey_job_in_flight(instance, survey):
+        if not survey_root.survey_dir(survey).is_dir() or survey in in_flight:
             continue
         upstream_time = None
         if requires is not None:
@@ -121,11 +122,13 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     return requests
 
 
-def _survey_job_in_flight(instance: DagsterInstance, survey: str) -> bool:
-    return bool(instance.get_runs(filters=RunsFilter(
-        job_name=survey_job.name, tags={"dagster/partition": survey},
+def _surveys_in_flight(instance: DagsterInstance) -> set[str]:
+    """Surveys whose `survey_job` run is queued or running: one query per tick."""
+    runs = instance.get_runs(filters=RunsFilter(
+        job_name=survey_job.name,
         statuses=[DagsterRunStatus.QUEUED, DagsterRunStatus.NOT_STARTED,
-                  DagsterRunStatus.STARTING, DagsterRunStatus.STARTED]), limit=1))
+                  DagsterRunStatus.STARTING, DagsterRunStatus.STARTED]))
+    return {r.tags[PARTITION_TAG] for r in runs if PARTITION_TAG in r.tags}
 
 
 def job_code_versions(context: ScheduleEvaluationContext,

@@ -46,6 +46,7 @@ MARKER = "_SURVEY_COMPLETE"
 DEFAULT_QUIET_S = 300.0
 INPUTS_TAG = "aras/inputs"
 TRIGGER_TAG = "aras/trigger"
+PARTITION_TAG = "dagster/partition"  # Dagster's own tag of a run's partition
 
 
 @dataclass(frozen=True)
@@ -144,11 +145,16 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
     return scan(survey_root, cursor, known, sites)
 
 
+def survey_of_run(context: RunStatusSensorContext) -> str | None:
+    """The survey partition the finished run processed (None for an unpartitioned run)."""
+    return context.dagster_run.tags.get(PARTITION_TAG)
+
+
 @run_status_sensor(run_status=DagsterRunStatus.SUCCESS, monitored_jobs=[survey_job],
                    request_job=comparison_job, default_status=DefaultSensorStatus.RUNNING,
                    description="After a survey is processed, refresh its site's comparison.")
 def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyRoot):
-    survey = context.dagster_run.tags.get("dagster/partition")
+    survey = survey_of_run(context)
     if not survey:
         return SkipReason("the run has no survey partition")
     site = site_of(survey, survey_root.survey_dir(survey))
@@ -162,7 +168,7 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
                    description="After a survey is processed, characterise it: persistence, "
                                "roughness, blocks, the ISRM report and the exports.")
 def characterisation_sensor(context: RunStatusSensorContext):
-    survey = context.dagster_run.tags.get("dagster/partition")
+    survey = survey_of_run(context)
     if not survey:
         return SkipReason("the run has no survey partition")
     return RunRequest(run_key=f"{context.dagster_run.run_id}:characterisation",

@@ -17,14 +17,21 @@ from aras.persistence import PersistenceParams
 from aras.pipeline import ExtractParams
 from aras.roughness import RoughnessParams
 
-_DEFAULTS = ExtractParams()
+
+def _fields_of(defaults: object) -> dict[str, tuple[type, object]]:
+    """Pydantic field specs (type, default) of a parameters dataclass instance: the resource
+    takes its fields and defaults from the library, never its own copy."""
+    return {f.name: (type(getattr(defaults, f.name)), getattr(defaults, f.name))
+            for f in fields(defaults)}
+
+
+def _from_fields(cls: type, source: object) -> object:
+    """The parameters dataclass `cls` filled from the same-named attributes of `source`."""
+    return cls(**{f.name: getattr(source, f.name) for f in fields(cls)})
+
 
 _ExtractionBase = create_model(  # type: ignore[call-overload]
-    "_ExtractionBase",
-    __base__=ConfigurableResource,
-    **{f.name: (type(getattr(_DEFAULTS, f.name)), getattr(_DEFAULTS, f.name))
-       for f in fields(ExtractParams)},
-)
+    "_ExtractionBase", __base__=ConfigurableResource, **_fields_of(ExtractParams()))
 
 
 class ExtractionSettings(_ExtractionBase):  # type: ignore[misc, valid-type]
@@ -33,20 +40,19 @@ class ExtractionSettings(_ExtractionBase):  # type: ignore[misc, valid-type]
     labeller: str = "auto"  # auto | geometric | pointnet
 
     def params(self) -> ExtractParams:
-        return ExtractParams(**{f.name: getattr(self, f.name) for f in fields(ExtractParams)})
+        return _from_fields(ExtractParams, self)
 
 
 _CHAR_DEFAULTS = CharacteriseParams()
 _CHAR_PARTS = {"persistence": PersistenceParams, "roughness": RoughnessParams}
-_char_fields = {f.name: (part, f) for part, cls in _CHAR_PARTS.items() for f in fields(cls)}
+_char_fields = {name: spec for part in _CHAR_PARTS
+                for name, spec in _fields_of(getattr(_CHAR_DEFAULTS, part)).items()}
 assert len(_char_fields) == sum(len(fields(c)) for c in _CHAR_PARTS.values()), \
     "persistence and roughness parameters share a name: one resource cannot hold both"
 _CharacterisationBase = create_model(  # type: ignore[call-overload]
     "_CharacterisationBase",
     __base__=ConfigurableResource,
-    **{name: (type(getattr(getattr(_CHAR_DEFAULTS, part), name)),
-              getattr(getattr(_CHAR_DEFAULTS, part), name))
-       for name, (part, _) in _char_fields.items()},
+    **_char_fields,
     scan_azimuth_deg=(float | None, _CHAR_DEFAULTS.scan_azimuth_deg),  # None: the face's strike
     scan_plunge_deg=(float, _CHAR_DEFAULTS.scan_plunge_deg),
 )
@@ -58,7 +64,6 @@ class CharacterisationSettings(_CharacterisationBase):  # type: ignore[misc, val
     options."""
 
     def params(self) -> CharacteriseParams:
-        parts = {part: cls(**{f.name: getattr(self, f.name) for f in fields(cls)})
-                 for part, cls in _CHAR_PARTS.items()}
+        parts = {part: _from_fields(cls, self) for part, cls in _CHAR_PARTS.items()}
         return CharacteriseParams(**parts, scan_azimuth_deg=self.scan_azimuth_deg,
                                   scan_plunge_deg=self.scan_plunge_deg)
