@@ -1,11 +1,15 @@
 """Score `aras extract` on the evaluation scenes and on the project's own generated scenes.
 
     .venv/bin/python bench/bench_eval.py [--scenes small_a medium_a ...] [--generated 4]
-        [--labeller geometric|pointnet] [--out data/runs/bench_eval]
+        [--hard 0] [--labeller geometric|pointnet] [--out data/runs/bench_eval]
 
 Runs the CLI as a user would (one process per scene, wall time and peak memory from
 /usr/bin/time), scores each result with ../shared/eval/score.py, and prints a markdown table
-for BENCHMARKS.md. Generated scenes use seeds 1000.. (never used in tests or training).
+for BENCHMARKS.md. Generated scenes use seeds 1000.. (never used in tests or training);
+`--hard` adds noisy, scattered ones (seeds 3000..: 3 sets of Fisher K 15 to 25 with
+exponential-like spacing, 15 mm noise, 35 % broken rock), the project's own stand-in for
+the hardest kind of evaluation scene, to choose between methods on without looking at the
+evaluation scenes.
 """
 
 from __future__ import annotations
@@ -15,6 +19,10 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from aras.synthetic.slope import SlopeSpec
 
 REPO = Path(__file__).resolve().parents[1]
 EVAL = REPO.parent / "shared" / "eval"
@@ -53,16 +61,30 @@ def run_scene(name: str, cloud: Path, truth: Path, out: Path, labeller: str,
     }
 
 
-def generated(n: int, root: Path) -> list[tuple[str, Path, Path]]:
+def hard_spec(seed: int) -> SlopeSpec:
+    """A medium_d-like scene from the project's generator: scattered sets, noisy, broken."""
+    import numpy as np
+
+    from aras.synthetic.slope import random_spec
+
+    spec = random_spec(seed, n_sets=3, noise_m=0.015, rough_fraction=0.35)
+    rng = np.random.default_rng(seed)
+    for s in spec.sets:
+        s.kappa, s.spacing_cv = float(rng.uniform(15, 25)), 1.0
+    return spec
+
+
+def generated(n: int, root: Path, hard: bool = False) -> list[tuple[str, Path, Path]]:
     from aras.synthetic.io import write_scene
     from aras.synthetic.slope import generate_slope, random_spec
 
     scenes = []
-    for seed in range(1000, 1000 + n):
-        folder = root / f"gen_{seed}"
+    first, kind = (3000, "hard") if hard else (1000, "gen")
+    for seed in range(first, first + n):
+        folder = root / f"{kind}_{seed}"
         if not (folder / "cloud.laz").exists():
-            write_scene(generate_slope(random_spec(seed)), folder)
-        scenes.append((f"gen_{seed}", folder / "cloud.laz", folder / "truth.json"))
+            write_scene(generate_slope(hard_spec(seed) if hard else random_spec(seed)), folder)
+        scenes.append((f"{kind}_{seed}", folder / "cloud.laz", folder / "truth.json"))
     return scenes
 
 
@@ -75,6 +97,7 @@ def main() -> int:
     ap.add_argument("--scenes", nargs="*", default=["small_a", "medium_a", "medium_d",
                                                      "dissertation_c"])
     ap.add_argument("--generated", type=int, default=4)
+    ap.add_argument("--hard", type=int, default=0, help="noisy, scattered generated scenes")
     ap.add_argument("--labeller", default="geometric")
     ap.add_argument("--out", type=Path, default=REPO / "data" / "runs" / "bench_eval")
     ap.add_argument("--extract-args", default="", help="extra `aras extract` flags, quoted")
@@ -82,6 +105,7 @@ def main() -> int:
     todo = [(s, EVAL / "scenes" / s / "cloud.laz", EVAL / "scenes" / s / "truth.json")
             for s in args.scenes]
     todo += generated(args.generated, args.out / "scenes")
+    todo += generated(args.hard, args.out / "scenes", hard=True)
     rows = [run_scene(n, c, t, args.out / args.labeller / n, args.labeller,
                       args.extract_args.split()) for n, c, t in todo]
     print("| scene | sets true/found/spurious | mean / max angle err (deg) | FP spacing err "
