@@ -6,21 +6,24 @@
 Model-to-model spread between training runs is as large as any change measured to the network
 (BENCHMARKS.md section 4, fifth session); summing the members' probabilities is the standard
 way to shrink it. Scores each scene with ../shared/eval/score.py and prints a markdown row per
-scene. `--generated` takes a folder of scenes written by bench_eval.py (its `scenes/`).
+scene (bench_eval.py's table; wall time is the extraction in this process, no peak memory).
+`--generated` takes a folder of scenes written by bench_eval.py (its `scenes/`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from bench_eval import EVAL, score_result, table  # noqa: E402
 
 from aras.features import Features  # noqa: E402
 from aras.io import read_cloud  # noqa: E402
@@ -28,8 +31,6 @@ from aras.labelling import LabelResult  # noqa: E402
 from aras.outputs import write_extraction  # noqa: E402
 from aras.pipeline import ExtractParams, extract_joints  # noqa: E402
 from aras.pointnet.labeller import PointNetLabeller  # noqa: E402
-
-EVAL = ROOT.parent / "shared" / "eval"
 
 
 class EnsembleLabeller:
@@ -42,20 +43,6 @@ class EnsembleLabeller:
     def __call__(self, xyz: np.ndarray, features: Features) -> LabelResult:
         prob = sum(m.probabilities(xyz, features) for m in self.members)
         return LabelResult(prob.argmax(axis=1).astype(np.int32), self.name)
-
-
-def score_row(name: str, truth: Path, out: Path) -> str:
-    proc = subprocess.run([sys.executable, str(EVAL / "score.py"), "--truth", str(truth),
-                           "--sets", str(out / "sets.parquet"), "--spacing",
-                           str(out / "spacing.parquet"), "--labels", str(out / "labelled.laz")],
-                          capture_output=True, text=True, check=True)
-    s = json.loads(proc.stdout)
-    sets, fp, lab = s["sets"], s["spacing"].get("FP", {}), s["labels"]
-    return (f"| {name} | {sets['n_true_sets']}/{sets['n_found_matched']}/{sets['n_spurious_sets']} "
-            f"| {sets['mean_ang_err']:.2f} / {sets['max_ang_err']:.2f} "
-            f"| {fp.get('mean_abs_rel_err', float('nan')):.0%} / "
-            f"{fp.get('mean_abs_rel_err_vs_exposed', float('nan')):.0%} "
-            f"| {lab['accuracy']:.3f} | {lab['joint_class']['iou']:.3f} |")
 
 
 def main() -> int:
@@ -71,13 +58,16 @@ def main() -> int:
     todo = [(s, EVAL / "scenes" / s) for s in args.scenes]
     if args.generated is not None:
         todo += [(p.name, p) for p in sorted(args.generated.iterdir()) if (p / "cloud.laz").exists()]
-    print(f"{labeller.name}\n| scene | sets true/found/spurious | mean / max angle err (deg) "
-          "| FP spacing err (vs all / exposed) | label acc | joint IoU |\n|---|---|---|---|---|---|")
+    print(labeller.name, flush=True)
+    rows = []
     for name, folder in todo:
         cloud = read_cloud(folder / "cloud.laz")
         out = args.out / name
-        write_extraction(extract_joints(cloud, ExtractParams(), labeller), cloud, out)
-        print(score_row(name, folder / "truth.json", out), flush=True)
+        t0 = time.perf_counter()
+        write_extraction(extract_joints(cloud, ExtractParams(), labeller), cloud, out / "result")
+        rows.append({"scene": name, "wall_s": time.perf_counter() - t0,
+                     **score_result(folder / "truth.json", out / "result", out / "score.json")})
+    print(table(rows))
     return 0
 
 

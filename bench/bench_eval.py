@@ -40,17 +40,21 @@ def run_scene(name: str, cloud: Path, truth: Path, out: Path, labeller: str,
     wall, peak_kb = proc.stderr.strip().splitlines()[-1].split()
     stages = next((json.loads(ln.split(": ", 1)[1]) for ln in proc.stdout.splitlines()
                    if ln.startswith("stage times")), {})
-    res = out / "result"
+    return {"scene": name, "wall_s": float(wall), "peak_mb": int(peak_kb) / 1024,
+            "stages": stages, **score_result(truth, out / "result", out / "score.json")}
+
+
+def score_result(truth: Path, res: Path, score_json: Path) -> dict:
+    """The scorer's figures for one `aras extract` output folder (its JSON kept beside)."""
     score = subprocess.run([PY, str(EVAL / "score.py"), "--truth", str(truth), "--sets",
                             str(res / "sets.parquet"), "--joints", str(res / "joints.parquet"),
                             "--spacing", str(res / "spacing.parquet"), "--labels",
                             str(res / "labelled.laz")], capture_output=True, text=True)
     s = json.loads(score.stdout)
-    (out / "score.json").write_text(json.dumps(s, indent=1))
+    score_json.write_text(json.dumps(s, indent=1))
     sets, sp, lab = s["sets"], s.get("spacing", {}), s.get("labels", {})
     fp = sp.get("FP", {})
     return {
-        "scene": name, "wall_s": float(wall), "peak_mb": int(peak_kb) / 1024, "stages": stages,
         "true": sets["n_true_sets"], "found": sets["n_found_matched"],
         "spurious": sets["n_spurious_sets"], "mean_err": sets["mean_ang_err"],
         "max_err": sets["max_ang_err"],
@@ -92,6 +96,25 @@ def fmt(v, spec: str) -> str:
     return "-" if v is None else format(v, spec)
 
 
+def table(rows: list[dict]) -> str:
+    """Markdown table of scored rows, as BENCHMARKS.md shows them."""
+    lines = ["| scene | sets true/found/spurious | mean / max angle err (deg) | FP spacing err "
+             "(vs all / exposed) | NP err (exposed) | label acc | joint IoU | joint recall | "
+             "wall s | peak MB |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['scene']} | error: {r['error']} |")
+            continue
+        lines.append(
+            f"| {r['scene']} | {r['true']}/{r['found']}/{r['spurious']} | "
+            f"{fmt(r['mean_err'], '.2f')} / {fmt(r['max_err'], '.2f')} | "
+            f"{fmt(r['fp_err'], '.0%')} / {fmt(r['fp_err_exposed'], '.0%')} | "
+            f"{fmt(r['np_err_exposed'], '.0%')} | {fmt(r['accuracy'], '.3f')} | "
+            f"{fmt(r['joint_iou'], '.3f')} | {fmt(r['joint_recall'], '.2f')} | "
+            f"{fmt(r.get('wall_s'), '.1f')} | {fmt(r.get('peak_mb'), '.0f')} |")
+    return "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", nargs="*", default=["small_a", "medium_a", "medium_d",
@@ -108,20 +131,7 @@ def main() -> int:
     todo += generated(args.hard, args.out / "scenes", hard=True)
     rows = [run_scene(n, c, t, args.out / args.labeller / n, args.labeller,
                       args.extract_args.split()) for n, c, t in todo]
-    print("| scene | sets true/found/spurious | mean / max angle err (deg) | FP spacing err "
-          "(vs all / exposed) | NP err (exposed) | label acc | joint IoU | joint recall | wall s "
-          "| peak MB |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        if "error" in r:
-            print(f"| {r['scene']} | error: {r['error']} |")
-            continue
-        print(f"| {r['scene']} | {r['true']}/{r['found']}/{r['spurious']} | "
-              f"{fmt(r['mean_err'], '.2f')} / {fmt(r['max_err'], '.2f')} | "
-              f"{fmt(r['fp_err'], '.0%')} / {fmt(r['fp_err_exposed'], '.0%')} | "
-              f"{fmt(r['np_err_exposed'], '.0%')} | {fmt(r['accuracy'], '.3f')} | "
-              f"{fmt(r['joint_iou'], '.3f')} | {fmt(r['joint_recall'], '.2f')} | "
-              f"{r['wall_s']:.1f} | {r['peak_mb']:.0f} |")
+    print(table(rows))
     (args.out / f"summary_{args.labeller}.json").write_text(json.dumps(rows, indent=1))
     return 0
 
