@@ -120,9 +120,8 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
         if exports:
             write_exports(tmp, char, cloud.xyz, result.point_class, result.point_joint_id,
                           result.point_set_id, result.joints, result.sets, cloud.rgb, cloud.crs_wkt)
-        if duckdb:
-            for name in ("sets", "joints", "spacing"):
-                write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
+        for name in ("sets", "joints", "spacing"):
+            write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
         names = sorted(p.name for p in tmp.iterdir())
     if duckdb:
         duckdb_views(out_dir / "aras.duckdb", out_dir)

@@ -63,7 +63,8 @@ def write_dips_csv(path: str | Path, joints: pd.DataFrame,
 
 
 def write_dips_sets_csv(path: str | Path, sets: pd.DataFrame) -> Path:
-    """Set means for Dips (its Set Window): Set, Dip, Dip Direction, Fisher K, joints."""
+    """Set means as rows Dips imports (as planes: Dips builds set windows only from its own
+    files): Set, Dip, Dip Direction, Fisher K, joints."""
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["Set", "Dip", "Dip Direction", "Fisher K", "Alpha95", "Joints"])
@@ -216,8 +217,10 @@ def duckdb_views(db_path: str | Path, root: str | Path) -> list[str]:
     """A DuckDB database of views over the Parquet under `root`; returns the view names.
 
     A folder of hive partitions (`TABLE/survey=<id>/*.parquet`, the warehouse) becomes a view
-    `TABLE` with a `survey` column; a Parquet file directly in `root` (an `aras extract` or
-    `aras characterise` folder) becomes a view named after the file.
+    `TABLE` with a `survey` column (only `survey=` folders: a partition being swapped in sits
+    beside them under a hidden name, and DuckDB refuses a table whose folders disagree); a
+    Parquet file directly in `root` (an `aras extract` or `aras characterise` folder)
+    becomes a view named after the file.
     """
     import duckdb
 
@@ -228,7 +231,8 @@ def duckdb_views(db_path: str | Path, root: str | Path) -> list[str]:
         if parts:
             key = parts[0].name.split("=", 1)[0]
             statements[table.name] = (
-                f"SELECT * FROM read_parquet('{_q(table)}/*/*.parquet', hive_partitioning = true, "
+                f"SELECT * FROM read_parquet('{_q(table)}/{key}=*/*.parquet', "
+                f"hive_partitioning = true, "
                 f"union_by_name = true, hive_types = {{'{key}': VARCHAR}})")
     for file in sorted(root.glob("*.parquet")):
         statements.setdefault(file.stem, f"SELECT * FROM read_parquet('{_q(file)}')")

@@ -194,8 +194,14 @@ def spacing_png(spacing_values: dict[tuple[int, str], NDArray], kind: str = "FP"
 
 
 def _table(df: pd.DataFrame) -> str:
-    return df.to_html(index=False, float_format=lambda v: f"{v:.3g}", border=0, classes="t",
-                      na_rep="-")
+    """Angles to a tenth of a degree (three significant figures would print a dip direction
+    of 254.6 as 255 and 359.7 as 360); other quantities to three significant figures."""
+    def angle(v: float) -> str:
+        return "-" if pd.isna(v) else f"{v:.1f}"
+
+    angles = {c: angle for c in df.columns if c.endswith("_deg")}
+    return df.to_html(index=False, float_format=lambda v: f"{v:.3g}", formatters=angles,
+                      border=0, classes="t", na_rep="-")
 
 
 def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,

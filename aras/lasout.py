@@ -10,6 +10,19 @@ from numpy.typing import NDArray
 from aras.atomic import atomic_path
 
 
+def _claim_no_extent(header) -> None:  # noqa: ANN001 - laspy.LasHeader
+    """Clear the "min / max given" flags of every extra dimension.
+
+    laspy (2.7) fills those fields with the first point's value for a one-value dimension
+    (its `ExtraBytesStruct.grow` indexes the points, not the column), so a header that
+    claimed them would tell CloudCompare or PDAL a joint_id range of -1 to -1. The flags are
+    optional in LAS 1.4; without them readers take the range from the points.
+    """
+    for vlr in header.vlrs.get("ExtraBytesVlr"):
+        for struct in vlr.extra_bytes_structs:
+            struct.options &= ~(struct.MIN_BIT_MASK | struct.MAX_BIT_MASK)
+
+
 def write_las(
     path: str | Path,
     xyz: NDArray[np.float64],
@@ -30,6 +43,7 @@ def write_las(
     extra = extra or {}
     for name, values in extra.items():
         header.add_extra_dim(laspy.ExtraBytesParams(name=name, type=np.asarray(values).dtype))
+    _claim_no_extent(header)
     if crs_wkt:
         try:
             from pyproj import CRS

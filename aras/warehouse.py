@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from aras.atomic import DIR_MODE
 from aras.outputs import write_parquet
 
 PARTITION_KEY = "survey"
@@ -29,6 +30,7 @@ def write_partition(root: str | Path, table: str, survey: str, df: pd.DataFrame,
     target = partition_dir(root, table, survey)
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    os.chmod(staging, DIR_MODE)  # it becomes the partition folder
     try:
         write_parquet(df, staging / "part-0.parquet", metadata)
         if target.exists():

@@ -45,6 +45,14 @@ def test_las_scalar_fields_read_back_with_laspy(written, characterised):
     assert np.allclose(np.asarray(las["dip"])[on], dips[res.point_joint_id[on]], atol=1e-4)
     assert np.isnan(np.asarray(las["dip_direction"])[~on]).all()
     assert np.allclose(np.column_stack([las.x, las.y, las.z]), characterised.cloud.xyz, atol=1e-3)
+    # A range the header states must be the points' range (laspy 2.7 would state the first
+    # point's value for every scalar field, and CloudCompare / PDAL take it on trust).
+    for struct in las.header.vlrs.get("ExtraBytesVlr")[0].extra_bytes_structs:
+        values = np.asarray(las[struct.format_name()], dtype=float)
+        if struct.min_is_relevant():
+            assert float(struct.min[0]) == np.nanmin(values), struct.format_name()
+        if struct.max_is_relevant():
+            assert float(struct.max[0]) == np.nanmax(values), struct.format_name()
 
 
 def test_geopackage_outlines_read_back_in_3d(written, characterised):
@@ -139,11 +147,54 @@ def test_duckdb_view_over_the_partitioned_warehouse(tmp_path):
         con.close()
 
 
+def test_duckdb_warehouse_views_ignore_a_partition_being_swapped_in(tmp_path):
+    """`write_partition` stages a partition beside the others under a hidden name; a query
+    running meanwhile must see the surveys, not fail on a folder that is not one."""
+    import duckdb
+
+    wh = tmp_path / "warehouse"
+    for survey in ("2026-01-05", "2026-02-09"):
+        write_partition(wh, "blocks", survey, pd.DataFrame({"set_a": [1], "volume_m3": 1.5}))
+    staged = wh / "blocks" / ".survey=2026-02-09.old-deadbeef"
+    staged.mkdir()
+    pd.DataFrame({"set_a": [9], "volume_m3": 0.1}).to_parquet(staged / "part-0.parquet")
+    duckdb_views(wh / "aras.duckdb", wh)
+    con = duckdb.connect(str(wh / "aras.duckdb"), read_only=True)
+    try:
+        rows = con.execute("SELECT survey, count(*) FROM blocks GROUP BY survey ORDER BY survey").fetchall()
+        assert rows == [("2026-01-05", 1), ("2026-02-09", 1)]
+    finally:
+        con.close()
+
+
+def test_outputs_are_readable_by_other_accounts(written, tmp_path):
+    """Files and partition folders get what a plain open() or mkdir() would give under the
+    user's umask, not the owner-only mode of a temporary file."""
+    import os
+    import stat
+
+    mask = os.umask(0)
+    os.umask(mask)
+    for name in ("persistence.parquet", "report.html", "cloudcompare.las", "dips_planes.csv"):
+        assert stat.S_IMODE((written[0] / name).stat().st_mode) == 0o666 & ~mask, name
+    part = write_partition(tmp_path / "wh", "blocks", "s1", pd.DataFrame({"set_a": [1]}))
+    assert stat.S_IMODE(part.stat().st_mode) == 0o777 & ~mask
+    assert stat.S_IMODE((part / "part-0.parquet").stat().st_mode) == 0o666 & ~mask
+
+
 def test_report_embeds_stereonet_rose_and_spacing_plots(written):
     text = (written[0] / "report.html").read_text()
     for alt in ("stereonet", "rose diagram", "spacing density"):
         assert f'<img alt="{alt}" src="data:image/png;base64,' in text
     assert "Sets (ISRM)" in text and "Cai et al." in text
+
+
+def test_report_gives_orientations_to_a_tenth_of_a_degree(written, characterised):
+    """The report's set table must agree with the Dips CSV and the terminal summary (a
+    three-significant-figure format printed a dip direction of 254.6 as 255)."""
+    text = (written[0] / "report.html").read_text()
+    for dd in characterised.char.summary.sets["dip_direction_deg"]:
+        assert f"<td>{dd:.1f}</td>" in text
 
 
 def test_a_cloud_without_north_gets_no_dips_files(characterised, tmp_path):
@@ -162,3 +213,5 @@ def test_a_cloud_without_north_gets_no_dips_files(characterised, tmp_path):
     assert "dips_sets.csv" not in files
     assert (tmp_path / "out" / "cloudcompare.las").exists()
     assert (tmp_path / "out" / "joint_outlines.gpkg").exists()
+    for name in ("sets.parquet", "joints.parquet", "spacing.parquet"):  # with duckdb=False too
+        assert (tmp_path / "out" / name).exists(), name
