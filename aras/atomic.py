@@ -35,32 +35,58 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def atomic_dir(target: str | Path) -> Iterator[Path]:
-    """Yield a temporary sibling folder; swap it in for `target` only if the block succeeds.
+def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = ()) -> Iterator[Path]:
+    """Yield a temporary sibling folder; move its files into `target` only if the block
+    succeeds, and only if none would replace a file in `keep` (the inputs) or a folder.
 
-    Files already in `target` that the block does not write are kept.
+    Files already in `target` that the block does not write are kept. Every check runs
+    before the first move, so a refusal leaves `target` as it was.
     """
     target = Path(target)
+    check_output_folder(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
     try:
         yield tmp
+        items = sorted(tmp.iterdir())
+        refuse_overwriting(None, target, [i.name for i in items], keep)
+        for item in items:
+            if (target / item.name).is_dir():
+                from aras.errors import InputError
+
+                raise InputError(target / item.name, "is a folder where this output file goes; "
+                                 "move it or choose another --out folder")
         target.mkdir(parents=True, exist_ok=True)
-        for item in tmp.iterdir():
+        for item in items:
             os.replace(item, target / item.name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def refuse_overwriting(source: str | Path | None, out_dir: str | Path, names: Iterable[str]) -> None:
-    """An output written into `out_dir` must not replace the input it was made from (`aras
-    extract DIR/labelled.laz --out DIR` would): raise before any work is done."""
+def check_output_folder(out_dir: str | Path) -> None:
+    """An --out that is a file, or under a folder this account cannot write, is refused
+    before any work (it would otherwise fail at the very end, after minutes of it)."""
     from aras.errors import InputError
 
-    if source is None:
-        return
-    source = Path(source).resolve()
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(out_dir, "is a file, not a folder; choose another --out folder")
+    existing = next(p for p in (out_dir, *out_dir.absolute().parents) if p.exists())
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(out_dir, f"cannot be written: no write permission in {existing}")
+
+
+def refuse_overwriting(source: str | Path | None, out_dir: str | Path, names: Iterable[str],
+                       also: Iterable[str | Path | None] = ()) -> None:
+    """An output written into `out_dir` must not replace the input it was made from (`aras
+    extract DIR/labelled.laz --out DIR` would, or `aras characterise DIR/dips_planes.csv --out
+    DIR`): raise before any work is done. `also`: more inputs to protect the same way."""
+    from aras.errors import InputError
+
+    check_output_folder(out_dir)
+    inputs = {Path(p).resolve() for p in (source, *also) if p is not None}
     for name in names:
-        if (Path(out_dir) / name).resolve() == source:
-            raise InputError(source, f"the output {name} in {out_dir} would overwrite this "
+        output = (Path(out_dir) / name).resolve()
+        if output in inputs:
+            raise InputError(output, f"the output {name} in {out_dir} would overwrite this "
                                      "input; choose another --out folder")

@@ -23,6 +23,12 @@ from aras.pipeline import ExtractionResult, has_north
 from aras.roughness import Roughness, RoughnessParams, measure_roughness
 
 EXPORT_CLOUD = "cloudcompare.las"
+# Every file `write_characterisation` may write (checked in its tests): an input of one of
+# these names in the output folder is refused before any work.
+OUTPUT_FILES = (*(f"{t}.parquet" for t in (
+    "persistence", "persistence_sets", "roughness", "roughness_sets", "spacing_terzaghi",
+    "blocks", "isrm_sets", "isrm_survey", "sets", "joints", "spacing")), "report.html",
+    "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD, "joint_outlines.gpkg", "aras.duckdb")
 TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets", "spacing_terzaghi",
           "blocks", "isrm_sets", "isrm_survey")
 
@@ -108,9 +114,9 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
     from aras.outputs import write_parquet
 
     out_dir = Path(out_dir)
-    refuse_overwriting(cloud.source, out_dir, [EXPORT_CLOUD])
+    refuse_overwriting(cloud.source, out_dir, OUTPUT_FILES)
     meta = {"aras.characterise": str(char.params), "aras.source": str(cloud.source or "")}
-    with atomic_dir(out_dir) as tmp:
+    with atomic_dir(out_dir, keep=[cloud.source]) as tmp:
         for name, df in char.tables().items():
             write_parquet(df, tmp / f"{name}.parquet", meta)
         if report:

@@ -6,6 +6,7 @@ so float32 work loses no precision at UTM magnitudes.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +51,11 @@ def read_cloud(path: str | Path) -> PointCloud:
         raise InputError(path, "is a folder, not a point-cloud file")
     if path.stat().st_size == 0:
         raise InputError(path, "file is empty")
+    try:
+        with open(path, "rb") as fh:
+            fh.read(1)
+    except OSError as exc:  # permission denied and the like: say so, not "corrupt"
+        raise InputError(path, f"cannot be read: {exc.strerror or exc}") from exc
     suffix = path.suffix.lower()
     readers = {".las": _read_las, ".laz": _read_las, ".ply": _read_open3d, ".pcd": _read_open3d,
                ".e57": _read_e57}
@@ -119,9 +125,56 @@ def _read_las(path: Path) -> PointCloud:
                       extra=extra)
 
 
+PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2,
+             "int16": 2, "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4,
+             "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def _check_ply_complete(path: Path) -> None:
+    """Open3D reads a PLY cut short as the declared number of points, the missing ones at
+    0, 0, 0 (and a header declaring millions more than the file holds takes minutes): check
+    the vertex count the header declares against what the file can hold first. Checked when
+    the vertices come first with fixed-size properties (what scanners and photogrammetry
+    write); other layouts are left to the reader."""
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        raise InputError(path, "not a PLY file (no 'ply ... end_header' header)")
+    lines = [ln.split() for ln in head[:end].decode("ascii", "replace").splitlines()]
+    fmt = next((w[1] for w in lines if w[:1] == ["format"] and len(w) > 1), "")
+    elements = [w for w in lines if w[:1] == ["element"] and len(w) >= 3]
+    if not elements or elements[0][1] != "vertex" or not elements[0][2].isdigit():
+        return
+    count, stride, in_vertex = int(elements[0][2]), 0, False
+    for w in lines:
+        if w[:1] == ["element"]:
+            if in_vertex:
+                break
+            in_vertex = w[1] == "vertex"
+        elif w[:1] == ["property"] and in_vertex:
+            if len(w) < 3 or w[1] not in PLY_SIZES:
+                return  # a list or an unknown type: variable-size vertices
+            stride += PLY_SIZES[w[1]]
+    data_start = head.find(b"\n", end) + 1
+    if fmt == "ascii":
+        with open(path, "rb") as fh:
+            fh.seek(data_start)
+            have = sum(1 for line in fh if line.strip())
+    elif stride:
+        have = (path.stat().st_size - data_start) // stride
+    else:
+        return
+    if have < count:
+        raise InputError(path, f"truncated: its header declares {count:,} points, the file "
+                               f"holds {have:,}")
+
+
 def _read_open3d(path: Path) -> PointCloud:
     import open3d as o3d
 
+    if path.suffix.lower() == ".ply":
+        _check_ply_complete(path)
     pcd = o3d.io.read_point_cloud(str(path))
     xyz = np.asarray(pcd.points, dtype=np.float64)
     if len(xyz) == 0:
@@ -166,9 +219,13 @@ def _read_text(path: Path) -> PointCloud:
     except ValueError:
         skip = 1
     try:
-        data = np.loadtxt(path, delimiter=delim, skiprows=skip, ndmin=2, comments="#")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": below
+            data = np.loadtxt(path, delimiter=delim, skiprows=skip, ndmin=2, comments="#")
     except ValueError as exc:
         raise InputError(path, f"not a table of numbers x y z [r g b]: {exc}") from exc
+    if data.size == 0:
+        raise InputError(path, "holds no points (a header or blank lines, no rows)")
     if data.shape[1] < 3:
         raise InputError(path, f"needs at least 3 columns (x y z), found {data.shape[1]}")
     rgb = None

@@ -57,7 +57,7 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
     out_dir = Path(out_dir)
     refuse_overwriting(cloud.source, out_dir, [LABELLED_CLOUD])
     meta = {"aras.labeller": result.labeller, "aras.source": str(cloud.source or "")}
-    with atomic_dir(out_dir) as tmp:
+    with atomic_dir(out_dir, keep=[cloud.source]) as tmp:
         for name in TABLES:
             write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
         if labelled_cloud:

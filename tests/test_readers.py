@@ -59,8 +59,19 @@ def _bad_inputs(tmp_path):
     nan[7, 1] = np.nan
     np.savetxt(tmp_path / "nan.xyz", nan)
     write_las(tmp_path / "few.laz", _cloud(50))
+    import open3d as o3d
+
+    o3d.io.write_point_cloud(str(tmp_path / "whole.ply"),
+                             o3d.geometry.PointCloud(o3d.utility.Vector3dVector(_cloud(5000))))
+    ply = (tmp_path / "whole.ply").read_bytes()
+    (tmp_path / "truncated.ply").write_bytes(ply[:len(ply) * 3 // 10])  # read as 5000 points
+    (tmp_path / "overcounted.ply").write_bytes(  # would keep open3d busy for minutes
+        ply.replace(b"element vertex 5000", b"element vertex 99999999"))
+    (tmp_path / "header_only.csv").write_text("x,y,z\n")
     return {"missing.laz": "not found", "empty.laz": "empty", "truncated.laz": "truncated",
-            "notacloud.las": "not a readable", "nan.xyz": "NaN", "few.laz": "only 50 points"}
+            "notacloud.las": "not a readable", "nan.xyz": "NaN", "few.laz": "only 50 points",
+            "truncated.ply": "truncated: its header declares 5,000 points",
+            "overcounted.ply": "declares 99,999,999 points", "header_only.csv": "holds no points"}
 
 
 def test_bad_inputs_name_the_file_and_the_cause(tmp_path):
@@ -146,3 +157,32 @@ def test_an_output_never_replaces_the_input_it_is_made_from(tmp_path, small_scen
     assert proc.returncode == 2 and "would overwrite this input" in proc.stderr, proc.stderr
     assert cloud.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["labelled.laz"]
+
+
+def test_an_out_that_cannot_be_a_folder_is_refused_before_the_work(tmp_path, small_scene_dir):
+    """--out naming a file failed with a traceback after the whole extraction."""
+    out = tmp_path / "notes.txt"
+    out.write_text("the user's notes")
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract",
+                           str(small_scene_dir / "cloud.laz"), "--out", str(out), "--quiet"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "is a file, not a folder" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and out.read_text() == "the user's notes"
+
+
+def test_a_folder_in_the_way_of_an_output_leaves_the_out_folder_as_it_was(tmp_path,
+                                                                          small_scene_dir):
+    """A folder named like an output stopped the move half-way (sets.parquet moved in,
+    joints.parquet not); now nothing moves and the message names the folder."""
+    from aras.outputs import write_extraction
+    from aras.pipeline import extract_joints
+
+    out = tmp_path / "out"
+    (out / "stereonet.png").mkdir(parents=True)
+    (out / "keep.txt").write_text("mine")
+    cloud = read_cloud(small_scene_dir / "cloud.laz")
+    result = extract_joints(cloud)
+    with pytest.raises(InputError, match="stereonet.png.*is a folder"):
+        write_extraction(result, cloud, out)
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt", "stereonet.png"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left

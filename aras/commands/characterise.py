@@ -9,7 +9,7 @@ from pathlib import Path
 
 from aras.atomic import refuse_overwriting
 from aras.characterise import (
-    EXPORT_CLOUD,
+    OUTPUT_FILES,
     CharacteriseParams,
     characterise,
     format_summary,
@@ -80,7 +80,7 @@ def params_from_args(args: argparse.Namespace) -> CharacteriseParams:
 def run(args: argparse.Namespace) -> int:
     char_params = params_from_args(args)
     params = extract_params(args)
-    refuse_overwriting(args.cloud, args.out, [EXPORT_CLOUD])  # before the work, not after
+    refuse_overwriting(args.cloud, args.out, OUTPUT_FILES)  # before the work, not after
     cloud = read_cloud(args.cloud)
     warn_if_unreferenced(cloud)
     labeller = labeller_from_args(args)
