@@ -81,6 +81,29 @@ def test_bad_inputs_name_the_file_and_the_cause(tmp_path):
         assert name in str(err.value) and cause in str(err.value), str(err.value)
 
 
+def test_an_unreadable_file_says_permission_denied(tmp_path, monkeypatch):
+    """open3d reported a PLY it could not open as holding no points. (The suite may run as
+    root, whom chmod does not stop, so the denial is simulated at open().)"""
+    import builtins
+
+    import aras.io
+
+    cloud = tmp_path / "c.ply"
+    import open3d as o3d
+
+    o3d.io.write_point_cloud(str(cloud), o3d.geometry.PointCloud(
+        o3d.utility.Vector3dVector(_cloud())))
+
+    def deny(path, *args, **kwargs):
+        if str(path) == str(cloud):
+            raise PermissionError(13, "Permission denied", str(path))
+        return builtins.open(path, *args, **kwargs)
+
+    monkeypatch.setattr(aras.io, "open", deny, raising=False)
+    with pytest.raises(InputError, match="c.ply: cannot be read: Permission denied"):
+        read_cloud(cloud)
+
+
 def test_cli_bad_input_exits_nonzero_and_writes_nothing(tmp_path):
     _bad_inputs(tmp_path)
     # random points in a cube: readable, but no planar surface in it
