@@ -21,6 +21,11 @@ DIR_MODE = 0o777 & ~_UMASK
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary sibling path; rename it onto `target` only if the block succeeds."""
     target = Path(target)
+    if target.is_dir():
+        from aras.errors import InputError
+
+        raise InputError(target, "is a folder where this output file goes; move it or choose "
+                                 "another --out folder")
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
@@ -35,12 +40,14 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = ()) -> Iterator[Path]:
+def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = (),
+               replaces: Iterable[str] = ()) -> Iterator[Path]:
     """Yield a temporary sibling folder; move its files into `target` only if the block
     succeeds, and only if none would replace a file in `keep` (the inputs) or a folder.
 
-    Files already in `target` that the block does not write are kept. Every check runs
-    before the first move, so a refusal leaves `target` as it was.
+    Files already in `target` that the block does not write are kept, except those matching
+    a glob of `replaces` (an earlier run's numbered outputs). Every check runs before the
+    first move, so a refusal leaves `target` as it was.
     """
     target = Path(target)
     check_output_folder(target)
@@ -57,8 +64,13 @@ def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = ()) -> It
                 raise InputError(target / item.name, "is a folder where this output file goes; "
                                  "move it or choose another --out folder")
         target.mkdir(parents=True, exist_ok=True)
+        written = {i.name for i in items}
+        stale = [p for pattern in replaces for p in target.glob(pattern)
+                 if p.is_file() and p.name not in written]
         for item in items:
             os.replace(item, target / item.name)
+        for path in stale:
+            path.unlink()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -36,6 +36,7 @@ from dagster import (
     schedule,
 )
 
+from aras.errors import InputError
 from assets.survey.common import survey_partitions
 from pipelines.jobs import characterisation_job, survey_job
 from pipelines.sensors import INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
@@ -99,7 +100,7 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     requests = []
     in_flight = _surveys_in_flight(instance)
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
-        if not survey_root.survey_dir(survey).is_dir() or survey in in_flight:
+        if survey in in_flight or not _is_folder(survey_root, survey):
             continue
         upstream_time = None
         if requires is not None:
@@ -120,6 +121,15 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
             requests.append(RunRequest(run_key=f"nightly:{tick}:{survey}", partition_key=survey,
                                        tags=tags))
     return requests
+
+
+def _is_folder(survey_root: SurveyRoot, survey: str) -> bool:
+    """The survey's folder exists (a partition registered under an id no longer accepted,
+    such as an over-long one, is skipped rather than failing the tick)."""
+    try:
+        return survey_root.survey_dir(survey).is_dir()
+    except InputError:
+        return False
 
 
 def _surveys_in_flight(instance: DagsterInstance) -> set[str]:

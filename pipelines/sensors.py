@@ -84,10 +84,10 @@ def fingerprint(folder: Path, stats: list[tuple[Path, os.stat_result]]) -> str:
 def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
                  quiet_s: float | None = None) -> SurveyState:
     """Whether a survey is ready to process, its inputs' fingerprint, and why."""
-    folder = survey_root.survey_dir(survey)
     now = time.time() if now is None else now
     quiet_s = quiet_period_s() if quiet_s is None else quiet_s
-    try:
+    try:  # a folder whose name is no survey id is reported, never a failed tick
+        folder = survey_root.survey_dir(survey)
         survey_root.cloud_path(survey)
     except InputError as exc:
         return SurveyState(survey, False, "", f"not a survey yet: {exc}")

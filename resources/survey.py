@@ -14,13 +14,27 @@ from aras.warehouse import partition_dir, read_table, write_partition
 REPO = Path(__file__).resolve().parents[1]
 
 
+# A partition folder is staged as ".survey=<id>.<8 random>" (aras.warehouse); file names are
+# at most 255 bytes on the file systems surveys live on.
+MAX_SURVEY_ID_BYTES = 200
+
+
 class SurveyRoot(ConfigurableResource):
     """A folder holding one folder per survey; each holds a cloud file and/or `images/`."""
 
     root: str = str(REPO / "data" / "surveys")
 
     def survey_dir(self, survey: str) -> Path:
-        return Path(self.root) / survey
+        """The survey's folder; an id that is not one folder name in the root is refused."""
+        folder = Path(self.root) / survey
+        if survey in ("", ".", "..") or "/" in survey or "\\" in survey or survey.startswith("."):
+            raise InputError(folder, f"'{survey}' is not a survey id: a survey is one folder "
+                                     f"directly in the survey root {self.root}")
+        if len(survey.encode()) > MAX_SURVEY_ID_BYTES:
+            raise InputError(folder, f"survey id of {len(survey.encode())} bytes; at most "
+                                     f"{MAX_SURVEY_ID_BYTES} (the warehouse's partition folders "
+                                     "carry it in their names)")
+        return folder
 
     def list_surveys(self) -> list[str]:
         base = Path(self.root)
@@ -31,7 +45,8 @@ class SurveyRoot(ConfigurableResource):
         """The survey's cloud file, or its `images/` folder when it holds photos only."""
         folder = self.survey_dir(survey)
         if not folder.is_dir():
-            raise InputError(folder, "survey folder not found")
+            raise InputError(folder, "is a file, not a survey folder" if folder.exists()
+                             else "survey folder not found")
         clouds = sorted(p for p in folder.iterdir()
                         if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
                         and not p.name.startswith("."))

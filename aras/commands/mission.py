@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from aras.atomic import check_output_folder
 from aras.errors import ArasError
 from aras.missions.energy import fit_power_model
 from aras.missions.plan import MODES, MissionSettings, plan_mission
@@ -61,9 +62,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    dem = args.dem
-    if args.demo:
-        dem = write_pit(make_pit(PitSpec()), args.out / "demo_pit.tif")
+    if not args.demo:
+        return plan_and_print(args, args.dem)
+    check_output_folder(args.out)
+    demo_dem = args.out / "demo_pit.tif"
+    had_out, had_dem = args.out.exists(), demo_dem.exists()
+    try:
+        return plan_and_print(args, write_pit(make_pit(PitSpec()), demo_dem))
+    except BaseException:
+        if not had_dem:  # a failed run leaves nothing, the demo DEM included
+            demo_dem.unlink(missing_ok=True)
+        if not had_out and args.out.is_dir() and not any(args.out.iterdir()):
+            args.out.rmdir()
+        raise
+
+
+def plan_and_print(args: argparse.Namespace, dem: Path | None) -> int:
     if dem is None:
         raise ArasError("give a DEM file, or --demo")
     settings = MissionSettings(

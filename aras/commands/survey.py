@@ -129,8 +129,24 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
                          for e in result.get_asset_check_evaluations() if not e.passed]
         echo(f"[{k}/{len(surveys)}] {survey}: {status[survey]} (run {result.run_id[:8]})"
              + (f"; failed checks: {', '.join(failed_checks)}" if failed_checks else ""))
+        if not result.success:
+            echo(f"    cause: {failure_cause(result)}")
         echo("    stage times (s): " + stage_times(instance, result.run_id))
     return status
+
+
+def failure_cause(result) -> str:  # noqa: ANN001 - an ExecuteInProcessResult
+    """The first failed step's error, one line (ARAS's errors name the file and the cause)."""
+    for event in result.get_step_failure_events():
+        error = event.step_failure_data.error
+        while error is not None and error.cause is not None and error.cls_name in (
+                "DagsterExecutionStepExecutionError", "DagsterUserCodeExecutionError"):
+            error = error.cause
+        if error is not None:
+            line = error.message.strip().splitlines()[-1]
+            head, _, rest = line.partition(": ")
+            return f"{event.step_key}: {rest if head.endswith(error.cls_name) else line}"
+    return "see the run in the Dagster UI"
 
 
 def _interrupted(result) -> bool:  # noqa: ANN001 - an ExecuteInProcessResult

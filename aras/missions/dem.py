@@ -183,6 +183,12 @@ def read_area(path: str | Path, dem: Dem) -> Polygon:
     polys = [shape(g) for g in geoms if g and g.get("type") in ("Polygon", "MultiPolygon")]
     if not polys:
         raise InputError(path, "the area holds no Polygon")
+    from shapely.validation import explain_validity
+
+    for poly in polys:
+        if not poly.is_valid:  # repairing it (buffer(0)) silently dropped a bow-tie's half
+            raise InputError(path, f"the area polygon is not valid ({explain_validity(poly)}); "
+                                   "redraw it without self-intersections")
     area = unary_union(polys)
     crs_name = (doc.get("crs") or {}).get("properties", {}).get("name")
     src_crs = CRS.from_user_input(crs_name) if crs_name else CRS.from_epsg(4326)

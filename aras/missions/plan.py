@@ -69,6 +69,11 @@ class MissionSettings:
                                 "it")
 
 
+# Files of an earlier mission in the same --out that this one does not write are removed: a
+# pilot must never find another site's sortie_02.plan beside this one's sortie_01.
+STALE_OUTPUTS = ("sortie_*",)
+
+
 @dataclass
 class Site:
     dem: Dem
@@ -104,8 +109,8 @@ def build_lines(site: Site, settings: MissionSettings) -> tuple[ImagingPlan, lis
     if settings.mode in ("faces", "benches+faces"):
         lines += face_lines(site.dem, site.mask, plan)
     if not lines:
-        raise PlanningError(f"no {settings.mode} lines found in the area (mode {settings.mode}); "
-                            "try --mode area")
+        raise PlanningError(f"{site.dem.path}: no {settings.mode} lines found in the area "
+                            f"(mode {settings.mode}); try --mode area")
     return plan, lines
 
 
@@ -209,7 +214,7 @@ def plan_mission(dem_path: str | Path, out_dir: str | Path, settings: MissionSet
     report = build_report(site, settings, drone, plan, lines, problem, tours, routes, baseline,
                           floor)
     out = Path(out_dir)
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, replaces=STALE_OUTPUTS) as tmp:
         write_outputs(tmp, site, drone, routes, report, settings, floor)
     report["out_dir"] = str(out)
     return report

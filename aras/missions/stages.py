@@ -18,6 +18,7 @@ from aras.missions import plots
 from aras.missions.camera import ImagingPlan
 from aras.missions.model import FlightLine, Route
 from aras.missions.plan import (
+    STALE_OUTPUTS,
     MissionSettings,
     build_lines,
     build_problem,
@@ -118,7 +119,7 @@ def stage_exports(dem: Path, area: Path | None, work: Path, **overrides) -> dict
     report = build_report(site, settings, drone, plan, lines, problem, tours, routes,
                           tdoc.get("baseline"), floor)
     out = work / "mission"
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, replaces=STALE_OUTPUTS) as tmp:
         files = write_outputs(tmp, site, drone, routes, report, settings, floor)
     return {"out_dir": str(out), "files": files, "report": report,
             "map_png": (out / "map.png").read_bytes(),

@@ -6,6 +6,8 @@ named, so a site with unusual rock can see what "plausible" meant.
 """
 
 
+import warnings
+
 import numpy as np
 import pandas as pd
 from dagster import (
@@ -13,6 +15,7 @@ from dagster import (
     AssetCheckResult,
     AssetChecksDefinition,
     AssetCheckSeverity,
+    PreviewWarning,
     asset_check,
 )
 
@@ -24,6 +27,11 @@ from assets.survey.ingest import survey_cloud
 from assets.survey.labels import point_labels
 from assets.survey.tables import joints, sets, spacing
 from resources.survey import Warehouse
+
+# Partitioned asset checks are a Dagster preview; its warning at every import of the code
+# location (each `aras survey` command, `dagster dev`) buried the one line a user needs.
+warnings.filterwarnings("ignore", message="Specifying a partitions_def on an AssetCheckSpec",
+                        category=PreviewWarning)
 
 MIN_POINTS = 5_000  # fewer cannot show a joint set on a face of a few metres
 JOINT_FRACTION_RANGE = (0.02, 0.95)  # of analysis voxels; outside: labeller or input broken

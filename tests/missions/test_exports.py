@@ -190,3 +190,46 @@ def test_bad_input_is_a_clear_error_and_writes_nothing(case, pit, tmp_path, caps
     assert rc == 2
     assert expect in capsys.readouterr().err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_rerun_leaves_no_sortie_of_the_earlier_mission(pit_tif, tmp_path):
+    """A one-sortie plan into the folder of a two-sortie plan kept sortie_02.* beside it: a
+    pilot could fly another site's plan."""
+    out = tmp_path / "m"
+    out.mkdir()
+    for name in ("sortie_02.plan", "sortie_02.kmz", "sortie_01_litchi_part9.csv"):
+        (out / name).write_text("an earlier mission")
+    (out / "notes.txt").write_text("mine")
+    assert main(["mission", str(pit_tif), "--gsd", "0.012", "--drone", "phantom-4-pro",
+                 "--mode", "benches", "--out", str(out), "--no-compare"]) == 0
+    written = json.loads((out / "report.json").read_text())
+    sorties = {p.name for p in out.glob("sortie_*")}
+    assert "sortie_02.plan" not in sorties and "sortie_01_litchi_part9.csv" not in sorties
+    assert "sortie_01.plan" in sorties and (out / "notes.txt").read_text() == "mine"
+    assert written["batteries_needed"] == len(list(out.glob("sortie_*.plan")))
+
+
+def test_a_self_intersecting_area_is_refused_not_halved(pit, tmp_path, capsys):
+    """Repairing a bow-tie (buffer(0)) kept one lobe and planned half the area, silently."""
+    dem = tmp_path / "dem.tif"
+    write_pit(pit, dem)
+    area = tmp_path / "bowtie.geojson"
+    area.write_text(json.dumps({"type": "Polygon", "crs": {
+        "type": "name", "properties": {"name": "EPSG:32611"}}, "coordinates": [[
+            [450_000, 4_399_980], [450_040, 4_400_020], [450_040, 4_399_980],
+            [450_000, 4_400_020], [450_000, 4_399_980]]]}))
+    out = tmp_path / "out"
+    rc = main(["mission", str(dem), "--area", str(area), "--mode", "area", "--out", str(out),
+               "--no-compare"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "bowtie.geojson" in err and "not valid" in err, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_failed_demo_leaves_nothing_and_a_bad_out_is_one_line(tmp_path, capsys):
+    assert main(["mission", "--demo", "--no-compare", "--gsd", "0", "--out",
+                 str(tmp_path / "g0")]) == 2
+    assert not (tmp_path / "g0").exists()  # the demo DEM went with the failed run
+    (tmp_path / "afile").write_text("x")
+    assert main(["mission", "--demo", "--no-compare", "--out", str(tmp_path / "afile")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err

@@ -32,3 +32,19 @@ def test_register_refuses_a_folder_outside_the_survey_root(tmp_path, monkeypatch
     monkeypatch.setenv("ARAS_SURVEY_ROOT", str(tmp_path / "surveys"))
     assert main(["survey", "register", str(tmp_path / "elsewhere" / "s1")]) == 2
     assert "is not in the survey root" in capsys.readouterr().err
+
+
+def test_survey_ids_that_are_not_one_folder_are_refused(tmp_path, monkeypatch, capsys):
+    """`aras survey backfill ..` ran survey_job on the folder above the root, and a 250-byte
+    name failed only at the warehouse write, after the whole run."""
+    (tmp_path / "home").mkdir()
+    root = tmp_path / "surveys"
+    (root / ("L" * 250)).mkdir(parents=True)
+    monkeypatch.setenv("DAGSTER_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(root))
+    assert main(["survey", "backfill", ".."]) == 2
+    assert "'..' is not a survey id" in capsys.readouterr().err
+    assert main(["survey", "register", str(root / ("L" * 250))]) == 2
+    assert "at most 200" in capsys.readouterr().err
+    with DagsterInstance.from_config(str(tmp_path / "home")) as instance:
+        assert instance.get_dynamic_partitions("survey") == []
