@@ -48,3 +48,13 @@ def test_survey_ids_that_are_not_one_folder_are_refused(tmp_path, monkeypatch, c
     assert "at most 200" in capsys.readouterr().err
     with DagsterInstance.from_config(str(tmp_path / "home")) as instance:
         assert instance.get_dynamic_partitions("survey") == []
+
+
+def test_a_folder_whose_name_is_no_survey_id_is_reported_not_a_failed_tick(tmp_path):
+    """The sensor lists every folder of the root; one it cannot take is a reason, not a crash."""
+    from pipelines.sensors import survey_state
+    from resources.survey import SurveyRoot
+
+    (tmp_path / ("L" * 250)).mkdir()
+    state = survey_state(SurveyRoot(root=str(tmp_path)), "L" * 250)
+    assert not state.ready and "at most 200" in state.reason
