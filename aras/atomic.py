@@ -88,6 +88,21 @@ def check_output_folder(out_dir: str | Path) -> None:
         raise InputError(out_dir, f"cannot be written: no write permission in {existing}")
 
 
+def check_output_file(path: str | Path, suffixes: Iterable[str] = ()) -> None:
+    """An output file's path is refused before any work when a folder stands there, its folder
+    cannot be written, or its suffix is not one the writer makes."""
+    from aras.errors import InputError
+
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "is a folder; give the path of the file to write")
+    suffixes = tuple(suffixes)
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise InputError(path, f"unsupported output type '{path.suffix}' (expected "
+                               f"{' or '.join(suffixes)})")
+    check_output_folder(path.parent)
+
+
 def refuse_overwriting(source: str | Path | None, out_dir: str | Path, names: Iterable[str],
                        also: Iterable[str | Path | None] = ()) -> None:
     """An output written into `out_dir` must not replace the input it was made from (`aras

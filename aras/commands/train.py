@@ -14,6 +14,7 @@ import json
 import sys
 from pathlib import Path
 
+from aras.atomic import check_output_file
 from aras.commands.options import add_device_option
 
 HELP = "train the PointNet joint labeller (or fine-tune it on your own labelled cloud)"
@@ -31,8 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label-source", default="classification",
                    help="'classification' or the name of an extra dimension holding the classes")
     p.add_argument("--class-map", default=None,
-                   help="JSON {source code: ARAS class}; ARAS classes 0 other rock, 1 joint, "
-                        "2 vegetation, 3 debris, 4 road/bench floor, -1 ignore (default: identity)")
+                   help="JSON {source code: ARAS class}, inline or a .json file; ARAS classes "
+                        "0 other rock, 1 joint, 2 vegetation, 3 debris, 4 road/bench floor, "
+                        "-1 ignore (default: identity)")
     p.add_argument("--finetune", type=Path, default=None, metavar="CLOUD",
                    help="fine-tune on this labelled cloud instead of training from scratch")
     p.add_argument("--from", dest="from_weights", type=Path, default=None, metavar="WEIGHTS",
@@ -78,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
+    check_output_file(args.out)  # before the training, not after it
     try:
         class_map = parse_class_map(args.class_map)
     except ValueError as exc:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aras.atomic import atomic_path
+from aras.atomic import atomic_path, check_output_file
 from aras.errors import ArasError, InputError
 from aras.lasout import write_las
 from aras.photogrammetry.dense import densify, density_pts_per_cm2
@@ -35,6 +35,7 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                   seed: int = 0) -> dict:
     """Reconstruct the photos in `images_dir` into `out_cloud` (LAZ) and its JSON metadata."""
     images_dir, out_cloud = Path(images_dir), Path(out_cloud)
+    check_output_file(out_cloud, (".laz", ".las"))  # before minutes of reconstruction
     t_start = time.perf_counter()
     paths = list_photos(images_dir)
     if not paths and (images_dir / "images").is_dir():  # a survey folder holding images/

@@ -130,10 +130,19 @@ def generated_cloud(seed: int, params: ExtractParams | None = None, **overrides)
 
 
 def parse_class_map(text: str | dict | None) -> dict[int, int]:
-    """'{"2": 4, "5": 2}' or a dict: source code -> ARAS class; codes not named are ignored."""
+    """'{"2": 4, "5": 2}', a JSON file holding that, or a dict: source code -> ARAS class;
+    codes not named are ignored."""
     if text is None:
         return dict(IDENTITY_MAP)
-    raw = json.loads(text) if isinstance(text, str) else text
+    if isinstance(text, str) and not text.lstrip().startswith("{") and Path(text).is_file():
+        try:
+            return parse_class_map(json.loads(Path(text).read_text()))
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{text}: {exc}") from exc
+    try:
+        raw = json.loads(text) if isinstance(text, str) else text
+    except ValueError as exc:
+        raise ValueError(f"not JSON ({exc}) and not a file: {text!r}") from exc
     try:
         mapping = {int(k): int(v) for k, v in raw.items()}
     except (AttributeError, TypeError, ValueError) as exc:

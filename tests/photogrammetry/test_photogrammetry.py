@@ -181,6 +181,17 @@ def test_cli_reports_bad_input(tmp_path, capsys):
     assert "only 0 photos" in capsys.readouterr().err
 
 
+def test_an_unusable_out_is_refused_before_the_reconstruction(tmp_path):
+    """The --out was first used after SfM and stereo (minutes): a folder standing there, or a
+    suffix that is no cloud, is refused before any photo is read."""
+    (tmp_path / "images").mkdir()  # no photos: the --out check must come first
+    (tmp_path / "taken.laz").mkdir()
+    with pytest.raises(ArasError, match="taken.laz: is a folder"):
+        ingest_images(tmp_path / "images", tmp_path / "taken.laz")
+    with pytest.raises(ArasError, match="unsupported output type '.txt'"):
+        ingest_images(tmp_path / "images", tmp_path / "c.txt")
+
+
 def test_gcp_csv_read_and_malformed(tmp_path):
     good = tmp_path / "gcp.csv"
     good.write_text("name,easting,northing,elevation,image,x,y\n"

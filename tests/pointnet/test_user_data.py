@@ -55,6 +55,26 @@ def test_bad_class_map_is_refused():
         parse_class_map('{"2": 9}')
 
 
+def test_class_map_from_a_file_names_the_file(tmp_path):
+    good, bad = tmp_path / "map.json", tmp_path / "bad.json"
+    good.write_text('{"20": 1, "2": 4}')
+    bad.write_text('{"20": 7}')
+    assert parse_class_map(str(good)) == {20: 1, 2: 4}
+    with pytest.raises(ValueError, match="bad.json: class map targets"):
+        parse_class_map(str(bad))
+
+
+def test_train_refuses_an_out_folder_before_training(tmp_path, capsys):
+    """It trained for the whole run, then refused to write onto the folder."""
+    from aras.cli import main
+
+    (tmp_path / "model.pt").mkdir()
+    assert main(["train", "--out", str(tmp_path / "model.pt"), "--scenes", "1",
+                 "--val-scenes", "1", "--epochs", "1"]) == 2
+    captured = capsys.readouterr()
+    assert "model.pt: is a folder" in captured.err and "epoch=" not in captured.err
+
+
 def test_finetune_from_the_cli(labelled_las, tiny_trained, tmp_path, capsys):
     from aras.pointnet.model import save_bundle
 
