@@ -28,6 +28,7 @@ class Processed:
     defs: Definitions
     first_pass: dict[str, str]
     second_pass: dict[str, str]
+    first_log: list[str]
 
 
 @pytest.fixture(scope="session")
@@ -52,9 +53,10 @@ def processed(tmp_path_factory, small_scene_dir) -> Processed:
     def tags(survey: str) -> dict[str, str]:
         return {INPUTS_TAG: survey_state(survey_root, survey, quiet_s=0).fingerprint}
 
-    first = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=lambda _: None)
+    first_log: list[str] = []
+    first = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=first_log.append)
     (root / B / "cloud.laz").write_bytes(good)  # the upload fixed
     second = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=lambda _: None)
     for survey in (A, B, BAD):  # uploads complete: the nightly schedule may look at them
         (root / survey / MARKER).touch()
-    return Processed(root, wh, instance, defs, first, second)
+    return Processed(root, wh, instance, defs, first, second, first_log)

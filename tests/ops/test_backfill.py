@@ -23,6 +23,13 @@ def test_interrupted_backfill_continues_where_it_stopped(processed):
     assert sorted(r.status.value for r in _runs(processed, B)) == ["FAILURE", "SUCCESS"]
 
 
+def test_a_failed_survey_says_why_in_one_line(processed):
+    """The backfill printed "failed" and nothing else; the cause was in the run's log."""
+    failed = next(i for i, line in enumerate(processed.first_log) if f"{B}: failed" in line)
+    cause = processed.first_log[failed + 1]
+    assert cause.startswith("    cause: survey_cloud: ") and "cloud.laz" in cause, cause
+
+
 def test_every_partition_complete_once(processed):
     for table in TABLES:
         folder = processed.warehouse / table

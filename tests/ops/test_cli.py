@@ -58,3 +58,21 @@ def test_a_folder_whose_name_is_no_survey_id_is_reported_not_a_failed_tick(tmp_p
     (tmp_path / ("L" * 250)).mkdir()
     state = survey_state(SurveyRoot(root=str(tmp_path)), "L" * 250)
     assert not state.ready and "at most 200" in state.reason
+
+
+def test_a_survey_command_error_is_one_line(tmp_path):
+    """Dagster's preview warning for partitioned asset checks came first, on two lines."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "home").mkdir()
+    (tmp_path / "home" / "dagster.yaml").write_text("telemetry:\n  enabled: false\n")
+    env = {**os.environ, "DAGSTER_HOME": str(tmp_path / "home"),
+           "ARAS_SURVEY_ROOT": str(tmp_path / "surveys")}
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "survey", "register",
+                           str(tmp_path / "surveys" / "nope")], capture_output=True, text=True,
+                          env=env)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"aras survey: error: {tmp_path / 'surveys' / 'nope'}: survey folder not found"]
