@@ -233,3 +233,16 @@ def test_a_failed_demo_leaves_nothing_and_a_bad_out_is_one_line(tmp_path, capsys
     (tmp_path / "afile").write_text("x")
     assert main(["mission", "--demo", "--no-compare", "--out", str(tmp_path / "afile")]) == 2
     assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_no_lines_found_names_the_dem(pit_tif, tmp_path, capsys):
+    """An area on the pit floor holds no bench: the error said so without naming any file."""
+    area = tmp_path / "floor.geojson"
+    area.write_text(json.dumps({"type": "Polygon", "crs": {
+        "type": "name", "properties": {"name": "EPSG:32611"}}, "coordinates": [[
+            [449_990, 4_399_990], [450_010, 4_399_990], [450_010, 4_400_010],
+            [449_990, 4_400_010], [449_990, 4_399_990]]]}))
+    rc = main(["mission", str(pit_tif), "--area", str(area), "--mode", "benches", "--out",
+               str(tmp_path / "out"), "--no-compare"])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"{pit_tif}: no benches lines found" in err, err
