@@ -21,11 +21,7 @@ DIR_MODE = 0o777 & ~_UMASK
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary sibling path; rename it onto `target` only if the block succeeds."""
     target = Path(target)
-    if target.is_dir():
-        from aras.errors import InputError
-
-        raise InputError(target, "is a folder where this output file goes; move it or choose "
-                                 "another --out folder")
+    _no_folder_at(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
@@ -55,24 +51,27 @@ def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = (),
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
     try:
         yield tmp
-        items = sorted(tmp.iterdir())
-        refuse_overwriting(None, target, [i.name for i in items], keep)
-        for item in items:
-            if (target / item.name).is_dir():
-                from aras.errors import InputError
-
-                raise InputError(target / item.name, "is a folder where this output file goes; "
-                                 "move it or choose another --out folder")
+        written = sorted(i.name for i in tmp.iterdir())
+        _refuse_replacing(keep, target, written)
+        for name in written:
+            _no_folder_at(target / name)
         target.mkdir(parents=True, exist_ok=True)
-        written = {i.name for i in items}
         stale = [p for pattern in replaces for p in target.glob(pattern)
                  if p.is_file() and p.name not in written]
-        for item in items:
-            os.replace(item, target / item.name)
+        for name in written:
+            os.replace(tmp / name, target / name)
         for path in stale:
             path.unlink()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _no_folder_at(path: Path) -> None:
+    from aras.errors import InputError
+
+    if path.is_dir():
+        raise InputError(path, "is a folder where an output file goes; move it or choose "
+                               "another path")
 
 
 def check_output_folder(out_dir: str | Path) -> None:
@@ -94,8 +93,7 @@ def check_output_file(path: str | Path, suffixes: Iterable[str] = ()) -> None:
     from aras.errors import InputError
 
     path = Path(path)
-    if path.is_dir():
-        raise InputError(path, "is a folder; give the path of the file to write")
+    _no_folder_at(path)
     suffixes = tuple(suffixes)
     if suffixes and path.suffix.lower() not in suffixes:
         raise InputError(path, f"unsupported output type '{path.suffix}' (expected "
@@ -103,17 +101,22 @@ def check_output_file(path: str | Path, suffixes: Iterable[str] = ()) -> None:
     check_output_folder(path.parent)
 
 
-def refuse_overwriting(source: str | Path | None, out_dir: str | Path, names: Iterable[str],
-                       also: Iterable[str | Path | None] = ()) -> None:
+def refuse_overwriting(source: str | Path | None, out_dir: str | Path,
+                       names: Iterable[str]) -> None:
     """An output written into `out_dir` must not replace the input it was made from (`aras
     extract DIR/labelled.laz --out DIR` would, or `aras characterise DIR/dips_planes.csv --out
-    DIR`): raise before any work is done. `also`: more inputs to protect the same way."""
+    DIR`): raise before any work is done. (`atomic_dir(keep=...)` checks again at the move.)"""
+    check_output_folder(out_dir)
+    _refuse_replacing([source], out_dir, names)
+
+
+def _refuse_replacing(inputs: Iterable[str | Path | None], out_dir: str | Path,
+                      names: Iterable[str]) -> None:
     from aras.errors import InputError
 
-    check_output_folder(out_dir)
-    inputs = {Path(p).resolve() for p in (source, *also) if p is not None}
+    protected = {Path(p).resolve() for p in inputs if p is not None}
     for name in names:
         output = (Path(out_dir) / name).resolve()
-        if output in inputs:
+        if output in protected:
             raise InputError(output, f"the output {name} in {out_dir} would overwrite this "
                                      "input; choose another --out folder")

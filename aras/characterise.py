@@ -13,24 +13,25 @@ from pathlib import Path
 import pandas as pd
 from numpy.typing import NDArray
 
-from aras.atomic import atomic_dir, refuse_overwriting
+from aras.atomic import atomic_dir
 from aras.blocks import block_size
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary, isrm_summary, write_report
 from aras.orientation import dip_text
+from aras.outputs import TABLES as EXTRACTION_TABLES
+from aras.outputs import write_parquet
 from aras.persistence import Persistence, PersistenceParams, measure_persistence
 from aras.pipeline import ExtractionResult, has_north
 from aras.roughness import Roughness, RoughnessParams, measure_roughness
 
 EXPORT_CLOUD = "cloudcompare.las"
-# Every file `write_characterisation` may write (checked in its tests): an input of one of
-# these names in the output folder is refused before any work.
-OUTPUT_FILES = (*(f"{t}.parquet" for t in (
-    "persistence", "persistence_sets", "roughness", "roughness_sets", "spacing_terzaghi",
-    "blocks", "isrm_sets", "isrm_survey", "sets", "joints", "spacing")), "report.html",
-    "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD, "joint_outlines.gpkg", "aras.duckdb")
 TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets", "spacing_terzaghi",
           "blocks", "isrm_sets", "isrm_survey")
+# Every file `write_characterisation` may write (checked in its tests): `aras characterise`
+# refuses an input of one of these names in the output folder before any work.
+OUTPUT_FILES = (*(f"{t}.parquet" for t in (*TABLES, *EXTRACTION_TABLES)), "report.html",
+                "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD, "joint_outlines.gpkg",
+                "aras.duckdb")
 
 
 @dataclass
@@ -111,10 +112,8 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
     """Tables (Parquet), report.html, exports and a DuckDB file of views over the tables,
     written through a temporary folder: a failed run adds nothing to `out_dir`."""
     from aras.exports import duckdb_views
-    from aras.outputs import write_parquet
 
     out_dir = Path(out_dir)
-    refuse_overwriting(cloud.source, out_dir, OUTPUT_FILES)
     meta = {"aras.characterise": str(char.params), "aras.source": str(cloud.source or "")}
     with atomic_dir(out_dir, keep=[cloud.source]) as tmp:
         for name, df in char.tables().items():
@@ -126,7 +125,7 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
         if exports:
             write_exports(tmp, char, cloud.xyz, result.point_class, result.point_joint_id,
                           result.point_set_id, result.joints, result.sets, cloud.rgb, cloud.crs_wkt)
-        for name in ("sets", "joints", "spacing"):
+        for name in EXTRACTION_TABLES:
             write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
         names = sorted(p.name for p in tmp.iterdir())
     if duckdb:

@@ -6,6 +6,7 @@ so float32 work loses no precision at UTM magnitudes.
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -157,10 +158,10 @@ def _check_ply_complete(path: Path) -> None:
                 return  # a list or an unknown type: variable-size vertices
             stride += PLY_SIZES[w[1]]
     data_start = head.find(b"\n", end) + 1
-    if fmt == "ascii":
+    if fmt == "ascii":  # count the vertex lines only: the reader reads them all again
         with open(path, "rb") as fh:
             fh.seek(data_start)
-            have = sum(1 for line in fh if line.strip())
+            have = sum(1 for _ in itertools.islice((ln for ln in fh if ln.strip()), count))
     elif stride:
         have = (path.stat().st_size - data_start) // stride
     else:

@@ -10,7 +10,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
-from aras.atomic import atomic_dir, atomic_path, refuse_overwriting
+from aras.atomic import atomic_dir, atomic_path
 from aras.io import PointCloud
 from aras.lasout import write_las
 from aras.orientation import dip_text
@@ -55,7 +55,6 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
                      *, labelled_cloud: bool = True) -> dict[str, Path]:
     """Write every output into `out_dir` through a temporary folder, then move them in."""
     out_dir = Path(out_dir)
-    refuse_overwriting(cloud.source, out_dir, [LABELLED_CLOUD])
     meta = {"aras.labeller": result.labeller, "aras.source": str(cloud.source or "")}
     with atomic_dir(out_dir, keep=[cloud.source]) as tmp:
         for name in TABLES:

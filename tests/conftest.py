@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 from aras.synthetic.presets import well_exposed_spec
@@ -25,3 +29,18 @@ def small_scene_dir(tmp_path_factory, small_scene):
     out = tmp_path_factory.mktemp("scene")
     write_scene(small_scene, out)
     return out
+
+
+@pytest.fixture
+def refuses_to_overwrite():
+    """Run `aras COMMAND CLOUD --out CLOUD's folder` and check it is refused before any work:
+    exit 2 with the reason, the input byte for byte as it was, nothing else written."""
+    def check(command: str, cloud: Path) -> None:
+        before = cloud.read_bytes()
+        proc = subprocess.run([sys.executable, "-m", "aras.cli", command, str(cloud), "--out",
+                               str(cloud.parent), "--quiet"], capture_output=True, text=True)
+        assert proc.returncode == 2 and "would overwrite this input" in proc.stderr, proc.stderr
+        assert cloud.read_bytes() == before
+        assert sorted(p.name for p in cloud.parent.iterdir()) == [cloud.name]
+
+    return check

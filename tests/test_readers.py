@@ -167,19 +167,15 @@ def test_a_cloud_aras_ingest_marked_unreferenced_stays_so_in_aras_extract(tmp_pa
     assert sets["dip_deg"].notna().all() and not sets["georeferenced"].any()
 
 
-def test_an_output_never_replaces_the_input_it_is_made_from(tmp_path, small_scene_dir):
+def test_an_output_never_replaces_the_input_it_is_made_from(tmp_path, small_scene_dir,
+                                                            refuses_to_overwrite):
     """`aras extract DIR/labelled.laz --out DIR` would write labelled.laz over the user's
     cloud: refused before any work, the cloud untouched, nothing written."""
     import shutil
 
     cloud = tmp_path / "labelled.laz"
     shutil.copy(small_scene_dir / "cloud.laz", cloud)
-    before = cloud.read_bytes()
-    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(cloud), "--out",
-                           str(tmp_path), "--quiet"], capture_output=True, text=True)
-    assert proc.returncode == 2 and "would overwrite this input" in proc.stderr, proc.stderr
-    assert cloud.read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["labelled.laz"]
+    refuses_to_overwrite("extract", cloud)
 
 
 def test_an_out_that_cannot_be_a_folder_is_refused_before_the_work(tmp_path, small_scene_dir):

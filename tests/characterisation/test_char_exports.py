@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import csv
 import sqlite3
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
@@ -34,17 +32,13 @@ def test_every_output_is_written(written):
     assert set(files) <= set(OUTPUT_FILES)  # what the early overwrite check knows of
 
 
-def test_an_input_named_like_an_output_is_never_overwritten(characterised, tmp_path):
+def test_an_input_named_like_an_output_is_never_overwritten(characterised, tmp_path,
+                                                             refuses_to_overwrite):
     """A text cloud called dips_planes.csv in the output folder was replaced by the Dips
     table (only cloudcompare.las was guarded)."""
     cloud = tmp_path / "dips_planes.csv"
     np.savetxt(cloud, characterised.cloud.xyz[:2000], delimiter=",", header="x,y,z", comments="")
-    before = cloud.read_bytes()
-    proc = subprocess.run([sys.executable, "-m", "aras.cli", "characterise", str(cloud), "--out",
-                           str(tmp_path), "--quiet"], capture_output=True, text=True)
-    assert proc.returncode == 2 and "would overwrite this input" in proc.stderr, proc.stderr
-    assert cloud.read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["dips_planes.csv"]
+    refuses_to_overwrite("characterise", cloud)
 
 
 def test_las_scalar_fields_read_back_with_laspy(written, characterised):

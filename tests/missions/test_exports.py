@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import zipfile
+from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import numpy as np
@@ -152,6 +153,12 @@ def test_plan_altitudes_are_relative_to_home(mission, pit_tif):
     assert np.all(home_amsl + rel - ground > 10)
 
 
+def _write_area(path: Path, ring: list[list[float]]) -> None:
+    """A GeoJSON polygon in the pit DEM's CRS (UTM 11N)."""
+    path.write_text(json.dumps({"type": "Polygon", "coordinates": [ring], "crs": {
+        "type": "name", "properties": {"name": "EPSG:32611"}}}))
+
+
 def test_cli_plans_a_mission(pit_tif, tmp_path, capsys):
     out = tmp_path / "cli"
     rc = main(["mission", str(pit_tif), "--gsd", "0.012", "--drone", "phantom-4-pro",
@@ -175,10 +182,8 @@ def test_bad_input_is_a_clear_error_and_writes_nothing(case, pit, tmp_path, caps
     elif case == "outside":
         write_pit(pit, dem)
         area = tmp_path / "area.geojson"
-        area.write_text(json.dumps({"type": "Polygon", "crs": {
-            "type": "name", "properties": {"name": "EPSG:32611"}}, "coordinates": [[
-                [450_100, 4_399_900], [450_400, 4_399_900], [450_400, 4_400_100],
-                [450_100, 4_400_100], [450_100, 4_399_900]]]}))
+        _write_area(area, [[450_100, 4_399_900], [450_400, 4_399_900], [450_400, 4_400_100],
+                           [450_100, 4_400_100], [450_100, 4_399_900]])
         args += ["--area", str(area)]
         expect = "outside the DEM"
     else:
@@ -214,10 +219,8 @@ def test_a_self_intersecting_area_is_refused_not_halved(pit, tmp_path, capsys):
     dem = tmp_path / "dem.tif"
     write_pit(pit, dem)
     area = tmp_path / "bowtie.geojson"
-    area.write_text(json.dumps({"type": "Polygon", "crs": {
-        "type": "name", "properties": {"name": "EPSG:32611"}}, "coordinates": [[
-            [450_000, 4_399_980], [450_040, 4_400_020], [450_040, 4_399_980],
-            [450_000, 4_400_020], [450_000, 4_399_980]]]}))
+    _write_area(area, [[450_000, 4_399_980], [450_040, 4_400_020], [450_040, 4_399_980],
+                       [450_000, 4_400_020], [450_000, 4_399_980]])
     out = tmp_path / "out"
     rc = main(["mission", str(dem), "--area", str(area), "--mode", "area", "--out", str(out),
                "--no-compare"])
@@ -238,10 +241,8 @@ def test_a_failed_demo_leaves_nothing_and_a_bad_out_is_one_line(tmp_path, capsys
 def test_no_lines_found_names_the_dem(pit_tif, tmp_path, capsys):
     """An area on the pit floor holds no bench: the error said so without naming any file."""
     area = tmp_path / "floor.geojson"
-    area.write_text(json.dumps({"type": "Polygon", "crs": {
-        "type": "name", "properties": {"name": "EPSG:32611"}}, "coordinates": [[
-            [449_990, 4_399_990], [450_010, 4_399_990], [450_010, 4_400_010],
-            [449_990, 4_400_010], [449_990, 4_399_990]]]}))
+    _write_area(area, [[449_990, 4_399_990], [450_010, 4_399_990], [450_010, 4_400_010],
+                       [449_990, 4_400_010], [449_990, 4_399_990]])
     rc = main(["mission", str(pit_tif), "--area", str(area), "--mode", "benches", "--out",
                str(tmp_path / "out"), "--no-compare"])
     err = capsys.readouterr().err
