@@ -21,3 +21,12 @@ class InputError(ArasError):
 
 class NoResultError(ArasError):
     """The input was readable but holds nothing the step can measure."""
+
+
+def first_line(exc: BaseException) -> str:
+    """A library's error as one line: some (libE57's) append a multi-line debug report, and
+    rasterio's "See previous exception for details" means its cause says what went wrong."""
+    while "previous exception" in str(exc) and (exc.__cause__ or exc.__context__):
+        exc = exc.__cause__ or exc.__context__
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return lines[0] if lines else type(exc).__name__

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from aras.errors import InputError
+from aras.errors import InputError, first_line
 
 MIN_POINTS = 100
 CLOUD_SUFFIXES = {".las", ".laz", ".ply", ".pcd", ".e57", ".xyz", ".csv", ".txt", ".pts"}
@@ -70,7 +70,7 @@ def read_cloud(path: str | Path) -> PointCloud:
         raise
     except Exception as exc:  # noqa: BLE001 - every reader's failure becomes one clear message
         raise InputError(path, f"not a readable {suffix[1:].upper()} point cloud "
-                               f"(truncated or corrupt?): {exc}") from exc
+                               f"(truncated or corrupt?): {first_line(exc)}") from exc
     cloud.source = path
     cloud.georeferenced = _sidecar_georeferenced(path)
     validate(cloud)

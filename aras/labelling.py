@@ -11,6 +11,7 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from aras.features import Features
 from aras.synthetic.slope import JOINT, OTHER_ROCK, VEGETATION
@@ -20,6 +21,7 @@ from aras.synthetic.slope import JOINT, OTHER_ROCK, VEGETATION
 class LabelResult:
     cls: NDArray[np.int32]  # class codes of aras.synthetic.slope (JOINT, OTHER_ROCK, ...)
     labeller: str  # name and version, recorded with every survey it labels
+    in_bush: NDArray[np.bool_] | None = None  # `GreenVegetation.in_bush`, with colour
 
     @property
     def is_joint(self) -> NDArray[np.bool_]:
@@ -59,21 +61,53 @@ class GeometricLabeller:
         return LabelResult(cls, self.name)
 
 
-def mark_green_vegetation(labels: LabelResult, features: Features,
-                          max_excess_green: float = 0.15) -> LabelResult:
-    """Green voxels are vegetation whatever a labeller made of their shape: a flat canopy or
-    lawn is planar, but rock is never green. Needs the cloud's colour; without it, a no-op."""
+@dataclass
+class GreenVegetation:
+    """Vegetation by colour: `vegetation` is what the label becomes; `in_bush` the green
+    voxels amid green ones, which no fitted plane may claim (a lone green voxel on rock, a
+    lichen spot or colour noise, may still be a joint's)."""
+
+    vegetation: NDArray[np.bool_]
+    in_bush: NDArray[np.bool_]
+
+
+def green_vegetation(features: Features, xyz: NDArray[np.float64],
+                     min_excess_green: float = 0.15, radius_m: float = 0.25,
+                     min_green_share: float = 0.5) -> GreenVegetation | None:
+    """Voxels that are vegetation by their colour, whatever their shape: a flat canopy or
+    lawn is planar, but rock is never green. Green voxels (excess green over
+    `min_excess_green`) are; so are voxels at least half as green (a branch, a dry or shaded
+    leaf) where most voxels within `radius_m` are green: a bush is a green blob. None for a
+    cloud without colour."""
     exg = features.excess_green
     if exg is None:
+        return None
+    green = exg > min_excess_green
+    in_bush = np.zeros(len(exg), dtype=bool)
+    tinted = np.flatnonzero(exg > min_excess_green / 2)
+    if green.any():
+        n_green = cKDTree(xyz[green]).query_ball_point(xyz[tinted], radius_m,
+                                                       return_length=True, workers=-1)
+        n_all = cKDTree(xyz).query_ball_point(xyz[tinted], radius_m, return_length=True,
+                                              workers=-1)
+        in_bush[tinted[n_green > min_green_share * n_all]] = True
+    return GreenVegetation(green | in_bush, in_bush)
+
+
+def mark_green_vegetation(labels: LabelResult, features: Features,
+                          xyz: NDArray[np.float64]) -> LabelResult:
+    """The labeller's classes with vegetation by colour (`green_vegetation`) on top."""
+    green = green_vegetation(features, xyz)
+    if green is None:
         return labels
     cls = labels.cls.copy()
-    cls[exg > max_excess_green] = VEGETATION
-    return LabelResult(cls, labels.labeller)
+    cls[green.vegetation] = VEGETATION
+    return LabelResult(cls, labels.labeller, green.in_bush)
 
 
 def label_voxels(labeller: Labeller, xyz: NDArray[np.float64], features: Features) -> LabelResult:
     """The labelling stage: the labeller's classes, then the colour rule for vegetation."""
-    return mark_green_vegetation(labeller(xyz, features), features)
+    return mark_green_vegetation(labeller(xyz, features), features, xyz)
 
 
 def make_labeller(name: str | None = None, weights=None,  # noqa: ANN001 - a path

@@ -276,12 +276,14 @@ def _claim_points(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32
 
 def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
                 planes: pd.DataFrame, threshold: float, radius: float,
-                iterations: int = 3) -> NDArray[np.int32]:
+                iterations: int = 3, blocked: NDArray[np.bool_] | None = None,
+                ) -> NDArray[np.int32]:
     """Claim unlabelled points next to a joint that lie on its plane.
 
     Neighbourhood features blur at a joint's edges, so its rim is labelled non-joint; the
-    fitted plane decides there instead. Growth runs on the analysis voxels, then each point
-    of a claimed voxel is tested against the plane itself.
+    fitted plane decides there instead. Growth runs on the analysis voxels (never into
+    `blocked` ones: a bush, which a plane through it would otherwise take), then
+    each point of a claimed voxel is tested against the plane itself.
     """
     if planes.empty:
         return point_joint
@@ -289,7 +291,8 @@ def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
     d = planes["d"].to_numpy()
     vox = _voxel_joints(grid, point_joint)
     for _ in range(iterations):
-        members, free = np.flatnonzero(vox >= 0), np.flatnonzero(vox < 0)
+        members = np.flatnonzero(vox >= 0)
+        free = np.flatnonzero((vox < 0) if blocked is None else (vox < 0) & ~blocked)
         if len(members) == 0 or len(free) == 0:
             break
         grown, jid = _grow_step(grid.centres, vox, members, free, radius, normals, d, threshold)
@@ -466,7 +469,8 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
     band = _ransac_threshold(noise, params)
     point_joint = grow_joints(local, grid, point_joint, planes, band,
-                              params.large_radius_voxels * grid.size / 2)
+                              params.large_radius_voxels * grid.size / 2,
+                              blocked=labels.in_bush)
     claimable = claimable_voxels(labels, feats, params)
     point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band)
     point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse], band,

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pandas as pd
+from scipy.spatial import cKDTree
 
 from aras.labelling import LabelResult
 from aras.orientation import axial_angle_deg, normal_from_dip, plane_basis
@@ -132,3 +133,34 @@ def test_noise_of_the_joints_is_not_taken_from_rock_the_labeller_called_joint():
 
     truth = np.median(feats.rms_small[joint_voxel])
     assert 0.8 * truth < surface_noise(feats.rms_small) < 1.5 * truth  # the rock's is 20 x
+
+
+def test_a_bush_on_a_joint_stays_vegetation_branches_included():
+    """A bush growing out of a joint face: none of it becomes the joint's (the plane
+    through it would take a slab of leaves), and its branches and dry leaves, too pale for
+    the colour rule alone, are vegetation because the leaves around them are green."""
+    from aras.io import PointCloud
+    from aras.labelling import GeometricLabeller
+    from aras.pipeline import extract_joints
+    from aras.synthetic.slope import VEGETATION
+
+    rng = np.random.default_rng(3)
+    normal = normal_from_dip(60.0, 135.0)
+    face = _patch(normal, np.zeros(3), 4.0, rng)
+    bush_centre, radius = 0.3 * normal, 0.6
+    face = face[np.linalg.norm(face - bush_centre, axis=1) > radius]  # hidden behind leaves
+    d = rng.normal(size=(12000, 3))
+    bush = bush_centre + d / np.linalg.norm(d, axis=1, keepdims=True) * (
+        radius * rng.random(12000) ** 0.3)[:, None]
+    branches = bush_centre + rng.uniform(-0.35, 0.35, (8, 3))  # pale clumps, 15 cm across
+    pale = cKDTree(branches).query(bush)[0] < 0.15  # excess green 0.11: under green's 0.15
+    rgb = np.vstack([np.tile([125, 118, 110], (len(face), 1)),
+                     np.where(pale[:, None], [95, 100, 75], [60, 110, 45])])
+    xyz = np.vstack([face, bush]) + [500000.0, 4000000.0, 800.0]
+    cloud = PointCloud(xyz, rgb=(rgb * 257).astype(np.uint16))
+    result = extract_joints(cloud, labeller=GeometricLabeller())
+
+    in_bush = np.arange(len(xyz)) >= len(face)
+    assert (result.point_class[in_bush] == JOINT).mean() < 0.005
+    assert (result.point_class[in_bush][pale] == VEGETATION).mean() > 0.9
+    assert (result.point_class[~in_bush] == JOINT).mean() > 0.9  # the face is still a joint

@@ -134,6 +134,16 @@ def test_e57_reads_points_and_colour(tmp_path):
     assert tuple(cloud.rgb[0]) == (200 * 257, 100 * 257, 50 * 257)
 
 
+def test_a_corrupt_e57_is_one_line(tmp_path):
+    """libE57 appends a multi-line debug report (its source file names) to its errors."""
+    path = tmp_path / "scan.e57"
+    path.write_bytes(b"ASTM-E57" + np.random.default_rng(0).bytes(5000))
+    with pytest.raises(InputError) as err:
+        read_cloud(path)
+    assert str(err.value).startswith(f"{path}: not a readable E57 point cloud")
+    assert "\n" not in str(err.value) and "checksum" in str(err.value)
+
+
 def test_cli_rejects_an_unknown_method_with_the_choices(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", "x.laz", "--out",
                            str(tmp_path / "o"), "--segmentation", "kmeans"],

@@ -22,7 +22,7 @@ from shapely.geometry import Polygon, box, mapping, shape
 from shapely.ops import transform as shp_transform
 from shapely.ops import unary_union
 
-from aras.errors import ArasError, InputError
+from aras.errors import ArasError, InputError, first_line
 
 FloatArray = np.ndarray
 VERTICAL_DATUMS = ("egm96", "ellipsoid")
@@ -115,6 +115,9 @@ class Dem:
         return Polygon(merged.exterior).buffer(-self.pixel)
 
 
+MIN_HEIGHT_M, MAX_HEIGHT_M = -1000.0, 9000.0  # the Dead Sea shore to above Everest, ellipsoid or geoid
+
+
 def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
     """Read a single-band GeoTIFF in a projected CRS; state or pass the vertical datum.
 
@@ -131,11 +134,12 @@ def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
                 raise InputError(path, "the DEM has no CRS; give it a projected CRS (e.g. UTM) "
                                        "with gdal_edit.py -a_srs")
             crs = CRS.from_wkt(src.crs.to_wkt())
-            band = src.read(1, masked=True).astype(np.float64)
+            with np.errstate(invalid="ignore"):  # garbage cells become NaN: nodata, below
+                band = src.read(1, masked=True).astype(np.float64)
             transform = src.transform
             tags = src.tags()
     except rasterio.errors.RasterioIOError as exc:
-        raise InputError(path, f"cannot read as a raster: {exc}") from exc
+        raise InputError(path, f"cannot read as a raster: {first_line(exc)}") from exc
     horizontal = crs.sub_crs_list[0] if crs.is_compound else crs
     if not horizontal.is_projected:
         raise InputError(path, f"the DEM's CRS ({horizontal.name}) is not projected; reproject "
@@ -160,6 +164,13 @@ def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
     if datum not in VERTICAL_DATUMS:
         raise InputError(path, f"vertical datum must be one of {VERTICAL_DATUMS}, not {datum!r}")
     z = band.filled(np.nan)
+    z[~np.isfinite(z)] = np.nan
+    heights = z[np.isfinite(z)]
+    if len(heights) and (heights.min() < MIN_HEIGHT_M or heights.max() > MAX_HEIGHT_M):
+        raise InputError(path, f"heights from {heights.min():.4g} to {heights.max():.4g} m are no "
+                               f"ground heights (Earth's lie within {MIN_HEIGHT_M:.0f} to "
+                               f"{MAX_HEIGHT_M:.0f} m): a corrupt file, or heights not in metres, "
+                               "or a nodata value the file does not declare")
     return Dem(z=z, transform=transform, crs=horizontal, vertical_datum=datum, path=path)
 
 

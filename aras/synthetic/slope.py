@@ -402,6 +402,9 @@ def _colours(xyz: np.ndarray, cls: np.ndarray, rng: np.random.Generator) -> np.n
             DEBRIS: (140, 128, 110), FLOOR: (150, 138, 118)}
     rgb = np.array([base[c] for c in range(5)], dtype=np.float64)[cls]
     rgb += rng.normal(scale=12.0, size=rgb.shape)
+    veg = cls == VEGETATION  # leaves shade into branches and dry or shaded leaves
+    rgb[veg] += rng.beta(2.0, 2.0, veg.sum())[:, None] * (np.array([100, 90, 72.0])
+                                                          - base[VEGETATION])
     return (np.clip(rgb, 0, 255) * 257).astype(np.uint16)
 
 

@@ -69,6 +69,39 @@ def test_dem_without_datum_needs_it_said(pit, tmp_path):
     assert read_dem(path, "ellipsoid").vertical_datum == "ellipsoid"
 
 
+def test_a_corrupt_dem_says_what_gdal_found(pit, tmp_path):
+    """rasterio's own message is "Read failed. See previous exception for details."."""
+    import rasterio
+
+    path = write_pit(pit, tmp_path / "pit.tif")
+    with rasterio.open(path) as src:
+        profile, z = src.profile, src.read(1)
+    profile.update(compress="deflate")
+    with rasterio.open(tmp_path / "deflate.tif", "w", **profile) as dst:
+        dst.write(z, 1)
+    data = bytearray((tmp_path / "deflate.tif").read_bytes())
+    data[3000:23000] = np.random.default_rng(0).bytes(20000)  # the compressed strips
+    (tmp_path / "deflate.tif").write_bytes(bytes(data))
+    with pytest.raises(InputError) as err:
+        read_dem(tmp_path / "deflate.tif")
+    assert "deflate.tif" in str(err.value) and "previous exception" not in str(err.value)
+    assert "IReadBlock failed" in str(err.value)
+
+
+def test_heights_no_ground_has_are_refused(pit, tmp_path):
+    """An undeclared nodata value (-9999) or garbage cells would be flown as ground."""
+    import rasterio
+
+    path = write_pit(pit, tmp_path / "pit.tif")
+    with rasterio.open(path, "r+") as dst:
+        dst.nodata = None
+        z = dst.read(1)
+        z[:5, :5] = -9999.0
+        dst.write(z, 1)
+    with pytest.raises(InputError, match=r"pit.tif: heights from -9999 to .* are no ground"):
+        read_dem(path)
+
+
 def _true_agl(pit, xyz):
     return xyz[:, 2] - pit.height(xyz[:, 0], xyz[:, 1])
 
