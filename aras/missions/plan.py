@@ -67,6 +67,11 @@ class MissionSettings:
         if self.height_cap > 120.0:
             raise PlanningError("120 m above ground is a hard cap; the height cap cannot exceed "
                                 "it")
+        drone = get_drone(self.drone)
+        wind = float(np.hypot(self.wind_e, self.wind_n))
+        if not np.isfinite(wind) or wind > drone.max_wind_mps:
+            raise PlanningError(f"wind {wind:.1f} m/s is over the {drone.name}'s rated wind "
+                                f"resistance ({drone.max_wind_mps:.0f} m/s): do not fly")
 
 
 # Files of an earlier mission in the same --out that this one does not write are removed: a

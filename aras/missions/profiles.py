@@ -1,5 +1,6 @@
 """Drone and camera profiles from the makers' published specifications.
 
+Wind: the maker's "max wind speed resistance" (its spec sheet; a range gives its lower end).
 Battery energy: the maker's Wh figure (capacity x nominal voltage where only those are
 given). Power: the dissertation's Mavic Pro regression is the default; other airframes scale
 it by their rated mean power (battery energy / rated flight time, relative to the Mavic Pro's)
@@ -32,6 +33,7 @@ class Drone:
     max_speed_mps: float
     max_climb_mps: float
     max_descent_mps: float
+    max_wind_mps: float  # the maker's "max wind speed resistance"
     max_accel_mps2: float = 2.0
     yaw_rate_dps: float = 90.0
     wpml_enum: tuple[int, int] | None = None  # DJI WPML droneEnumValue, droneSubEnumValue
@@ -52,15 +54,15 @@ DRONES: dict[str, Drone] = {
     d.key: d
     for d in (
         Drone("mavic-pro", "DJI Mavic Pro", MAVIC_PRO_CAMERA, 3.830 * 11.4, 27, 0.734,
-              18.0, 5.0, 3.0),
+              18.0, 5.0, 3.0, 8.0),  # wind: 29 to 38 km/h, the lower bound
         Drone("phantom-4-pro", "DJI Phantom 4 Pro", P4P_CAMERA, 5.870 * 15.2, 30, 1.388,
-              20.0, 6.0, 4.0),
+              20.0, 6.0, 4.0, 10.0),
         Drone("mavic-3-enterprise", "DJI Mavic 3 Enterprise", M3E_CAMERA, 5.000 * 15.4, 45,
-              0.915, 21.0, 6.0, 6.0, wpml_enum=(77, 0), wpml_payload=66),
+              0.915, 21.0, 6.0, 6.0, 12.0, wpml_enum=(77, 0), wpml_payload=66),
         Drone("matrice-300", "DJI Matrice 300 RTK + Zenmuse P1", P1_35MM, 2 * 274.0,
-              55, 6.3, 23.0, 6.0, 5.0, wpml_enum=(60, 0), wpml_payload=50),
+              55, 6.3, 23.0, 6.0, 5.0, 15.0, wpml_enum=(60, 0), wpml_payload=50),
         Drone("matrice-350", "DJI Matrice 350 RTK + Zenmuse P1", P1_35MM, 2 * 5.880 * 44.76,
-              55, 6.47, 23.0, 6.0, 5.0, wpml_enum=(89, 0), wpml_payload=50),
+              55, 6.47, 23.0, 6.0, 5.0, 12.0, wpml_enum=(89, 0), wpml_payload=50),
     )
 }
 

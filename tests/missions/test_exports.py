@@ -247,3 +247,13 @@ def test_no_lines_found_names_the_dem(pit_tif, tmp_path, capsys):
                str(tmp_path / "out"), "--no-compare"])
     err = capsys.readouterr().err
     assert rc == 2 and f"{pit_tif}: no benches lines found" in err, err
+
+
+def test_wind_over_the_drones_rating_is_refused(pit_tif, tmp_path, capsys):
+    """40 m/s was planned as a flight costing about 1 % more energy."""
+    out = tmp_path / "out"
+    rc = main(["mission", str(pit_tif), "--drone", "mavic-3-enterprise", "--wind", "40,0",
+               "--out", str(out), "--no-compare"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "wind 40.0 m/s is over the DJI Mavic 3 Enterprise's rated wind" in err, err
+    assert not out.exists()
