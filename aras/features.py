@@ -93,3 +93,12 @@ def compute_features(
         if progress is not None:
             progress(len(core))
     return Features(out[:, :3], out[:, 3], out[:, 4], out[:, 5], out[:, 6], out[:, 7], out[:, 8])
+
+
+def knn_planes(xyz: NDArray[np.float64], k: int, max_radius: float
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Normal and curvature of each point from its `k` nearest (within `max_radius`): a
+    neighbourhood that widens where the points are sparse, unlike the fixed radii above."""
+    tree = cKDTree(xyz)
+    normals, curvature, _, _ = _eigen(xyz, tree, xyz, max_radius, k)
+    return upward(normals), curvature

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from aras.errors import NoResultError
-from aras.features import Features, compute_features
+from aras.features import Features, compute_features, knn_planes
 from aras.grouping import members_of, pair_components
 from aras.io import PointCloud
 from aras.labelling import GeometricLabeller, Labeller, LabelResult, label_voxels
@@ -28,7 +28,7 @@ from aras.orientation import (
     plane_uv,
 )
 from aras.planes import coplanar_groups, fit_plane
-from aras.segmentation import dbscan_xyz, region_growing
+from aras.segmentation import dbscan_xyz, plane_growing, region_growing
 from aras.sets import dbscan_sin2, reassign_to_nearest_set, watson_mixture
 from aras.spacing import set_spacing
 from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
@@ -70,6 +70,7 @@ class ExtractParams:
     sets_min_joints: int = 5
     min_set_plane_area_m2: float = 0.5
     max_set_angle_deg: float = 15.0
+    sparse_surfaces: bool = True  # also grow planes on joint voxels too sparse to link
     coplanar_gap_m: float = 0.1
     seed: int = 0
 
@@ -175,11 +176,52 @@ def segment(grid: VoxelGrid, feats: Features, labels: LabelResult,
                                     max_angle_deg=params.region_angle_deg,
                                     max_offset_m=max(0.4 * grid.size, 0.02),
                                     min_points=params.min_segment_voxels)
+        if params.sparse_surfaces:
+            band = _ransac_threshold(surface_noise(feats.rms_small[joint]), params)
+            seg = add_sparse_surfaces(grid, seg, np.flatnonzero(joint & (seg < 0)), band, params)
     elif params.segmentation == "dbscan":
         seg[joint] = dbscan_xyz(pts, params.dbscan_eps_m, params.dbscan_min_points)
     else:
         raise ValueError(f"unknown segmentation '{params.segmentation}' (region or dbscan)")
     return seg
+
+
+SPARSE_SPACING_VOXELS = 1.6  # a surface this sparse (6th nearest voxel) has no linked normals
+
+
+def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[np.int64],
+                        band: float, params: ExtractParams) -> NDArray[np.int64]:
+    """Segments on joint voxels that region growing left, where the surface is sparse.
+
+    A joint seen at a grazing angle holds a point per several voxels (20 points per m^2
+    where the face holds 600): its voxels are too far apart to link at region growing's
+    2 voxels and their normals, from a handful of points, too noisy. Here the neighbourhood
+    widens with the spacing (1.5 x the 5th nearest free joint voxel, 2 to 6 voxels), normals
+    come from the 12 nearest, and surfaces grow by distance to their own plane
+    (`plane_growing`). Only surfaces that are sparse (median spacing to the 6th nearest voxel
+    of any class over `SPARSE_SPACING_VOXELS`) are kept: in dense parts region growing has
+    had its chance, and what it left there is mostly rock the labeller took for joint.
+    """
+    if len(free) < params.min_segment_voxels:
+        return seg
+    pts = grid.centres[free]
+    spacing = cKDTree(pts).query(pts, k=5, workers=-1)[0][:, -1]
+    radius = np.clip(1.5 * spacing, 2.0 * grid.size, 6.0 * grid.size)
+    normals, curvature = knn_planes(pts, 12, 10.0 * grid.size)
+    grown = plane_growing(pts, normals, np.argsort(curvature, kind="stable"), radius, band,
+                          min_points=params.min_segment_voxels)
+    if grown.max() < 0:
+        return seg
+    density = cKDTree(grid.centres).query(pts[grown >= 0], k=6, workers=-1)[0][:, -1]
+    members = members_of(grown[grown >= 0], int(grown.max()) + 1)
+    sparse = np.array([np.median(density[m]) > SPARSE_SPACING_VOXELS * grid.size
+                       for m in members])
+    out = seg.copy()
+    new_id = np.full(len(sparse), -1, dtype=np.int64)
+    new_id[sparse] = int(seg.max()) + 1 + np.arange(sparse.sum())
+    on = np.flatnonzero(grown >= 0)
+    out[free[on]] = new_id[grown[on]]
+    return out
 
 
 def occupied_area(points: NDArray, normal: NDArray, cell: float) -> float:

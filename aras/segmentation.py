@@ -64,3 +64,71 @@ def dbscan_xyz(
     labels = DBSCAN(eps=eps, min_samples=min(min_points, len(xyz))).fit_predict(xyz)
     return _relabel(labels.astype(np.int64), 1)
 
+
+def plane_growing(
+    xyz: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    seed_order: NDArray[np.int64],
+    radius: NDArray[np.float64],
+    band_m: float,
+    *,
+    max_angle_deg: float = 30.0,
+    min_points: int = 30,
+    min_seed_points: int = 10,
+) -> NDArray[np.int64]:
+    """Surfaces grown from seeds by distance to their own fitted plane.
+
+    Region growing links neighbours whose normals agree, and a sparse exposure (a joint seen
+    at a grazing angle, a point per voxel) has normals too noisy to link; a plane fitted to
+    the region so far is not. Each seed (in `seed_order`, flattest first) fits a plane to its
+    neighbours within 1.5 x its `radius`, then takes every point within its own `radius` of
+    the region that lies within `band_m` of the plane and faces within `max_angle_deg` of it
+    (so growth stops at an edge with another joint), refitting as the region grows by 30 %.
+    """
+    from aras.planes import least_squares_plane
+
+    n = len(xyz)
+    out = np.full(n, -1, dtype=np.int64)
+    if n == 0:
+        return out
+    tree = cKDTree(xyz)
+    tried = np.zeros(n, dtype=bool)
+    member = np.zeros(n, dtype=bool)
+    cos_max = np.cos(np.radians(max_angle_deg))
+    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
+
+    def fits(idx: NDArray[np.int64], normal: NDArray, d: float) -> NDArray[np.int64]:
+        return idx[(np.abs(xyz[idx] @ normal + d) < band_m)
+                   & (np.abs(normals[idx] @ normal) > cos_max)]
+
+    next_id = 0
+    for seed in seed_order:
+        if tried[seed]:
+            continue
+        tried[seed] = True
+        region = np.asarray(tree.query_ball_point(xyz[seed], 1.5 * radius[seed]), dtype=np.int64)
+        region = region[out[region] < 0]
+        if len(region) < min_seed_points:
+            continue
+        normal, d, _ = least_squares_plane(xyz[region])
+        region = fits(region, normal, d)
+        member[region] = True
+        grown, size, fitted = [region], len(region), len(region)
+        frontier = region
+        while len(frontier):
+            near = tree.query_ball_point(xyz[frontier], radius[frontier])
+            cand = np.unique(np.concatenate([np.asarray(c, dtype=np.int64) for c in near]))
+            frontier = fits(cand[~member[cand] & (out[cand] < 0)], normal, d)
+            member[frontier] = True
+            grown.append(frontier)
+            size += len(frontier)
+            if size > 1.3 * fitted:
+                normal, d, _ = least_squares_plane(xyz[np.concatenate(grown)])
+                fitted = size
+        region = np.concatenate(grown)
+        member[region] = False
+        tried[region] = True
+        if len(region) >= min_points:
+            out[region] = next_id
+            next_id += 1
+    return _relabel(out, min_points)

@@ -16,7 +16,12 @@ def add_extract_options(parser: argparse.ArgumentParser, note: str = "") -> None
     defaults = ExtractParams()
     for f in fields(ExtractParams):
         value = getattr(defaults, f.name)
-        parser.add_argument("--" + f.name.replace("_", "-"), type=type(value), default=value,
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(value, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=value,
+                                help=f"{note}(default {value})")
+            continue
+        parser.add_argument(flag, type=type(value), default=value,
                             choices=CHOICES.get(f.name), help=f"{note}(default {value})")
 
 
