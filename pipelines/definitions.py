@@ -30,6 +30,12 @@ survey_assets = load_assets_from_modules([ingest, tiling, labels, segments, plan
 characterisation_assets = load_assets_from_modules([characterisation])
 
 
+# Run config for runs started from the command line (demo, backfill): the console shows the
+# assets' progress lines and warnings, not Dagster's DEBUG line per step event (the UI and
+# the instance's event log keep every event either way).
+QUIET_CONSOLE = {"loggers": {"console": {"config": {"log_level": "INFO"}}}}
+
+
 def build_resources() -> dict:
     survey_root = SurveyRoot(root=os.environ["ARAS_SURVEY_ROOT"]) if os.environ.get(
         "ARAS_SURVEY_ROOT") else SurveyRoot()

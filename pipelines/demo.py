@@ -23,7 +23,7 @@ def main(survey: str = "demo") -> int:
     from dagster import DagsterInstance
 
     from aras.outputs import format_set_table
-    from pipelines.definitions import defs
+    from pipelines.definitions import QUIET_CONSOLE, defs
     from pipelines.partitions import survey_partitions
 
     resources = defs.resources
@@ -34,7 +34,8 @@ def main(survey: str = "demo") -> int:
     instance = DagsterInstance.get()
     instance.add_dynamic_partitions(survey_partitions.name, [survey])
     job = defs.resolve_job_def("survey_job")
-    result = job.execute_in_process(partition_key=survey, instance=instance)
+    result = job.execute_in_process(partition_key=survey, instance=instance,
+                                    run_config=QUIET_CONSOLE)
     if not result.success:
         print("survey_job failed", file=sys.stderr)
         return 1

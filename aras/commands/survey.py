@@ -92,7 +92,8 @@ def default_name(surveys: list[str]) -> str:
 
 def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 - dagster types
                  tags_for: Callable[[str], dict[str, str]] | None = None,
-                 echo: Callable[[str], None] = print) -> dict[str, str]:
+                 echo: Callable[[str], None] = print,
+                 run_config: dict | None = None) -> dict[str, str]:
     """Run `job` for each survey not yet done in backfill `name`: {survey: done|ok|failed}.
 
     A failed survey does not stop the others; Ctrl-C does (KeyboardInterrupt, after the
@@ -118,7 +119,7 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
             continue
         tags = {BACKFILL_TAG: name, **(tags_for(survey) if tags_for else {})}
         result = job.execute_in_process(partition_key=survey, instance=instance, tags=tags,
-                                        raise_on_error=False)
+                                        raise_on_error=False, run_config=run_config)
         if _interrupted(result):
             status[survey] = "interrupted"
             echo(f"[{k}/{len(surveys)}] {survey}: interrupted (run {result.run_id[:8]}); run the "
@@ -209,7 +210,10 @@ def run_backfill_command(args: argparse.Namespace) -> int:
     def tags_for(survey: str) -> dict[str, str]:
         return {INPUTS_TAG: survey_state(survey_root, survey).fingerprint, TRIGGER_TAG: "backfill"}
 
-    status = run_backfill(instance, defs.resolve_job_def("survey_job"), surveys, name, tags_for)
+    from pipelines.definitions import QUIET_CONSOLE
+
+    status = run_backfill(instance, defs.resolve_job_def("survey_job"), surveys, name, tags_for,
+                          run_config=QUIET_CONSOLE)
     failed = sorted(s for s, v in status.items() if v == "failed")
     print(f"backfill {name}: {sum(v != 'failed' for v in status.values())} of {len(status)} "
           "complete" + (f"; failed: {', '.join(failed)} (run the same command to retry)" if failed

@@ -48,3 +48,23 @@ def test_backfilled_partitions_equal_a_single_run(processed):
         b = pd.read_parquet(processed.warehouse / table / f"survey={B}")
         assert len(a) > 0
         pd.testing.assert_frame_equal(a, b)
+
+
+def test_command_line_runs_show_progress_not_every_step_event(capfd):
+    """The demo printed 171 DEBUG lines (one per Dagster step event) around 4 progress lines."""
+    from dagster import job, op
+
+    from pipelines.definitions import QUIET_CONSOLE
+
+    @op
+    def stage(context):
+        context.log.debug("step internals")
+        context.log.info("features: 10 / 10")
+
+    @job
+    def tiny():
+        stage()
+
+    assert tiny.execute_in_process(run_config=QUIET_CONSOLE).success
+    err = capfd.readouterr().err
+    assert "features: 10 / 10" in err and "DEBUG" not in err, err
