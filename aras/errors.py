@@ -26,7 +26,11 @@ class NoResultError(ArasError):
 def first_line(exc: BaseException) -> str:
     """A library's error as one line: some (libE57's) append a multi-line debug report, and
     rasterio's "See previous exception for details" means its cause says what went wrong."""
-    while "previous exception" in str(exc) and (exc.__cause__ or exc.__context__):
-        exc = exc.__cause__ or exc.__context__
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    return lines[0] if lines else type(exc).__name__
+    cause = exc
+    while "previous exception" in str(cause) and (cause.__cause__ or cause.__context__):
+        cause = cause.__cause__ or cause.__context__
+    for error in (cause, exc):  # a cause with no message of its own: the outer one
+        lines = [ln.strip() for ln in str(error).splitlines() if ln.strip()]
+        if lines:
+            return lines[0]
+    return type(exc).__name__

@@ -96,9 +96,10 @@ def compute_features(
 
 
 def knn_planes(xyz: NDArray[np.float64], k: int, max_radius: float
-               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Normal and curvature of each point from its `k` nearest (within `max_radius`): a
-    neighbourhood that widens where the points are sparse, unlike the fixed radii above."""
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Normal, curvature and out-of-plane scatter (m) of each point from its `k` nearest
+    (within `max_radius`): a neighbourhood that widens where the points are sparse, unlike
+    the fixed radii above."""
     tree = cKDTree(xyz)
-    normals, curvature, _, _ = _eigen(xyz, tree, xyz, max_radius, k)
-    return upward(normals), curvature
+    normals, curvature, _, scatter = _eigen(xyz, tree, xyz, max_radius, k)
+    return upward(normals), curvature, scatter

@@ -63,25 +63,27 @@ class GeometricLabeller:
 
 @dataclass
 class GreenVegetation:
-    """Vegetation by colour: `vegetation` is what the label becomes; `in_bush` the green
-    voxels amid green ones, which no fitted plane may claim (a lone green voxel on rock, a
-    lichen spot or colour noise, may still be a joint's)."""
+    """Vegetation by colour: `vegetation` is what the label becomes; `in_bush` the tinted
+    voxels (at least half as green as green) amid green ones, which no fitted plane may
+    claim (a lone green voxel on rock, a lichen spot or colour noise, may still be a
+    joint's)."""
 
     vegetation: NDArray[np.bool_]
     in_bush: NDArray[np.bool_]
 
 
-def green_vegetation(features: Features, xyz: NDArray[np.float64],
+def green_vegetation(features: Features, xyz: NDArray[np.float64], voxel_m: float,
                      min_excess_green: float = 0.15, radius_m: float = 0.25,
                      min_green_share: float = 0.5) -> GreenVegetation | None:
     """Voxels that are vegetation by their colour, whatever their shape: a flat canopy or
     lawn is planar, but rock is never green. Green voxels (excess green over
     `min_excess_green`) are; so are voxels at least half as green (a branch, a dry or shaded
-    leaf) where most voxels within `radius_m` are green: a bush is a green blob. None for a
-    cloud without colour."""
+    leaf) where most voxels within `radius_m` (at least 3 voxels of `voxel_m`) are green: a
+    bush is a green blob. None for a cloud without colour."""
     exg = features.excess_green
     if exg is None:
         return None
+    radius_m = max(radius_m, 3.0 * voxel_m)
     green = exg > min_excess_green
     in_bush = np.zeros(len(exg), dtype=bool)
     tinted = np.flatnonzero(exg > min_excess_green / 2)
@@ -95,9 +97,9 @@ def green_vegetation(features: Features, xyz: NDArray[np.float64],
 
 
 def mark_green_vegetation(labels: LabelResult, features: Features,
-                          xyz: NDArray[np.float64]) -> LabelResult:
+                          xyz: NDArray[np.float64], voxel_m: float) -> LabelResult:
     """The labeller's classes with vegetation by colour (`green_vegetation`) on top."""
-    green = green_vegetation(features, xyz)
+    green = green_vegetation(features, xyz, voxel_m)
     if green is None:
         return labels
     cls = labels.cls.copy()
@@ -105,9 +107,11 @@ def mark_green_vegetation(labels: LabelResult, features: Features,
     return LabelResult(cls, labels.labeller, green.in_bush)
 
 
-def label_voxels(labeller: Labeller, xyz: NDArray[np.float64], features: Features) -> LabelResult:
-    """The labelling stage: the labeller's classes, then the colour rule for vegetation."""
-    return mark_green_vegetation(labeller(xyz, features), features, xyz)
+def label_voxels(labeller: Labeller, xyz: NDArray[np.float64], features: Features,
+                 voxel_m: float) -> LabelResult:
+    """The labelling stage on analysis voxels of `voxel_m`: the labeller's classes, then the
+    colour rule for vegetation."""
+    return mark_green_vegetation(labeller(xyz, features), features, xyz, voxel_m)
 
 
 def make_labeller(name: str | None = None, weights=None,  # noqa: ANN001 - a path

@@ -186,7 +186,8 @@ def segment(grid: VoxelGrid, feats: Features, labels: LabelResult,
     return seg
 
 
-SPARSE_SPACING_VOXELS = 1.6  # a surface this sparse (6th nearest voxel) has no linked normals
+SPARSE_GAP_VOXELS = 1.6  # a surface this sparse has normals too noisy to link (see below)
+DENSE_GAP_VOXELS = 1.2  # voxels this close packed lie in a dense surface or a blob
 
 
 def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[np.int64],
@@ -196,29 +197,36 @@ def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[n
     A joint seen at a grazing angle holds a point per several voxels (20 points per m^2
     where the face holds 600): its voxels are too far apart to link at region growing's
     2 voxels and their normals, from a handful of points, too noisy. Here the neighbourhood
-    widens with the spacing (1.5 x the 5th nearest free joint voxel, 2 to 6 voxels), normals
-    come from the 12 nearest, and surfaces grow by distance to their own plane
-    (`plane_growing`). Only surfaces that are sparse (median spacing to the 6th nearest voxel
-    of any class over `SPARSE_SPACING_VOXELS`) are kept: in dense parts region growing has
-    had its chance, and what it left there is mostly rock the labeller took for joint.
+    widens with the spacing (1.5 x the distance to the 4th nearest other free voxel, 2 to 6
+    voxels), normals come from the 12 nearest, and surfaces grow by distance to their own
+    plane (`plane_growing`). Only sparse surfaces are kept: those whose median gap (the
+    distance to the 5th nearest other voxel of any class) is over `SPARSE_GAP_VOXELS`; in
+    dense parts region growing has had its chance, and what it left there is mostly rock
+    the labeller took for joint. So seeds are sparse voxels whose 12 nearest lie within half
+    the band of their plane, and voxels packed closer than `DENSE_GAP_VOXELS` take no part:
+    growth through rough rock or a dense blob would be thrown away.
     """
+    if len(free) < params.min_segment_voxels:
+        return seg
+    gap = cKDTree(grid.centres).query(grid.centres[free], k=6, workers=-1)[0][:, -1] / grid.size
+    loose = gap > DENSE_GAP_VOXELS
+    free, gap = free[loose], gap[loose]
     if len(free) < params.min_segment_voxels:
         return seg
     pts = grid.centres[free]
     spacing = cKDTree(pts).query(pts, k=5, workers=-1)[0][:, -1]
     radius = np.clip(1.5 * spacing, 2.0 * grid.size, 6.0 * grid.size)
-    normals, curvature = knn_planes(pts, 12, 10.0 * grid.size)
-    grown = plane_growing(pts, normals, np.argsort(curvature, kind="stable"), radius, band,
-                          min_points=params.min_segment_voxels)
+    normals, curvature, scatter = knn_planes(pts, 12, 10.0 * grid.size)
+    seeds = np.flatnonzero((gap > SPARSE_GAP_VOXELS) & (scatter < band / 2))
+    grown = plane_growing(pts, normals, seeds[np.argsort(curvature[seeds], kind="stable")],
+                          radius, band, min_points=params.min_segment_voxels)
     if grown.max() < 0:
         return seg
-    density = cKDTree(grid.centres).query(pts[grown >= 0], k=6, workers=-1)[0][:, -1]
-    members = members_of(grown[grown >= 0], int(grown.max()) + 1)
-    sparse = np.array([np.median(density[m]) > SPARSE_SPACING_VOXELS * grid.size
-                       for m in members])
-    out = seg.copy()
+    sparse = np.array([np.median(gap[m]) > SPARSE_GAP_VOXELS
+                       for m in members_of(grown, int(grown.max()) + 1)])
     new_id = np.full(len(sparse), -1, dtype=np.int64)
     new_id[sparse] = int(seg.max()) + 1 + np.arange(sparse.sum())
+    out = seg.copy()
     on = np.flatnonzero(grown >= 0)
     out[free[on]] = new_id[grown[on]]
     return out
@@ -585,7 +593,7 @@ def extract_joints(
     local = cloud.xyz - origin
     grid, feats = analyse_geometry(local, params, mapper, progress, cloud.rgb)
     timer.lap("features")
-    labels = label_voxels(labeller, grid.centres, feats)
+    labels = label_voxels(labeller, grid.centres, feats, grid.size)
     timer.lap("labelling")
     seg_vox = segment(grid, feats, labels, params)
     timer.lap("segmentation")

@@ -2,8 +2,10 @@
 
 `region_growing` (the default) links neighbouring joint points only when their normals agree
 and each lies on the other's tangent plane, so touching joints of different sets stay apart.
+`plane_growing` grows surfaces by distance to their own fitted plane, for sparse surfaces
+whose normals are too noisy to link (aras.pipeline.add_sparse_surfaces).
 `dbscan_xyz` is the dissertation's method (DBSCAN on xyz alone), kept as the reference.
-Both return a segment id per point, -1 for points in no segment.
+Each returns a segment id per point, -1 for points in no segment.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from aras.grouping import pair_components
+from aras.planes import least_squares_plane
 
 
 def _relabel(labels: NDArray[np.int64], min_points: int) -> NDArray[np.int64]:
@@ -85,8 +88,6 @@ def plane_growing(
     the region that lies within `band_m` of the plane and faces within `max_angle_deg` of it
     (so growth stops at an edge with another joint), refitting as the region grows by 30 %.
     """
-    from aras.planes import least_squares_plane
-
     n = len(xyz)
     out = np.full(n, -1, dtype=np.int64)
     if n == 0:

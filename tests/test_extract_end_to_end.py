@@ -86,7 +86,7 @@ def test_green_vegetation_is_never_a_joint(small_scene):
     local = small_scene.xyz - small_scene.xyz.min(axis=0)
     grid, feats = analyse_geometry(local, ExtractParams(), rgb=small_scene.rgb)
     assert isinstance(feats, Features) and feats.rgb is not None
-    labels = label_voxels(GeometricLabeller(), grid.centres, feats)
+    labels = label_voxels(GeometricLabeller(), grid.centres, feats, grid.size)
     counts = np.zeros((len(grid.centres), 5))
     np.add.at(counts, (grid.inverse, small_scene.cls), 1)
     vegetation = counts.argmax(axis=1) == 2

@@ -6,7 +6,7 @@ from aras.io import PointCloud
 from aras.labelling import LabelResult
 from aras.orientation import axial_angle_deg, normal_from_dip, plane_basis
 from aras.pipeline import ExtractParams, extract_joints
-from aras.synthetic.slope import JOINT
+from aras.synthetic.slope import JOINT, OTHER_ROCK
 
 
 def _plane(normal, centre, size_u, size_v, density, rng, noise=0.004):
@@ -53,3 +53,32 @@ def test_without_sparse_surfaces_region_growing_alone_misses_it():
     cloud, n_dense, _, _ = _scene()
     result = extract_joints(cloud, ExtractParams(sparse_surfaces=False), labeller=AllJoint())
     assert (result.point_joint_id[n_dense:] >= 0).mean() < 0.2
+
+
+class JointAndPatchyRock:
+    """Joint for the joint plane (x < 3.5 m of the cloud's start), and for 30 % of the rock
+    voxels beyond, at random: what a labeller does with rough rock it half takes for joint."""
+
+    name = "patchy"
+
+    def __call__(self, xyz, features):
+        rock = xyz[:, 0] > xyz[:, 0].min() + 3.5
+        joint = ~rock | (np.random.default_rng(0).random(len(xyz)) < 0.3)
+        return LabelResult(np.where(joint, JOINT, OTHER_ROCK).astype(np.int32), self.name)
+
+
+def test_dense_rough_rock_called_joint_gains_no_planes():
+    """What region growing leaves on a dense surface is mostly rock the labeller called
+    joint: the sparse-surface step must not turn it into planes (without its density and
+    seed tests it fitted 8 more planes on this rock)."""
+    rng = np.random.default_rng(6)
+    joint = _plane(normal_from_dip(70.0, 120.0), np.zeros(3), 3.0, 3.0, 1500, rng, noise=0.015)
+    xy = rng.uniform(0, 4, (40000, 2))  # 2,500 points per m^2, waves of 8 cm over 1 m
+    z = 0.08 * np.sin(2 * np.pi * xy[:, 0]) * np.cos(1.6 * np.pi * xy[:, 1]) + rng.normal(
+        0, 0.015, len(xy))
+    cloud = PointCloud(np.vstack([joint, np.column_stack([xy + [4.0, 0.0], z])])
+                       + [600000.0, 4100000.0, 900.0])
+    with_step = extract_joints(cloud, labeller=JointAndPatchyRock())
+    without = extract_joints(cloud, ExtractParams(sparse_surfaces=False),
+                             labeller=JointAndPatchyRock())
+    assert len(with_step.joints) == len(without.joints)

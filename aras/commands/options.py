@@ -9,6 +9,8 @@ from pathlib import Path
 from aras.pipeline import ExtractParams
 
 CHOICES = {"segmentation": ["region", "dbscan"], "set_method": ["watson", "dbscan"]}
+HELP = {"sparse_surfaces": "also grow planes on sparse joint surfaces region growing cannot "
+                           "link (with --segmentation region only) "}
 
 
 def add_extract_options(parser: argparse.ArgumentParser, note: str = "") -> None:
@@ -19,10 +21,11 @@ def add_extract_options(parser: argparse.ArgumentParser, note: str = "") -> None
         flag = "--" + f.name.replace("_", "-")
         if isinstance(value, bool):
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=value,
-                                help=f"{note}(default {value})")
+                                help=f"{note}{HELP.get(f.name, '')}(default {value})")
             continue
         parser.add_argument(flag, type=type(value), default=value,
-                            choices=CHOICES.get(f.name), help=f"{note}(default {value})")
+                            choices=CHOICES.get(f.name),
+                            help=f"{note}{HELP.get(f.name, '')}(default {value})")
 
 
 def add_labeller_options(parser: argparse.ArgumentParser) -> None:

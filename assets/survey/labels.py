@@ -13,7 +13,7 @@ from resources.model import ComputeDevice
 from resources.settings import ExtractionSettings
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
 def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
                  extraction: ExtractionSettings, compute_device: ComputeDevice) -> LabelResult:
     """The labeller's class per analysis voxel, on the `compute_device` resource's device."""
@@ -21,7 +21,8 @@ def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
     labeller = make_labeller(None if extraction.labeller == "auto" else extraction.labeller,
                              device=str(compute_device.torch_device()))
     device = getattr(labeller, "device", None)  # the geometric labeller runs on no device
-    result = label_voxels(labeller, analysis_voxels["grid"].centres, analysis_voxels["features"])
+    grid = analysis_voxels["grid"]
+    result = label_voxels(labeller, grid.centres, analysis_voxels["features"], grid.size)
     counts = np.bincount(result.cls, minlength=5)
     context.add_output_metadata({
         "duration_s": round(time.perf_counter() - started, 3),

@@ -146,3 +146,14 @@ def test_sorties_fit_the_battery_with_reserve_and_cover_every_photo(pit_tif):
         moving = np.hypot(*np.diff(r.xyz[:, :2], axis=0).T) > 1e-6
         assert c.min_agl[moving].min() >= 15 - 1e-6
         assert c.max_agl.max() <= 120
+
+
+def test_each_drone_flies_only_in_the_wind_its_maker_rates_it_for():
+    """A Mavic Pro is rated to 8 m/s, a Matrice 300 to 15: 10 m/s is one's limit, not the other's."""
+    from aras.missions.camera import PlanningError
+    from aras.missions.plan import MissionSettings
+
+    with pytest.raises(PlanningError, match="over the DJI Mavic Pro's rated wind resistance"):
+        MissionSettings(drone="mavic-pro", wind_e=6.0, wind_n=8.0).validate()
+    MissionSettings(drone="matrice-300", wind_e=6.0, wind_n=8.0).validate()
+    MissionSettings(drone="mavic-pro", wind_e=5.0, wind_n=5.0).validate()  # 7.1 m/s

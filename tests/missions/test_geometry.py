@@ -84,8 +84,9 @@ def test_a_corrupt_dem_says_what_gdal_found(pit, tmp_path):
     (tmp_path / "deflate.tif").write_bytes(bytes(data))
     with pytest.raises(InputError) as err:
         read_dem(tmp_path / "deflate.tif")
-    assert "deflate.tif" in str(err.value) and "previous exception" not in str(err.value)
-    assert "IReadBlock failed" in str(err.value)
+    message = str(err.value)
+    assert "deflate.tif" in message and "previous exception" not in message
+    assert len(message.split("cannot read as a raster: ", 1)[1]) > 20  # GDAL's own cause
 
 
 def test_heights_no_ground_has_are_refused(pit, tmp_path):

@@ -8,20 +8,26 @@ from datetime import UTC, datetime
 from dagster import AssetKey, SkipReason, build_schedule_context
 from ops_support import BAD, A, B
 
-from pipelines.schedules import current_labeller_name, nightly_reprocess, plan_reprocessing
+from pipelines.schedules import (
+    current_labeller_name,
+    job_code_versions,
+    nightly_reprocess,
+    plan_reprocessing,
+)
 from resources.survey import SurveyRoot
-
-CODE = {AssetKey(k): "1" for k in ("survey_cloud", "analysis_voxels", "point_labels",
-                                   "joint_segments", "joint_planes", "joint_sets", "sets",
-                                   "joints", "spacing", "survey_files")}
-
 
 LABELLER = current_labeller_name("geometric")  # what the fixture's runs used
 
 
-def _plan(processed, code=CODE, labeller=LABELLER) -> dict[str, str]:
-    reqs = plan_reprocessing(processed.instance, SurveyRoot(root=str(processed.root)), code,
-                             labeller, "2026-12-13")
+def _code(processed) -> dict[AssetKey, str | None]:
+    """The code versions the definitions declare now (what the fixture's runs recorded)."""
+    with build_schedule_context(repository_def=processed.defs.get_repository_def()) as context:
+        return job_code_versions(context)
+
+
+def _plan(processed, code=None, labeller=LABELLER) -> dict[str, str]:
+    reqs = plan_reprocessing(processed.instance, SurveyRoot(root=str(processed.root)),
+                             code or _code(processed), labeller, "2026-12-13")
     return {r.partition_key: r.tags["aras/reasons"] for r in reqs}
 
 
@@ -46,7 +52,8 @@ def test_changed_inputs_request_that_survey_only(processed):
 
 
 def test_code_version_bump_requests_every_survey(processed):
-    bumped = {**CODE, AssetKey("joint_sets"): "2"}
+    code = _code(processed)
+    bumped = {**code, AssetKey("joint_sets"): code[AssetKey("joint_sets")] + "+1"}
     assert _plan(processed, bumped) == {s: "code: joint_sets" for s in (A, B, BAD)}
 
 
