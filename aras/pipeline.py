@@ -188,6 +188,7 @@ def segment(grid: VoxelGrid, feats: Features, labels: LabelResult,
 
 SPARSE_GAP_VOXELS = 1.6  # a surface this sparse has normals too noisy to link (see below)
 DENSE_GAP_VOXELS = 1.2  # voxels this close packed lie in a dense surface or a blob
+SEED_MAX_SCATTER = 0.5  # of the band: a seed's neighbours lie on a plane, not on rough rock
 
 
 def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[np.int64],
@@ -202,9 +203,10 @@ def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[n
     plane (`plane_growing`). Only sparse surfaces are kept: those whose median gap (the
     distance to the 5th nearest other voxel of any class) is over `SPARSE_GAP_VOXELS`; in
     dense parts region growing has had its chance, and what it left there is mostly rock
-    the labeller took for joint. So seeds are sparse voxels whose 12 nearest lie within half
-    the band of their plane, and voxels packed closer than `DENSE_GAP_VOXELS` take no part:
-    growth through rough rock or a dense blob would be thrown away.
+    the labeller took for joint. So seeds are sparse voxels whose 12 nearest scatter (rms)
+    less than half the band about their own plane, and voxels packed closer than
+    `DENSE_GAP_VOXELS` take no part: growth through rough rock or a dense blob would be
+    thrown away (bench/bench_sparse_surfaces.py times it).
     """
     if len(free) < params.min_segment_voxels:
         return seg
@@ -217,7 +219,7 @@ def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[n
     spacing = cKDTree(pts).query(pts, k=5, workers=-1)[0][:, -1]
     radius = np.clip(1.5 * spacing, 2.0 * grid.size, 6.0 * grid.size)
     normals, curvature, scatter = knn_planes(pts, 12, 10.0 * grid.size)
-    seeds = np.flatnonzero((gap > SPARSE_GAP_VOXELS) & (scatter < band / 2))
+    seeds = np.flatnonzero((gap > SPARSE_GAP_VOXELS) & (scatter < SEED_MAX_SCATTER * band))
     grown = plane_growing(pts, normals, seeds[np.argsort(curvature[seeds], kind="stable")],
                           radius, band, min_points=params.min_segment_voxels)
     if grown.max() < 0:

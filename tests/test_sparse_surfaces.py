@@ -69,8 +69,8 @@ class JointAndPatchyRock:
 
 def test_dense_rough_rock_called_joint_gains_no_planes():
     """What region growing leaves on a dense surface is mostly rock the labeller called
-    joint: the sparse-surface step must not turn it into planes (without its density and
-    seed tests it fitted 8 more planes on this rock)."""
+    joint: the sparse-surface step must not turn it into planes (without its sparse-only
+    rule it fitted 9 more planes on this rock)."""
     rng = np.random.default_rng(6)
     joint = _plane(normal_from_dip(70.0, 120.0), np.zeros(3), 3.0, 3.0, 1500, rng, noise=0.015)
     xy = rng.uniform(0, 4, (40000, 2))  # 2,500 points per m^2, waves of 8 cm over 1 m

@@ -134,7 +134,7 @@ def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
                 raise InputError(path, "the DEM has no CRS; give it a projected CRS (e.g. UTM) "
                                        "with gdal_edit.py -a_srs")
             crs = CRS.from_wkt(src.crs.to_wkt())
-            with np.errstate(invalid="ignore"):  # garbage cells become NaN: nodata, below
+            with np.errstate(invalid="ignore"):  # garbage cells: refused below by height
                 band = src.read(1, masked=True).astype(np.float64)
             transform = src.transform
             tags = src.tags()

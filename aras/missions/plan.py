@@ -69,7 +69,9 @@ class MissionSettings:
                                 "it")
         drone = get_drone(self.drone)
         wind = float(np.hypot(self.wind_e, self.wind_n))
-        if not np.isfinite(wind) or wind > drone.max_wind_mps:
+        if not np.isfinite(wind):
+            raise PlanningError(f"wind must be a number in m/s, not {self.wind_e},{self.wind_n}")
+        if wind > drone.max_wind_mps:
             raise PlanningError(f"wind {wind:.1f} m/s is over the {drone.name}'s rated wind "
                                 f"resistance ({drone.max_wind_mps:.0f} m/s): do not fly")
 
