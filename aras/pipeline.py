@@ -198,8 +198,8 @@ def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[n
     A joint seen at a grazing angle holds a point per several voxels (20 points per m^2
     where the face holds 600): its voxels are too far apart to link at region growing's
     2 voxels and their normals, from a handful of points, too noisy. Here the neighbourhood
-    widens with the spacing (1.5 x the distance to the 4th nearest other free voxel, 2 to 6
-    voxels), normals come from the 12 nearest, and surfaces grow by distance to their own
+    widens with the spacing (1.5 x the distance to the 4th nearest other voxel taking part,
+    2 to 6 voxels), normals come from the 12 nearest, and surfaces grow by distance to their own
     plane (`plane_growing`). Only sparse surfaces are kept: those whose median gap (the
     distance to the 5th nearest other voxel of any class) is over `SPARSE_GAP_VOXELS`; in
     dense parts region growing has had its chance, and what it left there is mostly rock
