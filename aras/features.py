@@ -95,11 +95,12 @@ def compute_features(
     return Features(out[:, :3], out[:, 3], out[:, 4], out[:, 5], out[:, 6], out[:, 7], out[:, 8])
 
 
-def knn_planes(xyz: NDArray[np.float64], k: int, max_radius: float
+def knn_planes(xyz: NDArray[np.float64], k: int, max_radius: float,
+               tree: cKDTree | None = None
                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Normal, curvature and out-of-plane scatter (m) of each point from its `k` nearest
     (within `max_radius`): a neighbourhood that widens where the points are sparse, unlike
-    the fixed radii above."""
-    tree = cKDTree(xyz)
+    the fixed radii above. `tree`: a k-d tree of `xyz` the caller already has."""
+    tree = cKDTree(xyz) if tree is None else tree
     normals, curvature, _, scatter = _eigen(xyz, tree, xyz, max_radius, k)
     return upward(normals), curvature, scatter

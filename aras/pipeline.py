@@ -216,12 +216,13 @@ def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[n
     if len(free) < params.min_segment_voxels:
         return seg
     pts = grid.centres[free]
-    spacing = cKDTree(pts).query(pts, k=5, workers=-1)[0][:, -1]
+    tree = cKDTree(pts)  # one tree for the spacing, the normals and the growth
+    spacing = tree.query(pts, k=5, workers=-1)[0][:, -1]
     radius = np.clip(1.5 * spacing, 2.0 * grid.size, 6.0 * grid.size)
-    normals, curvature, scatter = knn_planes(pts, 12, 10.0 * grid.size)
+    normals, curvature, scatter = knn_planes(pts, 12, 10.0 * grid.size, tree)
     seeds = np.flatnonzero((gap > SPARSE_GAP_VOXELS) & (scatter < SEED_MAX_SCATTER * band))
     grown = plane_growing(pts, normals, seeds[np.argsort(curvature[seeds], kind="stable")],
-                          radius, band, min_points=params.min_segment_voxels)
+                          radius, band, min_points=params.min_segment_voxels, tree=tree)
     if grown.max() < 0:
         return seg
     sparse = np.array([np.median(gap[m]) > SPARSE_GAP_VOXELS

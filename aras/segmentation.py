@@ -78,8 +78,10 @@ def plane_growing(
     max_angle_deg: float = 30.0,
     min_points: int = 30,
     min_seed_points: int = 10,
+    tree: cKDTree | None = None,
 ) -> NDArray[np.int64]:
-    """Surfaces grown from seeds by distance to their own fitted plane.
+    """Surfaces grown from seeds by distance to their own fitted plane (`tree`: a k-d tree
+    of `xyz` the caller already has).
 
     Region growing links neighbours whose normals agree, and a sparse exposure (a joint seen
     at a grazing angle, a point per voxel) has normals too noisy to link; a plane fitted to
@@ -92,7 +94,7 @@ def plane_growing(
     out = np.full(n, -1, dtype=np.int64)
     if n == 0:
         return out
-    tree = cKDTree(xyz)
+    tree = cKDTree(xyz) if tree is None else tree
     tried = np.zeros(n, dtype=bool)
     member = np.zeros(n, dtype=bool)
     cos_max = np.cos(np.radians(max_angle_deg))
