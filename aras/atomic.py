@@ -42,8 +42,9 @@ def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = (),
     succeeds, and only if none would replace a file in `keep` (the inputs) or a folder.
 
     Files already in `target` that the block does not write are kept, except those matching
-    a glob of `replaces` (an earlier run's numbered outputs). Every check runs before the
-    first move, so a refusal leaves `target` as it was.
+    a glob of `replaces` (an earlier run's outputs that this run does not make), never an
+    input of `keep`. Every check runs before the first move, so a refusal leaves `target` as
+    it was.
     """
     target = Path(target)
     check_output_folder(target)
@@ -56,8 +57,9 @@ def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = (),
         for name in written:
             _no_folder_at(target / name)
         target.mkdir(parents=True, exist_ok=True)
+        inputs = {Path(p).resolve() for p in keep if p is not None}
         stale = [p for pattern in replaces for p in target.glob(pattern)
-                 if p.is_file() and p.name not in written]
+                 if p.is_file() and p.name not in written and p.resolve() not in inputs]
         for name in written:
             os.replace(tmp / name, target / name)
         for path in stale:

@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 from numpy.typing import NDArray
 
-from aras.atomic import atomic_dir
+from aras.atomic import atomic_dir, check_output_file
 from aras.blocks import block_size
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary, isrm_summary, write_report
@@ -25,13 +25,15 @@ from aras.pipeline import ExtractionResult, has_north
 from aras.roughness import Roughness, RoughnessParams, measure_roughness
 
 EXPORT_CLOUD = "cloudcompare.las"
+DUCKDB_FILE = "aras.duckdb"
 TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets", "spacing_terzaghi",
           "blocks", "isrm_sets", "isrm_survey")
 # Every file `write_characterisation` may write (checked in its tests): `aras characterise`
-# refuses an input of one of these names in the output folder before any work.
+# refuses an input of one of these names in the output folder before any work, and an
+# earlier run's that this run does not write (Dips files of a cloud now without north) go.
 OUTPUT_FILES = (*(f"{t}.parquet" for t in (*TABLES, *EXTRACTION_TABLES)), "report.html",
                 "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD, "joint_outlines.gpkg",
-                "aras.duckdb")
+                DUCKDB_FILE)
 
 
 @dataclass
@@ -114,8 +116,10 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
     from aras.exports import duckdb_views
 
     out_dir = Path(out_dir)
+    if duckdb:  # written after the move: refuse a folder in its way before anything moves in
+        check_output_file(out_dir / DUCKDB_FILE)
     meta = {"aras.characterise": str(char.params), "aras.source": str(cloud.source or "")}
-    with atomic_dir(out_dir, keep=[cloud.source]) as tmp:
+    with atomic_dir(out_dir, keep=[cloud.source], replaces=OUTPUT_FILES) as tmp:
         for name, df in char.tables().items():
             write_parquet(df, tmp / f"{name}.parquet", meta)
         if report:
@@ -129,8 +133,8 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
             write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
         names = sorted(p.name for p in tmp.iterdir())
     if duckdb:
-        duckdb_views(out_dir / "aras.duckdb", out_dir)
-        names.append("aras.duckdb")
+        duckdb_views(out_dir / DUCKDB_FILE, out_dir)
+        names.append(DUCKDB_FILE)
     return {n: out_dir / n for n in sorted(names)}
 
 

@@ -19,6 +19,10 @@ class InputError(ArasError):
         super().__init__(f"{where}{reason}")
 
 
+class ParameterError(ArasError):
+    """A setting is outside the range the step can work with."""
+
+
 class NoResultError(ArasError):
     """The input was readable but holds nothing the step can measure."""
 

@@ -171,12 +171,48 @@ def _check_ply_complete(path: Path) -> None:
                                f"holds {have:,}")
 
 
+def _check_pcd_complete(path: Path) -> None:
+    """The PCD counterpart of `_check_ply_complete`: Open3D fills the points missing from a
+    cut-short PCD with zeros or whatever memory held. Compressed data is left to the reader."""
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    fields: dict[str, list[str]] = {}
+    data_start = 0
+    for line in head.splitlines(keepends=True):
+        data_start += len(line)
+        words = line.decode("ascii", "replace").split()
+        if words and not words[0].startswith("#"):
+            fields[words[0].upper()] = words[1:]
+        if words[:1] == ["DATA"]:
+            break
+    else:
+        raise InputError(path, "not a PCD file (no 'DATA' line ending its header)")
+    points, data = fields.get("POINTS", [""])[0], fields["DATA"][:1]
+    if not points.isdigit() or data == ["binary_compressed"]:
+        return
+    count = int(points)
+    if data == ["ascii"]:
+        with open(path, "rb") as fh:
+            fh.seek(data_start)
+            have = sum(1 for _ in itertools.islice((ln for ln in fh if ln.strip()), count))
+    else:
+        sizes, counts = fields.get("SIZE", []), fields.get("COUNT", ["1"] * len(fields.get("SIZE", [])))
+        if not sizes or not all(v.isdigit() for v in (*sizes, *counts)):
+            return
+        stride = sum(int(a) * int(b) for a, b in zip(sizes, counts, strict=False))
+        have = (path.stat().st_size - data_start) // max(stride, 1)
+    if have < count:
+        raise InputError(path, f"truncated: its header declares {count:,} points, the file "
+                               f"holds {have:,}")
+
+
 def _read_open3d(path: Path) -> PointCloud:
     import open3d as o3d
 
-    if path.suffix.lower() == ".ply":
-        _check_ply_complete(path)
-    pcd = o3d.io.read_point_cloud(str(path))
+    suffix = path.suffix.lower()
+    (_check_ply_complete if suffix == ".ply" else _check_pcd_complete)(path)
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        pcd = o3d.io.read_point_cloud(str(path))  # our own error says what its warnings would
     xyz = np.asarray(pcd.points, dtype=np.float64)
     if len(xyz) == 0:
         raise InputError(path, "holds no points (not a point cloud, or truncated)")
@@ -208,17 +244,23 @@ def _read_e57(path: Path) -> PointCloud:
 
 
 def _read_text(path: Path) -> PointCloud:
-    """XYZ / CSV / TXT: x y z [r g b ...], any of space, comma, semicolon or tab, optional header."""
+    """XYZ / CSV / TXT: x y z [r g b ...], any of space, comma, semicolon or tab, optional
+    header. PTS (Leica): an optional point-count line, then x y z [intensity] [r g b]."""
     with open(path, encoding="utf-8", errors="replace") as fh:
         head = [fh.readline() for _ in range(5)]
-    sample = next((ln for ln in head if ln.strip()), "")
-    delim = next((d for d in [",", ";", "\t"] if d in sample), None)
+    rows = [i for i, ln in enumerate(head) if ln.strip()]
+    first_row = rows[0] if rows else 0
+    sample = head[first_row] if rows else ""
     first = sample.replace(",", " ").replace(";", " ").split()
-    skip = 0
+    skip = 0  # lines up to and including a header or a count line: loadtxt counts blank ones
+    if len(first) == 1 and first[0].isdigit() and len(rows) > 1:  # PTS's point count
+        skip, sample = first_row + 1, head[rows[1]]
+        first = sample.replace(",", " ").replace(";", " ").split()
+    delim = next((d for d in [",", ";", "\t"] if d in sample), None)
     try:
         [float(v) for v in first[:3]]
     except ValueError:
-        skip = 1
+        skip = head.index(sample) + 1
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "input contained no data": below
@@ -230,8 +272,9 @@ def _read_text(path: Path) -> PointCloud:
     if data.shape[1] < 3:
         raise InputError(path, f"needs at least 3 columns (x y z), found {data.shape[1]}")
     rgb = None
-    if data.shape[1] >= 6:
-        c = data[:, 3:6]
+    first_colour = 4 if path.suffix.lower() == ".pts" and data.shape[1] == 7 else 3
+    if data.shape[1] >= first_colour + 3:
+        c = data[:, first_colour:first_colour + 3]
         if c.min() >= 0 and c.max() <= 65535:
             scale = 65535 if c.max() <= 1.0 else (257 if c.max() <= 255 else 1)
             rgb = (c * scale).round().astype(np.uint16)

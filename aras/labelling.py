@@ -119,6 +119,11 @@ def make_labeller(name: str | None = None, weights=None,  # noqa: ANN001 - a pat
     """`geometric`, `pointnet`, or None / `auto`: PointNet when its weights are available,
     on `device` (cpu, cuda or auto: `aras.pointnet.device.resolve_device`)."""
     if name == "geometric":
+        if weights is not None:
+            from aras.errors import ParameterError
+
+            raise ParameterError(f"--weights {weights} is for the pointnet labeller; the "
+                                 "geometric labeller has none (drop one of the two)")
         return GeometricLabeller()
     try:
         from aras.pointnet.labeller import default_labeller

@@ -23,6 +23,22 @@ def _claim_no_extent(header) -> None:  # noqa: ANN001 - laspy.LasHeader
             struct.options &= ~(struct.MIN_BIT_MASK | struct.MAX_BIT_MASK)
 
 
+def _offsets_and_scale(xyz: NDArray[np.float64], scale: float) -> tuple[NDArray, float]:
+    """Offsets at the middle of the cloud and `scale`, coarsened by steps of 1-2-5 only where
+    the cloud spans more than LAS's 32-bit integers hold at it (about 4,000 km at 1 mm: a
+    stray point at 0, 0, 0 in a UTM survey), so that writing never fails after the work."""
+    if not len(xyz):
+        return np.zeros(3), scale
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    offsets = np.floor((lo + hi) / 2)
+    reach = float(np.max(np.maximum(hi - offsets, offsets - lo)))
+    steps = (1.0, 2.0, 5.0)
+    k = 0
+    while reach / (scale * steps[k % 3] * 10 ** (k // 3)) > 2**31 - 2:
+        k += 1
+    return offsets, scale * steps[k % 3] * 10 ** (k // 3)
+
+
 def write_las(
     path: str | Path,
     xyz: NDArray[np.float64],
@@ -38,8 +54,9 @@ def write_las(
 
     path = Path(path)
     header = laspy.LasHeader(point_format=7, version="1.4")
+    offsets, scale = _offsets_and_scale(xyz, scale)
     header.scales = np.array([scale] * 3)
-    header.offsets = np.floor(xyz.min(axis=0)) if len(xyz) else np.zeros(3)
+    header.offsets = offsets
     extra = extra or {}
     for name, values in extra.items():
         header.add_extra_dim(laspy.ExtraBytesParams(name=name, type=np.asarray(values).dtype))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,10 @@ from aras.stereonet import save_stereonet
 
 TABLES = ("sets", "joints", "spacing")
 LABELLED_CLOUD = "labelled.laz"
+STEREONET = "stereonet.png"
+# every file `write_extraction` can write: an earlier run's that this run does not write
+# (a labelled cloud left out with --no-labelled-cloud) is removed, not left beside new tables
+EXTRACTION_FILES = (*(f"{t}.parquet" for t in TABLES), LABELLED_CLOUD, STEREONET)
 
 
 def write_parquet(df: pd.DataFrame, path: str | Path, metadata: dict[str, str] | None = None) -> Path:
@@ -52,17 +57,21 @@ def write_labelled_cloud(path: str | Path, cloud: PointCloud, point_class: NDArr
 
 
 def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str | Path,
-                     *, labelled_cloud: bool = True) -> dict[str, Path]:
-    """Write every output into `out_dir` through a temporary folder, then move them in."""
+                     *, labelled_cloud: bool = True,
+                     also: dict[str, Path] | None = None) -> dict[str, Path]:
+    """Write every output into `out_dir` through a temporary folder, then move them in;
+    `also` names further files (the dense cloud made from photos) moved in with them."""
     out_dir = Path(out_dir)
     meta = {"aras.labeller": result.labeller, "aras.source": str(cloud.source or "")}
-    with atomic_dir(out_dir, keep=[cloud.source]) as tmp:
+    with atomic_dir(out_dir, keep=[cloud.source], replaces=EXTRACTION_FILES) as tmp:
+        for name, path in (also or {}).items():
+            shutil.move(path, tmp / name)
         for name in TABLES:
             write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
         if labelled_cloud:
             write_labelled_cloud(tmp / LABELLED_CLOUD, cloud, result.point_class,
                                  result.point_joint_id, result.point_set_id)
-        stereonet_for(result.joints, result.sets, tmp / "stereonet.png",
+        stereonet_for(result.joints, result.sets, tmp / STEREONET,
                       f"{Path(cloud.source).name if cloud.source else ''}: "
                       f"{len(result.joints)} joints, {len(result.sets)} sets")
         names = sorted(p.name for p in tmp.iterdir())

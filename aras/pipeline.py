@@ -15,7 +15,7 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from aras.errors import NoResultError
+from aras.errors import NoResultError, ParameterError
 from aras.features import Features, compute_features, knn_planes
 from aras.grouping import members_of, pair_components
 from aras.io import PointCloud
@@ -76,6 +76,40 @@ class ExtractParams:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def validate(self) -> None:
+        """Refuse a setting no extraction can use, before any work: `--voxel-m 0` would
+        otherwise be ignored silently and `--min-inlier-fraction 2` blamed on the cloud."""
+        for name, kind in (("segmentation", ("region", "dbscan")),
+                           ("set_method", ("watson", "dbscan"))):
+            if getattr(self, name) not in kind:
+                raise ParameterError(f"{name} must be one of {', '.join(kind)}, "
+                                     f"not {getattr(self, name)!r}")
+        for name, value in self.to_dict().items():
+            if isinstance(value, float | int) and not isinstance(value, bool) \
+                    and not np.isfinite(value):
+                raise ParameterError(f"{name} must be a number, not {value}")
+        for name, low, high, low_open in _RANGES:
+            value = getattr(self, name)
+            if value < low or (low_open and value == low) or value > high:
+                bracket = "(" if low_open else "["
+                raise ParameterError(f"{name} must be in {bracket}{low}, {high}], not {value}")
+        if self.large_radius_voxels < self.small_radius_voxels:
+            raise ParameterError(f"large_radius_voxels ({self.large_radius_voxels}) must be at "
+                                 f"least small_radius_voxels ({self.small_radius_voxels})")
+
+
+# (field, lowest, highest, lowest excluded): what each ExtractParams setting can be
+_RANGES = (("voxel_m", 0.0, 10.0, True), ("small_radius_voxels", 0.0, 50.0, True),
+           ("large_radius_voxels", 0.0, 100.0, True), ("tile_m", 0.0, 1e4, True),
+           ("region_angle_deg", 0.0, 90.0, True), ("dbscan_eps_m", 0.0, 1e3, True),
+           ("dbscan_min_points", 1, 10**9, False), ("min_segment_voxels", 1, 10**9, False),
+           ("min_joint_points", 3, 10**9, False), ("ransac_threshold_m", 0.0, 10.0, False),
+           ("min_inlier_fraction", 0.0, 1.0, True), ("max_planes_per_segment", 1, 1000, False),
+           ("max_rmse_ratio", 0.0, 1e3, False), ("floor_max_dip_deg", 0.0, 90.0, False),
+           ("floor_min_area_m2", 0.0, 1e9, False), ("sets_eps", 0.0, 1.0, True),
+           ("sets_min_joints", 1, 10**9, False), ("min_set_plane_area_m2", 0.0, 1e9, False),
+           ("max_set_angle_deg", 0.0, 90.0, True), ("coplanar_gap_m", 0.0, 1e3, False))
 
 
 @dataclass
@@ -155,9 +189,12 @@ def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = ser
         if progress is not None:
             progress("features", done[0], total)
 
-    feats = compute_features(grid.centres, params.small_radius_voxels * grid.size,
-                             params.large_radius_voxels * grid.size,
-                             tile_size=params.tile_m, mapper=mapper, progress=tick)
+    r_large = params.large_radius_voxels * grid.size
+    # a sparse cloud's voxels, and so its radii, grow with its spacing: its tiles with them
+    # (a tile must hold more than its halo on both sides; it holds few points in such a cloud)
+    tile_m = max(params.tile_m, 4.0 * r_large)
+    feats = compute_features(grid.centres, params.small_radius_voxels * grid.size, r_large,
+                             tile_size=tile_m, mapper=mapper, progress=tick)
     if rgb is not None:
         colour = np.zeros((len(grid.centres), 3))
         np.add.at(colour, grid.inverse, rgb.astype(np.float64) / 65535.0)
@@ -590,6 +627,7 @@ def extract_joints(
 ) -> ExtractionResult:
     """Every stage in order, as `aras extract` runs it."""
     params = params or ExtractParams()
+    params.validate()
     labeller = labeller or GeometricLabeller()
     timer = _Timer()
     origin = cloud.origin

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -22,6 +21,7 @@ from aras.io import read_cloud
 from aras.outputs import LABELLED_CLOUD, format_set_table, write_extraction
 from aras.pipeline import ExtractParams, extract_joints
 
+PHOTO_CLOUD_FILES = ("cloud.laz", "cloud.json")
 HELP = "find joints, joint sets and spacing in a point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV)"
 
 
@@ -41,25 +41,25 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     params = extract_params(args)
+    refuse_overwriting(args.cloud, args.out, [LABELLED_CLOUD])  # before the work, not after
     if args.cloud.is_dir():
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(prefix=".aras-photos-", dir=args.out.parent) as tmp:
             cloud = _cloud_from_photos(args.cloud, Path(tmp), args.gcp, quiet=args.quiet)
-            status = _extract_and_write(args, params, cloud)
-            for name in ("cloud.laz", "cloud.json"):  # the dense cloud joins the results
-                if (Path(tmp) / name).exists():
-                    shutil.move(Path(tmp) / name, args.out / name)
-            return status
-    refuse_overwriting(args.cloud, args.out, [LABELLED_CLOUD])  # before the work, not after
+            dense = {name: Path(tmp) / name for name in PHOTO_CLOUD_FILES
+                     if (Path(tmp) / name).exists()}  # the dense cloud joins the results
+            return _extract_and_write(args, params, cloud, also=dense)
     return _extract_and_write(args, params, read_cloud(args.cloud))
 
 
-def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud) -> int:
+def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud,
+                       also: dict[str, Path] | None = None) -> int:
     labeller = labeller_from_args(args)
     warn_if_unreferenced(cloud)
     with progress_bar(args.quiet) as bar:
         result = extract_joints(cloud, params, labeller, progress=bar)
-    written = write_extraction(result, cloud, args.out, labelled_cloud=not args.no_labelled_cloud)
+    written = write_extraction(result, cloud, args.out, labelled_cloud=not args.no_labelled_cloud,
+                               also=also)
     print(f"{args.cloud}: {len(cloud):,} points, {len(result.joints)} joints, "
           f"{len(result.sets)} sets (labeller {result.labeller})")
     print(format_set_table(result.sets, result.spacing))

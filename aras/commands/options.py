@@ -10,7 +10,13 @@ from aras.pipeline import ExtractParams
 
 CHOICES = {"segmentation": ["region", "dbscan"], "set_method": ["watson", "dbscan"]}
 HELP = {"sparse_surfaces": "also grow planes on sparse joint surfaces region growing cannot "
-                           "link (with --segmentation region only) "}
+                           "link (with --segmentation region only) ",
+        "sets_eps": "sin^2 radius of the dissertation's set DBSCAN (--set-method dbscan "
+                    "only) ",
+        "sets_min_joints": "joints a set needs (--set-method dbscan only) ",
+        "dbscan_eps_m": "(--segmentation dbscan only) ",
+        "dbscan_min_points": "(--segmentation dbscan only) ",
+        "voxel_m": "analysis voxel (m): a cloud sparser than this gets 1.5 x its point spacing "}
 
 
 def add_extract_options(parser: argparse.ArgumentParser, note: str = "") -> None:
@@ -57,7 +63,10 @@ def labeller_from_args(args: argparse.Namespace):  # noqa: ANN201 - aras.labelli
 
 
 def extract_params(args: argparse.Namespace) -> ExtractParams:
-    return ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
+    """The flags as ExtractParams, checked before any cloud is read."""
+    params = ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
+    params.validate()
+    return params
 
 
 def warn_if_unreferenced(cloud) -> None:  # noqa: ANN001 - aras.io.PointCloud

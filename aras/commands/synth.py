@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("synth", help=HELP, description=HELP + ".")
     p.add_argument("--out", type=Path, required=True, help="output folder: cloud.laz, truth.json")
     p.add_argument("--seed", type=int, default=0, help="random seed (the scene is a function of it)")
-    p.add_argument("--sets", type=int, default=None, help="number of joint sets, 3 to 5")
+    p.add_argument("--sets", type=int, default=None,
+                   help="number of joint sets, 1 to 6 (default: 3 to 5, drawn from the seed)")
     p.add_argument("--density", type=float, default=600.0, help="points per square metre")
     p.add_argument("--width", type=float, default=24.0, help="face width along strike, m")
     p.add_argument("--benches", type=int, default=None, help="number of benches")
@@ -31,12 +32,29 @@ def run(args: argparse.Namespace) -> int:
         overrides["n_benches"] = args.benches
     if args.noise is not None:
         overrides["noise_m"] = args.noise
-    if args.sets is not None and not 1 <= args.sets <= 6:
-        from aras.errors import ArasError
-
-        raise ArasError(f"--sets must be between 1 and 6, got {args.sets}")
+    _check(args)
     scene = generate_slope(random_spec(args.seed, args.sets, **overrides))
     paths = write_scene(scene, args.out)
     print(f"{len(scene.xyz):,} points, {len(scene.truth['sets'])} sets, "
           f"{len(scene.truth['joints'])} exposed joints -> {paths['cloud']}")
     return 0
+
+
+def _check(args: argparse.Namespace) -> None:
+    """Refuse values no slope can be generated from, before any work."""
+    import math
+
+    from aras.atomic import check_output_folder
+    from aras.errors import ParameterError
+
+    check_output_folder(args.out)
+    if args.sets is not None and not 1 <= args.sets <= 6:
+        raise ParameterError(f"--sets must be between 1 and 6, got {args.sets}")
+    if args.benches is not None and not 1 <= args.benches <= 10:
+        raise ParameterError(f"--benches must be between 1 and 10, got {args.benches}")
+    for flag, value, low in (("--density", args.density, 10.0), ("--width", args.width, 2.0)):
+        if not (math.isfinite(value) and value >= low):
+            raise ParameterError(f"{flag} must be at least {low:g}, got {value}")
+    for flag, value in (("--noise", args.noise), ("--joint-roughness", args.joint_roughness)):
+        if value is not None and not (math.isfinite(value) and 0 <= value <= 1):
+            raise ParameterError(f"{flag} must be between 0 and 1 m, got {value}")

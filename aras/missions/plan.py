@@ -64,6 +64,16 @@ class MissionSettings:
             raise PlanningError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
         if not 0 <= self.reserve < 1:
             raise PlanningError(f"battery reserve must be a fraction in [0, 1) ({self.reserve})")
+        if self.agl_floor is not None and not 0 < self.agl_floor <= self.height_cap:
+            raise PlanningError(f"the height floor above ground must be over 0 m and at most the "
+                                f"height cap ({self.height_cap:g} m), not {self.agl_floor}")
+        if self.ga_iterations < 1:
+            raise PlanningError(f"the genetic solver needs at least 1 iteration, not "
+                                f"{self.ga_iterations}")
+        for name, value in (("climb rate", self.climb_rate), ("descent rate", self.descent_rate),
+                            ("transit speed", self.transit_speed)):
+            if value is not None and not value > 0:  # NaN too
+                raise PlanningError(f"the {name} must be over 0 m/s, not {value}")
         if self.height_cap > 120.0:
             raise PlanningError("120 m above ground is a hard cap; the height cap cannot exceed "
                                 "it")

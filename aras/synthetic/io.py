@@ -7,22 +7,22 @@ from pathlib import Path
 
 import numpy as np
 
-from aras.atomic import atomic_path
+from aras.atomic import atomic_dir
 from aras.lasout import write_las
 from aras.synthetic.slope import SyntheticScene
 
+LABELS, TRUTH = "labels.npz", "truth.json"
+
 
 def write_scene(scene: SyntheticScene, out_dir: str | Path, name: str = "cloud.laz") -> dict[str, Path]:
+    """The cloud, its per-point labels and its truth, moved into `out_dir` together: a
+    failed write leaves no cloud without its truth."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    cloud = write_las(out_dir / name, scene.xyz, rgb=scene.rgb, classification=scene.cls,
-                      extra={"joint_id": scene.joint_id, "set_id": scene.set_id})
-    labels = out_dir / "labels.npz"  # per-point truth in the cloud's order, as scorers expect
-    with atomic_path(labels) as tmp:
-        with open(tmp, "wb") as fh:
+    with atomic_dir(out_dir) as tmp:
+        write_las(tmp / name, scene.xyz, rgb=scene.rgb, classification=scene.cls,
+                  extra={"joint_id": scene.joint_id, "set_id": scene.set_id})
+        with open(tmp / LABELS, "wb") as fh:  # per-point truth in the cloud's order
             np.savez_compressed(fh, cls=scene.cls, joint_id=scene.joint_id, set_id=scene.set_id,
                                 facet_id=np.full(len(scene.cls), -1, dtype=np.int32))
-    truth = out_dir / "truth.json"
-    with atomic_path(truth) as tmp:
-        tmp.write_text(json.dumps(scene.truth, indent=1))
-    return {"cloud": cloud, "truth": truth, "labels": labels}
+        (tmp / TRUTH).write_text(json.dumps(scene.truth, indent=1))
+    return {"cloud": out_dir / name, "truth": out_dir / TRUTH, "labels": out_dir / LABELS}

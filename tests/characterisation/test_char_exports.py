@@ -217,6 +217,8 @@ def test_a_cloud_without_north_gets_no_dips_files(characterised, tmp_path):
     cloud = PointCloud(characterised.cloud.xyz, georeferenced=False)
     result = extract_joints(cloud)
     assert result.joints["dip_direction_deg"].isna().all()
+    (tmp_path / "out").mkdir()  # an earlier, georeferenced run's Dips table must not stay
+    (tmp_path / "out" / "dips_planes.csv").write_text("Dip,Dip Direction\n70,120\n")
     files = write_characterisation(characterise(result, cloud), result, cloud, tmp_path / "out",
                                    report=False, duckdb=False)
     assert "dips_planes.csv" not in files and not (tmp_path / "out" / "dips_planes.csv").exists()
@@ -225,3 +227,16 @@ def test_a_cloud_without_north_gets_no_dips_files(characterised, tmp_path):
     assert (tmp_path / "out" / "joint_outlines.gpkg").exists()
     for name in ("sets.parquet", "joints.parquet", "spacing.parquet"):  # with duckdb=False too
         assert (tmp_path / "out" / name).exists(), name
+
+
+def test_a_folder_where_the_duckdb_file_goes_is_refused_before_anything_moves_in(
+        characterised, tmp_path):
+    """The DuckDB file is made after the other outputs are moved in; a folder in its way was
+    found only then, with 16 files already in the output folder."""
+    from aras.errors import InputError
+
+    (tmp_path / "out" / "aras.duckdb").mkdir(parents=True)
+    with pytest.raises(InputError, match="aras.duckdb: is a folder"):
+        write_characterisation(characterised.char, characterised.result, characterised.cloud,
+                               tmp_path / "out")
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["aras.duckdb"]

@@ -257,3 +257,15 @@ def test_wind_over_the_drones_rating_is_refused(pit_tif, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "wind 40.0 m/s is over the DJI Mavic 3 Enterprise's rated wind" in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("flags", "said"), [
+    (["--agl-floor", "-10"], "height floor above ground must be over 0 m"),
+    (["--solver", "ga", "--ga-iterations", "-5"], "at least 1 iteration")])
+def test_settings_no_flight_can_have_are_refused(pit_tif, tmp_path, capsys, flags, said):
+    """A floor of -10 m above ground was planned; -5 GA iterations gave 10 sorties for 1."""
+    out = tmp_path / "out"
+    rc = main(["mission", str(pit_tif), *flags, "--out", str(out), "--no-compare"])
+    err = capsys.readouterr().err
+    assert rc == 2 and said in err, err
+    assert not out.exists()
