@@ -477,6 +477,67 @@ def grow_rim_points(local: NDArray, point_joint: NDArray[np.int32], planes: pd.D
     return out
 
 
+def tail_band(residuals: NDArray[np.float64], jid: NDArray[np.int64], band: float,
+              most: float = 2.0) -> float:
+    """Three sigmas of the joints' scatter about their planes, `band` to `most` x `band`.
+
+    The band comes from the scatter of analysis-voxel centres; where a voxel holds many
+    points, their mean is smoother than the points, and a band of 3 x that cuts the points'
+    tails off (dissertation_c: 1.3 % of its points, left as rock inside joints). The
+    planes' members were kept within +-band, so their rmse is a truncated normal's; sigma is
+    recovered from rmse / band, plane by plane, and their median (weighted by points) is
+    taken, so that a plane holding broken rock in its band does not speak for all.
+    """
+    from scipy.special import erf
+
+    if not len(residuals):
+        return band
+    n = np.bincount(jid)
+    rmse = np.sqrt(np.bincount(jid, residuals * residuals) / np.maximum(n, 1))
+    t = np.linspace(0.05, 8.0, 400)  # band / sigma
+    kept = erf(t / np.sqrt(2.0))
+    ratio = np.sqrt(1.0 - 2.0 * t * np.exp(-t * t / 2.0) / np.sqrt(2.0 * np.pi) / kept) / t
+    has = np.flatnonzero(n > 0)
+    order = has[np.argsort(rmse[has])]
+    median = rmse[order[np.searchsorted(np.cumsum(n[order]), 0.5 * n.sum())]]
+    t_of = float(np.interp(median / band, ratio[::-1], t[::-1]))  # the ratio falls with t
+    return float(np.clip(3.0 * band / t_of, band, most * band))
+
+
+def claim_noise_tails(local: NDArray, grid: VoxelGrid, voxel_normals: NDArray,
+                      point_joint: NDArray[np.int32], planes: pd.DataFrame, band: float,
+                      max_angle_deg: float = 5.0) -> NDArray[np.int32]:
+    """Points of a joint's own voxels (it holds at least half their points, and the voxel's
+    normal is within `max_angle_deg` of the plane's: it lies flat on it) beyond the band but
+    within three sigmas of the joints' point scatter (`tail_band`) of its plane. Without the
+    normal test, the voxels where broken rock meets a noisy joint gave it rock: of the points
+    claimed on six noisy generated scenes, 23 % were joint (51 % with it); on the four
+    evaluation scenes 89 % (99 % with it; BENCHMARKS.md section 1)."""
+    if planes.empty:
+        return point_joint
+    normals = np.vstack(planes["normal"])
+    d = planes["d"].to_numpy()
+    on = np.flatnonzero(point_joint >= 0)
+    jid = point_joint[on].astype(np.int64)
+    tails = tail_band(np.sum(local[on] * normals[jid], axis=1) + d[jid], jid, band)
+    if tails <= band:
+        return point_joint
+    pairs, counts = np.unique(grid.inverse[on].astype(np.int64) * len(planes) + jid,
+                              return_counts=True)
+    vox_of, joint_of = pairs // len(planes), pairs % len(planes)
+    owner = np.full(len(grid.centres), -1, dtype=np.int64)
+    flat = np.abs(np.sum(voxel_normals[vox_of] * normals[joint_of], axis=1)) \
+        > np.cos(np.radians(max_angle_deg))
+    major = (counts >= 0.5 * grid.counts[vox_of]) & flat
+    owner[vox_of[major]] = joint_of[major]
+    cand = np.flatnonzero((point_joint < 0) & (owner[grid.inverse] >= 0))
+    j = owner[grid.inverse[cand]]
+    near = np.abs(np.sum(local[cand] * normals[j], axis=1) + d[j]) < tails
+    out = point_joint.copy()
+    out[cand[near]] = j[near]
+    return out
+
+
 def too_rough(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
     """Planes whose residual exceeds what the cloud's noise explains: patches of broken rock.
 
@@ -565,6 +626,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band)
     point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse], band,
                                   1.5 * grid.size, grid=grid)
+    point_joint = claim_noise_tails(local, grid, feats.normals, point_joint, planes, band)
     if not planes.empty:
         groups = members_of(point_joint, len(planes))
         planes["n_points"] = [len(g) for g in groups]

@@ -33,28 +33,46 @@ def write_partition(root: str | Path, table: str, survey: str, df: pd.DataFrame,
     os.chmod(staging, DIR_MODE)  # it becomes the partition folder
     try:
         write_parquet(df, staging / "part-0.parquet", metadata)
-        if target.exists():
+        if not target.exists():
+            os.replace(staging, target)
+        elif not _exchange(staging, target):  # staging now holds the old partition
             old = target.with_name(f".{target.name}.old-{uuid.uuid4().hex[:8]}")
             os.replace(target, old)
-            os.replace(staging, target)
+            try:
+                os.replace(staging, target)
+            except BaseException:
+                os.replace(old, target)  # the old partition back, never none
+                raise
             shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(staging, target)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return target
 
 
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two folders in one step (Linux renameat2 RENAME_EXCHANGE), so a reader never
+    finds the partition missing; False where the system or file system cannot."""
+    import ctypes
+
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
 def read_table(root: str | Path, table: str, survey: str | None = None) -> pd.DataFrame:
     """A table across surveys (with a `survey` column), or one survey's partition."""
+    import pyarrow as pa
     import pyarrow.dataset as ds
 
     path = Path(root) / table if survey is None else partition_dir(root, table, survey)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such table or partition in the warehouse")
-    dataset = ds.dataset(path, format="parquet", partitioning="hive" if survey is None else None,
+    # survey ids as written: "001" stays text, not 1, and nothing is URL-decoded
+    hive = ds.HivePartitioning(pa.schema([(PARTITION_KEY, pa.string())]),
+                               segment_encoding="none")
+    dataset = ds.dataset(path, format="parquet", partitioning=hive if survey is None else None,
                          exclude_invalid_files=True)
-    df = dataset.to_table().to_pandas()
-    if survey is None and PARTITION_KEY in df.columns:
-        df[PARTITION_KEY] = df[PARTITION_KEY].astype(str)
-    return df
+    return dataset.to_table().to_pandas()

@@ -71,13 +71,13 @@ def single_runs(root: Path, surveys: list[str], wh: Path) -> float:
 
     from pipelines.definitions import survey_assets
     from resources.compute import TileCompute
-    from resources.model import ComputeDevice
+    from resources.model import ComputeDevice, ModelStore
     from resources.settings import ExtractionSettings
     from resources.survey import SurveyRoot, Warehouse
 
     resources = {"survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
                  "extraction": ExtractionSettings(), "tile_compute": TileCompute(),
-                 "compute_device": ComputeDevice()}
+                 "compute_device": ComputeDevice(), "model_store": ModelStore()}
     t0 = time.perf_counter()
     for survey in surveys:
         instance = DagsterInstance.ephemeral()

@@ -8,9 +8,11 @@ a run of `survey_job` is requested when any of these holds, read from Dagster's 
 - `inputs`: the inputs' fingerprint differs from the `aras/inputs` tag of the run that last
   materialised `survey_cloud`; runs launched without the tag (from the UI) fall back to
   "an input file is newer than that materialisation";
-- `model`: the labeller that would run now with the `extraction` resource's choice (its name
-  carries the model version, e.g. `pointnet-slim-v2`) differs from the `labeller` recorded on
-  the latest `point_labels`: shipping new weights re-labels every survey once.
+- `model`: the labeller that would run now with the `extraction` resource's `labeller` and
+  `model` (its name carries the model version, e.g. `pointnet-slim-v2`) differs from the
+  `labeller` recorded on the latest `point_labels`: pointing `model` at newly published weights
+  (`latest`, or a version's name), or shipping new default weights, re-labels every survey
+  once.
 
 `nightly_recharacterise` (04:00 UTC) does the same for `characterisation_job` (persistence,
 roughness, blocks, report, exports) on the surveys whose joint sets are in the warehouse:
@@ -40,17 +42,22 @@ from aras.errors import InputError
 from assets.survey.common import survey_partitions
 from pipelines.jobs import characterisation_job, survey_job
 from pipelines.sensors import INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
+from resources.model import ModelStore, labeller_for
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot
 
 CODE_VERSION_TAG = "dagster/code_version"
+CODE_TAG = "aras/code"  # code_key() of the code versions and labeller a run was requested under
 
 
-def current_labeller_name(choice: str = "auto") -> str:
+def current_labeller_name(choice: str = "auto", model_store: ModelStore | None = None,
+                          model: str = "") -> str:
     """The name (model version) of the labeller a run would use now."""
     from aras.labelling import make_labeller
 
-    return make_labeller(None if choice == "auto" else choice).name
+    if model_store is None:
+        return make_labeller(None if choice == "auto" else choice).name
+    return labeller_for(ExtractionSettings(labeller=choice, model=model), model_store).name
 
 
 def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
@@ -90,15 +97,45 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
     return reasons
 
 
+def code_key(code_versions: dict[AssetKey, str | None], labeller: str | None) -> str:
+    """A short hash of the code versions and the labeller a run is requested under."""
+    import hashlib
+
+    text = ";".join(f"{k.to_user_string()}={v}" for k, v in sorted(
+        code_versions.items(), key=lambda kv: kv[0].to_user_string())) + f";labeller={labeller}"
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def failed_as_is(instance: DagsterInstance, job_name: str, survey: str, code: str,
+                 fingerprint: str | None, upstream_time: float | None) -> bool:
+    """The job's latest run for the survey failed under the same code and model, on the same
+    inputs (and after the latest upstream materialisation): running it again would fail
+    again. A fixed input, new code or a new model lets it run."""
+    records = instance.get_run_records(RunsFilter(job_name=job_name, tags={PARTITION_TAG: survey}),
+                                       limit=1)
+    if not records or records[0].dagster_run.status != DagsterRunStatus.FAILURE:
+        return False
+    tags = records[0].dagster_run.tags
+    if tags.get(CODE_TAG) != code:
+        return False
+    if fingerprint is not None and tags.get(INPUTS_TAG) != fingerprint:
+        return False
+    return upstream_time is None or records[0].create_timestamp.timestamp() > upstream_time
+
+
 def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
                       code_versions: dict[AssetKey, str | None], labeller: str | None,
-                      tick: str, requires: AssetKey | None = None) -> list[RunRequest]:
+                      tick: str, requires: AssetKey | None = None,
+                      job_name: str = survey_job.name) -> list[RunRequest]:
     """The run requests of one nightly tick, one per survey that needs re-processing. A
     survey whose `survey_job` run is queued or running is left to it. With `requires`, only
     surveys for which that asset has been materialised, and also those whose assets are older
-    than its latest materialisation (a re-processed survey whose follow-up run failed)."""
+    than its latest materialisation (a re-processed survey whose follow-up run failed). A
+    survey whose last run failed with nothing changed since (`failed_as_is`) is not retried
+    every night."""
     requests = []
     in_flight = _surveys_in_flight(instance)
+    code = code_key(code_versions, labeller)
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
         if survey in in_flight or not _is_folder(survey_root, survey):
             continue
@@ -112,10 +149,13 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
         state = survey_state(survey_root, survey)
         if not state.ready:
             continue
+        if failed_as_is(instance, job_name, survey, code,
+                        state.fingerprint if requires is None else None, upstream_time):
+            continue
         reasons = reprocess_reasons(instance, survey, state.fingerprint, code_versions, labeller,
                                     state.newest_input_mtime, upstream_time)
         if reasons:
-            tags = {TRIGGER_TAG: "nightly", "aras/reasons": "; ".join(reasons)}
+            tags = {TRIGGER_TAG: "nightly", "aras/reasons": "; ".join(reasons), CODE_TAG: code}
             if requires is None:  # a survey_job run: the inputs it was asked for
                 tags[INPUTS_TAG] = state.fingerprint
             requests.append(RunRequest(run_key=f"nightly:{tick}:{survey}", partition_key=survey,
@@ -155,10 +195,11 @@ def job_code_versions(context: ScheduleEvaluationContext,
           default_status=DefaultScheduleStatus.RUNNING,
           description="02:00 UTC: re-process surveys whose inputs, code version or model changed.")
 def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoot,
-                      extraction: ExtractionSettings):
+                      extraction: ExtractionSettings, model_store: ModelStore):
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
+    labeller = current_labeller_name(extraction.labeller, model_store, extraction.model)
     requests = plan_reprocessing(context.instance, survey_root, job_code_versions(context),
-                                 current_labeller_name(extraction.labeller), tick)
+                                 labeller, tick)
     return requests or SkipReason("every survey is up to date")
 
 
@@ -170,7 +211,8 @@ def nightly_recharacterise(context: ScheduleEvaluationContext, survey_root: Surv
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
     requests = plan_reprocessing(context.instance, survey_root,
                                  job_code_versions(context, characterisation_job.name), None, tick,
-                                 requires=AssetKey("joint_sets"))
+                                 requires=AssetKey("joint_sets"),
+                                 job_name=characterisation_job.name)
     return requests or SkipReason("every processed survey is characterised")
 
 

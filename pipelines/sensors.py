@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from dagster import (
     DagsterRunStatus,
     DefaultSensorStatus,
     RunRequest,
+    RunsFilter,
     RunStatusSensorContext,
     SensorEvaluationContext,
     SensorResult,
@@ -104,8 +106,11 @@ def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
 
 
 def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known_sites: set[str],
-         now: float | None = None, quiet_s: float | None = None) -> SensorResult | SkipReason:
-    """One sensor tick over the survey root, as a pure function of the folder and the cursor."""
+         now: float | None = None, quiet_s: float | None = None,
+         already_run: Callable[[str, str], bool] | None = None) -> SensorResult | SkipReason:
+    """One sensor tick over the survey root, as a pure function of the folder and the cursor.
+    `already_run(survey, fingerprint)`: whether a run of those inputs succeeded or is under
+    way already (a backfill, the schedule): the cursor learns it and nothing is requested."""
     requests, new_surveys, new_sites, seen = [], [], [], dict(cursor)
     waiting = []
     for survey in survey_root.list_surveys():
@@ -114,6 +119,9 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
             waiting.append(f"{survey} ({state.reason})")
             continue
         if cursor.get(survey) == state.fingerprint:
+            continue
+        if already_run is not None and already_run(survey, state.fingerprint):
+            seen[survey] = state.fingerprint
             continue
         if survey not in known:
             new_surveys.append(survey)
@@ -125,8 +133,11 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
             run_key=f"{survey}:{state.fingerprint}", partition_key=survey,
             tags={INPUTS_TAG: state.fingerprint, TRIGGER_TAG: "new" if survey not in cursor else "changed"}))
     if not requests:
-        return SkipReason("no new or changed ready survey" + (f"; waiting: {', '.join(waiting)}"
-                                                                 if waiting else ""))
+        skip = "no new or changed ready survey" + (f"; waiting: {', '.join(waiting)}"
+                                                   if waiting else "")
+        if seen == cursor:
+            return SkipReason(skip)
+        return SensorResult(skip_reason=skip, cursor=json.dumps(seen, sort_keys=True))
     dyn = []
     if new_surveys:
         dyn.append(AddDynamicPartitionsRequest(survey_partitions.name, new_surveys))
@@ -142,7 +153,15 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
     cursor = json.loads(context.cursor) if context.cursor else {}
     known = set(context.instance.get_dynamic_partitions(survey_partitions.name))
     sites = set(context.instance.get_dynamic_partitions(site_partitions.name))
-    return scan(survey_root, cursor, known, sites)
+
+    def already_run(survey: str, fingerprint: str) -> bool:
+        return bool(context.instance.get_run_records(RunsFilter(
+            job_name=survey_job.name, tags={PARTITION_TAG: survey, INPUTS_TAG: fingerprint},
+            statuses=[DagsterRunStatus.SUCCESS, DagsterRunStatus.QUEUED,
+                      DagsterRunStatus.NOT_STARTED, DagsterRunStatus.STARTING,
+                      DagsterRunStatus.STARTED]), limit=1))
+
+    return scan(survey_root, cursor, known, sites, already_run=already_run)
 
 
 def survey_of_run(context: RunStatusSensorContext) -> str | None:

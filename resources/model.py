@@ -23,7 +23,7 @@ class ModelStore(ConfigurableResource):
     records (e.g. `pointnet-slim-v3`) always points at the weights that labelled it.
     """
 
-    root: str = "data/models"
+    root: str = str(Path(__file__).resolve().parents[1] / "data" / "models")
 
     def _root(self) -> Path:
         return Path(self.root)
@@ -42,6 +42,19 @@ class ModelStore(ConfigurableResource):
         if not p.exists():
             raise InputError(p, f"model '{name}' is not in the model store {self._root()}")
         return p
+
+    def weights(self, choice: str) -> Path | None:
+        """The weights the `extraction` resource's `model` names: "" the shipped model (None),
+        "latest" the newest version published here, or a version's name."""
+        if not choice:
+            return None
+        if choice == "latest":
+            latest = self.latest()
+            if latest is None:
+                raise InputError(self._root(), "no model is published in the model store "
+                                               "('latest' was asked for)")
+            return latest
+        return self.path(choice)
 
     def next_name(self, family: str = "pointnet-slim") -> str:
         v = self.versions(family)
@@ -76,3 +89,13 @@ class ComputeDevice(ConfigurableResource):
 
     def torch_device(self) -> torch.device:
         return torch.device(self._resolved)
+
+
+def labeller_for(extraction, model_store: ModelStore, device: str = "cpu"):  # noqa: ANN001, ANN201
+    """The labeller a survey run uses: the `extraction` resource's choice (auto, geometric,
+    pointnet) with the weights its `model` names (`ModelStore.weights`)."""
+    from aras.labelling import make_labeller
+
+    choice = None if extraction.labeller == "auto" else extraction.labeller
+    weights = None if choice == "geometric" else model_store.weights(extraction.model)
+    return make_labeller(choice, weights, device)

@@ -38,6 +38,9 @@ class ExtractionSettings(_ExtractionBase):  # type: ignore[misc, valid-type]
     """Voxel size, segmentation and set-clustering choices (see ExtractParams)."""
 
     labeller: str = "auto"  # auto | geometric | pointnet
+    # the PointNet weights: "" the shipped model, "latest" the newest one the training assets
+    # published to the model store, or a version's name (pointnet-slim-v2)
+    model: str = ""
 
     def params(self) -> ExtractParams:
         return _from_fields(ExtractParams, self)

@@ -17,6 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 # A partition folder is staged as ".survey=<id>.<8 random>" (aras.warehouse); file names are
 # at most 255 bytes on the file systems surveys live on.
 MAX_SURVEY_ID_BYTES = 200
+STRUCTURED_CLOUDS = {".las", ".laz", ".e57", ".ply", ".pcd"}
 
 
 class SurveyRoot(ConfigurableResource):
@@ -30,6 +31,10 @@ class SurveyRoot(ConfigurableResource):
         if survey in ("", ".", "..") or "/" in survey or "\\" in survey or survey.startswith("."):
             raise InputError(folder, f"'{survey}' is not a survey id: a survey is one folder "
                                      f"directly in the survey root {self.root}")
+        if "%" in survey:  # hive readers (pandas, DuckDB, Spark) URL-decode partition names
+            raise InputError(folder, f"'{survey}': a survey id cannot hold '%' (pandas, DuckDB "
+                                     "and Spark would read 'site%20A' back as 'site A'); "
+                                     "rename the folder")
         if len(survey.encode()) > MAX_SURVEY_ID_BYTES:
             raise InputError(folder, f"survey id of {len(survey.encode())} bytes; at most "
                                      f"{MAX_SURVEY_ID_BYTES} (the warehouse's partition folders "
@@ -47,15 +52,28 @@ class SurveyRoot(ConfigurableResource):
         if not folder.is_dir():
             raise InputError(folder, "is a file, not a survey folder" if folder.exists()
                              else "survey folder not found")
-        clouds = sorted(p for p in folder.iterdir()
-                        if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
-                        and not p.name.startswith("."))
+        clouds = [p for p in sorted(folder.iterdir())
+                  if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
+                  and not p.name.startswith(".") and not _sidecar(p)]
+        structured = [p for p in clouds if p.suffix.lower() in STRUCTURED_CLOUDS]
+        clouds = structured or clouds  # a .txt beside a .laz is a note, not the survey
+        if len(clouds) > 1:
+            raise InputError(folder, f"holds {len(clouds)} point clouds ("
+                                     f"{', '.join(p.name for p in clouds)}); a survey folder "
+                                     "holds one: move the others out")
         if clouds:
             return clouds[0]
         if (folder / "images").is_dir():
             return folder / "images"
         raise InputError(folder, "holds no point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV) and no "
                                  "images/ folder")
+
+
+def _sidecar(path: Path) -> bool:
+    """Text files a survey folder holds beside its cloud: its site name, its GCPs."""
+    from aras.compare import SITE_FILE
+
+    return path.name == SITE_FILE or path.stem.lower().startswith("gcp")
 
 
 class Warehouse(ConfigurableResource):

@@ -10,6 +10,7 @@ from aras.pipeline import (
     ExtractParams,
     analyse_geometry,
     claim_facets,
+    claim_noise_tails,
     claimable_voxels,
     fit_segments,
     grow_rim_points,
@@ -164,3 +165,34 @@ def test_a_bush_on_a_joint_stays_vegetation_branches_included():
     assert (result.point_class[in_bush] == JOINT).mean() < 0.005
     assert (result.point_class[in_bush][pale] == VEGETATION).mean() > 0.9
     assert (result.point_class[~in_bush] == JOINT).mean() > 0.9  # the face is still a joint
+
+
+def _dense_plane(sigma, rng, n=40_000):
+    """A flat joint of 2 x 2 m, many points per 8 cm voxel, its points within +-15 mm of the
+    plane its members (what the RANSAC band keeps), the rest left over."""
+    from aras.tiling import voxel_downsample
+
+    xyz = np.c_[rng.uniform(0, 2, (n, 2)), rng.normal(0, sigma, n)]
+    grid = voxel_downsample(xyz, 0.08)
+    planes = pd.DataFrame({"normal": [np.array([0.0, 0.0, 1.0])], "d": [0.0]})
+    member = np.where(np.abs(xyz[:, 2]) < 0.015, 0, -1).astype(np.int32)
+    flat = np.tile([0.0, 0.0, 1.0], (len(grid.centres), 1))
+    return xyz, grid, planes, member, flat
+
+
+def test_a_noisy_joints_tails_the_band_cut_off_are_the_joints():
+    """A band of 3 x the noise of voxel centres (smoother than the points: 25 per voxel) cut
+    the tails of dissertation_c's joints off, 1.3 % of its points left as rock inside them."""
+    rng = np.random.default_rng(5)
+    xyz, grid, planes, member, flat = _dense_plane(0.0075, rng)
+    assert (member >= 0).mean() < 0.955  # 2 sigma: the band alone loses 4.6 %
+    out = claim_noise_tails(xyz, grid, flat, member, planes, 0.015)
+    assert (out == 0).mean() > 0.995
+    tilted = np.tile(normal_from_dip(20.0, 90.0), (len(grid.centres), 1))
+    assert (claim_noise_tails(xyz, grid, tilted, member, planes, 0.015) == member).all()
+
+
+def test_a_band_of_three_sigmas_is_left_as_it_is():
+    rng = np.random.default_rng(6)
+    xyz, grid, planes, member, flat = _dense_plane(0.005, rng)
+    assert (claim_noise_tails(xyz, grid, flat, member, planes, 0.015) == member).all()

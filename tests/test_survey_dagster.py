@@ -9,7 +9,7 @@ from dagster import DagsterInstance, materialize
 from pipelines.definitions import defs, survey_assets
 from pipelines.partitions import survey_partitions
 from resources.compute import TileCompute
-from resources.model import ComputeDevice
+from resources.model import ComputeDevice, ModelStore
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
@@ -30,7 +30,8 @@ def test_partitioned_materialisation_writes_hive_parquet(tmp_path, small_scene_d
     instance.add_dynamic_partitions(survey_partitions.name, ["2026-01-05", "2026-02-09"])
     resources = {"survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
                  "extraction": ExtractionSettings(labeller="geometric"),
-                 "tile_compute": TileCompute(), "compute_device": ComputeDevice()}
+                 "tile_compute": TileCompute(), "compute_device": ComputeDevice(),
+                 "model_store": ModelStore()}
     for survey in ["2026-01-05", "2026-02-09"]:
         result = materialize(survey_assets, partition_key=survey, resources=resources,
                              instance=instance)
@@ -56,10 +57,30 @@ def test_bad_survey_fails_with_the_file_named(tmp_path):
                          resources={"survey_root": SurveyRoot(root=str(root)),
                                     "warehouse": Warehouse(root=str(tmp_path / "wh")),
                                     "extraction": ExtractionSettings(), "tile_compute": TileCompute(),
-                                    "compute_device": ComputeDevice()})
+                                    "compute_device": ComputeDevice(), "model_store": ModelStore()})
     assert not result.success
     failures = [e for e in result.all_events if e.event_type_value == "STEP_FAILURE"]
     error = failures[0].event_specific_data.error
     text = error.message + str(error.cause or "")
     assert "cloud.laz" in text and "not a readable" in text, text
     assert not (tmp_path / "wh" / "sets").exists()
+
+
+def test_a_survey_folders_notes_are_not_its_cloud(tmp_path, small_scene_dir):
+    """The README asks for a site.txt beside the cloud; being first by name, it was read as
+    the cloud ("holds no points") and the survey failed."""
+    import pytest
+
+    from aras.errors import InputError
+
+    folder = tmp_path / "SITEB__2026-02-01"
+    folder.mkdir()
+    shutil.copy(small_scene_dir / "cloud.laz", folder / "survey.laz")
+    (folder / "site.txt").write_text("Pit B, north wall\n")
+    (folder / "gcp.csv").write_text("name,easting,northing,elevation\n")
+    (folder / "field notes.txt").write_text("wet after rain\n")
+    root = SurveyRoot(root=str(tmp_path))
+    assert root.cloud_path(folder.name) == folder / "survey.laz"
+    shutil.copy(small_scene_dir / "cloud.laz", folder / "survey_old.laz")
+    with pytest.raises(InputError, match="holds 2 point clouds .survey.laz, survey_old.laz."):
+        root.cloud_path(folder.name)

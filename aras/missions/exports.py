@@ -93,11 +93,6 @@ def mavlink_items(g: GeoRoute) -> list[dict]:
     items.append({"command": MAV_CMD_NAV_TAKEOFF, "frame": FRAME_GLOBAL_RELATIVE_ALT,
                   "params": [0, 0, 0, None, g.lat[first], g.lon[first], g.rel_home[first]]})
     for i in air:
-        speed = float(r.speed[i]) if i < len(r.speed) else float(r.speed[-1])
-        if last_speed is None or abs(speed - last_speed) > 1e-3:
-            items.append({"command": MAV_CMD_DO_CHANGE_SPEED, "frame": FRAME_MISSION,
-                          "params": [1, round(speed, 2), -1, 0, 0, 0, 0]})
-            last_speed = speed
         if i != first:
             items.append({"command": MAV_CMD_NAV_WAYPOINT, "frame": FRAME_GLOBAL_RELATIVE_ALT,
                           "params": [0, 0, 0, round(_heading180(r.heading[i]), 2),
@@ -112,6 +107,12 @@ def mavlink_items(g: GeoRoute) -> list[dict]:
                 last_pitch = pitch
             items.append({"command": MAV_CMD_IMAGE_START_CAPTURE, "frame": FRAME_MISSION,
                           "params": [0, 0, 1, 0, 0, 0, 0]})
+        # a speed change runs when it is reached: after waypoint i, for the leg i -> i + 1
+        speed = float(r.speed[i]) if i < len(r.speed) else float(r.speed[-1])
+        if last_speed is None or abs(speed - last_speed) > 1e-3:
+            items.append({"command": MAV_CMD_DO_CHANGE_SPEED, "frame": FRAME_MISSION,
+                          "params": [1, round(speed, 2), -1, 0, 0, 0, 0]})
+            last_speed = speed
     items.append({"command": MAV_CMD_NAV_LAND, "frame": FRAME_GLOBAL_RELATIVE_ALT,
                   "params": [0, 0, 0, None, g.home[1], g.home[0], 0]})
     return items
@@ -325,7 +326,8 @@ def write_litchi(g: GeoRoute, path: Path) -> list[Path]:
 
 
 def write_geojson(routes: list[GeoRoute], path: Path) -> Path:
-    """GeoJSON (RFC 7946: lon, lat, height) with every point and each sortie's path."""
+    """GeoJSON with every point and each sortie's path: lon, lat and, as RFC 7946 says,
+    the height above the WGS84 ellipsoid (the EGM96 height is a property of each point)."""
     feats = []
     for g in routes:
         r = g.route
@@ -333,7 +335,7 @@ def write_geojson(routes: list[GeoRoute], path: Path) -> Path:
                                                         **{k: v for k, v in r.stats.items()}},
                       "geometry": {"type": "LineString", "coordinates": [
                           [round(float(a), 9), round(float(b), 9), round(float(c), 3)]
-                          for a, b, c in zip(g.lon, g.lat, g.h_egm96, strict=True)]}})
+                          for a, b, c in zip(g.lon, g.lat, g.h_ellipsoid, strict=True)]}})
         for i in range(len(r)):
             feats.append({"type": "Feature", "properties": {
                 "sortie": r.sortie, "index": i, "role": r.role[i],
@@ -346,7 +348,7 @@ def write_geojson(routes: list[GeoRoute], path: Path) -> Path:
                 "speed_mps": round(float(r.speed[min(i, len(r.speed) - 1)]), 3)},
                 "geometry": {"type": "Point", "coordinates": [
                     round(float(g.lon[i]), 9), round(float(g.lat[i]), 9),
-                    round(float(g.h_egm96[i]), 3)]}})
+                    round(float(g.h_ellipsoid[i]), 3)]}})
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
     return path

@@ -8,7 +8,7 @@ Work folder: lines.json (settings, imaging plan, lines), tour.json (tours), rout
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, fields
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -47,10 +47,14 @@ def _settings(doc: dict, **overrides) -> MissionSettings:
     return MissionSettings(**merged)
 
 
-def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None) -> dict:
-    """Validate DEM and area; return what the DEM is, with a hillshade PNG."""
+def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None,
+              work: Path | None = None) -> dict:
+    """Validate DEM and area; return what the DEM is, with a hillshade PNG. The datum asked
+    for here is kept in `work` for the later stages (`stage_waypoints`), so it is said once."""
     site = load_site(dem, area, vertical_datum)
     d = site.dem
+    if work is not None:
+        _write_json(work / "dem.json", {"vertical_datum": vertical_datum})
     return {"crs": d.crs.name, "vertical_datum": d.vertical_datum, "pixel_m": d.pixel,
             "shape": list(d.z.shape), "area_m2": float(site.area.area),
             "height_range_m": [float(np.nanmin(d.z[site.mask])), float(np.nanmax(d.z[site.mask]))],
@@ -59,6 +63,9 @@ def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None) -> dict:
 
 def stage_waypoints(dem: Path, area: Path | None, work: Path, settings: MissionSettings
                     ) -> dict:
+    staged = work / "dem.json"
+    if settings.vertical_datum is None and staged.exists():
+        settings = replace(settings, vertical_datum=json.loads(staged.read_text())["vertical_datum"])
     site = load_site(dem, area, settings.vertical_datum)
     plan, lines = build_lines(site, settings)
     _write_json(work / "lines.json", {"settings": asdict(settings), "imaging": asdict(plan),

@@ -8,6 +8,7 @@ when everything succeeded, so a failure leaves nothing half-written.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import tempfile
@@ -61,8 +62,10 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
     if gcps is not None and not georeferenced:
         raise InputError(gcp, "GCPs need photos with GPS here (the UTM zone comes from the GPS)")
 
+    made = [p for p in (out_cloud.parent, *out_cloud.parent.parents) if not p.exists()]
     out_cloud.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{out_cloud.stem}.ingest.", dir=out_cloud.parent))
+    done = False
     try:
         sfm = run_sfm(images_dir, photos, work, progress=progress, seed=seed)
         recon = sfm.reconstruction
@@ -127,6 +130,7 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
             tmp_meta.write_text(json.dumps(meta, indent=1))
             write_las(out_cloud, dense.xyz + origin, rgb=dense.rgb,
                       crs_wkt=meta["crs"]["wkt"] if meta["crs"] else None)
+        done = True
         return meta
     except (ArasError, KeyboardInterrupt):
         raise
@@ -134,3 +138,6 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
         raise ArasError(f"{images_dir}: reconstruction failed: {exc}") from exc
     finally:
         shutil.rmtree(work, ignore_errors=True)
+        for folder in [] if done else made:  # a failed run leaves no folder it made either
+            with contextlib.suppress(OSError):  # not empty: something else was put there
+                folder.rmdir()

@@ -7,6 +7,7 @@ import dagster as dg
 
 from aras.missions.stages import stage_dem
 from assets.mission.common import GROUP, png_md, site_partitions
+from assets.survey.common import user_errors
 from resources.mission import MissionStore
 
 
@@ -18,7 +19,9 @@ class DemConfig(dg.Config):
 def mission_dem(context: dg.AssetExecutionContext, config: DemConfig,
                 mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key
-    s = stage_dem(mission_store.dem(site), mission_store.area(site), config.vertical_datum)
+    with user_errors():  # the library's one-line message, not a traceback
+        s = stage_dem(mission_store.dem(site), mission_store.area(site), config.vertical_datum,
+                      mission_store.work(site))
     return dg.MaterializeResult(metadata={
         "crs": s["crs"], "vertical_datum": s["vertical_datum"], "pixel_m": s["pixel_m"],
         "area_m2": s["area_m2"], "height_range_m": str(s["height_range_m"]),

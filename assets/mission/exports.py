@@ -8,6 +8,7 @@ import dagster as dg
 from aras.missions.stages import stage_exports
 from assets.mission.common import GROUP, png_md, site_partitions
 from assets.mission.sorties import mission_sorties
+from assets.survey.common import user_errors
 from resources.mission import MissionStore
 
 
@@ -19,8 +20,9 @@ class ExportConfig(dg.Config):
 def mission_exports(context: dg.AssetExecutionContext, config: ExportConfig,
                     mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key
-    s = stage_exports(mission_store.dem(site), mission_store.area(site),
-                      mission_store.work(site), **config.model_dump())
+    with user_errors():  # the library's one-line message, not a traceback
+        s = stage_exports(mission_store.dem(site), mission_store.area(site),
+                          mission_store.work(site), **config.model_dump())
     return dg.MaterializeResult(metadata={
         "out_dir": dg.MetadataValue.path(s["out_dir"]),
         "files": dg.MetadataValue.json(s["files"]),

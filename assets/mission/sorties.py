@@ -8,6 +8,7 @@ import dagster as dg
 from aras.missions.stages import stage_sorties
 from assets.mission.common import GROUP, png_md, site_partitions
 from assets.mission.tour import mission_tour
+from assets.survey.common import user_errors
 from resources.mission import MissionStore
 
 
@@ -20,8 +21,9 @@ class SortieConfig(dg.Config):
 def mission_sorties(context: dg.AssetExecutionContext, config: SortieConfig,
                     mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key
-    s = stage_sorties(mission_store.dem(site), mission_store.area(site),
-                      mission_store.work(site), **config.model_dump())
+    with user_errors():  # the library's one-line message, not a traceback
+        s = stage_sorties(mission_store.dem(site), mission_store.area(site),
+                          mission_store.work(site), **config.model_dump())
     return dg.MaterializeResult(metadata={
         "batteries": len(s["sorties"]),
         "energy_kj": [round(x["energy_j"] / 1000, 1) for x in s["sorties"]],

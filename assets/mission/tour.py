@@ -8,6 +8,7 @@ import dagster as dg
 from aras.missions.stages import stage_tour
 from assets.mission.common import GROUP, site_partitions
 from assets.mission.waypoints import mission_waypoints
+from assets.survey.common import user_errors
 from resources.mission import MissionStore
 
 
@@ -25,8 +26,9 @@ class TourConfig(dg.Config):
 def mission_tour(context: dg.AssetExecutionContext, config: TourConfig,
                  mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key
-    s = stage_tour(mission_store.dem(site), mission_store.area(site), mission_store.work(site),
-                   **config.model_dump())
+    with user_errors():  # the library's one-line message, not a traceback
+        s = stage_tour(mission_store.dem(site), mission_store.area(site), mission_store.work(site),
+                       **config.model_dump())
     table = "| solver | energy (kJ) | time (min) | solve (s) |\n|---|---|---|---|\n" + "\n".join(
         f"| {k} | {v['energy_kj']:.1f} | {v['time_min']:.1f} | {v['solve_s']:.2f} |"
         for k, v in s["tours"].items())

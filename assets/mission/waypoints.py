@@ -9,6 +9,7 @@ from aras.missions.plan import MissionSettings
 from aras.missions.stages import stage_waypoints
 from assets.mission.common import GROUP, site_partitions
 from assets.mission.dem import mission_dem
+from assets.survey.common import user_errors
 from resources.mission import MissionStore
 
 
@@ -26,7 +27,8 @@ class WaypointConfig(dg.Config):
 def mission_waypoints(context: dg.AssetExecutionContext, config: WaypointConfig,
                       mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key
-    s = stage_waypoints(mission_store.dem(site), mission_store.area(site),
-                        mission_store.work(site), MissionSettings(**config.model_dump()))
+    with user_errors():  # the library's one-line message, not a traceback
+        s = stage_waypoints(mission_store.dem(site), mission_store.area(site),
+                            mission_store.work(site), MissionSettings(**config.model_dump()))
     return dg.MaterializeResult(metadata={k: dg.MetadataValue.float(float(v)) if
                                           isinstance(v, float) else v for k, v in s.items()})

@@ -6,20 +6,21 @@ import time
 import numpy as np
 from dagster import AssetExecutionContext, asset
 
-from aras.labelling import LabelResult, label_voxels, make_labeller
+from aras.labelling import LabelResult, label_voxels
 from aras.synthetic.slope import CLASS_NAMES
 from assets.survey.common import survey_partitions
-from resources.model import ComputeDevice
+from resources.model import ComputeDevice, ModelStore, labeller_for
 from resources.settings import ExtractionSettings
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
 def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
-                 extraction: ExtractionSettings, compute_device: ComputeDevice) -> LabelResult:
-    """The labeller's class per analysis voxel, on the `compute_device` resource's device."""
+                 extraction: ExtractionSettings, compute_device: ComputeDevice,
+                 model_store: ModelStore) -> LabelResult:
+    """The labeller's class per analysis voxel, on the `compute_device` resource's device,
+    with the weights the `extraction` resource's `model` names."""
     started = time.perf_counter()
-    labeller = make_labeller(None if extraction.labeller == "auto" else extraction.labeller,
-                             device=str(compute_device.torch_device()))
+    labeller = labeller_for(extraction, model_store, str(compute_device.torch_device()))
     device = getattr(labeller, "device", None)  # the geometric labeller runs on no device
     grid = analysis_voxels["grid"]
     result = label_voxels(labeller, grid.centres, analysis_voxels["features"], grid.size)

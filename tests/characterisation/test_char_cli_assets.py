@@ -52,7 +52,7 @@ def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
     from assets.survey import characterisation, ingest, labels, planes, segments, sets, tiling
     from assets.survey.common import survey_partitions
     from resources.compute import TileCompute
-    from resources.model import ComputeDevice
+    from resources.model import ComputeDevice, ModelStore
     from resources.settings import CharacterisationSettings, ExtractionSettings
     from resources.survey import SurveyRoot, Warehouse
 
@@ -65,7 +65,7 @@ def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
     result = materialize(assets, partition_key="2026-03-01", instance=instance, resources={
         "survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
         "extraction": ExtractionSettings(labeller="geometric"), "tile_compute": TileCompute(),
-        "compute_device": ComputeDevice(),
+        "compute_device": ComputeDevice(), "model_store": ModelStore(),
         "characterisation": CharacterisationSettings(sample_m=0.05, coplanar_angle_deg=4.0)})
     assert result.success
     meta = {ev.materialization.asset_key.path[-1]: ev.materialization.metadata

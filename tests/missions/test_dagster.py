@@ -37,3 +37,44 @@ def test_mission_graph_materializes_a_site(pit_tif, tmp_path):
     assert (root / "pit" / "work" / "mission" / "sortie_01.plan").exists()
     dg.Definitions(assets=mission_assets, jobs=mission_jobs,
                    resources=mission_resources).resolve_job_def("mission_job")
+
+
+def _site(pit, tmp_path, datum_tag: bool = True, crs: bool = True):
+    import rasterio
+
+    from aras.missions.synthetic_dem import write_pit
+
+    root = tmp_path / "missions"
+    (root / "pit").mkdir(parents=True)
+    dem = write_pit(pit, root / "pit" / "dem.tif", vertical="egm96" if datum_tag else "ellipsoid",
+                    with_crs=crs)
+    if not datum_tag:  # a plain projected CRS and no tag: the DEM does not say its datum
+        with rasterio.open(dem, "r+") as dst:
+            dst.update_tags(ARAS_VERTICAL_DATUM="")
+    instance = dg.DagsterInstance.ephemeral()
+    instance.add_dynamic_partitions("site", ["pit"])
+    return root, instance
+
+
+def test_the_datum_given_to_the_dem_stage_holds_for_the_whole_mission(pit, tmp_path):
+    """`vertical_datum` set on mission_dem alone still failed mission_waypoints, which had a
+    setting of its own."""
+    root, instance = _site(pit, tmp_path, datum_tag=False)
+    run_config = {"ops": {"mission_dem": {"config": {"vertical_datum": "ellipsoid"}},
+                          "mission_tour": {"config": {"compare": False}}}}
+    result = dg.materialize(mission_assets, partition_key="pit", instance=instance,
+                            resources={"mission_store": MissionStore(root=str(root))},
+                            run_config=run_config)
+    assert result.success
+
+
+def test_a_dem_without_crs_fails_the_step_with_the_librarys_message(pit, tmp_path):
+    root, instance = _site(pit, tmp_path, crs=False)
+    result = dg.materialize(mission_assets, partition_key="pit", instance=instance,
+                            resources={"mission_store": MissionStore(root=str(root))},
+                            raise_on_error=False)
+    assert not result.success
+    failure = next(e for e in result.all_events if e.event_type_value == "STEP_FAILURE")
+    error = failure.event_specific_data.error
+    assert "dem.tif: the DEM has no CRS" in error.message
+    assert error.cls_name == "Failure"  # the message itself, not a wrapped traceback

@@ -66,6 +66,24 @@ def test_qgc_plan_has_the_structure_qgc_writes(mission):
     assert n_photos == rep["sorties"][0]["photos"]
 
 
+def test_each_leg_is_flown_at_its_own_speed(mission):
+    """A speed change runs when the ground station reaches it; placed before a waypoint it
+    set the leg into that waypoint to the next leg's speed (the last photo of each line at
+    transit speed, the transit at photo speed)."""
+    out, _ = mission
+    route = json.loads((out / "routes.json").read_text())[0]
+    items = json.loads((out / "sortie_01.plan").read_text())["mission"]["items"]
+    air = [i for i, role in enumerate(route["role"]) if role not in ("takeoff", "land")]
+    speed, flown = None, []
+    for it in items:
+        if it["command"] == 178:  # MAV_CMD_DO_CHANGE_SPEED
+            speed = it["params"][1]
+        elif it["command"] == 16:  # MAV_CMD_NAV_WAYPOINT: flown at the speed in force
+            flown.append(speed)
+    assert len(set(route["speed"])) > 1  # photo lines and transits: a real test of order
+    assert flown == pytest.approx([route["speed"][i - 1] for i in air[1:]], abs=0.006)
+
+
 def test_wpl_and_plan_agree(mission):
     out, _ = mission
     lines = (out / "sortie_01.waypoints").read_text().splitlines()
@@ -129,7 +147,11 @@ def test_geojson_and_kml_round_trip_to_the_dem_crs(mission, pit_tif):
     ye = np.array([f["properties"]["y"] for f in pts])
     ze = np.array([f["properties"]["z"] for f in pts])
     assert np.abs(x - xe).max() < 0.1 and np.abs(y - ye).max() < 0.1
-    assert np.abs(h - ze).max() < 0.01  # DEM heights are EGM96, as GeoJSON heights here
+    egm96 = np.array([f["properties"]["h_egm96"] for f in pts])
+    assert np.abs(egm96 - ze).max() < 0.01  # DEM heights are EGM96
+    # RFC 7946: the third coordinate is the height above the WGS84 ellipsoid
+    ellipsoid = np.array([f["properties"]["h_ellipsoid"] for f in pts])
+    assert np.abs(h - ellipsoid).max() < 0.001 and np.abs(h - egm96).min() > 1.0
     kml = ET.parse(out / "mission.kml").getroot()
     coords = kml.find(f".//{KML}LineString/{KML}coordinates").text.split()
     first = np.array(coords[0].split(","), float)

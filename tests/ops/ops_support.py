@@ -15,7 +15,7 @@ from pipelines.jobs import characterisation_job, survey_job
 from pipelines.schedules import nightly_recharacterise, nightly_reprocess
 from pipelines.sensors import survey_sensors
 from resources.compute import TileCompute
-from resources.model import ComputeDevice
+from resources.model import ComputeDevice, ModelStore
 from resources.settings import CharacterisationSettings, ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
@@ -35,7 +35,8 @@ def make_resources(root: Path, wh: Path, tile_compute: TileCompute | None = None
     return {"survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
             "extraction": ExtractionSettings(labeller="geometric"),
             "characterisation": CharacterisationSettings(),
-            "tile_compute": tile_compute or TileCompute(), "compute_device": ComputeDevice()}
+            "tile_compute": tile_compute or TileCompute(), "compute_device": ComputeDevice(),
+            "model_store": ModelStore()}
 
 
 def make_defs(resources: dict) -> Definitions:

@@ -34,7 +34,8 @@ def _plan(processed, code=None, labeller=LABELLER) -> dict[str, str]:
 def test_nothing_changed_nothing_requested(processed):
     with build_schedule_context(
             instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 2, tzinfo=UTC),
-            resources={k: processed.defs.resources[k] for k in ("survey_root", "extraction")},
+            resources={k: processed.defs.resources[k]
+                       for k in ("survey_root", "extraction", "model_store")},
             repository_def=processed.defs.get_repository_def()) as context:
         assert isinstance(nightly_reprocess(context), SkipReason)
 
@@ -97,3 +98,36 @@ def test_a_survey_whose_run_is_in_flight_is_left_to_it(tmp_path, small_scene_dir
         instance.add_run(DagsterRun(job_name="survey_job", tags={"dagster/partition": "s1"},
                                     status=DagsterRunStatus.STARTED))
         assert plan_reprocessing(instance, root, code, None, "t") == []
+
+
+def test_a_survey_that_failed_is_not_retried_every_night_with_nothing_changed(
+        tmp_path, small_scene_dir):
+    """A truncated upload failed its run, and every nightly tick requested it again."""
+    import shutil
+
+    from dagster import DagsterInstance, DagsterRunStatus
+    from dagster._core.storage.dagster_run import DagsterRun
+
+    from assets.survey.common import survey_partitions
+    from pipelines.schedules import CODE_TAG, code_key
+    from pipelines.sensors import INPUTS_TAG, MARKER, survey_state
+
+    (tmp_path / "s1").mkdir()
+    shutil.copy(small_scene_dir / "cloud.laz", tmp_path / "s1" / "cloud.laz")
+    (tmp_path / "s1" / MARKER).touch()
+    root = SurveyRoot(root=str(tmp_path))
+    code = {AssetKey("sets"): "1"}
+    fp = survey_state(root, "s1", quiet_s=0).fingerprint
+    with DagsterInstance.ephemeral() as instance:
+        instance.add_dynamic_partitions(survey_partitions.name, ["s1"])
+        instance.add_run(DagsterRun(job_name="survey_job", status=DagsterRunStatus.FAILURE,
+                                    tags={"dagster/partition": "s1", INPUTS_TAG: fp,
+                                          CODE_TAG: code_key(code, None)}))
+        assert plan_reprocessing(instance, root, code, None, "t") == []  # it would fail again
+        bumped = {AssetKey("sets"): "2"}  # a fix shipped: one more try
+        assert [r.partition_key for r in plan_reprocessing(instance, root, bumped, None, "t")] \
+            == ["s1"]
+        os.utime(tmp_path / "s1" / "cloud.laz", (1, 1))  # re-uploaded: another fingerprint
+        (tmp_path / "s1" / MARKER).touch()
+        assert [r.partition_key for r in plan_reprocessing(instance, root, code, None, "t")] \
+            == ["s1"]

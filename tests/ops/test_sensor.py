@@ -79,3 +79,21 @@ def test_unchanged_survey_gives_nothing_changed_one_runs_again(root, small_scene
     assert again.run_requests[0].tags["aras/trigger"] == "changed"
     assert again.dynamic_partitions_requests == []  # the partition exists already
     assert again.run_requests[0].run_key != first.run_requests[0].run_key
+
+
+def test_a_survey_a_backfill_already_processed_is_not_run_again(root, small_scene_dir):
+    """The sensor compared only against its own cursor: a survey processed by a backfill
+    (its run tagged with these inputs) was requested once more on the sensor's first tick."""
+    from dagster import DagsterRunStatus
+    from dagster._core.storage.dagster_run import DagsterRun
+
+    from pipelines.sensors import INPUTS_TAG, survey_state
+
+    instance = DagsterInstance.ephemeral()
+    _upload(root, "s1", small_scene_dir / "cloud.laz")
+    fp = survey_state(SurveyRoot(root=str(root)), "s1", quiet_s=0).fingerprint
+    instance.add_run(DagsterRun(job_name="survey_job", status=DagsterRunStatus.SUCCESS,
+                                tags={"dagster/partition": "s1", INPUTS_TAG: fp}))
+    result = _tick(instance, root)
+    assert isinstance(result, SensorResult) and not result.run_requests
+    assert json.loads(result.cursor) == {"s1": fp}  # learnt: no query for it next tick

@@ -168,8 +168,8 @@ def test_photos_that_do_not_overlap(tmp_path):
         img = np.kron(img, np.ones((4, 4, 1), np.uint8))
         _jpeg(images / f"IMG_{k:04d}.JPG", img, lat=38.05 + k * 1e-4)
     with pytest.raises(ArasError, match="overlap"):
-        ingest_images(images, tmp_path / "out" / "c.laz")
-    assert _leftovers(tmp_path / "out") == []
+        ingest_images(images, tmp_path / "out" / "deeper" / "c.laz")
+    assert not (tmp_path / "out").exists()  # not even the folders it made for the cloud
 
 
 def test_cli_reports_bad_input(tmp_path, capsys):

@@ -63,3 +63,25 @@ def test_cli_refuses_an_unknown_device_before_doing_anything(tmp_path):
                            str(tmp_path / "out"), "--device", "gpu"], capture_output=True, text=True)
     assert proc.returncode == 2 and "unknown device 'gpu'" in proc.stderr, proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_surveys_label_with_the_model_the_extraction_resource_names(tiny_trained, tmp_path):
+    """Weights the training assets published were never used: point_labels always loaded the
+    shipped model, whatever the store held."""
+    from resources.model import labeller_for
+    from resources.settings import ExtractionSettings
+
+    store = ModelStore(root=str(tmp_path / "models"))
+    from aras.errors import InputError
+
+    with pytest.raises(InputError, match="no model is published"):
+        labeller_for(ExtractionSettings(model="latest"), store)
+    bundle, _ = tiny_trained
+    store.publish(bundle)
+    store.publish(bundle)
+    assert labeller_for(ExtractionSettings(), store).name == "pointnet-slim-v1"  # shipped
+    assert labeller_for(ExtractionSettings(model="latest"), store).name == "pointnet-slim-v2"
+    assert labeller_for(ExtractionSettings(model="pointnet-slim-v1"), store).name \
+        == "pointnet-slim-v1"
+    assert labeller_for(ExtractionSettings(labeller="geometric", model="latest"),
+                        store).name.startswith("geometric")
