@@ -23,6 +23,18 @@ class ParameterError(ArasError):
     """A setting is outside the range the step can work with."""
 
 
+def check_range(name: str, value: float, low: float, high: float = float("inf"),
+                low_open: bool = False) -> None:
+    """A setting must be a finite number in [low, high], or (low, high] with `low_open`;
+    otherwise a ParameterError naming it (a NaN fails every comparison, so it is refused)."""
+    import math
+
+    inside = value > low or (not low_open and value == low)
+    if not (inside and value <= high and math.isfinite(value)):
+        span = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+        raise ParameterError(f"{name} must be in {span}, not {value}")
+
+
 class NoResultError(ArasError):
     """The input was readable but holds nothing the step can measure."""
 

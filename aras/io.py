@@ -158,14 +158,21 @@ def _check_ply_complete(path: Path) -> None:
                 return  # a list or an unknown type: variable-size vertices
             stride += PLY_SIZES[w[1]]
     data_start = head.find(b"\n", end) + 1
-    if fmt == "ascii":  # count the vertex lines only: the reader reads them all again
-        with open(path, "rb") as fh:
-            fh.seek(data_start)
-            have = sum(1 for _ in itertools.islice((ln for ln in fh if ln.strip()), count))
+    if fmt == "ascii":
+        _check_count(path, count, _ascii_rows(path, data_start, count))
     elif stride:
-        have = (path.stat().st_size - data_start) // stride
-    else:
-        return
+        _check_count(path, count, (path.stat().st_size - data_start) // stride)
+
+
+def _ascii_rows(path: Path, start: int, most: int) -> int:
+    """Non-blank lines from byte `start`, counted up to `most` (the reader reads them all
+    again: counting stops where the header's count is reached)."""
+    with open(path, "rb") as fh:
+        fh.seek(start)
+        return sum(1 for _ in itertools.islice((ln for ln in fh if ln.strip()), most))
+
+
+def _check_count(path: Path, count: int, have: int) -> None:
     if have < count:
         raise InputError(path, f"truncated: its header declares {count:,} points, the file "
                                f"holds {have:,}")
@@ -182,9 +189,9 @@ def _check_pcd_complete(path: Path) -> None:
         data_start += len(line)
         words = line.decode("ascii", "replace").split()
         if words and not words[0].startswith("#"):
-            fields[words[0].upper()] = words[1:]
-        if words[:1] == ["DATA"]:
-            break
+            fields[words[0].upper()] = [w.lower() for w in words[1:]]
+            if words[0].upper() == "DATA":
+                break
     else:
         raise InputError(path, "not a PCD file (no 'DATA' line ending its header)")
     points, data = fields.get("POINTS", [""])[0], fields["DATA"][:1]
@@ -192,18 +199,13 @@ def _check_pcd_complete(path: Path) -> None:
         return
     count = int(points)
     if data == ["ascii"]:
-        with open(path, "rb") as fh:
-            fh.seek(data_start)
-            have = sum(1 for _ in itertools.islice((ln for ln in fh if ln.strip()), count))
-    else:
-        sizes, counts = fields.get("SIZE", []), fields.get("COUNT", ["1"] * len(fields.get("SIZE", [])))
-        if not sizes or not all(v.isdigit() for v in (*sizes, *counts)):
-            return
+        _check_count(path, count, _ascii_rows(path, data_start, count))
+        return
+    sizes = fields.get("SIZE", [])
+    counts = fields.get("COUNT", ["1"] * len(sizes))
+    if sizes and all(v.isdigit() for v in (*sizes, *counts)):
         stride = sum(int(a) * int(b) for a, b in zip(sizes, counts, strict=False))
-        have = (path.stat().st_size - data_start) // max(stride, 1)
-    if have < count:
-        raise InputError(path, f"truncated: its header declares {count:,} points, the file "
-                               f"holds {have:,}")
+        _check_count(path, count, (path.stat().st_size - data_start) // max(stride, 1))
 
 
 def _read_open3d(path: Path) -> PointCloud:
@@ -248,7 +250,7 @@ def _read_text(path: Path) -> PointCloud:
     header. PTS (Leica): an optional point-count line, then x y z [intensity] [r g b]."""
     with open(path, encoding="utf-8", errors="replace") as fh:
         head = [fh.readline() for _ in range(5)]
-    rows = [i for i, ln in enumerate(head) if ln.strip()]
+    rows = [i for i, ln in enumerate(head) if ln.strip() and not ln.lstrip().startswith("#")]
     first_row = rows[0] if rows else 0
     sample = head[first_row] if rows else ""
     first = sample.replace(",", " ").replace(";", " ").split()

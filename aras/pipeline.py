@@ -15,7 +15,7 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from aras.errors import NoResultError, ParameterError
+from aras.errors import NoResultError, ParameterError, check_range
 from aras.features import Features, compute_features, knn_planes
 from aras.grouping import members_of, pair_components
 from aras.io import PointCloud
@@ -85,15 +85,8 @@ class ExtractParams:
             if getattr(self, name) not in kind:
                 raise ParameterError(f"{name} must be one of {', '.join(kind)}, "
                                      f"not {getattr(self, name)!r}")
-        for name, value in self.to_dict().items():
-            if isinstance(value, float | int) and not isinstance(value, bool) \
-                    and not np.isfinite(value):
-                raise ParameterError(f"{name} must be a number, not {value}")
         for name, low, high, low_open in _RANGES:
-            value = getattr(self, name)
-            if value < low or (low_open and value == low) or value > high:
-                bracket = "(" if low_open else "["
-                raise ParameterError(f"{name} must be in {bracket}{low}, {high}], not {value}")
+            check_range(name, getattr(self, name), low, high, low_open)
         if self.large_radius_voxels < self.small_radius_voxels:
             raise ParameterError(f"large_radius_voxels ({self.large_radius_voxels}) must be at "
                                  f"least small_radius_voxels ({self.small_radius_voxels})")
@@ -626,7 +619,8 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band)
     point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse], band,
                                   1.5 * grid.size, grid=grid)
-    point_joint = claim_noise_tails(local, grid, feats.normals, point_joint, planes, band)
+    if not params.ransac_threshold_m:  # a band the user set is the band
+        point_joint = claim_noise_tails(local, grid, feats.normals, point_joint, planes, band)
     if not planes.empty:
         groups = members_of(point_joint, len(planes))
         planes["n_points"] = [len(g) for g in groups]

@@ -41,7 +41,7 @@ from dagster import (
 from aras.errors import InputError
 from assets.survey.common import survey_partitions
 from pipelines.jobs import characterisation_job, survey_job
-from pipelines.sensors import INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
+from pipelines.sensors import IN_FLIGHT, INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
 from resources.model import ModelStore, labeller_for
 from resources.settings import ExtractionSettings
 from resources.survey import SurveyRoot
@@ -53,11 +53,8 @@ CODE_TAG = "aras/code"  # code_key() of the code versions and labeller a run was
 def current_labeller_name(choice: str = "auto", model_store: ModelStore | None = None,
                           model: str = "") -> str:
     """The name (model version) of the labeller a run would use now."""
-    from aras.labelling import make_labeller
-
-    if model_store is None:
-        return make_labeller(None if choice == "auto" else choice).name
-    return labeller_for(ExtractionSettings(labeller=choice, model=model), model_store).name
+    return labeller_for(ExtractionSettings(labeller=choice, model=model),
+                        model_store or ModelStore()).name
 
 
 def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
@@ -97,36 +94,50 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
     return reasons
 
 
-def code_key(code_versions: dict[AssetKey, str | None], labeller: str | None) -> str:
-    """A short hash of the code versions and the labeller a run is requested under."""
+def code_key(code_versions: dict[AssetKey, str | None], labeller: str | None,
+             settings: dict | None = None) -> str:
+    """A short hash of the code versions, the labeller and the settings a run is requested
+    under."""
     import hashlib
+    import json
 
-    text = ";".join(f"{k.to_user_string()}={v}" for k, v in sorted(
-        code_versions.items(), key=lambda kv: kv[0].to_user_string())) + f";labeller={labeller}"
+    text = json.dumps({"code": {k.to_user_string(): v for k, v in code_versions.items()},
+                       "labeller": labeller, "settings": settings}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 def failed_as_is(instance: DagsterInstance, job_name: str, survey: str, code: str,
                  fingerprint: str | None, upstream_time: float | None) -> bool:
-    """The job's latest run for the survey failed under the same code and model, on the same
-    inputs (and after the latest upstream materialisation): running it again would fail
-    again. A fixed input, new code or a new model lets it run."""
+    """The job's latest run for the survey failed on its data (every failed step raised the
+    one-line `Failure` of `assets.survey.common.user_errors`: a bad cloud, no planes) under the
+    same code, model and settings, on the same inputs (and after the latest upstream
+    materialisation): running it again would fail again. A fixed input, new code, a new model
+    or new settings lets it run; so does a failure of any other kind (out of memory, a killed
+    worker), which may not happen twice."""
+    from dagster import DagsterEventType
+
     records = instance.get_run_records(RunsFilter(job_name=job_name, tags={PARTITION_TAG: survey}),
                                        limit=1)
     if not records or records[0].dagster_run.status != DagsterRunStatus.FAILURE:
         return False
-    tags = records[0].dagster_run.tags
-    if tags.get(CODE_TAG) != code:
+    run = records[0].dagster_run
+    if run.tags.get(CODE_TAG) != code:
         return False
-    if fingerprint is not None and tags.get(INPUTS_TAG) != fingerprint:
+    if fingerprint is not None and run.tags.get(INPUTS_TAG) != fingerprint:
         return False
-    return upstream_time is None or records[0].create_timestamp.timestamp() > upstream_time
+    if upstream_time is not None and records[0].create_timestamp.timestamp() <= upstream_time:
+        return False
+    failures = [e.dagster_event.step_failure_data for e in instance.all_logs(
+        run.run_id, of_type=DagsterEventType.STEP_FAILURE)]
+    return bool(failures) and all(f.error is not None and f.error.cls_name == "Failure"
+                                  for f in failures)
 
 
 def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
                       code_versions: dict[AssetKey, str | None], labeller: str | None,
                       tick: str, requires: AssetKey | None = None,
-                      job_name: str = survey_job.name) -> list[RunRequest]:
+                      job_name: str = survey_job.name,
+                      settings: dict | None = None) -> list[RunRequest]:
     """The run requests of one nightly tick, one per survey that needs re-processing. A
     survey whose `survey_job` run is queued or running is left to it. With `requires`, only
     surveys for which that asset has been materialised, and also those whose assets are older
@@ -135,7 +146,7 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     every night."""
     requests = []
     in_flight = _surveys_in_flight(instance)
-    code = code_key(code_versions, labeller)
+    code = code_key(code_versions, labeller, settings)
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
         if survey in in_flight or not _is_folder(survey_root, survey):
             continue
@@ -176,8 +187,7 @@ def _surveys_in_flight(instance: DagsterInstance) -> set[str]:
     """Surveys whose `survey_job` run is queued or running: one query per tick."""
     runs = instance.get_runs(filters=RunsFilter(
         job_name=survey_job.name,
-        statuses=[DagsterRunStatus.QUEUED, DagsterRunStatus.NOT_STARTED,
-                  DagsterRunStatus.STARTING, DagsterRunStatus.STARTED]))
+        statuses=list(IN_FLIGHT)))
     return {r.tags[PARTITION_TAG] for r in runs if PARTITION_TAG in r.tags}
 
 
@@ -199,7 +209,7 @@ def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoo
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
     labeller = current_labeller_name(extraction.labeller, model_store, extraction.model)
     requests = plan_reprocessing(context.instance, survey_root, job_code_versions(context),
-                                 labeller, tick)
+                                 labeller, tick, settings=extraction.model_dump())
     return requests or SkipReason("every survey is up to date")
 
 

@@ -49,6 +49,8 @@ DEFAULT_QUIET_S = 300.0
 INPUTS_TAG = "aras/inputs"
 TRIGGER_TAG = "aras/trigger"
 PARTITION_TAG = "dagster/partition"  # Dagster's own tag of a run's partition
+IN_FLIGHT = (DagsterRunStatus.QUEUED, DagsterRunStatus.NOT_STARTED, DagsterRunStatus.STARTING,
+             DagsterRunStatus.STARTED)  # a run requested or running, not finished
 
 
 @dataclass(frozen=True)
@@ -157,9 +159,7 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
     def already_run(survey: str, fingerprint: str) -> bool:
         return bool(context.instance.get_run_records(RunsFilter(
             job_name=survey_job.name, tags={PARTITION_TAG: survey, INPUTS_TAG: fingerprint},
-            statuses=[DagsterRunStatus.SUCCESS, DagsterRunStatus.QUEUED,
-                      DagsterRunStatus.NOT_STARTED, DagsterRunStatus.STARTING,
-                      DagsterRunStatus.STARTED]), limit=1))
+            statuses=[DagsterRunStatus.SUCCESS, *IN_FLIGHT]), limit=1))
 
     return scan(survey_root, cursor, known, sites, already_run=already_run)
 

@@ -43,7 +43,11 @@ class ExtractionSettings(_ExtractionBase):  # type: ignore[misc, valid-type]
     model: str = ""
 
     def params(self) -> ExtractParams:
-        return _from_fields(ExtractParams, self)
+        """The settings as ExtractParams, checked (a value out of range fails the step that
+        reads it, with the setting named, rather than being ignored)."""
+        params = _from_fields(ExtractParams, self)
+        params.validate()
+        return params
 
 
 _CHAR_DEFAULTS = CharacteriseParams()

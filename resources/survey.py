@@ -73,7 +73,8 @@ def _sidecar(path: Path) -> bool:
     """Text files a survey folder holds beside its cloud: its site name, its GCPs."""
     from aras.compare import SITE_FILE
 
-    return path.name == SITE_FILE or path.stem.lower().startswith("gcp")
+    return path.name == SITE_FILE or (path.stem.lower().startswith("gcp")
+                                      and path.suffix.lower() not in STRUCTURED_CLOUDS)
 
 
 class Warehouse(ConfigurableResource):

@@ -60,7 +60,7 @@ def test_a_cut_short_pcd_names_the_file(tmp_path):
 def test_leica_pts_and_a_header_after_a_blank_line(tmp_path):
     rows = np.random.default_rng(3).uniform(0, 5, (200, 3))
     body = "\n".join(f"{x:.3f} {y:.3f} {z:.3f} -120 10 200 30" for x, y, z in rows)
-    (tmp_path / "scan.pts").write_text(f"{len(rows)}\n{body}\n")
+    (tmp_path / "scan.pts").write_text(f"# exported from the scanner\n{len(rows)}\n{body}\n")
     pts = read_cloud(tmp_path / "scan.pts")  # count line, then x y z intensity r g b
     assert len(pts) == 200 and np.allclose(pts.xyz, rows, atol=1e-3)
     assert pts.rgb is not None and tuple(pts.rgb[0]) == (10 * 257, 200 * 257, 30 * 257)
@@ -80,6 +80,10 @@ def test_a_setting_out_of_range_is_refused_before_the_cloud_is_read(tmp_path, fl
     assert not (tmp_path / "out").exists()
     with pytest.raises(ParameterError, match=name):
         ExtractParams(**{name: float(value)}).validate()
+    from resources.settings import ExtractionSettings  # the Dagster launchpad's settings
+
+    with pytest.raises(ParameterError, match=name):
+        ExtractionSettings(**{name: float(value)}).params()
 
 
 def test_an_earlier_runs_labelled_cloud_does_not_stay_beside_new_tables(tmp_path,

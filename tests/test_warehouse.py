@@ -16,27 +16,31 @@ def test_survey_ids_read_back_as_written(tmp_path):
     assert sorted(read_table(tmp_path, "sets")["survey"].unique()) == ["001", "002"]
 
 
-@pytest.mark.parametrize("exchange", [True, False])
-def test_a_failed_swap_leaves_the_old_partition_in_place(tmp_path, monkeypatch, exchange):
-    """With two renames, a failure between them left no partition at all (the old one under
-    a hidden name, which no reader lists)."""
-    write_partition(tmp_path, "sets", "001", pd.DataFrame({"set_id": [7]}))
-    if not exchange:
-        monkeypatch.setattr(aras.warehouse, "_exchange", lambda a, b: False)
-    real, calls = os.replace, []
+def test_a_failed_swap_leaves_the_old_partition_in_place(tmp_path, monkeypatch):
+    """Where the folders cannot be exchanged in one step, two renames: a failure between them
+    left no partition at all (the old one under a hidden name, which no reader lists)."""
+    from aras.warehouse import partition_dir
 
-    def second_rename_fails(src, dst):
-        calls.append(dst)
-        if len(calls) == 2:
-            raise OSError(28, "No space left on device")
+    write_partition(tmp_path, "sets", "001", pd.DataFrame({"set_id": [7]}))
+    target = partition_dir(tmp_path, "sets", "001")
+    monkeypatch.setattr(aras.warehouse, "_exchange", lambda a, b: False)
+    real = os.replace
+
+    def staging_rename_fails(src, dst):
+        if os.fspath(dst) == os.fspath(target) and ".old-" not in os.fspath(src):
+            raise OSError(28, "No space left on device")  # the new partition, not moved in
         return real(src, dst)
 
-    monkeypatch.setattr(aras.warehouse.os, "replace", second_rename_fails)
-    if exchange:  # one atomic swap: nothing to fail between
+    monkeypatch.setattr(aras.warehouse.os, "replace", staging_rename_fails)
+    with pytest.raises(OSError, match="No space"):
         write_partition(tmp_path, "sets", "001", pd.DataFrame({"set_id": [8]}))
-        assert read_table(tmp_path, "sets")["set_id"].tolist() == [8]
-    else:
-        with pytest.raises(OSError, match="No space"):
-            write_partition(tmp_path, "sets", "001", pd.DataFrame({"set_id": [8]}))
-        assert read_table(tmp_path, "sets")["set_id"].tolist() == [7]
+    monkeypatch.setattr(aras.warehouse.os, "replace", real)
+    assert read_table(tmp_path, "sets")["set_id"].tolist() == [7]
+    assert sorted(os.listdir(tmp_path / "sets")) == ["survey=001"]
+
+
+def test_a_partition_is_swapped_in_whole(tmp_path):
+    write_partition(tmp_path, "sets", "001", pd.DataFrame({"set_id": [7]}))
+    write_partition(tmp_path, "sets", "001", pd.DataFrame({"set_id": [8, 9]}))
+    assert read_table(tmp_path, "sets")["set_id"].tolist() == [8, 9]
     assert sorted(os.listdir(tmp_path / "sets")) == ["survey=001"]

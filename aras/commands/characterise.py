@@ -4,7 +4,6 @@ and the exports (Dips, CloudCompare, GeoPackage, DuckDB), after extracting the j
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from aras.commands.options import (
     warn_if_unreferenced,
 )
 from aras.commands.progress import progress_bar
-from aras.errors import ArasError
+from aras.errors import check_range
 from aras.io import read_cloud
 from aras.persistence import PersistenceParams
 from aras.pipeline import extract_joints
@@ -68,19 +67,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def params_from_args(args: argparse.Namespace) -> CharacteriseParams:
-    checks = (("--sample-interval", args.sample_interval, 0.0, False),
-              ("--profile-width", args.profile_width, 0.0, True),
-              ("--coplanar-gap", args.coplanar_gap, 0.0, True),
-              ("--coplanar-angle", args.coplanar_angle, 0.0, True),
-              ("--scan-plunge", args.scan_plunge, -90.0, True))
-    for flag, value, low, low_allowed in checks:  # a NaN fails every comparison: refused too
-        if not (value > low or (low_allowed and value == low)) or not math.isfinite(value):
-            raise ArasError(f"{flag} must be {'at least' if low_allowed else 'over'} {low:g}, "
-                            f"not {value}")
-    if args.coplanar_angle > 90 or args.scan_plunge > 90:
-        raise ArasError("--coplanar-angle and --scan-plunge are angles of at most 90 deg")
-    if args.scan_azimuth is not None and not math.isfinite(args.scan_azimuth):
-        raise ArasError(f"--scan-azimuth must be an azimuth in degrees, not {args.scan_azimuth}")
+    for flag, value, low, high, low_open in (
+            ("--sample-interval", args.sample_interval, 0.0, 10.0, True),
+            ("--profile-width", args.profile_width, 0.0, 10.0, False),
+            ("--coplanar-gap", args.coplanar_gap, 0.0, 100.0, False),
+            ("--coplanar-angle", args.coplanar_angle, 0.0, 90.0, False),
+            ("--scan-plunge", args.scan_plunge, -90.0, 90.0, False)):
+        check_range(flag, value, low, high, low_open)
+    if args.scan_azimuth is not None:
+        check_range("--scan-azimuth", args.scan_azimuth, -360.0, 360.0)
     return CharacteriseParams(
         persistence=PersistenceParams(coplanar_gap_m=args.coplanar_gap,
                                       coplanar_angle_deg=args.coplanar_angle, outline=args.outline),

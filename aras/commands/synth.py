@@ -42,19 +42,14 @@ def run(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> None:
     """Refuse values no slope can be generated from, before any work."""
-    import math
-
     from aras.atomic import check_output_folder
-    from aras.errors import ParameterError
+    from aras.errors import check_range
 
     check_output_folder(args.out)
-    if args.sets is not None and not 1 <= args.sets <= 6:
-        raise ParameterError(f"--sets must be between 1 and 6, got {args.sets}")
-    if args.benches is not None and not 1 <= args.benches <= 10:
-        raise ParameterError(f"--benches must be between 1 and 10, got {args.benches}")
-    for flag, value, low in (("--density", args.density, 10.0), ("--width", args.width, 2.0)):
-        if not (math.isfinite(value) and value >= low):
-            raise ParameterError(f"{flag} must be at least {low:g}, got {value}")
-    for flag, value in (("--noise", args.noise), ("--joint-roughness", args.joint_roughness)):
-        if value is not None and not (math.isfinite(value) and 0 <= value <= 1):
-            raise ParameterError(f"{flag} must be between 0 and 1 m, got {value}")
+    for flag, value, low, high in (("--sets", args.sets, 1, 6), ("--benches", args.benches, 1, 10),
+                                   ("--density", args.density, 10.0, 1e6),
+                                   ("--width", args.width, 2.0, 1e3),
+                                   ("--noise", args.noise, 0.0, 1.0),
+                                   ("--joint-roughness", args.joint_roughness, 0.0, 1.0)):
+        if value is not None:  # None: drawn from the seed
+            check_range(flag, value, low, high)

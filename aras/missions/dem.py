@@ -144,10 +144,11 @@ def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
     if not horizontal.is_projected:
         raise InputError(path, f"the DEM's CRS ({horizontal.name}) is not projected; reproject "
                                "it to metres (UTM) first")
-    units = {axis.unit_name for axis in horizontal.axis_info}
-    if units - {"metre", "meter"}:
-        raise InputError(path, f"the DEM's CRS ({horizontal.name}) is in {', '.join(sorted(units))}"
-                               ", not metres: every distance and height would be read as metres; "
+    not_metres = sorted({axis.unit_name for axis in crs.axis_info  # a compound's vertical too
+                         if abs(axis.unit_conversion_factor - 1.0) > 1e-9})
+    if not_metres:
+        raise InputError(path, f"the DEM's CRS ({crs.name}) is in {', '.join(not_metres)}, not "
+                               "metres: every distance and height would be read as metres; "
                                "reproject it to a metric CRS (UTM) with its heights in metres")
     if abs(transform.b) > 1e-12 or abs(transform.d) > 1e-12 or transform.e >= 0:
         raise InputError(path, "the DEM must be north-up (no rotation); warp it first")

@@ -10,7 +10,8 @@ finer than the 30 m SRTM an autopilot's terrain frame would use), so:
   waylines.wpml executeHeightMode WGS84 with ellipsoidal heights, so the flight does not depend
   on where the aircraft was switched on.
 - Litchi CSV: altitudemode 0 (above take-off), as Litchi Mission Hub writes.
-- GeoJSON / KML: lon, lat, EGM96 height (KML altitudeMode absolute).
+- GeoJSON: lon, lat, height above the WGS84 ellipsoid (RFC 7946), EGM96 as a property.
+- KML: lon, lat, EGM96 height (altitudeMode absolute: above mean sea level).
 Every file is written to a temporary name and renamed, so a failure leaves nothing half-written.
 """
 

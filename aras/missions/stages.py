@@ -34,6 +34,12 @@ from aras.missions.sorties import split_sorties
 from aras.missions.tour import TourResult
 
 
+def _stamp(path: Path) -> list:
+    """Which file this is: path, size and modification time."""
+    st = Path(path).stat()
+    return [str(Path(path).resolve()), st.st_size, st.st_mtime_ns]
+
+
 def _write_json(path: Path, doc: dict) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(doc))
@@ -54,7 +60,7 @@ def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None,
     site = load_site(dem, area, vertical_datum)
     d = site.dem
     if work is not None:
-        _write_json(work / "dem.json", {"vertical_datum": vertical_datum})
+        _write_json(work / "dem.json", {"vertical_datum": vertical_datum, "dem": _stamp(dem)})
     return {"crs": d.crs.name, "vertical_datum": d.vertical_datum, "pixel_m": d.pixel,
             "shape": list(d.z.shape), "area_m2": float(site.area.area),
             "height_range_m": [float(np.nanmin(d.z[site.mask])), float(np.nanmax(d.z[site.mask]))],
@@ -65,7 +71,9 @@ def stage_waypoints(dem: Path, area: Path | None, work: Path, settings: MissionS
                     ) -> dict:
     staged = work / "dem.json"
     if settings.vertical_datum is None and staged.exists():
-        settings = replace(settings, vertical_datum=json.loads(staged.read_text())["vertical_datum"])
+        doc = json.loads(staged.read_text())
+        if doc.get("dem") == _stamp(dem):  # staged from this very DEM, not one replaced since
+            settings = replace(settings, vertical_datum=doc["vertical_datum"])
     site = load_site(dem, area, settings.vertical_datum)
     plan, lines = build_lines(site, settings)
     _write_json(work / "lines.json", {"settings": asdict(settings), "imaging": asdict(plan),

@@ -170,13 +170,16 @@ def test_face_passes_look_square_onto_steep_faces_at_the_gsd_range(pit, pit_tif)
     assert abs(lines[0].pitch[0] + (90 - pit.spec.face_angle_deg)) < 4
 
 
-def test_a_dem_in_feet_is_refused_not_flown_as_metres(pit, tmp_path):
-    """A state-plane DEM in US survey feet was planned as metres: home 3,440 m up, really
-    1,049 m, and waypoints below the take-off point underground."""
+@pytest.mark.parametrize("crs", ["EPSG:2227", "EPSG:32611+6360"])
+def test_a_dem_in_feet_is_refused_not_flown_as_metres(pit, tmp_path, crs):
+    """A state-plane DEM in US survey feet (California zone 3) was planned as metres: home
+    3,440 m up, really 1,049 m, and waypoints below the take-off point underground. Heights
+    in feet under metric UTM (NAVD88 height in feet) are as wrong."""
     import rasterio
+    from pyproj import CRS
 
     path = write_pit(pit, tmp_path / "pit.tif")
     with rasterio.open(path, "r+") as dst:
-        dst.crs = rasterio.crs.CRS.from_epsg(2227)  # California zone 3, US survey feet
+        dst.crs = rasterio.crs.CRS.from_wkt(CRS.from_user_input(crs).to_wkt())
     with pytest.raises(InputError, match=r"pit.tif: the DEM's CRS .* is in US survey foot"):
         read_dem(path)

@@ -100,22 +100,25 @@ def test_a_survey_whose_run_is_in_flight_is_left_to_it(tmp_path, small_scene_dir
         assert plan_reprocessing(instance, root, code, None, "t") == []
 
 
-def test_a_survey_that_failed_is_not_retried_every_night_with_nothing_changed(
-        tmp_path, small_scene_dir):
-    """A truncated upload failed its run, and every nightly tick requested it again."""
-    import shutil
-
+def test_a_survey_that_failed_on_its_data_is_not_retried_every_night(tmp_path,
+                                                                     small_scene_dir):
+    """A truncated upload failed its run, and every nightly tick requested it again. A run
+    that failed for another reason (a killed worker) is retried."""
     from dagster import DagsterInstance, DagsterRunStatus
     from dagster._core.storage.dagster_run import DagsterRun
+    from ops_support import make_defs, make_resources
 
     from assets.survey.common import survey_partitions
     from pipelines.schedules import CODE_TAG, code_key
     from pipelines.sensors import INPUTS_TAG, MARKER, survey_state
 
-    (tmp_path / "s1").mkdir()
-    shutil.copy(small_scene_dir / "cloud.laz", tmp_path / "s1" / "cloud.laz")
-    (tmp_path / "s1" / MARKER).touch()
-    root = SurveyRoot(root=str(tmp_path))
+    (tmp_path / "s" / "s1").mkdir(parents=True)
+    good = (small_scene_dir / "cloud.laz").read_bytes()
+    (tmp_path / "s" / "s1" / "cloud.laz").write_bytes(good[: len(good) // 3])
+    (tmp_path / "s" / "s1" / MARKER).touch()
+    resources = make_resources(tmp_path / "s", tmp_path / "wh")
+    defs = make_defs(resources)
+    root = resources["survey_root"]
     code = {AssetKey("sets"): "1"}
     fp = survey_state(root, "s1", quiet_s=0).fingerprint
     with DagsterInstance.ephemeral() as instance:
@@ -123,11 +126,17 @@ def test_a_survey_that_failed_is_not_retried_every_night_with_nothing_changed(
         instance.add_run(DagsterRun(job_name="survey_job", status=DagsterRunStatus.FAILURE,
                                     tags={"dagster/partition": "s1", INPUTS_TAG: fp,
                                           CODE_TAG: code_key(code, None)}))
+        assert [r.partition_key for r in plan_reprocessing(instance, root, code, None, "t")] \
+            == ["s1"]  # no step failed on its data (a worker killed): try again
+        result = defs.resolve_job_def("survey_job").execute_in_process(
+            partition_key="s1", instance=instance, raise_on_error=False,
+            tags={INPUTS_TAG: fp, CODE_TAG: code_key(code, None)})
+        assert not result.success
         assert plan_reprocessing(instance, root, code, None, "t") == []  # it would fail again
         bumped = {AssetKey("sets"): "2"}  # a fix shipped: one more try
         assert [r.partition_key for r in plan_reprocessing(instance, root, bumped, None, "t")] \
             == ["s1"]
-        os.utime(tmp_path / "s1" / "cloud.laz", (1, 1))  # re-uploaded: another fingerprint
-        (tmp_path / "s1" / MARKER).touch()
+        os.utime(tmp_path / "s" / "s1" / "cloud.laz", (1, 1))  # re-uploaded
+        (tmp_path / "s" / "s1" / MARKER).touch()
         assert [r.partition_key for r in plan_reprocessing(instance, root, code, None, "t")] \
             == ["s1"]
