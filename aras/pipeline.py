@@ -169,6 +169,13 @@ def _median_spacing(points: NDArray, queries: NDArray, sample: int,
     return float(np.median(cKDTree(points).query(pick, k=2, workers=-1)[0][:, 1]))
 
 
+def feature_tile_m(params: ExtractParams, voxel_m: float) -> float:
+    """The tile the features are computed in: `tile_m`, or 4 x the large radius where that is
+    more. A sparse cloud's voxels, and so its radii, grow with its spacing; a tile must hold
+    more than its halo on both sides (and holds few points in such a cloud)."""
+    return max(params.tile_m, 4.0 * params.large_radius_voxels * voxel_m)
+
+
 def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = serial_map,
                      progress: Progress | None = None,
                      rgb: NDArray | None = None) -> tuple[VoxelGrid, Features]:
@@ -182,12 +189,10 @@ def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = ser
         if progress is not None:
             progress("features", done[0], total)
 
-    r_large = params.large_radius_voxels * grid.size
-    # a sparse cloud's voxels, and so its radii, grow with its spacing: its tiles with them
-    # (a tile must hold more than its halo on both sides; it holds few points in such a cloud)
-    tile_m = max(params.tile_m, 4.0 * r_large)
-    feats = compute_features(grid.centres, params.small_radius_voxels * grid.size, r_large,
-                             tile_size=tile_m, mapper=mapper, progress=tick)
+    feats = compute_features(grid.centres, params.small_radius_voxels * grid.size,
+                             params.large_radius_voxels * grid.size,
+                             tile_size=feature_tile_m(params, grid.size), mapper=mapper,
+                             progress=tick)
     if rgb is not None:
         colour = np.zeros((len(grid.centres), 3))
         np.add.at(colour, grid.inverse, rgb.astype(np.float64) / 65535.0)

@@ -7,7 +7,7 @@ import numpy as np
 from dagster import AssetExecutionContext, asset
 
 from aras.io import PointCloud
-from aras.pipeline import analyse_geometry
+from aras.pipeline import analyse_geometry, feature_tile_m
 from assets.survey.common import log_progress, survey_partitions
 from resources.compute import TileCompute
 from resources.settings import ExtractionSettings
@@ -23,7 +23,8 @@ def analysis_voxels(context: AssetExecutionContext, survey_cloud: PointCloud,
                                    log_progress(context), survey_cloud.rgb)
     context.add_output_metadata({
         "duration_s": round(time.perf_counter() - started, 3),
-        "n_voxels": len(grid.centres), "voxel_m": params.voxel_m, "tile_m": params.tile_m,
+        "n_voxels": len(grid.centres), "voxel_m": grid.size,  # as used: see analysis_voxel_size
+        "tile_m": feature_tile_m(params, grid.size),
         "median_curvature": float(np.median(feats.curv_small)),
     })
     return {"grid": grid, "features": feats}
