@@ -37,6 +37,12 @@ class ModelStore(ConfigurableResource):
         v = self.versions(family)
         return self._root() / f"{family}-v{v[-1]}.pt" if v else None
 
+    def newest(self) -> Path | None:
+        """The weights published last, of any family (`<family>-v<N>.pt`)."""
+        found = [p for p in self._root().glob("*-v*.pt")
+                 if re.fullmatch(r".+-v\d+\.pt", p.name)]
+        return max(found, key=lambda p: (p.stat().st_mtime_ns, p.name)) if found else None
+
     def path(self, name: str) -> Path:
         p = self._root() / f"{name}.pt"
         if not p.exists():
@@ -45,11 +51,12 @@ class ModelStore(ConfigurableResource):
 
     def weights(self, choice: str) -> Path | None:
         """The weights the `extraction` resource's `model` names: "" the shipped model (None),
-        "latest" the newest version published here, or a version's name."""
+        "latest" the one published here last (`newest`, of any family: slim, wide, a
+        fine-tune), or a version's name."""
         if not choice:
             return None
         if choice == "latest":
-            latest = self.latest()
+            latest = self.newest()
             if latest is None:
                 raise InputError(self._root(), "no model is published in the model store "
                                                "('latest' was asked for)")

@@ -64,7 +64,7 @@ def _paths(out: Path) -> tuple[Path, Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from aras.errors import InputError
+    from aras.errors import InputError, check_range
     from aras.pointnet.dataset import (
         build_training_set,
         load_training_set,
@@ -80,7 +80,15 @@ def run(args: argparse.Namespace) -> int:
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
-    check_output_file(args.out)  # before the training, not after it
+    check_output_file(args.out, (".pt",))  # before the training; and its .json beside it
+    for flag, value, low, high, low_open in (
+            ("--epochs", args.epochs, 1, 10_000, False), ("--lr", args.lr, 0.0, 1.0, True),
+            ("--batch-size", args.batch_size, 2, 4096, False),
+            ("--threads", args.threads, 1, 1024, False),
+            ("--tilt-deg", args.tilt_deg, 0.0, 90.0, False),
+            ("--time-budget-min", args.time_budget_min, 0.0, 1e6, False)):
+        if value is not None:
+            check_range(flag, value, low, high, low_open)
     try:
         class_map = parse_class_map(args.class_map)
     except ValueError as exc:
@@ -102,8 +110,10 @@ def run(args: argparse.Namespace) -> int:
         ts = build_training_set(train_seeds, val_seeds, users, progress=log)
         if args.training_set is not None and not finetune:
             save_training_set(ts, args.training_set)
-    cfg = TrainConfig(width=args.width, epochs=args.epochs or (4 if finetune else 8),
-                      lr=args.lr or (5e-4 if finetune else 3e-3), batch_size=args.batch_size,
+    cfg = TrainConfig(width=args.width,
+                      epochs=args.epochs if args.epochs is not None else (4 if finetune else 8),
+                      lr=args.lr if args.lr is not None else (5e-4 if finetune else 3e-3),
+                      batch_size=args.batch_size,
                       tilt_deg=args.tilt_deg, time_budget_s=args.time_budget_min * 60,
                       seed=args.seed, threads=args.threads, name=args.out.stem)
     bundle, history = train_model(ts, cfg, device, init=init, log=log)
@@ -111,8 +121,8 @@ def run(args: argparse.Namespace) -> int:
         from aras.pointnet.train import evaluate
 
         bundle.metrics["finetune_cloud"] = str(args.finetune)
-        bundle.metrics["finetune_cloud_fit"] = evaluate(bundle.model, ts.train[:1], bundle.inputs,
-                                                        device)
+        bundle.metrics["finetune_cloud_fit"] = evaluate(bundle.model, users[:1], bundle.inputs,
+                                                        device)  # the cloud, not a mixed scene
     metrics_path, curve_path = _paths(args.out)
     save_bundle(bundle, args.out)
     from aras.atomic import atomic_path

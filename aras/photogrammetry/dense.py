@@ -167,7 +167,7 @@ def fuse(views: dict[int, _View], depths: dict[int, NDArray], *, min_consistent:
             zk = np.where(front, ck[:, 2], 1.0)
             u = np.floor(ck[:, 0] / zk * vk.K[0, 0] + vk.K[0, 2]).astype(np.int64)
             v = np.floor(ck[:, 1] / zk * vk.K[1, 1] + vk.K[1, 2]).astype(np.int64)
-            inside = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            inside = front & (u >= 0) & (u < dk.shape[1]) & (v >= 0) & (v < dk.shape[0])
             dk_s = np.full(len(world), np.nan, dtype=np.float32)
             dk_s[inside] = dk[v[inside], u[inside]]
             with np.errstate(invalid="ignore"):

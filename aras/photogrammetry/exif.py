@@ -8,6 +8,7 @@ both are read here; the renderer writes the same tags so synthetic photos look l
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from fractions import Fraction
@@ -160,6 +161,15 @@ def read_photo_meta(path: str | Path) -> PhotoMeta:
                 meta.alt = -alt if gps.get(5, 0) in (1, b"\x01") else alt
     except (TypeError, ValueError, ZeroDivisionError) as exc:
         raise InputError(path, f"EXIF GPS tags are malformed: {exc}") from exc
+    if meta.lat is not None and meta.lon is not None and not (
+            math.isfinite(meta.lat) and math.isfinite(meta.lon)):
+        meta.lat = meta.lon = meta.alt = None  # 0/0 rationals: a camera's "no fix yet"
+    elif meta.lat is not None and meta.lon is not None and not (
+            -90 <= meta.lat <= 90 and -180 <= meta.lon <= 180):
+        raise InputError(path, f"EXIF GPS position {meta.lat:.6f}, {meta.lon:.6f} lies off the "
+                               "Earth (latitude within +-90, longitude within +-180)")
+    if meta.alt is not None and not math.isfinite(meta.alt):
+        meta.alt = None
     sub = exif.get_ifd(0x8769) if exif else {}
     if sub:
         if sub.get(0xA405):

@@ -239,6 +239,9 @@ def read_gcp_csv(path: Path) -> list[GCP]:
                 raise InputError(path, f"GCP CSV needs columns {sorted(need)} (and image, x, y for "
                                        f"observations); found {sorted(fields)}")
             for k, row in enumerate(reader, start=2):
+                if None in row:  # DictReader files fields beyond the header under None
+                    raise InputError(path, f"line {k}: more fields than the header's "
+                                           f"{len(reader.fieldnames or [])}")
                 row = {(key or "").strip().lower(): (v or "").strip() for key, v in row.items()}
                 xyz = np.array([float(row["easting"]), float(row["northing"]),
                                 float(row["elevation"])])
@@ -246,8 +249,15 @@ def read_gcp_csv(path: Path) -> list[GCP]:
                 if np.linalg.norm(g.xyz - xyz) > 1e-3:
                     raise InputError(path, f"line {k}: GCP {row['name']} has two different "
                                            "coordinates")
+                if not row["name"] or not np.all(np.isfinite(xyz)):
+                    raise InputError(path, f"line {k}: a GCP needs a name and finite easting, "
+                                           "northing and elevation")
                 if row.get("image"):
-                    g.observations.append((row["image"], float(row["x"]), float(row["y"])))
+                    x, y = float(row["x"]), float(row["y"])
+                    if not (np.isfinite(x) and np.isfinite(y) and x >= 0 and y >= 0):
+                        raise InputError(path, f"line {k}: pixel {x}, {y} of {row['image']} is not "
+                                               "in a photo (pixels count from 0 at the top left)")
+                    g.observations.append((row["image"], x, y))
     except (ValueError, KeyError) as exc:
         raise InputError(path, f"malformed GCP CSV: {exc}") from exc
     if not gcps:

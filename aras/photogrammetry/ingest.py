@@ -61,6 +61,15 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
     gcps = read_gcp_csv(gcp) if gcp is not None else None
     if gcps is not None and not georeferenced:
         raise InputError(gcp, "GCPs need photos with GPS here (the UTM zone comes from the GPS)")
+    sizes = {p.path.name: (p.width, p.height) for p in photos}
+    for g in gcps or []:  # an observation no photo holds would be dropped without a word
+        for image, x, y in g.observations:
+            if image not in sizes:
+                raise InputError(gcp, f"GCP {g.name}: image {image} is not among the photos in "
+                                      f"{images_dir}")
+            if x > sizes[image][0] or y > sizes[image][1]:
+                raise InputError(gcp, f"GCP {g.name}: pixel {x:g}, {y:g} lies outside {image} "
+                                      f"({sizes[image][0]} x {sizes[image][1]})")
 
     made = [p for p in (out_cloud.parent, *out_cloud.parent.parents) if not p.exists()]
     out_cloud.parent.mkdir(parents=True, exist_ok=True)

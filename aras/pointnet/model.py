@@ -135,6 +135,22 @@ def load_bundle(path: str | Path, device: torch.device | str = "cpu") -> ModelBu
         inputs = dict(payload["inputs"])
     except (KeyError, TypeError, RuntimeError, ValueError) as exc:
         raise InputError(path, f"incompatible weights: {str(exc).splitlines()[0]}") from exc
+    _check_fits_this_aras(path, config, inputs)
     model.to(device).eval()
     return ModelBundle(model, str(payload.get("name", path.stem)), inputs,
                        dict(payload.get("metrics", {})))
+
+
+def _check_fits_this_aras(path: Path, config: PointNetConfig, inputs: dict) -> None:
+    """Weights that load can still not fit: another number of inputs or classes, or tile
+    geometry missing or unusable, would fail deep in inference (or emit unknown classes)."""
+    from aras.pointnet.dataset import N_CLASSES, N_INPUTS
+
+    if config.in_features != N_INPUTS or config.n_classes != N_CLASSES:
+        raise InputError(path, f"incompatible weights: a model of {config.in_features} inputs and "
+                               f"{config.n_classes} classes; this ARAS feeds {N_INPUTS} inputs "
+                               f"and labels {N_CLASSES} classes")
+    for key, low in (("voxel_m", 0.0), ("core_m", 0.0), ("halo_m", -1e-12)):
+        value = inputs.get(key)
+        if not isinstance(value, int | float) or not value > low:
+            raise InputError(path, f"incompatible weights: tile geometry '{key}' is {value!r}")

@@ -205,6 +205,31 @@ def test_gcp_csv_read_and_malformed(tmp_path):
     bad.write_text("name,x,y\nG1,1,2\n")
     with pytest.raises(InputError, match="easting"):
         read_gcp_csv(bad)
+    extra = tmp_path / "extra.csv"  # was an AttributeError traceback
+    extra.write_text("name,easting,northing,elevation\nG1,612001.5,4212002.5,1321.0,oops\n")
+    with pytest.raises(InputError, match="extra.csv: line 2: more fields than the header"):
+        read_gcp_csv(extra)
+    off = tmp_path / "off.csv"  # a pixel no photo has was dropped without a word
+    off.write_text("name,easting,northing,elevation,image,x,y\n"
+                   "G1,612001.5,4212002.5,1321.0,IMG_0001.JPG,-500,99\n")
+    with pytest.raises(InputError, match="off.csv: line 2: pixel -500.0, 99.0"):
+        read_gcp_csv(off)
+
+
+def test_a_gps_tag_without_a_fix_is_no_gps(tmp_path):
+    """Cameras write 0/0 rationals before a fix: read as NaN, the photo still counted as
+    georeferenced and the run failed minutes later in the UTM zone choice."""
+    import piexif
+    from PIL import Image
+
+    from aras.photogrammetry.exif import read_photo_meta
+
+    gps = {piexif.GPSIFD.GPSLatitudeRef: b"N", piexif.GPSIFD.GPSLatitude: ((0, 0), (0, 0), (0, 0)),
+           piexif.GPSIFD.GPSLongitudeRef: b"E", piexif.GPSIFD.GPSLongitude: ((0, 0), (0, 0), (0, 0)),
+           piexif.GPSIFD.GPSAltitudeRef: 0, piexif.GPSIFD.GPSAltitude: (1330, 1)}
+    path = tmp_path / "nofix.jpg"
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(path, exif=piexif.dump({"GPS": gps}))
+    assert not read_photo_meta(path).has_gps
 
 
 def test_extract_takes_a_folder_of_photos(survey, tmp_path):

@@ -85,3 +85,5 @@ def test_surveys_label_with_the_model_the_extraction_resource_names(tiny_trained
         == "pointnet-slim-v1"
     assert labeller_for(ExtractionSettings(labeller="geometric", model="latest"),
                         store).name.startswith("geometric")
+    store.publish(bundle, "pointnet-slim-ft")  # a fine-tune published after: it is the latest
+    assert labeller_for(ExtractionSettings(model="latest"), store).name == "pointnet-slim-ft-v1"

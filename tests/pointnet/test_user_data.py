@@ -98,3 +98,23 @@ def test_cli_reports_unusable_weights(labelled_las, tmp_path, capsys):
                "--out", str(tmp_path / "x.pt")])
     assert rc == 2
     assert "gone.pt: PointNet weights file not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("args", "said"), [
+    (["--scenes", "0", "--val-scenes", "0", "--epochs", "1"], "holds no tile"),
+    (["--epochs", "0"], "--epochs must be in"), (["--lr", "-1"], "--lr must be in"),
+    (["--threads", "0"], "--threads must be in")])
+def test_training_that_cannot_train_writes_nothing(tmp_path, capsys, args, said):
+    """With no tile to train on, `aras train` saved the random initial weights as a model and
+    exited 0; --epochs 0 ran 4 epochs (`or` took 0 for unset); --lr -1 was a traceback."""
+    out = tmp_path / "m.pt"
+    rc = main(["train", *args, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and said in err, err
+    assert not out.exists() and not out.with_suffix(".json").exists()
+
+
+def test_weights_named_json_are_refused_before_training(tmp_path, capsys):
+    """--out w.json wrote the weights, then the metrics over them (WEIGHTS.json)."""
+    rc = main(["train", "--scenes", "0", "--out", str(tmp_path / "w.json")])
+    assert rc == 2 and "unsupported output type '.json'" in capsys.readouterr().err

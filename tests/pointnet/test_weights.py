@@ -77,3 +77,19 @@ def test_shipped_weights_are_the_default():
     lab = default_labeller(None, required=False)
     assert isinstance(lab, PointNetLabeller)
     assert lab.name == "pointnet-slim-v1"
+
+
+def test_weights_for_another_input_or_class_count_name_the_file(tmp_path):
+    """A 10-input model failed deep in inference with a torch traceback; a 7-class one ran and
+    wrote class codes no reader knows; missing tile geometry was a KeyError."""
+    cases = {"inputs10.pt": (PointNetConfig.variant("slim", 10), {"voxel_m": 0.08, "core_m": 3.0,
+                                                                  "halo_m": 1.0}),
+             "classes7.pt": (PointNetConfig.variant("slim", 13, n_classes=7),
+                             {"voxel_m": 0.08, "core_m": 3.0, "halo_m": 1.0}),
+             "nogeometry.pt": (PointNetConfig.variant("slim", 13), {})}
+    for name, (config, inputs) in cases.items():
+        model = PointNetSeg(config)
+        torch.save({"format": "aras-pointnet", "version": 1, "name": "x", "inputs": inputs,
+                    "config": config.to_dict(), "state_dict": model.state_dict()}, tmp_path / name)
+        with pytest.raises(InputError, match=f"{name}: incompatible weights"):
+            load_bundle(tmp_path / name)
