@@ -149,6 +149,18 @@ def test_too_few_photos(survey, tmp_path):
     assert _leftovers(tmp_path / "out") == []
 
 
+def test_gcp_observations_of_photos_not_given_are_refused_before_the_reconstruction(survey,
+                                                                                   tmp_path):
+    """An observation naming a photo not in the folder was dropped without a word, and the
+    survey georeferenced by GPS alone while the user believed the GCPs held."""
+    gcp = tmp_path / "gcp.csv"
+    gcp.write_text("name,easting,northing,elevation,image,x,y\n"
+                   "G1,612001.5,4212002.5,1321.0,DJI_9999.JPG,100,200\n")
+    with pytest.raises(InputError, match="gcp.csv: GCP G1: image DJI_9999.JPG is not among"):
+        ingest_images(survey.images_dir, tmp_path / "out" / "c.laz", gcp=gcp)
+    assert not (tmp_path / "out").exists()
+
+
 def test_corrupt_photo_named(survey, tmp_path):
     images = tmp_path / "images"
     shutil.copytree(survey.images_dir, images)
