@@ -81,6 +81,10 @@ def run(args: argparse.Namespace) -> int:
         print(msg, file=sys.stderr, flush=True)
 
     check_output_file(args.out, (".pt",))  # before the training; and its .json beside it
+    if args.finetune is not None and args.training_set is not None:
+        raise InputError(args.training_set, "--training-set is for training from scratch; a "
+                                            "fine-tune builds its own from --finetune and "
+                                            "--mix-scenes (drop one of the two)")
     for flag, value, low, high, low_open in (
             ("--epochs", args.epochs, 1, 10_000, False), ("--lr", args.lr, 0.0, 1.0, True),
             ("--batch-size", args.batch_size, 2, 4096, False),

@@ -136,7 +136,7 @@ def parse_class_map(text: str | dict | None) -> dict[int, int]:
         return dict(IDENTITY_MAP)
     if isinstance(text, str) and not text.lstrip().startswith("{") and Path(text).is_file():
         try:
-            return parse_class_map(json.loads(Path(text).read_text()))
+            return parse_class_map(json.loads(Path(text).read_text(encoding="utf-8-sig")))
         except (ValueError, UnicodeDecodeError) as exc:
             raise ValueError(f"{text}: {exc}") from exc
     try:
@@ -144,7 +144,7 @@ def parse_class_map(text: str | dict | None) -> dict[int, int]:
     except ValueError as exc:
         raise ValueError(f"not JSON ({exc}) and not a file: {text!r}") from exc
     try:
-        mapping = {int(k): int(v) for k, v in raw.items()}
+        mapping = {int(k): _whole(v) for k, v in raw.items()}
     except (AttributeError, TypeError, ValueError) as exc:
         raise ValueError(f"class map must be a JSON object of integer codes, got {text!r}") from exc
     bad = {v for v in mapping.values() if v not in CLASS_NAMES and v != IGNORE}
@@ -152,6 +152,13 @@ def parse_class_map(text: str | dict | None) -> dict[int, int]:
         raise ValueError(f"class map targets {sorted(bad)} are not ARAS classes "
                          f"({', '.join(f'{k} {v}' for k, v in CLASS_NAMES.items())}, -1 ignore)")
     return mapping
+
+
+def _whole(value: object) -> int:
+    """A class code as given: 1.9 is no code (int() would make it 1 without a word)."""
+    if isinstance(value, bool) or not float(value).is_integer():
+        raise ValueError(f"{value!r} is not a whole class code")
+    return int(value)
 
 
 def user_cloud(path: str | Path, label_source: str = "classification",

@@ -53,6 +53,8 @@ def test_missing_extra_dimension_names_the_file(labelled_las):
 def test_bad_class_map_is_refused():
     with pytest.raises(ValueError, match="not ARAS classes"):
         parse_class_map('{"2": 9}')
+    with pytest.raises(ValueError, match="integer codes"):  # int(1.9) made it 1 silently
+        parse_class_map('{"1": 1.9}')
 
 
 def test_class_map_from_a_file_names_the_file(tmp_path):
@@ -60,6 +62,9 @@ def test_class_map_from_a_file_names_the_file(tmp_path):
     good.write_text('{"20": 1, "2": 4}')
     bad.write_text('{"20": 7}')
     assert parse_class_map(str(good)) == {20: 1, 2: 4}
+    bom = tmp_path / "bom.json"  # as Windows' Notepad saves it
+    bom.write_bytes(b"\xef\xbb\xbf" + b'{"20": 1}')
+    assert parse_class_map(str(bom)) == {20: 1}
     with pytest.raises(ValueError, match="bad.json: class map targets"):
         parse_class_map(str(bad))
 
@@ -118,3 +123,11 @@ def test_weights_named_json_are_refused_before_training(tmp_path, capsys):
     """--out w.json wrote the weights, then the metrics over them (WEIGHTS.json)."""
     rc = main(["train", "--scenes", "0", "--out", str(tmp_path / "w.json")])
     assert rc == 2 and "unsupported output type '.json'" in capsys.readouterr().err
+
+
+def test_a_training_set_file_with_a_finetune_is_refused_not_ignored(labelled_las, tmp_path,
+                                                                    capsys):
+    path, _ = labelled_las
+    rc = main(["train", "--finetune", str(path), "--training-set", str(tmp_path / "ts.npz"),
+               "--out", str(tmp_path / "x.pt")])
+    assert rc == 2 and "--training-set is for training from scratch" in capsys.readouterr().err
