@@ -31,7 +31,7 @@ from aras.planes import coplanar_groups, fit_plane
 from aras.segmentation import dbscan_xyz, plane_growing, region_growing
 from aras.sets import dbscan_sin2, reassign_to_nearest_set, watson_mixture
 from aras.spacing import set_spacing
-from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
+from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK, VEGETATION
 from aras.tiling import Mapper, VoxelGrid, serial_map, voxel_downsample
 
 Progress = Callable[[str, int, int], None]
@@ -390,13 +390,23 @@ def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
     return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
 
 
+NOT_GREEN = 0.075  # excess green under which a voxel is no leaf (half `green_vegetation`'s tint)
+
+
 def claimable_voxels(labels: LabelResult, feats: Features,
                      params: ExtractParams) -> NDArray[np.bool_]:
-    """Voxels a fitted joint plane may take over: rock and joint, and what the labeller
-    called road or floor but that dips more than a floor can (a gently dipping joint)."""
+    """Voxels a fitted joint plane may take over: rock and joint, what the labeller called
+    road or floor but that dips more than a floor can (a gently dipping joint), and, in a
+    cloud with colour, what it called vegetation but that is rock-coloured and amid no bush
+    (dissertation_c: 10,497 joint points on their joint's plane were left as vegetation)."""
     dip, _ = dip_and_direction(feats.normals)
-    return (np.isin(labels.cls, (JOINT, OTHER_ROCK))
-            | ((labels.cls == FLOOR) & (dip > params.floor_max_dip_deg)))
+    claimable = (np.isin(labels.cls, (JOINT, OTHER_ROCK))
+                 | ((labels.cls == FLOOR) & (dip > params.floor_max_dip_deg)))
+    exg = feats.excess_green
+    if exg is not None:  # with colour: what the network called vegetation but is rock-coloured
+        claimable |= (labels.cls == VEGETATION) & (exg < NOT_GREEN) & (
+            labels.in_bush is None or ~labels.in_bush)
+    return claimable
 
 
 def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: NDArray[np.bool_],

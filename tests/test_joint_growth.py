@@ -196,3 +196,30 @@ def test_a_band_of_three_sigmas_is_left_as_it_is():
     rng = np.random.default_rng(6)
     xyz, grid, planes, member, flat = _dense_plane(0.005, rng)
     assert (claim_noise_tails(xyz, grid, flat, member, planes, 0.015) == member).all()
+
+
+def test_rock_coloured_voxels_the_labeller_called_vegetation_are_claimed_green_ones_not():
+    """dissertation_c: 10,497 joint points, rock-coloured and on their joint's plane, were left
+    as vegetation because the labeller called their voxels so; a green leaf on the plane
+    stays vegetation."""
+    from aras.synthetic.slope import VEGETATION
+
+    rng = np.random.default_rng(2)
+    normal = normal_from_dip(60.0, 135.0)
+    u, _ = plane_basis(normal)
+    parts = [_patch(normal, np.zeros(3), 1.2, rng), _patch(normal, 2.0 * u, 0.8, rng),
+             _patch(normal, -2.0 * u, 0.8, rng)]
+    colours = [(30000, 29000, 27000), (30000, 29000, 27000), (12000, 40000, 9000)]  # rock, leaf
+    xyz = np.vstack(parts)
+    part = np.repeat(np.arange(3), [len(p) for p in parts])
+    rgb = np.vstack([np.tile(np.array(c, np.uint16), (len(p), 1))
+                     for c, p in zip(colours, parts, strict=True)])
+    grid, feats = analyse_geometry(xyz, ExtractParams(), rgb=rgb)
+    vox_part = np.zeros(len(grid.centres), dtype=int)
+    vox_part[grid.inverse] = part
+    labels = LabelResult(np.where(vox_part == 0, JOINT, VEGETATION).astype(np.int32), "test")
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
+    out = claim_facets(xyz, grid, feats, claimable_voxels(labels, feats, ExtractParams()),
+                       np.where(part == 0, 0, -1).astype(np.int32), planes, threshold=0.015)
+    assert (out[part == 1] == 0).mean() > 0.9
+    assert (out[part == 2] == -1).all()
