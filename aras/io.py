@@ -194,7 +194,7 @@ def _check_pcd_complete(path: Path) -> None:
                 break
     else:
         raise InputError(path, "not a PCD file (no 'DATA' line ending its header)")
-    points, data = fields.get("POINTS", [""])[0], fields["DATA"][:1]
+    points, data = (fields.get("POINTS") or [""])[0], fields["DATA"][:1]
     if not points.isdigit() or data == ["binary_compressed"]:
         return
     count = int(points)
