@@ -390,22 +390,22 @@ def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
     return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
 
 
-NOT_GREEN = 0.075  # excess green under which a voxel is no leaf (half `green_vegetation`'s tint)
+NOT_GREEN = 0.075  # excess green under `green_vegetation`'s tint: a voxel no leaf colours
 
 
 def claimable_voxels(labels: LabelResult, feats: Features,
                      params: ExtractParams) -> NDArray[np.bool_]:
     """Voxels a fitted joint plane may take over: rock and joint, what the labeller called
     road or floor but that dips more than a floor can (a gently dipping joint), and, in a
-    cloud with colour, what it called vegetation but that is rock-coloured and amid no bush
-    (dissertation_c: 10,497 joint points on their joint's plane were left as vegetation)."""
+    cloud with colour, what it called vegetation but that is not even tinted green (a grey
+    trunk or a brown branch on a joint's plane would be taken too; dissertation_c: 10,497
+    joint points on their joint's plane were left as vegetation)."""
     dip, _ = dip_and_direction(feats.normals)
     claimable = (np.isin(labels.cls, (JOINT, OTHER_ROCK))
                  | ((labels.cls == FLOOR) & (dip > params.floor_max_dip_deg)))
     exg = feats.excess_green
     if exg is not None:  # with colour: what the network called vegetation but is rock-coloured
-        claimable |= (labels.cls == VEGETATION) & (exg < NOT_GREEN) & (
-            labels.in_bush is None or ~labels.in_bush)
+        claimable |= (labels.cls == VEGETATION) & (exg < NOT_GREEN)
     return claimable
 
 

@@ -41,7 +41,11 @@ class ModelStore(ConfigurableResource):
         """The weights published last, of any family (`<family>-v<N>.pt`)."""
         found = [p for p in self._root().glob("*-v*.pt")
                  if re.fullmatch(r".+-v\d+\.pt", p.name)]
-        return max(found, key=lambda p: (p.stat().st_mtime_ns, p.name)) if found else None
+        def order(p: Path) -> tuple:  # published last; the higher version where times tie
+            family, version = re.fullmatch(r"(.+)-v(\d+)\.pt", p.name).groups()
+            return p.stat().st_mtime_ns, int(version), family
+
+        return max(found, key=order) if found else None
 
     def path(self, name: str) -> Path:
         p = self._root() / f"{name}.pt"

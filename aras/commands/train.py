@@ -80,7 +80,13 @@ def run(args: argparse.Namespace) -> int:
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
-    check_output_file(args.out, (".pt",))  # before the training; and its .json beside it
+    check_output_file(args.out, (".pt",))  # before the training, and what goes beside it
+    for beside in _paths(args.out):
+        check_output_file(beside)
+    if not args.finetune and not args.labelled and not args.scenes and (
+            args.training_set is None or not args.training_set.exists()):
+        raise InputError(None, "nothing to train on: --scenes 0 and no --labelled cloud or "
+                               "saved --training-set")
     if args.finetune is not None and args.training_set is not None:
         raise InputError(args.training_set, "--training-set is for training from scratch; a "
                                             "fine-tune builds its own from --finetune and "

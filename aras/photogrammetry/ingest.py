@@ -45,6 +45,7 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
     if len(paths) < MIN_PHOTOS:
         raise InputError(images_dir, f"only {len(paths)} photos (JPEG, PNG or TIFF) found; at least "
                                      f"{MIN_PHOTOS} overlapping photos are needed to reconstruct")
+    gcps = read_gcp_csv(gcp) if gcp is not None else None  # a bad CSV before every photo
     photos = []
     for k, p in enumerate(paths):
         photos.append(read_photo_meta(p))
@@ -58,7 +59,6 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                                      "scale, north or up. Add GPS tags, or ask for an unreferenced "
                                      "reconstruction (allow_unreferenced / --allow-unreferenced), "
                                      "whose outputs are then marked not georeferenced")
-    gcps = read_gcp_csv(gcp) if gcp is not None else None
     if gcps is not None and not georeferenced:
         raise InputError(gcp, "GCPs need photos with GPS here (the UTM zone comes from the GPS)")
     sizes = {p.path.name: (p.width, p.height) for p in photos}
@@ -67,7 +67,7 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
             if image not in sizes:
                 raise InputError(gcp, f"GCP {g.name}: image {image} is not among the photos in "
                                       f"{images_dir}")
-            if x > sizes[image][0] or y > sizes[image][1]:
+            if x >= sizes[image][0] or y >= sizes[image][1]:
                 raise InputError(gcp, f"GCP {g.name}: pixel {x:g}, {y:g} lies outside {image} "
                                       f"({sizes[image][0]} x {sizes[image][1]})")
 

@@ -145,8 +145,9 @@ def parse_class_map(text: str | dict | None) -> dict[int, int]:
         raise ValueError(f"not JSON ({exc}) and not a file: {text!r}") from exc
     try:
         mapping = {int(k): _whole(v) for k, v in raw.items()}
-    except (AttributeError, TypeError, ValueError) as exc:
-        raise ValueError(f"class map must be a JSON object of integer codes, got {text!r}") from exc
+    except (AttributeError, TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"class map must be a JSON object of integer codes, got {text!r} "
+                         f"({exc})") from exc
     bad = {v for v in mapping.values() if v not in CLASS_NAMES and v != IGNORE}
     if bad:
         raise ValueError(f"class map targets {sorted(bad)} are not ARAS classes "

@@ -152,5 +152,11 @@ def _check_fits_this_aras(path: Path, config: PointNetConfig, inputs: dict) -> N
                                f"and labels {N_CLASSES} classes")
     for key, low in (("voxel_m", 0.0), ("core_m", 0.0), ("halo_m", -1e-12)):
         value = inputs.get(key)
-        if not isinstance(value, int | float) or not value > low:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not (
+                low < value < float("inf")):
             raise InputError(path, f"incompatible weights: tile geometry '{key}' is {value!r}")
+    from aras.pointnet.dataset import FEATURE_INPUTS
+
+    if "features" in inputs and list(inputs["features"]) != list(FEATURE_INPUTS):
+        raise InputError(path, f"incompatible weights: trained on the inputs "
+                               f"{list(inputs['features'])}, this ARAS feeds {list(FEATURE_INPUTS)}")

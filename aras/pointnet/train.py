@@ -197,12 +197,12 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
             loss, c, n = _step(model, opt, loss_fn, batch_x, batch_y, device)
             losses.append(loss)
             correct, seen = correct + c, seen + n
-        if not losses:  # nothing trained: weights as they started must not be saved as trained
+        if not losses and epoch == 0:  # nothing trained: the initial weights are no model
             from aras.errors import InputError
 
-            raise InputError(None, "the training set holds no tile of 2048 voxels or more to "
-                                   "train on (a labelled cloud too small or too sparse, or no "
-                                   "generated scenes); nothing was written")
+            raise InputError(None, "the training set gave no batch to train on: no tile holds "
+                                   "enough labelled voxels (a labelled cloud too small or too "
+                                   "sparse, or no generated scenes); nothing was written")
         sched.step()
         train_s = time.perf_counter() - t0
         val = evaluate(model, ts.val, inputs, device)

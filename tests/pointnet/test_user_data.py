@@ -106,7 +106,7 @@ def test_cli_reports_unusable_weights(labelled_las, tmp_path, capsys):
 
 
 @pytest.mark.parametrize(("args", "said"), [
-    (["--scenes", "0", "--val-scenes", "0", "--epochs", "1"], "holds no tile"),
+    (["--scenes", "0", "--val-scenes", "0", "--epochs", "1"], "nothing to train on"),
     (["--epochs", "0"], "--epochs must be in"), (["--lr", "-1"], "--lr must be in"),
     (["--threads", "0"], "--threads must be in")])
 def test_training_that_cannot_train_writes_nothing(tmp_path, capsys, args, said):
@@ -131,3 +131,12 @@ def test_a_training_set_file_with_a_finetune_is_refused_not_ignored(labelled_las
     rc = main(["train", "--finetune", str(path), "--training-set", str(tmp_path / "ts.npz"),
                "--out", str(tmp_path / "x.pt")])
     assert rc == 2 and "--training-set is for training from scratch" in capsys.readouterr().err
+
+
+def test_a_training_set_that_gives_no_batch_is_an_error_not_a_model(tiny_set):
+    """A labelled cloud whose tiles are all too small gave n_batches=0 and the initial weights
+    were saved as the fine-tuned model."""
+    from aras.pointnet.train import TrainConfig, TrainingSet, train_model
+
+    with pytest.raises(InputError, match="gave no batch to train on"):
+        train_model(TrainingSet([], [], tiny_set.meta), TrainConfig(epochs=1, batch_size=4))
