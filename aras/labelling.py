@@ -72,8 +72,12 @@ class GreenVegetation:
     in_bush: NDArray[np.bool_]
 
 
+GREEN_EXCESS = 0.15  # excess green over which a voxel is leaf-coloured
+TINT_EXCESS = GREEN_EXCESS / 2  # at least half as green: a branch, a dry or shaded leaf
+
+
 def green_vegetation(features: Features, xyz: NDArray[np.float64], voxel_m: float,
-                     min_excess_green: float = 0.15, radius_m: float = 0.25,
+                     min_excess_green: float = GREEN_EXCESS, radius_m: float = 0.25,
                      min_green_share: float = 0.5) -> GreenVegetation | None:
     """Voxels that are vegetation by their colour, whatever their shape: a flat canopy or
     lawn is planar, but rock is never green. Green voxels (excess green over

@@ -19,7 +19,7 @@ from aras.errors import NoResultError, ParameterError, check_range
 from aras.features import Features, compute_features, knn_planes
 from aras.grouping import members_of, pair_components
 from aras.io import PointCloud
-from aras.labelling import GeometricLabeller, Labeller, LabelResult, label_voxels
+from aras.labelling import TINT_EXCESS, GeometricLabeller, Labeller, LabelResult, label_voxels
 from aras.orientation import (
     axial_angle_deg,
     axial_mean,
@@ -390,9 +390,6 @@ def grow_joints(local: NDArray, grid: VoxelGrid, point_joint: NDArray[np.int32],
     return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
 
 
-NOT_GREEN = 0.075  # excess green under `green_vegetation`'s tint: a voxel no leaf colours
-
-
 def claimable_voxels(labels: LabelResult, feats: Features,
                      params: ExtractParams) -> NDArray[np.bool_]:
     """Voxels a fitted joint plane may take over: rock and joint, what the labeller called
@@ -405,7 +402,7 @@ def claimable_voxels(labels: LabelResult, feats: Features,
                  | ((labels.cls == FLOOR) & (dip > params.floor_max_dip_deg)))
     exg = feats.excess_green
     if exg is not None:  # with colour: what the network called vegetation but is rock-coloured
-        claimable |= (labels.cls == VEGETATION) & (exg < NOT_GREEN)
+        claimable |= (labels.cls == VEGETATION) & (exg < TINT_EXCESS)
     return claimable
 
 
@@ -540,7 +537,7 @@ def claim_noise_tails(local: NDArray, grid: VoxelGrid, voxel_normals: NDArray,
     owner[vox_of[major]] = joint_of[major]
     cand = np.flatnonzero((point_joint < 0) & (owner[grid.inverse] >= 0))
     j = owner[grid.inverse[cand]]
-    near = np.abs(np.sum(local[cand] * normals[j], axis=1) + d[j]) < tails
+    near = _on_plane(local[cand], j, normals, d, tails)
     out = point_joint.copy()
     out[cand[near]] = j[near]
     return out

@@ -160,12 +160,11 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
         state = survey_state(survey_root, survey)
         if not state.ready:
             continue
-        if failed_as_is(instance, job_name, survey, code,
-                        state.fingerprint if requires is None else None, upstream_time):
-            continue
         reasons = reprocess_reasons(instance, survey, state.fingerprint, code_versions, labeller,
                                     state.newest_input_mtime, upstream_time)
-        if reasons:
+        if reasons and not failed_as_is(instance, job_name, survey, code,
+                                        state.fingerprint if requires is None else None,
+                                        upstream_time):  # run records only for candidates
             tags = {TRIGGER_TAG: "nightly", "aras/reasons": "; ".join(reasons), CODE_TAG: code}
             if requires is None:  # a survey_job run: the inputs it was asked for
                 tags[INPUTS_TAG] = state.fingerprint

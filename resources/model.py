@@ -15,6 +15,8 @@ from aras.atomic import atomic_path
 from aras.errors import InputError
 from aras.pointnet.model import ModelBundle, save_bundle
 
+_VERSIONED = re.compile(r"(.+)-v(\d+)\.pt")  # `<family>-v<N>.pt`
+
 
 class ModelStore(ConfigurableResource):
     """A folder of versioned weights: `<family>-v<N>.pt` with `<family>-v<N>.json` metrics.
@@ -38,14 +40,11 @@ class ModelStore(ConfigurableResource):
         return self._root() / f"{family}-v{v[-1]}.pt" if v else None
 
     def newest(self) -> Path | None:
-        """The weights published last, of any family (`<family>-v<N>.pt`)."""
-        found = [p for p in self._root().glob("*-v*.pt")
-                 if re.fullmatch(r".+-v\d+\.pt", p.name)]
-        def order(p: Path) -> tuple:  # published last; the higher version where times tie
-            family, version = re.fullmatch(r"(.+)-v(\d+)\.pt", p.name).groups()
-            return p.stat().st_mtime_ns, int(version), family
-
-        return max(found, key=order) if found else None
+        """The weights published last, of any family (`<family>-v<N>.pt`); where times tie,
+        the higher version."""
+        found = [(p.stat().st_mtime_ns, int(m.group(2)), p) for p in self._root().glob("*-v*.pt")
+                 if (m := _VERSIONED.fullmatch(p.name))]
+        return max(found, key=lambda f: f[:2])[2] if found else None
 
     def path(self, name: str) -> Path:
         p = self._root() / f"{name}.pt"
