@@ -18,6 +18,9 @@ class InputError(ArasError):
         where = f"{self.path}: " if self.path is not None else ""
         super().__init__(f"{where}{reason}")
 
+    def __reduce__(self):  # a process pool pickles it: keep path and reason
+        return type(self), (self.path, self.reason)
+
 
 class ParameterError(ArasError):
     """A setting is outside the range the step can work with."""

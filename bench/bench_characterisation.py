@@ -1,7 +1,10 @@
 """Characterisation against the generator's truth: persistence, spacing (Terzaghi), block
 volume, roughness. Prints markdown (and writes JSON with --json PATH).
 
-    .venv/bin/python bench/bench_characterisation.py [--seeds 1 2 3] [--json out.json]
+    .venv/bin/python bench/bench_characterisation.py [--seeds 1000 1001] [--json out.json]
+
+The default scenes are random_spec(1000..1003): seeds the PointNet training never draws
+(`aras.pointnet.dataset.training_seeds`); seeds 1 to 24 are the shipped model's own scenes.
 
 Truth used:
 - persistence: each truth joint (a generated plane; all its exposures share its id) measured
@@ -182,7 +185,7 @@ def md(df: pd.DataFrame) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3, 4])
+    ap.add_argument("--seeds", type=int, nargs="*", default=[1000, 1001, 1002, 1003])
     ap.add_argument("--amplitudes", type=float, nargs="*", default=[0.003, 0.01, 0.02, 0.03, 0.045])
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--labeller", choices=("auto", "geometric", "pointnet"), default="auto",

@@ -132,3 +132,19 @@ def test_weights_given_to_the_geometric_labeller_are_not_ignored_silently(tmp_pa
                  "--labeller", "geometric", "--weights", tmp_path / "mine.pt")
     assert proc.returncode == 2 and "mine.pt is for the pointnet labeller" in proc.stderr, \
         proc.stderr
+
+
+def _refuse(name: str) -> None:
+    raise InputError(name, "2 points have NaN coordinates")
+
+
+def test_a_refusal_raised_in_a_worker_process_arrives_whole(tmp_path):
+    """InputError did not unpickle (its __init__ takes path and reason), so a refusal raised
+    in a process pool came back as a TypeError about arguments, not the file and its fault."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+        with pytest.raises(InputError, match="cloud.laz: 2 points have NaN") as caught:
+            pool.submit(_refuse, str(tmp_path / "cloud.laz")).result()
+    assert caught.value.path == tmp_path / "cloud.laz"

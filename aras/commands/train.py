@@ -18,7 +18,6 @@ from aras.atomic import check_output_file
 from aras.commands.options import add_device_option
 
 HELP = "train the PointNet joint labeller (or fine-tune it on your own labelled cloud)"
-VAL_SEED_BASE = 900_000  # held-out generated scenes: never among the training seeds
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -55,7 +54,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=2, help="CPU threads for torch (default 2)")
     p.add_argument("--training-set", type=Path, default=None,
                    help="a saved training set (.npz) to use, or to write when it does not exist")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the weights, the sampling and the generated scenes: seed S "
+                        "trains on scenes S*1000000+1.. (0: scenes 1..N, the shipped model's); "
+                        "never the benches' held-out scenes (1000..9999)")
     p.set_defaults(func=run)
 
 
@@ -70,7 +72,9 @@ def run(args: argparse.Namespace) -> int:
         load_training_set,
         parse_class_map,
         save_training_set,
+        training_seeds,
         user_cloud,
+        validation_seeds,
     )
     from aras.pointnet.device import resolve_device
     from aras.pointnet.labeller import SHIPPED_WEIGHTS
@@ -99,19 +103,21 @@ def run(args: argparse.Namespace) -> int:
             ("--time-budget-min", args.time_budget_min, 0.0, 1e6, False)):
         if value is not None:
             check_range(flag, value, low, high, low_open)
+    finetune = args.finetune is not None
+    try:
+        train_seeds = training_seeds(args.seed, args.mix_scenes if finetune else args.scenes)
+        val_seeds = validation_seeds(args.val_scenes)
+    except ValueError as exc:
+        raise InputError(None, f"--seed, --scenes, --mix-scenes, --val-scenes: {exc}") from exc
     try:
         class_map = parse_class_map(args.class_map)
     except ValueError as exc:
         raise InputError(None, f"--class-map: {exc}") from exc
     device = resolve_device(args.device)
-    finetune = args.finetune is not None
     init = load_bundle(args.from_weights or SHIPPED_WEIGHTS, device) if finetune else None
     users = [user_cloud(p, args.label_source, class_map) for p in args.labelled]
     if finetune:
         users.insert(0, user_cloud(args.finetune, args.label_source, class_map))
-    n_scenes = args.mix_scenes if finetune else args.scenes
-    train_seeds = list(range(1000 * args.seed + 1, 1000 * args.seed + 1 + n_scenes))
-    val_seeds = list(range(VAL_SEED_BASE + 1, VAL_SEED_BASE + 1 + args.val_scenes))
     if args.training_set is not None and args.training_set.exists() and not finetune:
         ts = load_training_set(args.training_set)
         ts.train.extend(users)

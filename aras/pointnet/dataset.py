@@ -192,6 +192,31 @@ def user_cloud(path: str | Path, label_source: str = "classification",
     return labelled_from_points(path.stem, cloud.xyz, point_cls, params)
 
 
+TRAIN_SEED_BLOCK = 1_000_000  # training seed s draws scenes s * block + 1, s * block + 2, ...
+MAX_SCENES = 999  # so seed 0's scenes (1..999) stay clear of the benches' 1000..9999
+VAL_SEED_BASE = 900_000  # held-out generated scenes: never among the training seeds
+
+
+def training_seeds(seed: int, n_scenes: int) -> list[int]:
+    """Generated-scene seeds for training seed `seed`. Disjoint from the validation scenes and
+    from the scenes the benches hold out (1000..9999); seed 0 keeps the shipped model's
+    scenes 1..n."""
+    if seed < 0:
+        raise ValueError(f"training seed must be 0 or more (got {seed})")
+    if not 0 <= n_scenes <= MAX_SCENES:
+        raise ValueError(f"the number of generated scenes must lie in 0..{MAX_SCENES} "
+                         f"(got {n_scenes})")
+    start = TRAIN_SEED_BLOCK * seed + 1
+    return list(range(start, start + n_scenes))
+
+
+def validation_seeds(n_scenes: int) -> list[int]:
+    if not 0 <= n_scenes <= MAX_SCENES:
+        raise ValueError(f"the number of held-out scenes must lie in 0..{MAX_SCENES} "
+                         f"(got {n_scenes})")
+    return list(range(VAL_SEED_BASE + 1, VAL_SEED_BASE + 1 + n_scenes))
+
+
 def build_training_set(train_seeds: Iterable[int], val_seeds: Iterable[int],
                        user_clouds: Iterable[LabelledCloud] = (),
                        params: ExtractParams | None = None,

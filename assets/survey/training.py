@@ -11,12 +11,17 @@ from pathlib import Path
 
 from dagster import AssetExecutionContext, Config, MetadataValue, asset
 
-from aras.pointnet.dataset import TrainingSet, build_training_set, parse_class_map, user_cloud
+from aras.pointnet.dataset import (
+    TrainingSet,
+    build_training_set,
+    parse_class_map,
+    training_seeds,
+    user_cloud,
+    validation_seeds,
+)
 from aras.pointnet.model import load_bundle
 from aras.pointnet.train import TrainConfig, evaluate, plot_history, train_model
 from resources.model import ComputeDevice, ModelStore
-
-VAL_SEED_BASE = 900_000
 
 
 class TrainingSetConfig(Config):
@@ -67,13 +72,13 @@ def _model_metadata(name: str, path: Path, metrics: dict, png: Path) -> dict:
             "training_curve": _curve_markdown(png)}
 
 
-@asset(group_name="training", code_version="1")
+@asset(group_name="training", code_version="2")
 def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> TrainingSet:
     """Voxel clouds of generated slopes and users' labelled clouds, with held-out scenes."""
     mapping = parse_class_map(config.class_map or None)
     users = [user_cloud(p, config.label_source, mapping) for p in config.labelled_clouds]
-    seeds = range(1000 * config.seed + 1, 1000 * config.seed + 1 + config.n_scenes)
-    val = range(VAL_SEED_BASE + 1, VAL_SEED_BASE + 1 + config.val_scenes)
+    seeds = training_seeds(config.seed, config.n_scenes)
+    val = validation_seeds(config.val_scenes)
     over = {"width_m": config.scene_width_m} if config.scene_width_m > 0 else None
     ts = build_training_set(seeds, val, users, progress=context.log.info, scene_overrides=over)
     context.add_output_metadata({"summary": MetadataValue.json(ts.summary())})
@@ -97,7 +102,7 @@ def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, tra
     return {"name": name, "path": str(path), "val": bundle.metrics.get("val", {})}
 
 
-@asset(group_name="training", code_version="1")
+@asset(group_name="training", code_version="2")
 def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, model_store: ModelStore,
                        compute_device: ComputeDevice) -> dict:
     """Fine-tune a stored model on a user's labelled cloud; publish `<family>-ft-vN`."""
@@ -108,8 +113,8 @@ def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, m
     init = load_bundle(src, device)
     cloud = user_cloud(config.cloud, config.label_source, parse_class_map(config.class_map or None))
     before = evaluate(init.model, [cloud], init.inputs, device)
-    seeds = range(1000 * config.seed + 1, 1000 * config.seed + 1 + config.mix_scenes)
-    ts = build_training_set(seeds, [VAL_SEED_BASE + 1], [cloud])
+    ts = build_training_set(training_seeds(config.seed, config.mix_scenes), validation_seeds(1),
+                            [cloud])
     cfg = TrainConfig(epochs=config.epochs, lr=config.lr, seed=config.seed,
                       threads=compute_device.threads)
     bundle, history = train_model(ts, cfg, device, init=init, log=context.log.info)

@@ -198,8 +198,8 @@ def test_photos_that_do_not_overlap(tmp_path):
         img = rng.integers(0, 255, size=(60, 80, 3)).astype(np.uint8)
         img = np.kron(img, np.ones((4, 4, 1), np.uint8))
         _jpeg(images / f"IMG_{k:04d}.JPG", img, lat=38.05 + k * 1e-4)
-    with pytest.raises(ArasError, match="overlap"):
-        ingest_images(images, tmp_path / "out" / "deeper" / "c.laz")
+    with pytest.raises(ArasError, match="overlap"):  # COLMAP runs: in a process of its own
+        _in_own_process(images, tmp_path / "out" / "deeper" / "c.laz")
     assert not (tmp_path / "out").exists()  # not even the folders it made for the cloud
 
 

@@ -10,7 +10,13 @@ import pytest
 from aras.cli import main
 from aras.errors import InputError
 from aras.lasout import write_las
-from aras.pointnet.dataset import parse_class_map, training_spec, user_cloud
+from aras.pointnet.dataset import (
+    parse_class_map,
+    training_seeds,
+    training_spec,
+    user_cloud,
+    validation_seeds,
+)
 from aras.pointnet.model import load_bundle
 from aras.synthetic.slope import generate_slope
 
@@ -108,7 +114,9 @@ def test_cli_reports_unusable_weights(labelled_las, tmp_path, capsys):
 @pytest.mark.parametrize(("args", "said"), [
     (["--scenes", "0", "--val-scenes", "0", "--epochs", "1"], "nothing to train on"),
     (["--epochs", "0"], "--epochs must be in"), (["--lr", "-1"], "--lr must be in"),
-    (["--threads", "0"], "--threads must be in")])
+    (["--threads", "0"], "--threads must be in"),
+    (["--seed", "-1"], "training seed must be 0 or more"),
+    (["--scenes", "1000"], "generated scenes must lie in 0..999")])
 def test_training_that_cannot_train_writes_nothing(tmp_path, capsys, args, said):
     """With no tile to train on, `aras train` saved the random initial weights as a model and
     exited 0; --epochs 0 ran 4 epochs (`or` took 0 for unset); --lr -1 was a traceback."""
@@ -140,3 +148,12 @@ def test_a_training_set_that_gives_no_batch_is_an_error_not_a_model(tiny_set):
 
     with pytest.raises(InputError, match="gave no batch to train on"):
         train_model(TrainingSet([], [], tiny_set.meta), TrainConfig(epochs=1, batch_size=4))
+
+
+def test_no_training_seed_draws_a_held_out_scene():
+    """Seed S trained on scenes 1000 S + 1..: seeds 1 and 3 drew the benches' held-out scenes
+    gen_1001.. and hard_3001.., so a model trained with them was scored on its own scenes."""
+    assert training_seeds(0, 24) == list(range(1, 25))  # the shipped model's scenes, kept
+    held_out = set(range(1000, 10_000)) | set(validation_seeds(999))
+    for seed in range(0, 50):
+        assert not held_out & set(training_seeds(seed, 999)), seed
