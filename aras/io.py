@@ -18,6 +18,8 @@ from aras.errors import InputError, first_line
 
 MIN_POINTS = 100
 CLOUD_SUFFIXES = {".las", ".laz", ".ply", ".pcd", ".e57", ".xyz", ".csv", ".txt", ".pts"}
+# how to get the LAZ backend ARAS pins (pyproject.toml: lazrs), for reading and writing
+LAZ_BACKEND_HINT = "pip install lazrs (the backend ARAS pins), or reinstall ARAS"
 
 
 @dataclass
@@ -111,7 +113,9 @@ def validate(cloud: PointCloud) -> None:
 def _read_las(path: Path) -> PointCloud:
     import laspy
 
-    las = laspy.read(path)
+    with laspy.open(path) as reader:
+        _check_laz_backend(path, reader.header)
+        las = reader.read()
     xyz = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
     names = set(las.point_format.dimension_names)
     rgb = None
@@ -127,6 +131,17 @@ def _read_las(path: Path) -> PointCloud:
         crs = None
     return PointCloud(xyz, rgb, cls, crs_wkt=crs.to_wkt() if crs is not None else None,
                       extra=extra)
+
+
+def _check_laz_backend(path: Path, header) -> None:  # noqa: ANN001 - laspy.LasHeader
+    """A compressed cloud needs a LAZ backend (lazrs or laszip): without one, laspy's "No
+    LazBackend selected" came out as "truncated or corrupt?", blaming a sound file. The
+    header is read without a backend, so the cause can be told before the points."""
+    import laspy
+
+    if header.are_points_compressed and not laspy.LazBackend.detect_available():
+        raise InputError(path, "is compressed (LAZ), but no LAZ backend (lazrs or laszip) is "
+                               f"installed to read it; {LAZ_BACKEND_HINT}")
 
 
 PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2,
@@ -255,21 +270,58 @@ def _read_e57(path: Path) -> PointCloud:
     import pye57
 
     e57 = pye57.E57(str(path))
-    parts, colours = [], []
+    parts: list[NDArray] = []
+    colours: list[NDArray | None] = []
     for i in range(e57.scan_count):
         scan = e57.read_scan(i, ignore_missing_fields=True, colors=True, transform=True)
         parts.append(np.column_stack([scan["cartesianX"], scan["cartesianY"],
                                       scan["cartesianZ"]]))
+        colour = None  # a scan without colour fields
         if "colorRed" in scan:
             c = np.column_stack([scan["colorRed"], scan["colorGreen"], scan["colorBlue"]])
             top = _e57_colour_max(e57, i, c)
-            colours.append(np.clip(c.astype(np.float64) / top * 65535, 0, 65535))
+            colour = np.clip(c.astype(np.float64) / top * 65535, 0, 65535)
+        colours.append(colour)
     if not parts:
         raise InputError(path, "E57 file holds no scans")
-    rgb = None
-    if len(colours) == len(parts):  # a scan without colour leaves the cloud without
-        rgb = np.vstack(colours).round().astype(np.uint16)
-    return PointCloud(np.vstack(parts).astype(np.float64), rgb)
+    return PointCloud(np.vstack(parts).astype(np.float64), _e57_colours(path, e57, parts, colours))
+
+
+def _e57_colours(path: Path, e57, parts: list[NDArray],  # noqa: ANN001 - pye57.E57
+                 colours: list[NDArray | None]) -> NDArray[np.uint16] | None:
+    """The cloud's colours, scan by scan; None when no scan has any.
+
+    A project with some scans uncoloured (a scan the camera missed) keeps the others'
+    colours, and a warning names the scans without. Their points are 0, 0, 0 (what LAS
+    writers leave where no colour was measured), not a made-up grey: zero adds nothing to a
+    voxel's chromatic coordinates, so where scans overlap the vegetation test sees the
+    measured colours only (a grey would dilute a bush's green below the threshold).
+    Where an uncoloured scan alone covers the ground it reads black, never green, so
+    vegetation there is found by its shape alone, as in a cloud without colour; but what the
+    labeller calls vegetation there counts as rock-coloured, so a joint plane passing through
+    it may claim it (`pipeline.claimable_voxels`), and the labelled cloud shows it black.
+    """
+    missing = [i for i, c in enumerate(colours) if c is None]
+    if len(missing) == len(parts):
+        return None
+    if missing:
+        names = ", ".join(_e57_scan_name(e57, i) for i in missing)
+        warnings.warn(f"{path}: {len(missing)} of {len(parts)} scans have no colour ({names}): "
+                      "their points are read as black (0, 0, 0) and vegetation there is found "
+                      "by shape only; the other scans keep their colours", stacklevel=4)
+    filled = [np.zeros((len(p), 3)) if c is None else c for p, c in zip(parts, colours,
+                                                                       strict=True)]
+    return np.vstack(filled).round().astype(np.uint16)
+
+
+def _e57_scan_name(e57, index: int) -> str:  # noqa: ANN001 - pye57.E57
+    """A scan as a user finds it in their scanner's software: its name, and its place."""
+    place = f"scan {index + 1} of {e57.scan_count}"
+    try:
+        name = str(e57.get_header(index).node["name"].value())
+    except Exception:  # noqa: BLE001 - a scan's name is optional in E57
+        return place
+    return f"'{name}', {place}" if name else place
 
 
 def _e57_colour_max(e57, index: int, colours: NDArray) -> float:  # noqa: ANN001 - pye57.E57

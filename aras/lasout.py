@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aras.atomic import atomic_path
+from aras.errors import ArasError
 
 
 def _claim_no_extent(header) -> None:  # noqa: ANN001 - laspy.LasHeader
@@ -67,6 +68,9 @@ def write_las(
         _write(las, path)
         return path
     header = laspy.LasHeader(point_format=7, version="1.4")
+    # LAS 1.4 says point formats 6-10 hold their CRS as WKT and set this bit, CRS or none:
+    # PDAL (and QGIS through it) refuses a file without ("Global encoding WKT flag not set")
+    header.global_encoding.wkt = True
     offsets, scale = _offsets_and_scale(xyz, scale)
     header.scales = np.array([scale] * 3)
     header.offsets = offsets
@@ -94,13 +98,26 @@ def write_las(
 
 
 def _write(las, path: Path) -> None:  # noqa: ANN001 - laspy.LasData
-    import laspy
-
     compressed = path.suffix.lower() == ".laz"
+    backend = _laz_backend(path) if compressed else None  # before the temporary file
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
-            las.write(fh, do_compress=compressed,
-                      laz_backend=laspy.LazBackend.Lazrs if compressed else None)
+            las.write(fh, do_compress=compressed, laz_backend=backend)
+
+
+def _laz_backend(path: Path):  # noqa: ANN202 - laspy.LazBackend
+    """lazrs, which ARAS pins, else any LAZ backend laspy finds (laszip). Without one, laspy's
+    "No LazBackend could be initialized" escaped as a traceback at the end of the work, and
+    lazrs alone was asked for even where laszip was installed."""
+    import laspy
+
+    from aras.io import LAZ_BACKEND_HINT
+
+    available = laspy.LazBackend.detect_available()
+    if not available:
+        raise ArasError(f"{path}: cannot write LAZ: no LAZ backend (lazrs or laszip) is "
+                        f"installed; {LAZ_BACKEND_HINT}")
+    return laspy.LazBackend.Lazrs if laspy.LazBackend.Lazrs in available else available[0]
 
 
 def _on_input_records(like: str | Path | None, xyz: NDArray, classification: NDArray | None,
