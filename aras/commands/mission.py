@@ -27,8 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=("Plan a stage-2 flight over a DEM (GeoTIFF, projected CRS): photo lines at "
                      "constant height above ground (area grid, bench centrelines or face passes), "
                      "an energy-optimised tour, battery-sized sorties, and QGC .plan, "
-                     ".waypoints, DJI WPML .kmz, Litchi CSV, GeoJSON, KML, map and profile "
-                     "PNGs and report.json / report.md in --out."))
+                     ".waypoints, DJI WPML .kmz (drones that fly WPML), Litchi CSV, GeoJSON, KML, "
+                     "map and profile PNGs and report.json / report.md in --out."))
     p.add_argument("dem", type=Path, nargs="?", help="DEM GeoTIFF (omit with --demo)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--area", type=Path, help="area GeoJSON (default: the DEM's valid area)")
@@ -101,5 +101,9 @@ def plan_and_print(args: argparse.Namespace, dem: Path | None) -> int:
         s = rep["saving_vs_parallel_grid"]
         print(f"  vs a parallel grid over the same benches: {s['energy'] * 100:.0f}% less "
               f"energy, {s['time'] * 100:.0f}% less time")
-    print(f"wrote {args.out}")
+    files = rep["files"]
+    written = [k for k, v in files.items() if k != "skipped" and v]
+    print(f"wrote {args.out}: {', '.join(written)}")
+    for note in files.get("skipped", []):
+        print(f"  {note}")
     return 0

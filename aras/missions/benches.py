@@ -108,12 +108,22 @@ def bench_centrelines(dem: Dem, mask: np.ndarray, params: BenchParams = BenchPar
     return out
 
 
+def photo_positions(xy: FloatArray, spacing: float) -> FloatArray:
+    """Photo positions along a centreline, evenly at most `spacing` apart. A bench that runs
+    round the whole pit is a closed loop whose last point is its first: that point is taken
+    once (the loop's closing leg is then one spacing long like the others)."""
+    pts = resample(xy, spacing)
+    if len(pts) > 2 and np.hypot(*(pts[-1] - pts[0])) < 1e-3:
+        pts = pts[:-1]
+    return pts
+
+
 def bench_lines(dem: Dem, mask: np.ndarray, plan: ImagingPlan,
                 params: BenchParams = BenchParams()) -> list[FlightLine]:
     """Flight lines along bench centrelines, photos at most b apart, h above the DEM."""
     lines = []
     for xy in bench_centrelines(dem, mask, params):
-        pts = resample(xy, plan.spacing_along_m)
+        pts = photo_positions(xy, plan.spacing_along_m)
         z = dem.sample(pts[:, 0], pts[:, 1]) + plan.height_m
         lines.append(FlightLine(np.column_stack([pts, z]), "bench", plan.speed_for(pts),
                                 target_agl=plan.height_m))

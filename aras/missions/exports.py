@@ -12,6 +12,26 @@ finer than the 30 m SRTM an autopilot's terrain frame would use), so:
 - Litchi CSV: altitudemode 0 (above take-off), as Litchi Mission Hub writes.
 - GeoJSON: lon, lat, height above the WGS84 ellipsoid (RFC 7946), EGM96 as a property.
 - KML: lon, lat, EGM96 height (altitudeMode absolute: above mean sea level).
+
+Litchi photos. The battery plan flies through the photos at line speed, so the CSV does not stop
+at them: every waypoint of a photo line is kept (they carry the terrain following), each one
+but the last sets photo_distinterval to the line's photo spacing, and those inside the line get
+a curve size (0.4 of the shorter leg beside it: DJI wants neighbouring corner radii to sum to
+less than the leg) so Litchi's "Curved Turns" path flies through them. No take-photo actions:
+DJI's waypoint engine does not pass through a waypoint with a corner radius nor run waypoint
+actions on a curved path (DJI Mobile SDK DJIWaypoint.cornerRadiusInMeters; dji-sdk/Mobile-SDK-
+iOS#346). Line ends, transits and via points get curve size 0, flown exactly (they hold the
+clearance). Assumed, not documented: Litchi shoots at a waypoint that starts an interval (after
+none, or after another value) and then every interval of path, across waypoints that keep the
+same value, until one without; a photo on no line gets an interval longer than its leg (one
+shot, at it). The path mode, heading mode ("Custom", or the heading column is
+ignored) and finish action are mission settings a Litchi CSV cannot hold: see README.md.
+A sortie over 99 Litchi waypoints is written in parts, each a flight from home and back
+(`sorties.route_pieces`).
+
+A drone with no DJI WPML enum (Mavic Pro, Phantom 4 Pro) cannot fly a .kmz: none is written, and
+`write_all` says so under "skipped".
+
 Every file is written to a temporary name and renamed, so a failure leaves nothing half-written.
 """
 
@@ -19,6 +39,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 import zipfile
 from dataclasses import dataclass
@@ -31,11 +52,14 @@ from aras.atomic import atomic_path
 from aras.missions.dem import Dem, Geodesy
 from aras.missions.model import Route
 from aras.missions.profiles import Drone
+from aras.missions.sorties import line_legs, route_pieces
 
 FloatArray = np.ndarray
 WPML_NS = "http://www.dji.com/wpmz/1.0.2"
 KML_NS = "http://www.opengis.net/kml/2.2"
 LITCHI_MAX_WAYPOINTS = 99
+LITCHI_CURVE_FRACTION = 0.4  # of the shorter leg beside a waypoint: two radii stay under a leg
+LITCHI_MIN_CURVE_M = 0.2  # DJI's smallest corner radius; a shorter leg is flown to a stop
 LITCHI_COLUMNS = (
     ["latitude", "longitude", "altitude(m)", "heading(deg)", "curvesize(m)", "rotationdir",
      "gimbalmode", "gimbalpitchangle"]
@@ -298,35 +322,74 @@ def write_wpml_kmz(g: GeoRoute, path: Path, drone: Drone) -> Path:
     return path
 
 
+def _runs(legs: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) point of each run of consecutive photo legs."""
+    edges = np.diff(np.concatenate([[0], legs.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
+def litchi_photo_intervals(r: Route) -> FloatArray:
+    """photo_distinterval per point (m, -1: none): a line's mean horizontal photo spacing,
+    rounded down to the cm so the last shot falls before its last waypoint, at each of its
+    points but the last; a photo on no line an interval longer than its leg (one shot) and
+    unlike the next point's (a new value starts a new run of shots)."""
+    legs = line_legs(r)
+    step = np.hypot(*np.diff(r.xyz[:, :2], axis=0).T)
+    leg3d = np.linalg.norm(np.diff(r.xyz, axis=0), axis=1)
+    out = np.full(len(r), -1.0)
+    covered = np.zeros(len(r), bool)
+    for a, b in _runs(legs):
+        out[a:b] = max(math.floor(100 * float(step[a:b].mean())) / 100, 0.01)
+        covered[a:b + 1] = True
+    for i in np.flatnonzero(r.photo & ~covered):
+        one = math.ceil(float(leg3d[min(i, len(leg3d) - 1)])) + 1.0
+        out[i] = one + 1.0 if i + 1 < len(r) and out[i + 1] == one else one
+    return out
+
+
+def litchi_curve_sizes(r: Route) -> FloatArray:
+    """Curve size per point (m): inside a photo line a fraction of the shorter leg beside it,
+    so the drone flies through; 0 (flown exactly) at line ends, transits and via points."""
+    legs = line_legs(r)
+    leg3d = np.linalg.norm(np.diff(r.xyz, axis=0), axis=1)
+    out = np.zeros(len(r))
+    inner = np.flatnonzero(legs[:-1] & legs[1:]) + 1
+    c = LITCHI_CURVE_FRACTION * np.minimum(leg3d[inner - 1], leg3d[inner])
+    out[inner] = np.where(c >= LITCHI_MIN_CURVE_M, np.floor(c * 100) / 100, 0.0)
+    return out
+
+
 def litchi_rows(g: GeoRoute) -> list[list]:
-    """Litchi Mission Hub rows: one per airborne point, photo action at photo points."""
+    """Litchi Mission Hub rows, one per airborne point: photos by distance interval along
+    the lines, curved turns through them, no waypoint actions (see the module docstring)."""
     r = g.route
+    interval = litchi_photo_intervals(r)
+    curve = litchi_curve_sizes(r)
     rows = []
     for i, role in enumerate(r.role):
         if role in ("takeoff", "land"):
             continue
-        actions = [1, 0] if role == "photo" else [-1, 0]
-        actions += [-1, 0] * 14
         speed = float(r.speed[min(i, len(r.speed) - 1)])
         rows.append([f"{g.lat[i]:.9f}", f"{g.lon[i]:.9f}", f"{g.rel_home[i]:.2f}",
-                     f"{r.heading[i] % 360:.1f}", 0, 0, 2, f"{r.pitch[i]:.1f}", *actions,
-                     0, f"{speed:.2f}", 0, 0, 0, 0, -1, -1])
+                     f"{r.heading[i] % 360:.1f}", f"{curve[i]:.2f}", 0, 2, f"{r.pitch[i]:.1f}",
+                     *([-1, 0] * 15), 0, f"{speed:.2f}", 0, 0, 0, 0, -1,
+                     f"{interval[i]:.2f}" if interval[i] > 0 else -1])
     return rows
 
 
-def write_litchi(g: GeoRoute, path: Path) -> list[Path]:
-    """Litchi CSV; split into parts of at most 99 waypoints (Litchi's limit)."""
-    rows = litchi_rows(g)
-    chunks = [rows[i:i + LITCHI_MAX_WAYPOINTS] for i in range(0, len(rows),
-                                                              LITCHI_MAX_WAYPOINTS)] or [[]]
+def write_litchi(g: GeoRoute, path: Path, dem: Dem, geo: Geodesy) -> list[Path]:
+    """Litchi CSV; a sortie over 99 waypoints (Litchi's limit) in parts, each a flight of its
+    own from home and back (`sorties.route_pieces`)."""
+    pieces = route_pieces(g.route, dem, LITCHI_MAX_WAYPOINTS)
     paths = []
-    for k, chunk in enumerate(chunks, start=1):
-        p = path if len(chunks) == 1 else path.with_name(f"{path.stem}_part{k}{path.suffix}")
+    for k, piece in enumerate(pieces, start=1):
+        p = path if len(pieces) == 1 else path.with_name(f"{path.stem}_part{k}{path.suffix}")
+        rows = litchi_rows(g if len(pieces) == 1 else georeference(piece, dem, geo))
         with atomic_path(p) as tmp:
             with tmp.open("w", newline="") as f:
                 w = csv.writer(f)
                 w.writerow(LITCHI_COLUMNS)
-                w.writerows(chunk)
+                w.writerows(rows)
         paths.append(p)
     return paths
 
@@ -382,18 +445,34 @@ def write_kml(routes: list[GeoRoute], path: Path, name: str = "ARAS mission") ->
     return path
 
 
+def wpml_skip_reason(drone: Drone) -> str | None:
+    """Why no .kmz is written for this drone, or None: DJI Pilot 2 / FlightHub 2 fly WPML on
+    the aircraft with a WPML drone enum only (an older DJI drone flies the Litchi CSV)."""
+    if drone.wpml_enum is not None:
+        return None
+    return (f"not written: the {drone.name} cannot fly DJI WPML missions (DJI Pilot 2 / "
+            "FlightHub 2 aircraft only); fly the Litchi CSV")
+
+
 def write_all(routes: list[Route], dem: Dem, drone: Drone, out: Path,
               firmware: str = "px4") -> dict[str, list[str]]:
-    """Every export for every sortie into `out`; returns the file names by format."""
+    """Every export this drone can fly, for every sortie, into `out`; returns the file names
+    by format, and under "skipped" each format left out and why."""
     geo = Geodesy(dem.crs, dem.vertical_datum)
     geos = [georeference(r, dem, geo) for r in routes]
+    no_kmz = wpml_skip_reason(drone)
     files: dict[str, list[str]] = {"plan": [], "waypoints": [], "kmz": [], "litchi": []}
     for g in geos:
         stem = f"sortie_{g.route.sortie:02d}"
         files["plan"].append(write_qgc_plan(g, out / f"{stem}.plan", drone, firmware).name)
         files["waypoints"].append(write_wpl(g, out / f"{stem}.waypoints").name)
-        files["kmz"].append(write_wpml_kmz(g, out / f"{stem}.kmz", drone).name)
-        files["litchi"] += [p.name for p in write_litchi(g, out / f"{stem}_litchi.csv")]
+        if no_kmz is None:
+            files["kmz"].append(write_wpml_kmz(g, out / f"{stem}.kmz", drone).name)
+        files["litchi"] += [p.name for p in write_litchi(g, out / f"{stem}_litchi.csv", dem,
+                                                         geo)]
     files["geojson"] = [write_geojson(geos, out / "mission.geojson").name]
     files["kml"] = [write_kml(geos, out / "mission.kml").name]
+    if no_kmz is not None:
+        del files["kmz"]
+        files["skipped"] = [f"kmz: {no_kmz}"]
     return files

@@ -59,6 +59,11 @@ DRONES: dict[str, Drone] = {
               20.0, 6.0, 4.0, 10.0),
         Drone("mavic-3-enterprise", "DJI Mavic 3 Enterprise", M3E_CAMERA, 5.000 * 15.4, 45,
               0.915, 21.0, 6.0, 6.0, 12.0, wpml_enum=(77, 0), wpml_payload=66),
+        # M300 / M350: 55 min is DJI's figure *without payload* ("The maximum flight time is
+        # measured without payloads in a windless environment", developer.dji.com Payload SDK,
+        # "Hardware Platform" table: M300 RTK 55 min, M350 RTK 55 min). No DJI figure with the
+        # P1 was found to replace it, so the rated power (and energy per sortie) is low: see the
+        # README limits.
         Drone("matrice-300", "DJI Matrice 300 RTK + Zenmuse P1", P1_35MM, 2 * 274.0,
               55, 6.3, 23.0, 6.0, 5.0, 15.0, wpml_enum=(60, 0), wpml_payload=50),
         Drone("matrice-350", "DJI Matrice 350 RTK + Zenmuse P1", P1_35MM, 2 * 5.880 * 44.76,

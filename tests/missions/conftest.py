@@ -26,3 +26,12 @@ def mission(pit_tif, tmp_path_factory) -> tuple[Path, dict]:
     rep = plan_mission(pit_tif, out, MissionSettings(gsd=0.01, mode="benches+faces",
                                                      compare=False))
     return out, rep
+
+
+@pytest.fixture(scope="session")
+def wpml_mission(pit_tif, tmp_path_factory) -> tuple[Path, dict]:
+    """A mission for a drone that flies DJI WPML (the Mavic Pro's gets no .kmz)."""
+    out = tmp_path_factory.mktemp("wpml") / "out"
+    rep = plan_mission(pit_tif, out, MissionSettings(gsd=0.01, mode="benches",
+                                                     drone="mavic-3-enterprise", compare=False))
+    return out, rep

@@ -99,8 +99,8 @@ def test_wpl_and_plan_agree(mission):
     assert all(r[2] == "3" for r in nav)
 
 
-def test_kmz_holds_wellformed_kml_and_wpml_with_matching_counts(mission):
-    out, _ = mission
+def test_kmz_holds_wellformed_kml_and_wpml_with_matching_counts(wpml_mission):
+    out, _ = wpml_mission
     with zipfile.ZipFile(out / "sortie_01.kmz") as z:
         assert set(z.namelist()) == {"wpmz/template.kml", "wpmz/waylines.wpml"}
         tpl = ET.fromstring(z.read("wpmz/template.kml"))
@@ -189,8 +189,10 @@ def test_cli_plans_a_mission(pit_tif, tmp_path, capsys):
                "--mode", "benches", "--out", str(out), "--no-compare"])
     assert rc == 0
     assert (out / "report.json").exists() and (out / "map.png").exists()
-    assert (out / "sortie_01.plan").exists() and (out / "sortie_01.kmz").exists()
-    assert "sortie" in capsys.readouterr().out
+    assert (out / "sortie_01.plan").exists() and list(out.glob("sortie_01_litchi*.csv"))
+    assert not (out / "sortie_01.kmz").exists()  # a Phantom 4 Pro cannot fly DJI WPML
+    said = capsys.readouterr().out
+    assert "sortie" in said and "kmz: not written: the DJI Phantom 4 Pro" in said, said
 
 
 @pytest.mark.parametrize("case", ["no_crs", "hole", "outside", "gsd"])

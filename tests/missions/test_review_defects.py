@@ -79,10 +79,10 @@ def test_a_lines_last_photo_keeps_the_lines_heading():
     assert np.allclose(headings, [90, 90, 90, 270, 270, 270])
 
 
-def test_dji_flies_through_the_photos_as_the_battery_plan_assumes(mission):
+def test_dji_flies_through_the_photos_as_the_battery_plan_assumes(wpml_mission):
     """Every placemark stopped the drone (toPointAndStop...), while the battery split costs
     only changes of velocity: re-costed with the stops, a sortie needed 246 kJ of 157."""
-    out, _ = mission
+    out, _ = wpml_mission
     doc = json.loads((out / "sortie_01.plan").read_text())
     items = [i for i in doc["mission"]["items"] if i.get("command") == 16]
     assert len(items) > 10  # headings are checked in the KMZ, which carries them per point
