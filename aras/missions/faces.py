@@ -90,7 +90,26 @@ def _passes(dem: Dem, xy: FloatArray, mid_z: float, rise: float, dip: float, gx:
     out = []
     for i, off in enumerate(offsets):
         cam = base + updip * off + normal * plan.height_m
+        keep = _spread(cam[:, :2])
         order = slice(None) if i % 2 == 0 else slice(None, None, -1)
-        out.append(FlightLine(cam[order], "face", plan.speed_for(cam[:, :2]), heading[order].copy(),
-                              pitch[order].copy(), target_agl=plan.height_m))
+        cam, head, tilt = cam[keep][order], heading[keep][order], pitch[keep][order]
+        out.append(FlightLine(cam, "face", plan.speed_for(cam[:, :2]), head.copy(), tilt.copy(),
+                              target_agl=plan.height_m))
     return out
+
+
+def _spread(cam_xy: FloatArray, share: float = 0.5) -> FloatArray:
+    """Camera positions each at least `share` of the line's median step from the last one
+    kept. Standing off a face bend tighter than the range pinches the camera track at a cusp,
+    cameras bunched within centimetres there: the line's speed, set by its closest photos and
+    the trigger interval, fell to a few cm/s for the whole line. Elsewhere the track only
+    tightens on a bend, which the face's overlap needs, and every position is kept."""
+    steps = np.linalg.norm(np.diff(cam_xy, axis=0), axis=1)
+    if not len(steps):
+        return np.arange(len(cam_xy))
+    least = share * float(np.median(steps))
+    keep = [0]
+    for k in range(1, len(cam_xy)):
+        if np.linalg.norm(cam_xy[k] - cam_xy[keep[-1]]) >= least:
+            keep.append(k)
+    return np.asarray(keep)

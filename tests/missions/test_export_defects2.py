@@ -60,18 +60,25 @@ def _sortie_files(out: Path, sortie: int) -> list[Path]:
         key=lambda p: int(p.stem.rsplit("part", 1)[1]))
 
 
-def test_litchi_flies_through_the_photo_lines_and_still_takes_every_photo(mission, pit_tif):
+def test_litchi_flies_through_the_photo_lines_and_still_takes_every_photo(mission, pit_tif,
+                                                                          tmp_path, monkeypatch):
     """Every photo waypoint had curve size 0 and a take-photo action: Litchi stopped at
-    each photo while the battery plan flies through them at line speed."""
+    each photo while the battery plan flies through them at line speed. (Each sortie in one
+    file, so its rows line up with the route's points.)"""
+    import aras.missions.exports as exports
+    from aras.missions.model import Route
+
+    monkeypatch.setattr(exports, "LITCHI_MAX_WAYPOINTS", 10_000)
     out, rep = mission
-    geo = Geodesy(read_dem(pit_tif).crs, read_dem(pit_tif).vertical_datum)
-    routes = json.loads((out / "routes.json").read_text())
+    dem = read_dem(pit_tif)
+    geo = Geodesy(dem.crs, dem.vertical_datum)
     spacing = rep["imaging"]["spacing_along_m"]
-    single = [r for r in routes if (out / f"sortie_{r['sortie']:02d}_litchi.csv").exists()]
-    assert single
     through = []
-    for r in single:
-        rows = _litchi(out / f"sortie_{r['sortie']:02d}_litchi.csv")
+    for r in json.loads((out / "routes.json").read_text()):
+        route = Route.from_dict(r)
+        (path,) = exports.write_litchi(exports.georeference(route, dem, geo),
+                                       tmp_path / f"s{route.sortie}.csv", dem, geo)
+        rows = _litchi(path)
         air = [role for role in r["role"] if role not in ("takeoff", "land")]
         assert len(rows) == len(air)
         curve = np.array([float(row[COL["curvesize(m)"]]) for row in rows])
@@ -86,7 +93,7 @@ def test_litchi_flies_through_the_photo_lines_and_still_takes_every_photo(missio
         interval = np.array([float(row[COL["photo_distinterval"]]) for row in rows])
         on_line = interval[(interval > 0) & (curve > 0)]
         assert on_line.size and on_line.max() <= spacing + 1e-6
-        assert _shots(rows, xyz[:, :2]) == photo.sum(), r["sortie"]
+        assert _shots(rows, xyz[:, :2]) == photo.sum(), route.sortie
         assert all(row[COL[f"actiontype{k}"]] == "-1" for row in rows for k in range(1, 16))
     # flown through: all photos but the ends of each line (and photos under 0.5 m apart)
     assert np.mean(through) > 0.8

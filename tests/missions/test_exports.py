@@ -134,7 +134,9 @@ def test_litchi_csv_has_litchi_columns(mission):
         assert all(len(r) == len(LITCHI_COLUMNS) for r in rows)
         total += len(rows) - 1
     routes = json.loads((out / "routes.json").read_text())
-    assert total == sum(1 for r in routes[0]["role"] if r not in ("takeoff", "land"))
+    air = sum(1 for r in routes[0]["role"] if r not in ("takeoff", "land"))
+    # one file holds the sortie's points; parts add each its flight from home and back
+    assert total == air if len(files) == 1 else total > air
 
 
 def test_geojson_and_kml_round_trip_to_the_dem_crs(mission, pit_tif):
