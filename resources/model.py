@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
+import tempfile
 from pathlib import Path
 
 import torch
@@ -33,10 +35,6 @@ class ModelStore(ConfigurableResource):
     def versions(self, family: str = "pointnet-slim") -> list[int]:
         found = (_VERSIONED.fullmatch(p.name) for p in self._root().glob(f"{family}-v*.pt"))
         return sorted(int(m.group(2)) for m in found if m and m.group(1) == family)
-
-    def latest(self, family: str = "pointnet-slim") -> Path | None:
-        v = self.versions(family)
-        return self._root() / f"{family}-v{v[-1]}.pt" if v else None
 
     def newest(self) -> Path | None:
         """The weights published last, of any family (`<family>-v<N>.pt`); where times tie,
@@ -71,16 +69,33 @@ class ModelStore(ConfigurableResource):
 
     def publish(self, bundle: ModelBundle, family: str = "pointnet-slim",
                 curve_png: Path | None = None) -> tuple[str, Path]:
-        """Store a trained model as the next version, named inside the weights too."""
-        name = self.next_name(family)
-        named = ModelBundle(bundle.model, name, bundle.inputs, bundle.metrics)
-        dest = save_bundle(named, self._root() / f"{name}.pt")
+        """Store a trained model as the next version, named inside the weights too. The
+        version is claimed by linking the finished weights to its name, which fails where that
+        name exists: two runs publishing at once took the same name and replaced each other's
+        weights (and metrics), so a survey's recorded model no longer named its weights."""
+        name, dest = self._claim(bundle, family)
         with atomic_path(dest.with_suffix(".json")) as tmp:
             tmp.write_text(json.dumps({"name": name, **bundle.metrics}, indent=2, default=str))
         if curve_png is not None:
             with atomic_path(self._root() / f"{name}-curve.png") as tmp:
                 shutil.copyfile(curve_png, tmp)
         return name, dest
+
+
+    def _claim(self, bundle: ModelBundle, family: str) -> tuple[str, Path]:
+        self._root().mkdir(parents=True, exist_ok=True)
+        for _ in range(1000):
+            name = self.next_name(family)
+            dest = self._root() / f"{name}.pt"
+            with tempfile.TemporaryDirectory(dir=self._root(), prefix=".publish-") as tmp:
+                staged = save_bundle(ModelBundle(bundle.model, name, bundle.inputs,
+                                                 bundle.metrics), Path(tmp) / dest.name)
+                try:
+                    os.link(staged, dest)  # atomic, and never over an existing file
+                except FileExistsError:
+                    continue  # another run published this version first: take the next
+            return name, dest
+        raise RuntimeError(f"{self._root()}: no free version of {family} after 1000 tries")
 
 
 class ComputeDevice(ConfigurableResource):

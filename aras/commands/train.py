@@ -1,6 +1,6 @@
 """`aras train`: train the PointNet labeller, or fine-tune it on a user's labelled cloud.
 
-    aras train --out data/models/pointnet-slim-v1.pt            # the shipped model, seed 0
+    aras train --out retrain/pointnet-slim.pt                   # the shipped model's recipe
     aras train --finetune mine.laz --from data/models/pointnet-slim-v1.pt --out mine.pt
 
 Writes the weights, a metrics JSON beside them (same name, .json) and a training-curve PNG
@@ -40,7 +40,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="weights to fine-tune (default: the shipped model)")
     p.add_argument("--mix-scenes", type=int, default=4,
                    help="generated scenes mixed into fine-tuning so the model keeps what it knew")
-    p.add_argument("--width", choices=["slim", "wide"], default="slim")
+    p.add_argument("--width", choices=["slim", "wide"], default=None,
+                   help="network width (default slim; a fine-tune keeps its model's)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the weights file --out names when it exists already")
     p.add_argument("--epochs", type=int, default=None,
                    help="epochs (default 8; 4 when fine-tuning)")
     p.add_argument("--lr", type=float, default=None, help="learning rate (default 3e-3; 5e-4 "
@@ -65,6 +68,34 @@ def _paths(out: Path) -> tuple[Path, Path]:
     return out.with_suffix(".json"), out.with_name(out.stem + "-curve.png")
 
 
+def _check_outputs(out: Path, overwrite: bool) -> None:
+    """Before any work: weights already there are replaced only with --overwrite, and the
+    metrics JSON and curve beside them only when they are an earlier training's (a cloud's
+    georeference JSON of the same name, `aras ingest`'s, was overwritten, so a cloud without
+    north then read as georeferenced)."""
+    from aras.errors import InputError
+
+    check_output_file(out, (".pt",))
+    for beside in _paths(out):
+        check_output_file(beside)
+    if out.exists() and not overwrite:
+        raise InputError(out, "exists already; give --overwrite to replace it, or another --out")
+    metrics, curve = _paths(out)
+    if metrics.exists() and not _is_training_metrics(metrics):
+        raise InputError(metrics, f"exists and is not the metrics of a training, but the metrics "
+                                  f"of {out.name} would be written there; choose another --out")
+    if curve.exists() and not out.exists():
+        raise InputError(curve, f"exists, but no {out.name} beside it: the training curve would "
+                                "replace it; choose another --out")
+
+
+def _is_training_metrics(path: Path) -> bool:
+    try:
+        return "train_time_s" in json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, TypeError):
+        return False
+
+
 def run(args: argparse.Namespace) -> int:
     from aras.errors import InputError, check_range
     from aras.pointnet.dataset import (
@@ -84,9 +115,7 @@ def run(args: argparse.Namespace) -> int:
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
-    check_output_file(args.out, (".pt",))  # before the training, and what goes beside it
-    for beside in _paths(args.out):
-        check_output_file(beside)
+    _check_outputs(args.out, args.overwrite)
     if not args.finetune and not args.labelled and not args.scenes and (
             args.training_set is None or not args.training_set.exists()):
         raise InputError(None, "nothing to train on: --scenes 0 and no --labelled cloud or "
@@ -115,18 +144,23 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(None, f"--class-map: {exc}") from exc
     device = resolve_device(args.device)
     init = load_bundle(args.from_weights or SHIPPED_WEIGHTS, device) if finetune else None
+    width = args.width or (init.model.config.width if init is not None else "slim")
+    if init is not None and width != init.model.config.width:
+        raise InputError(None, f"--width {width}: a fine-tune keeps the width of the model it "
+                               f"starts from ({init.name} is {init.model.config.width})")
     users = [user_cloud(p, args.label_source, class_map) for p in args.labelled]
     if finetune:
         users.insert(0, user_cloud(args.finetune, args.label_source, class_map))
     if args.training_set is not None and args.training_set.exists() and not finetune:
         ts = load_training_set(args.training_set)
         ts.train.extend(users)
+        ts.meta["user_clouds"] = [*ts.meta.get("user_clouds", []), *(c.name for c in users)]
         log(f"training set from {args.training_set}")
     else:
         ts = build_training_set(train_seeds, val_seeds, users, progress=log)
         if args.training_set is not None and not finetune:
             save_training_set(ts, args.training_set)
-    cfg = TrainConfig(width=args.width,
+    cfg = TrainConfig(width=width,
                       epochs=args.epochs if args.epochs is not None else (4 if finetune else 8),
                       lr=args.lr if args.lr is not None else (5e-4 if finetune else 3e-3),
                       batch_size=args.batch_size,

@@ -11,6 +11,7 @@ named extra dimension, mapped to ARAS classes).
 from __future__ import annotations
 
 import json
+import zipfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -186,6 +187,10 @@ def user_cloud(path: str | Path, label_source: str = "classification",
     codes = np.asarray(codes).astype(np.int64)
     point_cls = np.where((codes >= 0) & (codes < 256), lut[np.clip(codes, 0, 255)], IGNORE)
     if not (point_cls >= 0).any():
+        named = np.isin(codes, [src for src in mapping])
+        if named.any():
+            raise InputError(path, f"every class code of its points maps to ignore (-1) in the "
+                                   f"mapping {mapping}: nothing to learn from")
         raise InputError(path, f"no point has a class code named in the mapping {mapping}")
     if not (point_cls == JOINT).any():
         raise InputError(path, "no point is labelled joint after mapping: nothing to learn joints from")
@@ -261,7 +266,7 @@ def load_training_set(path: str | Path) -> TrainingSet:
         parts = {p: [LabelledCloud(name, data[f"{p}_{i}_xyz"], data[f"{p}_{i}_feats"],
                                    data[f"{p}_{i}_labels"].astype(np.int64))
                      for i, name in enumerate(meta["names"][p])] for p in ("train", "val")}
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(path, f"not a readable ARAS training set: {exc}") from exc
     meta.pop("names")
     return TrainingSet(parts["train"], parts["val"], meta)

@@ -37,14 +37,14 @@ class TileSample:
 
 def cut_tiles(xyz: NDArray, core_m: float, halo_m: float, min_points: int = 0,
               shift: NDArray | None = None) -> list[TileSample]:
-    """Overlapping cubic tiles of `core_m + 2 halo_m`; `shift` moves the grid (training)."""
-    moved = xyz if shift is None else xyz + shift
-    lo = moved.min(axis=0)
+    """Overlapping cubic tiles of `core_m + 2 halo_m`; `shift` (each in [0, core_m)) starts the
+    grid that far before the cloud's minimum, so training sees other cuts of a cloud."""
+    lo = xyz.min(axis=0) - (0 if shift is None else np.asarray(shift, dtype=np.float64))
     out = []
-    for t in make_tiles(moved, core_m, halo_m):
+    for t in make_tiles(xyz, core_m, halo_m, origin=lo):
         if len(t.support) < min_points:
             continue
-        centre = lo + (np.array(t.key) + 0.5) * core_m - (0 if shift is None else shift)
+        centre = lo + (np.array(t.key) + 0.5) * core_m
         out.append(TileSample(t.support, np.isin(t.support, t.core, assume_unique=True), centre))
     return out
 

@@ -19,6 +19,10 @@ from aras.errors import InputError
 
 WEIGHTS_FORMAT = "aras-pointnet"
 WEIGHTS_VERSION = 1
+WIDTHS = {  # the named network shapes: slim for CPUs, wide for GPUs
+    "slim": dict(local_widths=(32, 64), global_widths=(128,), head_widths=(64,)),
+    "wide": dict(local_widths=(64, 64), global_widths=(128, 1024), head_widths=(256, 128)),
+}
 
 
 @dataclass
@@ -34,13 +38,16 @@ class PointNetConfig:
 
     @classmethod
     def variant(cls, name: str, in_features: int, n_classes: int = 5) -> PointNetConfig:
-        shapes = {
-            "slim": dict(local_widths=(32, 64), global_widths=(128,), head_widths=(64,)),
-            "wide": dict(local_widths=(64, 64), global_widths=(128, 1024), head_widths=(256, 128)),
-        }
-        if name not in shapes:
+        if name not in WIDTHS:
             raise ValueError(f"unknown PointNet width '{name}' (slim or wide)")
-        return cls(in_features=in_features, n_classes=n_classes, **shapes[name])
+        return cls(in_features=in_features, n_classes=n_classes, **WIDTHS[name])
+
+    @property
+    def width(self) -> str:
+        """`slim`, `wide`, or `custom` for any other shape."""
+        shape = dict(local_widths=self.local_widths, global_widths=self.global_widths,
+                     head_widths=self.head_widths)
+        return next((name for name, s in WIDTHS.items() if s == shape), "custom")
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

@@ -160,6 +160,34 @@ def _step(model: PointNetSeg, opt: torch.optim.Optimizer, loss_fn: nn.Module, xs
     return loss.item(), int((logits.argmax(1)[ok] == y[ok]).sum()), int(ok.sum())
 
 
+def _refuse_clouds_without_a_tile(ts: TrainingSet, cfg: TrainConfig, core: float,
+                                  halo: float) -> None:
+    """A user's cloud too small for one tile was left out without a word, and the model
+    reported as fitted to it; generated scenes mixed in hid that nothing of it was learnt."""
+    from aras.errors import InputError
+
+    users = set(ts.meta.get("user_clouds", []))
+    for c in ts.train:
+        if c.name not in users:
+            continue
+        tiles = cut_tiles(c.xyz.astype(np.float64), core, halo, cfg.min_tile_points)
+        if not any((c.labels[t.support] >= 0).sum() >= cfg.min_tile_points // 4 for t in tiles):
+            raise InputError(None, f"labelled cloud '{c.name}' gives no training tile: "
+                                   f"{len(c)} analysis voxels, and a "
+                                   f"{core + 2 * halo:g} m tile must hold "
+                                   f"{cfg.min_tile_points} (a larger or denser cloud is "
+                                   "needed); nothing was written")
+
+
+def _config_record(cfg: TrainConfig, model: PointNetSeg) -> dict:
+    """The training settings as the metrics JSON records them: the width of the network
+    trained (a fine-tune keeps its model's, whatever was asked), and no name, which the
+    weights and the model store hold."""
+    record = {k: v for k, v in cfg.to_dict().items() if k != "name"}
+    record["width"] = model.config.width
+    return record
+
+
 def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = "cpu",
                 init: ModelBundle | None = None,
                 log: Callable[[str], None] | None = None) -> tuple[ModelBundle, History]:
@@ -176,6 +204,7 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
     else:
         model = PointNetSeg(PointNetConfig.variant(cfg.width, N_INPUTS, N_CLASSES))
     model.to(device)
+    _refuse_clouds_without_a_tile(ts, cfg, core, halo)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.StepLR(opt, max(cfg.lr_decay_epochs, 1), cfg.lr_decay_rate)
     loss_fn = nn.CrossEntropyLoss(ignore_index=IGNORE)
@@ -221,7 +250,7 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
     model.eval()
     metrics = {"train_time_s": round(elapsed, 1), "epochs_run": len(history.epochs),
                "parameters": n_parameters(model), "device": str(device), "threads": cfg.threads,
-               "config": cfg.to_dict(), "training_set": ts.summary(),
+               "config": _config_record(cfg, model), "training_set": ts.summary(),
                "val": evaluate(model, ts.val, inputs, device), "history": history.epochs}
     if init is not None:
         metrics["finetuned_from"] = init.name

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from dagster import AssetExecutionContext, Config, MetadataValue, asset
 
+from aras.errors import InputError
 from aras.pointnet.dataset import (
     TrainingSet,
     build_training_set,
@@ -48,7 +49,8 @@ class TrainModelConfig(Config):
 
 class FinetuneConfig(Config):
     cloud: str
-    from_model: str = ""  # a model-store name (e.g. pointnet-slim-v1); empty: the latest
+    from_model: str = ""  # a model-store name (e.g. pointnet-slim-v1); empty: the newest of any
+    # family (slim, wide or a fine-tune), as the extraction resource's "latest"
     label_source: str = "classification"
     class_map: str = ""
     epochs: int = 4
@@ -85,7 +87,7 @@ def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> T
     return ts
 
 
-@asset(group_name="training", code_version="1")
+@asset(group_name="training", code_version="2")
 def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, training_set: TrainingSet,
                    model_store: ModelStore, compute_device: ComputeDevice) -> dict:
     """Train from scratch and publish the next `pointnet-<width>-vN` in the model store."""
@@ -102,14 +104,15 @@ def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, tra
     return {"name": name, "path": str(path), "val": bundle.metrics.get("val", {})}
 
 
-@asset(group_name="training", code_version="2")
+@asset(group_name="training", code_version="3")
 def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, model_store: ModelStore,
                        compute_device: ComputeDevice) -> dict:
     """Fine-tune a stored model on a user's labelled cloud; publish `<family>-ft-vN`."""
     device = compute_device.torch_device()
-    src = model_store.path(config.from_model) if config.from_model else model_store.latest()
+    src = model_store.path(config.from_model) if config.from_model else model_store.newest()
     if src is None:
-        raise FileNotFoundError(f"no model in the model store {model_store.root} to fine-tune")
+        raise InputError(model_store.root, "no model in the model store to fine-tune (name one "
+                                           "with from_model, or publish one first)")
     init = load_bundle(src, device)
     cloud = user_cloud(config.cloud, config.label_source, parse_class_map(config.class_map or None))
     before = evaluate(init.model, [cloud], init.inputs, device)

@@ -32,7 +32,7 @@ def test_store_publishes_new_versions_named_inside(tiny_trained, tmp_path):
     n1, p1 = store.publish(bundle)
     n2, p2 = store.publish(bundle)
     assert (n1, n2) == ("pointnet-slim-v1", "pointnet-slim-v2")
-    assert store.latest() == p2
+    assert store.newest() == p2 and store.weights("latest") == p2
     assert load_bundle(p1).name == "pointnet-slim-v1"
     assert p1.with_suffix(".json").exists()
 

@@ -58,3 +58,20 @@ def test_voxel_labels_are_the_same_whichever_way_tiles_fall(tiny_trained):
     a = labeller(grid.centres, feats).cls
     b = labeller(grid.centres + 1.37, feats).cls
     assert np.mean(a == b) > 0.9
+
+
+def test_each_epoch_cuts_the_training_clouds_elsewhere(tiny_set):
+    """The grid's shift was added to the points and then taken off again (the grid started at
+    the shifted cloud's own minimum): every epoch cut the very same tiles."""
+    from aras.pointnet.infer import cut_tiles
+
+    xyz = tiny_set.train[0].xyz.astype(np.float64)
+    plain = cut_tiles(xyz, 3.0, 1.0)
+    moved = cut_tiles(xyz, 3.0, 1.0, shift=np.array([0.7, 1.9, 2.3]))
+    assert {tuple(t.centre.round(3)) for t in plain}.isdisjoint(
+        {tuple(t.centre.round(3)) for t in moved})
+    for tiles in (plain, moved):  # still every voxel in one core, within its tile's box
+        in_core = np.concatenate([t.support[t.in_core] for t in tiles])
+        assert np.array_equal(np.sort(in_core), np.arange(len(xyz)))
+        for t in tiles:
+            assert np.abs(xyz[t.support[t.in_core]] - t.centre).max() <= 1.5 + 1e-9

@@ -56,6 +56,21 @@ def test_missing_extra_dimension_names_the_file(labelled_las):
         user_cloud(path, "labels")
 
 
+def test_a_map_sending_every_code_to_ignore_says_so(labelled_las):
+    path, _ = labelled_las  # codes 1, 20, 5, 8, 2: each named, each ignored
+    with pytest.raises(InputError, match="every class code of its points maps to ignore"):
+        user_cloud(path, "classification", {1: -1, 20: -1, 5: -1, 8: -1, 2: -1})
+
+
+def test_a_truncated_training_set_is_one_error_naming_it(tmp_path, capsys):
+    """A cut-off .npz ended in a 27-line BadZipFile traceback."""
+    saved = tmp_path / "ts.npz"
+    saved.write_bytes(b"PK\x03\x04 cut off")
+    rc = main(["train", "--training-set", str(saved), "--out", str(tmp_path / "m.pt")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "ts.npz: not a readable ARAS training set" in err and "Traceback" not in err
+
+
 def test_bad_class_map_is_refused():
     with pytest.raises(ValueError, match="not ARAS classes"):
         parse_class_map('{"2": 9}')
@@ -157,3 +172,44 @@ def test_no_training_seed_draws_a_held_out_scene():
     held_out = set(range(1000, 10_000)) | set(validation_seeds(999))
     for seed in range(0, 50):
         assert not held_out & set(training_seeds(seed, 999)), seed
+
+
+def test_train_keeps_a_json_it_did_not_write_and_weights_already_there(tmp_path, capsys):
+    """`--out site/cloud.pt` overwrote site/cloud.json, the cloud's georeference from `aras
+    ingest` (georeferenced false became the metrics' keys), and replaced existing weights."""
+    beside = tmp_path / "cloud.json"
+    beside.write_text('{"georeferenced": false}')
+    rc = main(["train", "--out", str(tmp_path / "cloud.pt"), "--scenes", "1", "--epochs", "1"])
+    assert rc == 2 and "cloud.json: exists and is not the metrics of a training" in \
+        capsys.readouterr().err
+    assert json.loads(beside.read_text()) == {"georeferenced": False}
+    weights = tmp_path / "model.pt"
+    weights.write_bytes(b"mine")
+    rc = main(["train", "--out", str(weights), "--scenes", "1", "--epochs", "1"])
+    assert rc == 2 and "give --overwrite" in capsys.readouterr().err
+    assert weights.read_bytes() == b"mine"
+
+
+def test_a_finetune_keeps_its_models_width_and_refuses_a_cloud_too_small(labelled_las,
+                                                                          tiny_trained,
+                                                                          tmp_path, capsys):
+    """--width wide on a slim fine-tune was written into its metrics; and a cloud too small
+    for one tile was left out without a word while mixed scenes trained the model."""
+    from aras.pointnet.model import save_bundle
+
+    path, scene = labelled_las
+    base = save_bundle(tiny_trained[0], tmp_path / "base.pt")
+    args = ["train", "--from", str(base), "--label-source", "rockclass", "--val-scenes", "0",
+            "--epochs", "1"]
+    rc = main([*args, "--finetune", str(path), "--width", "wide", "--mix-scenes", "0",
+               "--out", str(tmp_path / "w.pt")])
+    assert rc == 2 and "a fine-tune keeps the width" in capsys.readouterr().err
+    centre = scene.xyz[np.argmin(np.linalg.norm(scene.xyz - scene.xyz.mean(axis=0), axis=1))]
+    corner = np.all(np.abs(scene.xyz - centre) < 1.0, axis=1)  # a 2 m patch of the face
+    small = tmp_path / "small.laz"
+    write_las(small, scene.xyz[corner], extra={"rockclass": scene.cls[corner].astype(np.uint8)})
+    rc = main([*args, "--finetune", str(small), "--mix-scenes", "1", "--out",
+               str(tmp_path / "s.pt")])
+    assert rc == 2 and "labelled cloud 'small' gives no training tile" in \
+        capsys.readouterr().err
+    assert not (tmp_path / "s.pt").exists()
