@@ -1,5 +1,7 @@
 # Dagster instance for one machine. DAGSTER_HOME is the repository root (the scripts set it);
-# paths are relative to it. Everything stays under data/ (gitignored).
+# paths are relative to it: `aras survey` takes them so wherever it runs
+# (pipelines/instance.py), while Dagster itself takes them from the working directory, so run
+# `dagster dev` from the repository root. Everything stays under data/ (gitignored).
 #
 # Shared deployment (several users, or runs on a cluster):
 # - storage: replace the `storage` block with Postgres (pip install dagster-postgres==<the

@@ -124,6 +124,9 @@ def write_exports(out: Path, char: Characterisation, cloud: PointCloud, point_cl
     if has_north(joints):
         files["dips_planes.csv"] = write_dips_csv(out / "dips_planes.csv", joints, planes)
         files["dips_sets.csv"] = write_dips_sets_csv(out / "dips_sets.csv", sets)
+    else:  # an earlier run's, from when the cloud had north, would still hold dip directions
+        for name in ("dips_planes.csv", "dips_sets.csv"):
+            (out / name).unlink(missing_ok=True)
     files[EXPORT_CLOUD] = write_cloudcompare_las(out / EXPORT_CLOUD, cloud.xyz, point_class,
                                                  point_joint, point_set, joints, cloud.rgb,
                                                  cloud.crs_wkt, like=cloud.source)

@@ -118,10 +118,22 @@ def label_voxels(labeller: Labeller, xyz: NDArray[np.float64], features: Feature
     return mark_green_vegetation(labeller(xyz, features), features, xyz, voxel_m)
 
 
+LABELLERS = ("auto", "geometric", "pointnet")
+
+
+def check_labeller_name(name: str | None) -> None:
+    """A mistyped name ("Geometric", "none") silently meant PointNet."""
+    if name is not None and name not in LABELLERS:
+        from aras.errors import ParameterError
+
+        raise ParameterError(f"labeller '{name}' is none of {', '.join(LABELLERS)}")
+
+
 def make_labeller(name: str | None = None, weights=None,  # noqa: ANN001 - a path
                   device: str = "cpu") -> Labeller:
     """`geometric`, `pointnet`, or None / `auto`: PointNet when its weights are available,
     on `device` (cpu, cuda or auto: `aras.pointnet.device.resolve_device`)."""
+    check_labeller_name(name)
     if name == "geometric":
         if weights is not None:
             from aras.errors import ParameterError

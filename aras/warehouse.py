@@ -73,6 +73,13 @@ def read_table(root: str | Path, table: str, survey: str | None = None) -> pd.Da
     # survey ids as written: "001" stays text, not 1, and nothing is URL-decoded
     hive = ds.HivePartitioning(pa.schema([(PARTITION_KEY, pa.string())]),
                                segment_encoding="none")
-    dataset = ds.dataset(path, format="parquet", partitioning=hive if survey is None else None,
-                         exclude_invalid_files=True)
+    part = hive if survey is None else None
+    dataset = ds.dataset(path, format="parquet", partitioning=part, exclude_invalid_files=True)
+    # one schema for every survey's file: a dataset takes its first file's, and a survey
+    # without north carries a column (`georeferenced`) that the others do not
+    schemas = [f.physical_schema for f in dataset.get_fragments()]
+    if len({s.remove_metadata() for s in schemas}) > 1:
+        unified = pa.unify_schemas([dataset.schema, *schemas], promote_options="permissive")
+        dataset = ds.dataset(path, format="parquet", partitioning=part, schema=unified,
+                             exclude_invalid_files=True)
     return dataset.to_table().to_pandas()

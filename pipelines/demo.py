@@ -20,10 +20,9 @@ SAMPLE = REPO / "data" / "samples" / "demo" / "cloud.laz"
 def main(survey: str = "demo") -> int:
     os.environ.setdefault("DAGSTER_HOME", str(REPO))
     os.chdir(REPO)
-    from dagster import DagsterInstance
-
     from aras.outputs import format_set_table
     from pipelines.definitions import QUIET_CONSOLE, defs
+    from pipelines.instance import local_instance
     from pipelines.partitions import survey_partitions
 
     resources = defs.resources
@@ -31,7 +30,7 @@ def main(survey: str = "demo") -> int:
     survey_dir.mkdir(parents=True, exist_ok=True)
     if not (survey_dir / SAMPLE.name).exists():
         shutil.copy2(SAMPLE, survey_dir / SAMPLE.name)
-    instance = DagsterInstance.get()
+    instance = local_instance()
     instance.add_dynamic_partitions(survey_partitions.name, [survey])
     job = defs.resolve_job_def("survey_job")
     result = job.execute_in_process(partition_key=survey, instance=instance,

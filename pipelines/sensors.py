@@ -157,9 +157,12 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
     sites = set(context.instance.get_dynamic_partitions(site_partitions.name))
 
     def already_run(survey: str, fingerprint: str) -> bool:
-        return bool(context.instance.get_run_records(RunsFilter(
-            job_name=survey_job.name, tags={PARTITION_TAG: survey, INPUTS_TAG: fingerprint},
-            statuses=[DagsterRunStatus.SUCCESS, *IN_FLIGHT]), limit=1))
+        """Whether the survey's latest run (done or under way) was of these inputs: any older
+        run is not enough, or a cloud put back as it was before would never run again."""
+        latest = context.instance.get_run_records(RunsFilter(
+            job_name=survey_job.name, tags={PARTITION_TAG: survey},
+            statuses=[DagsterRunStatus.SUCCESS, *IN_FLIGHT]), limit=1)
+        return bool(latest) and latest[0].dagster_run.tags.get(INPUTS_TAG) == fingerprint
 
     return scan(survey_root, cursor, known, sites, already_run=already_run)
 

@@ -35,6 +35,10 @@ class SurveyRoot(ConfigurableResource):
             raise InputError(folder, f"'{survey}': a survey id cannot hold '%' (pandas, DuckDB "
                                      "and Spark would read 'site%20A' back as 'site A'); "
                                      "rename the folder")
+        if "=" in survey:  # survey=a=b: DuckDB refuses the whole warehouse, every survey's
+            raise InputError(folder, f"'{survey}': a survey id cannot hold '=' (the warehouse's "
+                                     "partition folders are survey=<id>, and DuckDB then reads "
+                                     "no survey at all); rename the folder")
         if len(survey.encode()) > MAX_SURVEY_ID_BYTES:
             raise InputError(folder, f"survey id of {len(survey.encode())} bytes; at most "
                                      f"{MAX_SURVEY_ID_BYTES} (the warehouse's partition folders "
@@ -47,7 +51,8 @@ class SurveyRoot(ConfigurableResource):
             if base.exists() else []
 
     def cloud_path(self, survey: str) -> Path:
-        """The survey's cloud file, or its `images/` folder when it holds photos only."""
+        """The survey's cloud file, or its `images/` folder when it holds photos and no LAS/LAZ,
+        E57, PLY or PCD (text files beside photos are taken for notes and logs, not clouds)."""
         folder = self.survey_dir(survey)
         if not folder.is_dir():
             raise InputError(folder, "is a file, not a survey folder" if folder.exists()
@@ -56,14 +61,16 @@ class SurveyRoot(ConfigurableResource):
                   if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
                   and not p.name.startswith(".") and not _sidecar(p)]
         structured = [p for p in clouds if p.suffix.lower() in STRUCTURED_CLOUDS]
-        clouds = structured or clouds  # a .txt beside a .laz is a note, not the survey
+        photos = (folder / "images").is_dir()
+        # a .txt beside a .laz is a note, not the survey; beside photos, a note or a flight log
+        clouds = structured or ([] if photos else clouds)
         if len(clouds) > 1:
             raise InputError(folder, f"holds {len(clouds)} point clouds ("
                                      f"{', '.join(p.name for p in clouds)}); a survey folder "
                                      "holds one: move the others out")
         if clouds:
             return clouds[0]
-        if (folder / "images").is_dir():
+        if photos:
             return folder / "images"
         raise InputError(folder, "holds no point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT, PTS) and no "
                                  "images/ folder")

@@ -16,6 +16,17 @@ def test_survey_ids_read_back_as_written(tmp_path):
     assert sorted(read_table(tmp_path, "sets")["survey"].unique()) == ["001", "002"]
 
 
+def test_every_surveys_columns_read_back_across_surveys(tmp_path):
+    """A survey without north carries `georeferenced`; read across surveys, the column of the
+    first survey's file was all there was, and it was gone."""
+    write_partition(tmp_path, "sets", "a", pd.DataFrame({"set_id": [0], "dip_deg": [60.0]}))
+    write_partition(tmp_path, "sets", "b", pd.DataFrame({"set_id": [0], "dip_deg": [61.0],
+                                                         "georeferenced": [False]}))
+    both = read_table(tmp_path, "sets").set_index("survey")
+    assert both.loc["b", "georeferenced"] == False  # noqa: E712 - a nullable column
+    assert pd.isna(both.loc["a", "georeferenced"])
+
+
 def test_a_failed_swap_leaves_the_old_partition_in_place(tmp_path, monkeypatch):
     """Where the folders cannot be exchanged in one step, two renames: a failure between them
     left no partition at all (the old one under a hidden name, which no reader lists)."""

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -28,7 +27,6 @@ from aras.errors import InputError
 HELP = "register survey partitions and backfill them (Dagster)"
 BACKFILL_TAG = "aras/backfill"
 PARTITION_TAG = "dagster/partition"
-REPO = Path(__file__).resolve().parents[2]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,16 +44,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     which.add_argument("--all", action="store_true",
                        help="every survey folder in the survey root (registered as needed)")
     which.add_argument("ids", nargs="*", default=[], help="survey ids", metavar="ID")
-    b.add_argument("--name", default="", help="backfill name (default: from the survey ids, so "
-                                              "the same command continues the same backfill)")
+    b.add_argument("--name", default="", help="backfill name (default: 'cli-all' with --all, else "
+                                              "from the survey ids, so the same command continues "
+                                              "the same backfill; a survey whose inputs changed "
+                                              "runs again; a new name re-runs every survey)")
     b.set_defaults(func=run_backfill_command)
 
 
 def _instance():  # noqa: ANN202 - a DagsterInstance, imported late to keep `aras --help` fast
-    os.environ.setdefault("DAGSTER_HOME", str(REPO))
-    from dagster import DagsterInstance
+    from pipelines.instance import local_instance
 
-    return DagsterInstance.get()
+    return local_instance()
 
 
 def _definitions():  # noqa: ANN202 - the code location's Definitions
@@ -110,14 +109,14 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
         instance.report_run_canceled(run, message=f"interrupted; backfill {name} continued")
     status: dict[str, str] = {}
     for k, survey in enumerate(surveys, 1):
+        tags = {BACKFILL_TAG: name, **(tags_for(survey) if tags_for else {})}
+        # done: a run of these very inputs (the tags carry their fingerprint) succeeded in it
         done = instance.get_runs(filters=RunsFilter(
-            tags={BACKFILL_TAG: name, PARTITION_TAG: survey}, statuses=[DagsterRunStatus.SUCCESS]),
-            limit=1)
+            tags={**tags, PARTITION_TAG: survey}, statuses=[DagsterRunStatus.SUCCESS]), limit=1)
         if done:
             status[survey] = "done"
             echo(f"[{k}/{len(surveys)}] {survey}: already done in backfill {name}")
             continue
-        tags = {BACKFILL_TAG: name, **(tags_for(survey) if tags_for else {})}
         result = job.execute_in_process(partition_key=survey, instance=instance, tags=tags,
                                         raise_on_error=False, run_config=run_config)
         if _interrupted(result):
@@ -174,8 +173,8 @@ CHECK_SUFFIXES = ("_points_present", "_joint_fraction_plausible", "_sets_backed_
 
 def run_register(args: argparse.Namespace) -> int:
     survey_root = _survey_root()
-    folder = args.folder.resolve()
-    if folder.parent != Path(survey_root.root).resolve():
+    folder = args.folder.absolute()  # a survey linked in from elsewhere is in the root too
+    if folder.parent.resolve() != Path(survey_root.root).resolve():
         raise InputError(folder, f"is not in the survey root {survey_root.root} that the code "
                                  "location reads (set ARAS_SURVEY_ROOT)")
     new, site = register_survey(_instance(), survey_root, folder.name)
@@ -204,7 +203,7 @@ def run_backfill_command(args: argparse.Namespace) -> int:
         return 1
     for survey in surveys:
         register_survey(instance, survey_root, survey)
-    name = args.name or default_name(surveys)
+    name = args.name or ("cli-all" if args.all else default_name(surveys))
     print(f"backfill {name}: {len(surveys)} surveys")
 
     def tags_for(survey: str) -> dict[str, str]:

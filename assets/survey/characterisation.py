@@ -64,7 +64,7 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
     return rough
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="2")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
 def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                joint_sets: JointSets, joint_persistence: Persistence, warehouse: Warehouse,
                characterisation: CharacterisationSettings) -> dict:
@@ -115,7 +115,7 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
     return summary
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="2")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
 def survey_exports(context: AssetExecutionContext, survey_cloud: PointCloud,
                    joint_planes: JointPlanes, joint_sets: JointSets, joint_persistence: Persistence,
                    joint_roughness: Roughness, block_size: dict, isrm_summary: IsrmSummary,

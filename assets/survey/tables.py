@@ -52,7 +52,7 @@ def spacing(context: AssetExecutionContext, joint_sets: JointSets, point_labels:
     return _write(context, warehouse, "spacing", joint_sets, point_labels)
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
 def survey_files(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                  joint_sets: JointSets, warehouse: Warehouse) -> MaterializeResult:
     """labelled.laz (class, joint_id, set_id per input point) and stereonet.png."""

@@ -219,9 +219,19 @@ def test_a_cloud_without_north_gets_no_dips_files(characterised, tmp_path):
     assert result.joints["dip_direction_deg"].isna().all()
     (tmp_path / "out").mkdir()  # an earlier, georeferenced run's Dips table must not stay
     (tmp_path / "out" / "dips_planes.csv").write_text("Dip,Dip Direction\n70,120\n")
-    files = write_characterisation(characterise(result, cloud), result, cloud, tmp_path / "out",
-                                   duckdb=False)
+    char = characterise(result, cloud)
+    files = write_characterisation(char, result, cloud, tmp_path / "out", duckdb=False)
     assert "dips_planes.csv" not in files and not (tmp_path / "out" / "dips_planes.csv").exists()
+    # the survey_exports asset writes into the warehouse's files folder itself: an earlier
+    # run's Dips files stayed there, dip directions and all
+    from aras.characterise import write_exports
+
+    (tmp_path / "files").mkdir()
+    for name in ("dips_planes.csv", "dips_sets.csv"):
+        (tmp_path / "files" / name).write_text("Dip,Dip Direction\n70,120\n")
+    write_exports(tmp_path / "files", char, cloud, result.point_class, result.point_joint_id,
+                  result.point_set_id, result.joints, result.sets)
+    assert not list((tmp_path / "files").glob("dips_*.csv"))
     # no azimuth anywhere: persistence (and the GeoPackage's fields) and the scanline too
     for name, column in (("persistence", "dip_direction_deg"), ("isrm_sets", "dip_direction_deg"),
                          ("spacing_terzaghi", "scan_azimuth_deg"), ("isrm_survey", "scan_azimuth_deg")):

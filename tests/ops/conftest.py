@@ -3,11 +3,13 @@
 `siteX__2026-01-05` and `siteX__2026-02-09` are the small generated slope; `bad` is a single
 smooth wall of 4,000 points, which the pipeline processes but which fails its checks. The
 backfill is interrupted once (the second survey's cloud is truncated on the first pass) and
-continued, as an operator would after fixing an upload.
+continued, as an operator would after fixing an upload; then the first survey's cloud is
+uploaded again and the same backfill run once more.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +31,7 @@ class Processed:
     first_pass: dict[str, str]
     second_pass: dict[str, str]
     first_log: list[str]
+    third_pass: dict[str, str]
 
 
 @pytest.fixture(scope="session")
@@ -57,6 +60,9 @@ def processed(tmp_path_factory, small_scene_dir) -> Processed:
     first = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=first_log.append)
     (root / B / "cloud.laz").write_bytes(good)  # the upload fixed
     second = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=lambda _: None)
+    again = (root / A / "cloud.laz").stat().st_mtime - 60  # A's cloud uploaded again: same
+    os.utime(root / A / "cloud.laz", (again, again))  # bytes, another mtime (not the future)
+    third = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=lambda _: None)
     for survey in (A, B, BAD):  # uploads complete: the nightly schedule may look at them
         (root / survey / MARKER).touch()
-    return Processed(root, wh, instance, defs, first, second, first_log)
+    return Processed(root, wh, instance, defs, first, second, first_log, third)

@@ -19,8 +19,16 @@ def _runs(processed, survey: str) -> list:
 def test_interrupted_backfill_continues_where_it_stopped(processed):
     assert processed.first_pass == {A: "ok", BAD: "ok", B: "failed"}
     assert processed.second_pass == {A: "done", BAD: "done", B: "ok"}
-    assert [r.status for r in _runs(processed, A)] == [DagsterRunStatus.SUCCESS]  # not re-run
+    # not re-run by the second pass (the third, after A's cloud was uploaded again, runs it)
+    assert _runs(processed, A)[-1].status == DagsterRunStatus.SUCCESS
     assert sorted(r.status.value for r in _runs(processed, B)) == ["FAILURE", "SUCCESS"]
+
+
+def test_a_survey_whose_inputs_changed_runs_again_in_the_same_backfill(processed):
+    """"Done" went by survey id alone: a re-uploaded cloud was "already done" and the
+    warehouse kept the old cloud's tables."""
+    assert processed.third_pass == {A: "ok", BAD: "done", B: "done"}
+    assert [r.status for r in _runs(processed, A)] == [DagsterRunStatus.SUCCESS] * 2
 
 
 def test_a_failed_survey_says_why_in_one_line(processed):

@@ -76,3 +76,61 @@ def test_a_survey_command_error_is_one_line(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         f"aras survey: error: {tmp_path / 'surveys' / 'nope'}: survey folder not found"]
+
+
+def test_an_id_with_an_equals_sign_is_refused(tmp_path, monkeypatch, capsys):
+    """survey=a=b made DuckDB refuse the whole warehouse (every survey's characterisation
+    failed at its views)."""
+    (tmp_path / "home").mkdir()
+    root = tmp_path / "surveys"
+    (root / "a=b").mkdir(parents=True)
+    monkeypatch.setenv("DAGSTER_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(root))
+    assert main(["survey", "register", str(root / "a=b")]) == 2
+    assert "cannot hold '='" in capsys.readouterr().err
+
+
+def test_a_note_beside_photos_is_not_the_cloud(tmp_path):
+    from resources.survey import SurveyRoot
+
+    folder = tmp_path / "s1"
+    (folder / "images").mkdir(parents=True)
+    (folder / "notes.txt").write_text("flown in wind, second battery swapped\n")
+    (folder / "flight_log.csv").write_text("t,lat,lon,alt\n0,38.1,-115.7,1300\n")
+    assert SurveyRoot(root=str(tmp_path)).cloud_path("s1") == folder / "images"
+
+
+def test_register_takes_a_survey_linked_into_the_root(tmp_path, monkeypatch, small_scene_dir,
+                                                      capsys):
+    """The sensor and backfill took a symlinked survey; register resolved the link and said
+    it was not in the survey root."""
+    home, root, elsewhere = tmp_path / "home", tmp_path / "surveys", tmp_path / "upload_7"
+    home.mkdir(), root.mkdir(), elsewhere.mkdir()
+    shutil.copy(small_scene_dir / "cloud.laz", elsewhere / "cloud.laz")
+    (root / "pit__2026-05-01").symlink_to(elsewhere)
+    monkeypatch.setenv("DAGSTER_HOME", str(home))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(root))
+    assert main(["survey", "register", str(root / "pit__2026-05-01")]) == 0
+    with DagsterInstance.from_config(str(home)) as instance:
+        assert instance.get_dynamic_partitions("survey") == ["pit__2026-05-01"]
+
+
+def test_the_instance_is_the_same_from_any_working_folder(tmp_path, monkeypatch):
+    """dagster.yaml's relative base_dirs were taken from the working folder: `aras survey
+    register` run elsewhere made an instance there that `dagster dev` never showed."""
+    from pathlib import Path
+
+    from pipelines.instance import local_instance
+
+    repo = Path(__file__).resolve().parents[2]
+    home = tmp_path / "home"
+    home.mkdir()
+    shutil.copy(repo / "dagster.yaml", home / "dagster.yaml")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.setenv("DAGSTER_HOME", str(home))
+    monkeypatch.chdir(elsewhere)
+    with local_instance() as instance:
+        instance.add_dynamic_partitions("survey", ["s1"])
+    assert list(elsewhere.iterdir()) == []
+    assert (home / "data" / "dagster_home" / "storage").is_dir()

@@ -97,3 +97,30 @@ def test_a_survey_a_backfill_already_processed_is_not_run_again(root, small_scen
     result = _tick(instance, root)
     assert isinstance(result, SensorResult) and not result.run_requests
     assert json.loads(result.cursor) == {"s1": fp}  # learnt: no query for it next tick
+
+
+def test_a_cloud_put_back_as_it_was_runs_again(root, small_scene_dir, tmp_path):
+    """Any successful run of a fingerprint counted: after A, then B, a restored A (mv keeps
+    its mtime) was never run, and the warehouse kept B's tables while the folder held A."""
+    from dagster import DagsterRunStatus
+    from dagster._core.storage.dagster_run import DagsterRun
+
+    from pipelines.sensors import INPUTS_TAG, survey_state
+
+    instance = DagsterInstance.ephemeral()
+    survey_root = SurveyRoot(root=str(root))
+    folder = _upload(root, "s1", small_scene_dir / "cloud.laz", marker=False, age_s=3600)
+    fp_a = survey_state(survey_root, "s1", quiet_s=0).fingerprint
+    kept = tmp_path / "a.laz"
+    shutil.copy2(folder / "cloud.laz", kept)
+    with (folder / "cloud.laz").open("ab") as f:  # inputs B
+        f.write(b"\0")
+    fp_b = survey_state(survey_root, "s1", quiet_s=0).fingerprint
+    for fp in (fp_a, fp_b):
+        instance.add_run(DagsterRun(job_name="survey_job", status=DagsterRunStatus.SUCCESS,
+                                    tags={"dagster/partition": "s1", INPUTS_TAG: fp}))
+    os.replace(kept, folder / "cloud.laz")  # A back, with A's size and mtime
+    assert survey_state(survey_root, "s1", quiet_s=0).fingerprint == fp_a
+    result = _tick(instance, root, cursor=json.dumps({"s1": fp_b}))
+    assert isinstance(result, SensorResult) and len(result.run_requests) == 1
+    assert result.run_requests[0].tags[INPUTS_TAG] == fp_a

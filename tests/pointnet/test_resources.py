@@ -87,3 +87,16 @@ def test_surveys_label_with_the_model_the_extraction_resource_names(tiny_trained
                         store).name.startswith("geometric")
     store.publish(bundle, "pointnet-slim-ft")  # a fine-tune published after: it is the latest
     assert labeller_for(ExtractionSettings(model="latest"), store).name == "pointnet-slim-ft-v1"
+
+
+@pytest.mark.parametrize("name", ["Geometric", "rule-based", "none"])
+def test_a_mistyped_labeller_is_refused_not_taken_for_pointnet(name):
+    """`labeller: Geometric` in the Dagster settings labelled with PointNet without a word."""
+    from aras.errors import ParameterError
+    from aras.labelling import make_labeller
+    from resources.settings import ExtractionSettings
+
+    with pytest.raises(ParameterError, match=f"labeller '{name}' is none of"):
+        ExtractionSettings(labeller=name).params()
+    with pytest.raises(ParameterError, match=f"labeller '{name}' is none of"):
+        make_labeller(name)
