@@ -44,7 +44,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("aras: interrupted; no partial output was kept", file=sys.stderr)
+        _exit_now_if_colmap_was_interrupted(130)
         return 130
+
+
+def _exit_now_if_colmap_was_interrupted(code: int) -> None:
+    """After a pycolmap step was interrupted, COLMAP's own threads are left behind, and
+    finalising the interpreter under them aborts the process (SIGABRT, a C++ stack on the
+    terminal, exit -6): end it at once. The outputs were cleaned up as the interrupt unwound
+    (or are, by a process of their own, where COLMAP was still writing them)."""
+    sfm = sys.modules.get("aras.photogrammetry.sfm")
+    if sfm is not None and sfm.NATIVE_WORK_LEFT:
+        import os
+
+        sys.stdout.flush(), sys.stderr.flush()
+        os._exit(code)
 
 
 if __name__ == "__main__":

@@ -76,6 +76,16 @@ class SurveyRoot(ConfigurableResource):
                                  "images/ folder")
 
 
+def gcp_file(folder: Path) -> Path | None:
+    """A photo survey's ground control points: its `gcp*.csv`, if it holds one."""
+    found = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() == ".csv"
+                   and p.stem.lower().startswith("gcp") and not p.name.startswith("."))
+    if len(found) > 1:
+        raise InputError(folder, f"holds {len(found)} GCP files ({', '.join(p.name for p in found)});"
+                                 " a survey folder holds one")
+    return found[0] if found else None
+
+
 def _sidecar(path: Path) -> bool:
     """Text files a survey folder holds beside its cloud: its site name, its GCPs."""
     from aras.compare import SITE_FILE

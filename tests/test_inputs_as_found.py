@@ -148,3 +148,19 @@ def test_a_refusal_raised_in_a_worker_process_arrives_whole(tmp_path):
         with pytest.raises(InputError, match="cloud.laz: 2 points have NaN") as caught:
             pool.submit(_refuse, str(tmp_path / "cloud.laz")).result()
     assert caught.value.path == tmp_path / "cloud.laz"
+
+
+def test_gcps_given_with_a_cloud_are_refused_not_ignored(tmp_path, small_scene_dir):
+    gcp = tmp_path / "gcp.csv"
+    gcp.write_text("name,easting,northing,elevation\nG1,1,2,3\n")
+    proc = _aras("extract", small_scene_dir / "cloud.laz", "--gcp", gcp, "--out", tmp_path / "o")
+    assert proc.returncode == 2 and "--gcp is for a folder of photos" in proc.stderr, proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_failed_photo_extraction_leaves_no_folder_it_made(tmp_path):
+    """`--out newA/newB/out` left newA/newB behind when the photos could not be used."""
+    (tmp_path / "photos").mkdir()
+    proc = _aras("extract", tmp_path / "photos", "--out", tmp_path / "newA" / "newB" / "out")
+    assert proc.returncode == 2 and "photos" in proc.stderr, proc.stderr
+    assert not (tmp_path / "newA").exists()

@@ -84,3 +84,29 @@ def test_a_survey_folders_notes_are_not_its_cloud(tmp_path, small_scene_dir):
     shutil.copy(small_scene_dir / "cloud.laz", folder / "survey_old.laz")
     with pytest.raises(InputError, match="holds 2 point clouds .survey.laz, survey_old.laz."):
         root.cloud_path(folder.name)
+
+
+def test_a_photo_surveys_gcp_file_refines_its_georeference(tmp_path, small_scene_dir,
+                                                           monkeypatch):
+    """gcp*.csv was set aside as the survey's GCPs, and then never given to the photo
+    reconstruction: the survey was georeferenced by GPS alone."""
+    import aras.photogrammetry.ingest as ingest
+    from assets.survey.ingest import survey_cloud
+
+    folder = tmp_path / "surveys" / "pit__2026-07-01"
+    (folder / "images").mkdir(parents=True)
+    (folder / "GCP_pit.csv").write_text("name,easting,northing,elevation\n")
+    given = {}
+
+    def fake_ingest(images, out, *, gcp=None, **_):
+        given["gcp"] = gcp
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(small_scene_dir / "cloud.laz", out)
+        return {}
+
+    monkeypatch.setattr(ingest, "ingest_images", fake_ingest)
+    instance = DagsterInstance.ephemeral()
+    instance.add_dynamic_partitions(survey_partitions.name, ["pit__2026-07-01"])
+    result = materialize([survey_cloud], partition_key="pit__2026-07-01", instance=instance,
+                         resources={"survey_root": SurveyRoot(root=str(tmp_path / "surveys"))})
+    assert result.success and given["gcp"] == folder / "GCP_pit.csv"

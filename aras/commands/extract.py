@@ -17,6 +17,7 @@ from aras.commands.options import (
     warn_if_unreferenced,
 )
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
+from aras.errors import InputError
 from aras.io import read_cloud
 from aras.outputs import LABELLED_CLOUD, format_set_table, write_extraction
 from aras.pipeline import ExtractParams, extract_joints
@@ -43,13 +44,30 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     params = extract_params(args)
     refuse_overwriting(args.cloud, args.out, [LABELLED_CLOUD])  # before the work, not after
+    if args.gcp is not None and not args.cloud.is_dir():
+        raise InputError(args.gcp, f"--gcp is for a folder of photos; {args.cloud} is a point "
+                                   "cloud, whose georeference is its own (nothing would use it)")
     if args.cloud.is_dir():
+        from aras.photogrammetry.ingest import remove_after_exit, remove_folders
+        from aras.photogrammetry.sfm import colmap_still_running
+
+        made = [p for p in (args.out.parent, *args.out.parent.parents) if not p.exists()]
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix=".aras-photos-", dir=args.out.parent) as tmp:
-            cloud = _cloud_from_photos(args.cloud, Path(tmp), args.gcp, quiet=args.quiet)
-            dense = {name: Path(tmp) / name for name in PHOTO_CLOUD_FILES
-                     if (Path(tmp) / name).exists()}  # the dense cloud joins the results
-            return _extract_and_write(args, params, cloud, also=dense)
+        tmp = Path(tempfile.mkdtemp(prefix=".aras-photos-", dir=args.out.parent))
+        done = False
+        try:
+            cloud = _cloud_from_photos(args.cloud, tmp, args.gcp, quiet=args.quiet)
+            dense = {name: tmp / name for name in PHOTO_CLOUD_FILES
+                     if (tmp / name).exists()}  # the dense cloud joins the results
+            code = _extract_and_write(args, params, cloud, also=dense)
+            done = True
+            return code
+        finally:  # a failed run leaves no folder of its own making behind
+            leftovers = [tmp, *([] if done else made)]
+            if colmap_still_running():  # removed under COLMAP, it aborts the process
+                remove_after_exit(leftovers)
+            else:
+                remove_folders(leftovers)
     return _extract_and_write(args, params, read_cloud(args.cloud))
 
 

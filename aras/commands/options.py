@@ -75,4 +75,6 @@ def warn_if_unreferenced(cloud) -> None:  # noqa: ANN001 - aras.io.PointCloud
 
     if not cloud.georeferenced:
         print(f"warning: {cloud.source} is not georeferenced (an arbitrary frame, no north): "
-              "dip directions are left blank", file=sys.stderr)
+              "dip directions are left blank; a reconstruction from photos without GPS has no "
+              "scale or up either, so its spacings, areas and dips are in the model's own units "
+              "and axes", file=sys.stderr)

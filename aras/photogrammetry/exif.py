@@ -40,7 +40,19 @@ class PhotoMeta:
 
     @property
     def has_gps(self) -> bool:
-        return self.lat is not None and self.lon is not None and self.alt is not None
+        return self.gps_problem is None
+
+    @property
+    def gps_problem(self) -> str | None:
+        """Why the photo's EXIF GPS cannot place it, or None. A fix-less receiver writes 0, 0:
+        taken for a position, it put the survey's UTM zone and origin off by 1,000 km."""
+        if self.lat is None or self.lon is None:
+            return "no EXIF GPS position"
+        if self.lat == 0 and self.lon == 0:
+            return "GPS 0, 0 (a receiver without a fix)"
+        if self.alt is None:
+            return "a GPS position but no GPS altitude"
+        return None
 
     @property
     def has_gimbal(self) -> bool:

@@ -24,10 +24,78 @@ from aras.lasout import write_las
 from aras.photogrammetry.dense import densify, density_pts_per_cm2
 from aras.photogrammetry.exif import list_photos, read_photo_meta
 from aras.photogrammetry.georef import align, choose_frame, read_gcp_csv
-from aras.photogrammetry.sfm import run_sfm
+from aras.photogrammetry.sfm import colmap_still_running, run_sfm
 
 MIN_PHOTOS = 5
 MIN_REGISTERED = 3
+
+
+GCP_TOLERANCE_M = 0.5  # a GCP farther than this from where the photos put it is mistyped
+GPS_AFTER_GCP_TOLERANCE_M = 25.0  # drone GPS is metres off, not tens of metres
+
+
+def _check_meta_path(path: Path) -> None:
+    """The JSON written beside the cloud must not replace a file of the user's."""
+    if path.exists():
+        try:
+            ours = "images_registered" in json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError, TypeError):
+            ours = False
+        if not ours:
+            raise InputError(path, "exists and is not an earlier ingest's metadata, but the "
+                                   "cloud's JSON would be written there; choose another --out")
+
+
+def _check_gcp_fit(gcp: Path, residuals: dict, frame: str) -> None:
+    """GCPs replace the GPS fit whole: one mistyped coordinate rescaled the cloud 60 times,
+    and GCPs of another UTM zone moved it 527 km under this zone's CRS, each without a word."""
+    if not residuals.get("gcps_used"):
+        raise InputError(gcp, f"none of its {residuals.get('gcps_given', 0)} GCPs could be placed "
+                              "in the model (each needs image, x, y observations in registered "
+                              "photos): the georeference would be GPS alone")
+    per = residuals.get("gcp_per_point_m", {})
+    if per:
+        name, worst = max(per.items(), key=lambda kv: kv[1])
+        if worst > GCP_TOLERANCE_M:
+            raise InputError(gcp, f"GCP {name} lies {worst:.2f} m from where the photos and the "
+                                  f"other GCPs put it (tolerance {GCP_TOLERANCE_M} m): check its "
+                                  "coordinates and observations")
+    gps = residuals.get("gps", {}).get("rms_3d_m", 0.0)
+    if gps > GPS_AFTER_GCP_TOLERANCE_M:
+        raise InputError(gcp, f"fitted to the GCPs, the photos lie {gps:.0f} m (RMS) from their "
+                              f"GPS positions: the GCPs must be in {frame}")
+
+
+def remove_folders(folders: list[Path]) -> None:
+    """The work folder whole; the others only when empty (something else was put there)."""
+    shutil.rmtree(folders[0], ignore_errors=True)
+    for folder in folders[1:]:
+        with contextlib.suppress(OSError):
+            folder.rmdir()
+
+
+def remove_after_exit(folders: list[Path]) -> None:
+    """A Ctrl-C left COLMAP working in its thread on files in `folders[0]`: a detached process
+    removes them once this one has ended (`aras.cli` ends it at once), so nothing is left."""
+    import os
+    import subprocess
+    import sys
+
+    script = ("import os, sys, time\n"
+              "from aras.photogrammetry.ingest import remove_folders\n"
+              "from pathlib import Path\n"
+              "pid = int(sys.argv[1])\n"
+              "while True:\n"
+              "    try:\n"
+              "        os.kill(pid, 0)\n"
+              "    except OSError:\n"
+              "        break\n"
+              "    time.sleep(0.1)\n"
+              "remove_folders([Path(p) for p in sys.argv[2:]])\n")
+    subprocess.Popen([sys.executable, "-c", script, str(os.getpid()), *map(str, folders)],
+                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                     stderr=subprocess.DEVNULL, start_new_session=True,
+                     env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
 
 
 def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
@@ -37,6 +105,7 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
     """Reconstruct the photos in `images_dir` into `out_cloud` (LAZ) and its JSON metadata."""
     images_dir, out_cloud = Path(images_dir), Path(out_cloud)
     check_output_file(out_cloud, (".laz", ".las"))  # before minutes of reconstruction
+    _check_meta_path(out_cloud.with_suffix(".json"))
     t_start = time.perf_counter()
     paths = list_photos(images_dir)
     if not paths and (images_dir / "images").is_dir():  # a survey folder holding images/
@@ -51,14 +120,15 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
         photos.append(read_photo_meta(p))
         if progress is not None:
             progress("reading photos", k + 1, len(paths))
-    no_gps = [p.path.name for p in photos if not p.has_gps]
+    no_gps = [p for p in photos if not p.has_gps]
     georeferenced = not no_gps
     if no_gps and not allow_unreferenced:
-        raise InputError(images_dir, f"{len(no_gps)} of {len(photos)} photos have no EXIF GPS "
-                                     f"position (first: {no_gps[0]}); without it the cloud has no "
-                                     "scale, north or up. Add GPS tags, or ask for an unreferenced "
-                                     "reconstruction (allow_unreferenced / --allow-unreferenced), "
-                                     "whose outputs are then marked not georeferenced")
+        raise InputError(images_dir, f"{len(no_gps)} of {len(photos)} photos cannot be placed by "
+                                     f"GPS (first: {no_gps[0].path.name}, {no_gps[0].gps_problem});"
+                                     " without it the cloud has no scale, north or up. Fix the "
+                                     "GPS tags, or ask for an unreferenced reconstruction "
+                                     "(`aras ingest --allow-unreferenced`), whose outputs are then "
+                                     "marked not georeferenced")
     if gcps is not None and not georeferenced:
         raise InputError(gcp, "GCPs need photos with GPS here (the UTM zone comes from the GPS)")
     sizes = {p.path.name: (p.width, p.height) for p in photos}
@@ -98,6 +168,8 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                                        [p.alt for p in photos])
             origin = np.floor(gps_xyz.mean(axis=0))
             alignment = align(recon, photos, frame, origin=origin, gcps=gcps)
+            if gcps is not None:
+                _check_gcp_fit(gcp, alignment.residuals, frame.description)
             recon.transform(alignment.similarity.to_pycolmap())
             meta["crs"] = {"frame": frame.name, "epsg": frame.epsg, "wkt": frame.crs_wkt,
                            "description": frame.description,
@@ -146,7 +218,8 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
     except Exception as exc:  # noqa: BLE001 - a pycolmap/OpenCV failure becomes one message
         raise ArasError(f"{images_dir}: reconstruction failed: {exc}") from exc
     finally:
-        shutil.rmtree(work, ignore_errors=True)
-        for folder in [] if done else made:  # a failed run leaves no folder it made either
-            with contextlib.suppress(OSError):  # not empty: something else was put there
-                folder.rmdir()
+        leftovers = [work, *([] if done else made)]  # a failed run leaves no folder it made
+        if colmap_still_running():
+            remove_after_exit(leftovers)  # removed under COLMAP, it aborts the process
+        else:
+            remove_folders(leftovers)

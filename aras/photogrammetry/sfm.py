@@ -45,6 +45,34 @@ def _count(db_path: Path, sql: str, timeout_s: float = 0.2) -> int | None:
         return None
 
 
+# pycolmap steps interrupted by a Ctrl-C (their threads may still run): at interpreter exit
+# COLMAP's threads abort ("terminate called without an active exception", a 60-line stack)
+# unless the process ends without finalising (`aras.cli`)
+NATIVE_WORK_LEFT: list[threading.Thread] = []
+
+
+def colmap_still_running() -> bool:
+    return any(t.is_alive() for t in NATIVE_WORK_LEFT)
+
+
+def _mute_native_stderr() -> None:
+    """COLMAP, left running while its work folder is cleaned away, fails and prints a C++
+    abort and a 60-line stack over the "interrupted" message: from here on C++ writes to the
+    null device, and Python's stderr to the terminal as before."""
+    import os
+    import sys
+
+    try:
+        sys.stderr.flush()
+        terminal = os.dup(2)
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 2)
+        os.close(null)
+        sys.stderr = open(terminal, "w", buffering=1, closefd=True)  # noqa: SIM115 - kept open
+    except (OSError, ValueError):  # no real stderr (a test's capture): nothing to mute
+        pass
+
+
 def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage: str, total: int,
                  progress: Progress | None, period_s: float = 0.5) -> object:
     """Run one pycolmap step in a thread; report the database row count as it grows."""
@@ -59,13 +87,18 @@ def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage
     th = threading.Thread(target=work, daemon=True)
     th.start()
     last = -1
-    while th.is_alive():
-        th.join(period_s)
-        if progress is not None and sql is not None:
-            n = _count(db_path, sql)
-            if n is not None and n != last:
-                last = n
-                progress(stage, min(n, total), total)
+    try:
+        while th.is_alive():
+            th.join(period_s)
+            if progress is not None and sql is not None:
+                n = _count(db_path, sql)
+                if n is not None and n != last:
+                    last = n
+                    progress(stage, min(n, total), total)
+    except KeyboardInterrupt:
+        NATIVE_WORK_LEFT.append(th)  # COLMAP goes on in C++: see the CLI's Ctrl-C
+        _mute_native_stderr()
+        raise
     if "error" in box:
         raise box["error"]  # type: ignore[misc]
     return box.get("result")

@@ -7,10 +7,10 @@ from dagster import AssetExecutionContext, asset
 
 from aras.io import PointCloud, read_cloud
 from assets.survey.common import log_progress, survey_partitions, user_errors
-from resources.survey import SurveyRoot
+from resources.survey import SurveyRoot, gcp_file
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="4")
 def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> PointCloud:
     """The point cloud of one survey, in its own coordinates."""
     started = time.perf_counter()
@@ -20,10 +20,12 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
         if source.is_dir():  # photos only: structure from motion first
             from aras.photogrammetry.ingest import ingest_images
 
-            out = survey_root.survey_dir(survey) / ".aras" / "photos_cloud.laz"
-            meta = ingest_images(source, out, progress=log_progress(context))
+            folder = survey_root.survey_dir(survey)
+            gcp = gcp_file(folder)  # the survey's gcp.csv refines the georeference, as --gcp
+            meta = ingest_images(source, folder / ".aras" / "photos_cloud.laz", gcp=gcp,
+                                 progress=log_progress(context))
             context.log.info(f"photos -> cloud: {meta}")
-            source = out
+            source = folder / ".aras" / "photos_cloud.laz"
         cloud = read_cloud(source)  # georeferenced or not, from the ingest's JSON beside it
     lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
     context.add_output_metadata({

@@ -297,3 +297,58 @@ def test_an_up_looking_row_flies_low_and_looks_up():
     # serpentine: the extra row starts at the end where the last row ended
     last = np.asarray(plain[-1].position[:2])
     assert np.linalg.norm(up[0].position[:2] - last) < np.linalg.norm(up[-1].position[:2] - last)
+
+
+def test_a_photo_whose_gps_had_no_fix_is_named_not_taken_for_a_position(survey, tmp_path):
+    """GPS 0, 0 (a receiver without a fix) was a position: the zone and origin came out
+    1,000 km off and the run failed later on "no photo pair has the baseline ..."."""
+    images = tmp_path / "images"
+    shutil.copytree(survey.images_dir, images)
+    first = sorted(images.iterdir())[0]
+    _jpeg(first, np.full((480, 640, 3), 128, np.uint8), lat=0.0, lon=0.0)
+    with pytest.raises(InputError, match=rf"first: {first.name}, GPS 0, 0 \(a receiver"):
+        ingest_images(images, tmp_path / "out" / "c.laz")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_mistyped_gcp_is_refused_by_name_not_fitted(tmp_path):
+    """One northing 1,000 m off: the GCP fit replaced the GPS fit and scaled the cloud 60
+    times (GCP residual RMS 290 m, exit 0)."""
+    gcp_survey = render_survey(tmp_path / "survey", seed=3, n_cols=4, n_rows=2, width=640,
+                               height=480, n_gcps=5, span_m=8.0)
+    rows = gcp_survey.gcp_path.read_text().splitlines()
+    header, first = rows[0].split(","), rows[1].split(",")
+    name = first[header.index("name")]
+    typo = [line for line in rows if line.split(",")[0] == name]
+    assert typo  # every observation row of that GCP gets the same wrong northing
+    north = header.index("northing")
+    fixed = [",".join(c if k != north or line.split(",")[0] != name else f"{float(c) + 1000:.3f}"
+                      for k, c in enumerate(line.split(","))) for line in rows[1:]]
+    bad = tmp_path / "gcp_typo.csv"
+    bad.write_text("\n".join([rows[0], *fixed]) + "\n")
+    out = tmp_path / "out" / "c.laz"
+    with pytest.raises(InputError, match=rf"gcp_typo.csv: GCP {name} lies [0-9.]+ m from where"):
+        _in_own_process(gcp_survey.images_dir, out, gcp=bad)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("residuals", "said"), [
+    ({"gcps_given": 4, "gcps_used": 0}, "none of its 4 GCPs could be placed"),
+    ({"gcps_given": 5, "gcps_used": 5, "gcp_per_point_m": {"G1": 0.03, "G2": 0.04},
+      "gps": {"rms_3d_m": 526843.0}}, "the photos lie 526843 m .RMS. from their GPS positions: "
+                                      "the GCPs must be in WGS 84 / UTM zone 10N")])
+def test_gcps_the_photos_contradict_are_refused(tmp_path, residuals, said):
+    """GCPs of the neighbouring UTM zone moved the cloud 527 km under this zone's CRS, and
+    GCPs without observations were dropped without a word; both exited 0."""
+    from aras.photogrammetry.ingest import _check_gcp_fit
+
+    with pytest.raises(InputError, match=said):
+        _check_gcp_fit(tmp_path / "gcp.csv", residuals, "WGS 84 / UTM zone 10N (EPSG:32610)")
+
+
+def test_a_json_of_the_users_beside_the_cloud_is_kept(survey, tmp_path):
+    mine = tmp_path / "site.json"
+    mine.write_text('{"site": "north pit"}')
+    with pytest.raises(InputError, match="site.json: exists and is not an earlier ingest"):
+        ingest_images(survey.images_dir, tmp_path / "site.laz")
+    assert json.loads(mine.read_text()) == {"site": "north pit"}
