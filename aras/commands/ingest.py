@@ -19,7 +19,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="output cloud (.laz); its metadata "
                    "goes beside it as .json")
     p.add_argument("--gcp", type=Path, default=None,
-                   help="ground control points: CSV name,easting,northing,elevation,image,x,y")
+                   help="ground control points: CSV name,easting,northing,elevation,image,x,y "
+                        "(one row per observation: the GCP's pixel x, y in that photo), in WGS 84 "
+                        "/ UTM of the zone the photos' GPS falls in (the JSON's crs says which); "
+                        "GCPs the photos contradict are refused by name")
     p.add_argument("--allow-unreferenced", action="store_true",
                    help="reconstruct photos without GPS in an arbitrary frame (marked not "
                         "georeferenced)")
