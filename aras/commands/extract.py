@@ -32,7 +32,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "joints.parquet, spacing.parquet, labelled.laz and stereonet.png into DIR.")
     p.add_argument("cloud", type=Path, help="the survey's point cloud, or a folder of geotagged "
                    "photos (reconstructed first, as `aras ingest` does)")
-    p.add_argument("--gcp", type=Path, default=None, help="ground control points CSV (photos only)")
+    p.add_argument("--gcp", type=Path, default=None, help="ground control points CSV (photos "
+                   "only; as `aras ingest --gcp`)")
+    p.add_argument("--gcp-crs", default=None, metavar="CRS",
+                   help="the CRS of the GCP coordinates (as `aras ingest --gcp-crs`)")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")
     add_labeller_options(p)
     p.add_argument("--no-labelled-cloud", action="store_true", help="skip labelled.laz")
@@ -56,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         tmp = Path(tempfile.mkdtemp(prefix=".aras-photos-", dir=args.out.parent))
         done = False
         try:
-            cloud = _cloud_from_photos(args.cloud, tmp, args.gcp, quiet=args.quiet)
+            cloud = _cloud_from_photos(args.cloud, tmp, args.gcp, args.gcp_crs, quiet=args.quiet)
             dense = {name: tmp / name for name in PHOTO_CLOUD_FILES
                      if (tmp / name).exists()}  # the dense cloud joins the results
             code = _extract_and_write(args, params, cloud, also=dense)
@@ -87,7 +90,8 @@ def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud,
     return 0
 
 
-def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, quiet: bool):
+def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, gcp_crs: str | None,
+                       quiet: bool):
     """Photos -> dense cloud (cloud.laz + cloud.json in `out`), read back and marked
     georeferenced or not."""
     from aras.photogrammetry.ingest import ingest_images
@@ -95,5 +99,5 @@ def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, quiet: bool):
     quiet_colmap()
     target = out / "cloud.laz"
     with progress_bar(quiet, PHOTO_UNITS) as bar:
-        ingest_images(images, target, gcp=gcp, progress=bar)
+        ingest_images(images, target, gcp=gcp, gcp_crs=gcp_crs, progress=bar)
     return read_cloud(target)  # not georeferenced when the JSON beside it says so

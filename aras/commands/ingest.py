@@ -23,6 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(one row per observation: the GCP's pixel x, y in that photo), in WGS 84 "
                         "/ UTM of the zone the photos' GPS falls in (the JSON's crs says which); "
                         "GCPs the photos contradict are refused by name")
+    p.add_argument("--gcp-crs", default=None, metavar="CRS",
+                   help="the CRS of the GCP coordinates when not that UTM zone, e.g. "
+                        "EPSG:2193 (any projected CRS pyproj reads)")
     p.add_argument("--allow-unreferenced", action="store_true",
                    help="reconstruct photos without GPS in an arbitrary frame (marked not "
                         "georeferenced)")
@@ -38,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.colmap_log:
         quiet_colmap()
     with progress_bar(args.quiet, PHOTO_UNITS) as bar:
-        meta = ingest_images(args.images, args.out, gcp=args.gcp,
+        meta = ingest_images(args.images, args.out, gcp=args.gcp, gcp_crs=args.gcp_crs,
                              allow_unreferenced=args.allow_unreferenced, progress=bar,
                              seed=args.seed)
     gps = meta["alignment"].get("gps", {})

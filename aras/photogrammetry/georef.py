@@ -63,14 +63,15 @@ class Frame:
             return np.column_stack([e, n, alt])
         return _enu(lat, lon, alt, self.enu_ref)
 
-    def from_utm(self, en: NDArray, zone_epsg: int) -> NDArray:
-        """GCPs are surveyed in UTM (easting, northing, elevation); bring them to this frame."""
-        from pyproj import Transformer
+    def from_projected(self, en: NDArray, crs: str) -> NDArray:
+        """GCPs surveyed in a projected CRS (easting, northing, elevation: a UTM zone, a
+        national grid) into this frame; the elevation is kept as it is."""
+        from pyproj import CRS, Transformer
 
         en = np.atleast_2d(np.asarray(en, dtype=np.float64))
-        if self.name == "utm" and zone_epsg == self.epsg:
+        if self.name == "utm" and CRS.from_user_input(crs) == CRS.from_epsg(self.epsg):
             return en.copy()
-        tr = Transformer.from_crs(f"EPSG:{zone_epsg}", "EPSG:4326", always_xy=True)
+        tr = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
         lon, lat = tr.transform(en[:, 0], en[:, 1])
         return self.from_wgs84(lat, lon, en[:, 2])
 
@@ -311,8 +312,10 @@ def _stats(d: NDArray) -> dict:
 
 
 def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
-          gcps: list[GCP] | None = None, use_gimbal: bool = True) -> Alignment:
-    """Fit the transform model -> (frame - origin) and report GPS (and GCP) residuals."""
+          gcps: list[GCP] | None = None, use_gimbal: bool = True,
+          gcp_crs: str | None = None) -> Alignment:
+    """Fit the transform model -> (frame - origin) and report GPS (and GCP) residuals. GCPs
+    are in `gcp_crs` (any projected CRS pyproj reads), else in the frame's UTM zone."""
     by_name = {p.path.name: p for p in photos}
     names, centres = camera_centres(recon)
     gps = frame.from_wgs84([by_name[n].lat for n in names], [by_name[n].lon for n in names],
@@ -338,14 +341,16 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
         residuals["gimbal_up_spread_deg"] = up[1]
         residuals["gimbal_photos"] = up[2]
     if gcps:
-        zone = frame.epsg if frame.epsg is not None else 0
+        crs = gcp_crs or (f"EPSG:{frame.epsg}" if frame.epsg else None)  # the photos' zone
+        if crs is None:
+            raise ArasError("GCPs in a local East-North-Up frame need their CRS named")
         model_pts, target = [], []
         used = []
         for g in gcps:
             x = triangulate_gcp(recon, g)
             if x is not None:
                 model_pts.append(x)
-                target.append(frame.from_utm(g.xyz, zone)[0] - origin)
+                target.append(frame.from_projected(g.xyz, crs)[0] - origin)
                 used.append(g.name)
         residuals["gcps_given"] = len(gcps)
         residuals["gcps_used"] = len(used)

@@ -46,6 +46,19 @@ def _check_meta_path(path: Path) -> None:
                                    "cloud's JSON would be written there; choose another --out")
 
 
+def _check_gcp_crs(crs: str) -> None:
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError
+
+    try:
+        parsed = CRS.from_user_input(crs)
+    except CRSError as exc:
+        raise InputError(None, f"--gcp-crs {crs}: not a CRS pyproj knows ({exc})") from exc
+    if not parsed.is_projected:
+        raise InputError(None, f"--gcp-crs {crs}: {parsed.name} is not projected; GCPs are "
+                               "easting, northing, elevation in metres")
+
+
 def _check_gcp_fit(gcp: Path, residuals: dict, frame: str) -> None:
     """GCPs replace the GPS fit whole: one mistyped coordinate rescaled the cloud 60 times,
     and GCPs of another UTM zone moved it 527 km under this zone's CRS, each without a word."""
@@ -63,7 +76,8 @@ def _check_gcp_fit(gcp: Path, residuals: dict, frame: str) -> None:
     gps = residuals.get("gps", {}).get("rms_3d_m", 0.0)
     if gps > GPS_AFTER_GCP_TOLERANCE_M:
         raise InputError(gcp, f"fitted to the GCPs, the photos lie {gps:.0f} m (RMS) from their "
-                              f"GPS positions: the GCPs must be in {frame}")
+                              f"GPS positions: are the GCPs in {frame}? (name their CRS with "
+                              "--gcp-crs)")
 
 
 def remove_folders(folders: list[Path]) -> None:
@@ -99,7 +113,7 @@ def remove_after_exit(folders: list[Path]) -> None:
 
 
 def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
-                  allow_unreferenced: bool = False,
+                  gcp_crs: str | None = None, allow_unreferenced: bool = False,
                   progress: Callable[[str, int, int], None] | None = None,
                   seed: int = 0) -> dict:
     """Reconstruct the photos in `images_dir` into `out_cloud` (LAZ) and its JSON metadata."""
@@ -115,6 +129,11 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
         raise InputError(images_dir, f"only {len(paths)} photos (JPEG, PNG or TIFF) found; at least "
                                      f"{MIN_PHOTOS} overlapping photos are needed to reconstruct")
     gcps = read_gcp_csv(gcp) if gcp is not None else None  # a bad CSV before every photo
+    if gcp_crs is not None:
+        if gcp is None:
+            raise InputError(None, f"--gcp-crs {gcp_crs} names the CRS of GCPs, but no --gcp "
+                                   "file is given")
+        _check_gcp_crs(gcp_crs)
     photos = []
     for k, p in enumerate(paths):
         photos.append(read_photo_meta(p))
@@ -167,9 +186,9 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
             gps_xyz = frame.from_wgs84([p.lat for p in photos], [p.lon for p in photos],
                                        [p.alt for p in photos])
             origin = np.floor(gps_xyz.mean(axis=0))
-            alignment = align(recon, photos, frame, origin=origin, gcps=gcps)
+            alignment = align(recon, photos, frame, origin=origin, gcps=gcps, gcp_crs=gcp_crs)
             if gcps is not None:
-                _check_gcp_fit(gcp, alignment.residuals, frame.description)
+                _check_gcp_fit(gcp, alignment.residuals, gcp_crs or frame.description)
             recon.transform(alignment.similarity.to_pycolmap())
             meta["crs"] = {"frame": frame.name, "epsg": frame.epsg, "wkt": frame.crs_wkt,
                            "description": frame.description,

@@ -311,11 +311,42 @@ def test_a_photo_whose_gps_had_no_fix_is_named_not_taken_for_a_position(survey, 
     assert not (tmp_path / "out").exists()
 
 
-def test_a_mistyped_gcp_is_refused_by_name_not_fitted(tmp_path):
+@pytest.fixture(scope="module")
+def gcp_survey(tmp_path_factory):
+    return render_survey(tmp_path_factory.mktemp("gcp_survey"), seed=3, n_cols=4, n_rows=2,
+                         width=640, height=480, n_gcps=5, span_m=8.0)
+
+
+def test_gcps_in_a_national_grid_are_taken_in_it(gcp_survey, tmp_path):
+    """GCPs could only be in the photos' UTM zone; surveyors' are often in a national grid."""
+    import csv
+
+    from pyproj import Transformer
+
+    from aras.photogrammetry.exif import read_photo_meta
+
+    photo = read_photo_meta(sorted(gcp_survey.images_dir.iterdir())[0])
+    to_grid = Transformer.from_crs(f"EPSG:{utm_epsg(photo.lat, photo.lon)}", "EPSG:3857",
+                                   always_xy=True)
+    with gcp_survey.gcp_path.open() as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        row["easting"], row["northing"] = (f"{v:.4f}" for v in to_grid.transform(
+            float(row["easting"]), float(row["northing"])))
+    grid = tmp_path / "gcp_3857.csv"
+    with grid.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader(), w.writerows(rows)
+    meta, _ = _in_own_process(gcp_survey.images_dir, tmp_path / "c.laz", gcp=grid,
+                              gcp_crs="EPSG:3857")
+    assert meta["alignment"]["gcps_used"] == 5 and meta["alignment"]["gcp"]["max_3d_m"] < 0.2
+    with pytest.raises(InputError, match="--gcp-crs EPSG:4326: WGS 84 is not projected"):
+        ingest_images(gcp_survey.images_dir, tmp_path / "d.laz", gcp=grid, gcp_crs="EPSG:4326")
+
+
+def test_a_mistyped_gcp_is_refused_by_name_not_fitted(gcp_survey, tmp_path):
     """One northing 1,000 m off: the GCP fit replaced the GPS fit and scaled the cloud 60
     times (GCP residual RMS 290 m, exit 0)."""
-    gcp_survey = render_survey(tmp_path / "survey", seed=3, n_cols=4, n_rows=2, width=640,
-                               height=480, n_gcps=5, span_m=8.0)
     rows = gcp_survey.gcp_path.read_text().splitlines()
     header, first = rows[0].split(","), rows[1].split(",")
     name = first[header.index("name")]
@@ -336,7 +367,7 @@ def test_a_mistyped_gcp_is_refused_by_name_not_fitted(tmp_path):
     ({"gcps_given": 4, "gcps_used": 0}, "none of its 4 GCPs could be placed"),
     ({"gcps_given": 5, "gcps_used": 5, "gcp_per_point_m": {"G1": 0.03, "G2": 0.04},
       "gps": {"rms_3d_m": 526843.0}}, "the photos lie 526843 m .RMS. from their GPS positions: "
-                                      "the GCPs must be in WGS 84 / UTM zone 10N")])
+                                      "are the GCPs in WGS 84 / UTM zone 10N")])
 def test_gcps_the_photos_contradict_are_refused(tmp_path, residuals, said):
     """GCPs of the neighbouring UTM zone moved the cloud 527 km under this zone's CRS, and
     GCPs without observations were dropped without a word; both exited 0."""
