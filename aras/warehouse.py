@@ -49,6 +49,21 @@ def write_partition(root: str | Path, table: str, survey: str, df: pd.DataFrame,
     return target
 
 
+def remove_partitions(root: str | Path, survey: str) -> list[str]:
+    """Every table's partition of one survey, each moved aside under a hidden name, then
+    deleted: a reader sees a survey's partition whole or not at all. Returns the tables."""
+    removed = []
+    for table in sorted(p for p in Path(root).iterdir() if p.is_dir()) if Path(root).exists() \
+            else []:
+        target = partition_dir(root, table.name, survey)
+        if target.is_dir():
+            aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.gone.", dir=table))
+            os.replace(target, aside / target.name)
+            shutil.rmtree(aside, ignore_errors=True)
+            removed.append(table.name)
+    return removed
+
+
 def _exchange(a: Path, b: Path) -> bool:
     """Swap two folders in one step (Linux renameat2 RENAME_EXCHANGE), so a reader never
     finds the partition missing; False where the system or file system cannot."""

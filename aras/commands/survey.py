@@ -37,6 +37,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "comparison partition). ROOT must be the configured survey root.")
     r.add_argument("folder", type=Path, help="the survey folder, ROOT/ID")
     r.set_defaults(func=run_register)
+    t = cmds.add_parser("retire", help="drop a survey whose folder is gone: its partitions "
+                        "and its warehouse tables",
+                        description="Remove survey ID from the Dagster instance and its tables "
+                                    "and files from the warehouse, so site comparisons and "
+                                    "reads across surveys no longer include it. Its folder "
+                                    "must be out of the survey root first (the sensor would "
+                                    "add it again).")
+    t.add_argument("ids", nargs="+", metavar="ID", help="survey ids")
+    t.set_defaults(func=run_retire)
     b = cmds.add_parser("backfill", help="run survey_job over surveys, continuing an interrupted run",
                         description="Run survey_job for each survey in turn. The same command "
                                     "again continues: partitions already done are skipped.")
@@ -179,6 +188,31 @@ def run_register(args: argparse.Namespace) -> int:
                                  "location reads (set ARAS_SURVEY_ROOT)")
     new, site = register_survey(_instance(), survey_root, folder.name)
     print(f"survey {folder.name}: {'registered' if new else 'already registered'} (site {site})")
+    return 0
+
+
+def run_retire(args: argparse.Namespace) -> int:
+    """Every survey is checked before any is removed: nothing is half retired."""
+    from aras.warehouse import remove_partitions
+    from pipelines.definitions import build_resources
+    from pipelines.partitions import survey_partitions
+
+    resources = build_resources()
+    survey_root, warehouse = resources["survey_root"], resources["warehouse"]
+    instance = _instance()
+    known = set(instance.get_dynamic_partitions(survey_partitions.name))
+    for survey in args.ids:
+        folder = survey_root.survey_dir(survey)
+        if folder.exists():
+            raise InputError(folder, "is still in the survey root: move it out first, or the "
+                                     "sensor registers the survey again")
+        if survey not in known:
+            raise InputError(None, f"survey {survey} is not registered in this instance")
+    for survey in args.ids:
+        tables = remove_partitions(warehouse.root, survey)
+        instance.delete_dynamic_partition(survey_partitions.name, survey)
+        print(f"survey {survey}: retired (partition and {len(tables)} warehouse tables: "
+              f"{', '.join(tables) or 'none'})")
     return 0
 
 

@@ -134,3 +134,32 @@ def test_the_instance_is_the_same_from_any_working_folder(tmp_path, monkeypatch)
         instance.add_dynamic_partitions("survey", ["s1"])
     assert list(elsewhere.iterdir()) == []
     assert (home / "data" / "dagster_home" / "storage").is_dir()
+
+
+def test_a_survey_whose_folder_is_gone_can_be_retired(tmp_path, monkeypatch, small_scene_dir,
+                                                      capsys):
+    """A removed survey kept its partition and warehouse tables, and stayed in its site's
+    comparisons, with no way to drop it."""
+    import pandas as pd
+
+    from aras.warehouse import read_table, write_partition
+
+    home, root, wh = tmp_path / "home", tmp_path / "surveys", tmp_path / "warehouse"
+    home.mkdir()
+    for survey in ("pit__2026-01-01", "pit__2026-02-01"):
+        (root / survey).mkdir(parents=True)
+        shutil.copy(small_scene_dir / "cloud.laz", root / survey / "cloud.laz")
+        write_partition(wh, "sets", survey, pd.DataFrame({"set_id": [0]}))
+    monkeypatch.setenv("DAGSTER_HOME", str(home))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(root))
+    monkeypatch.setenv("ARAS_WAREHOUSE", str(wh))
+    for survey in ("pit__2026-01-01", "pit__2026-02-01"):
+        assert main(["survey", "register", str(root / survey)]) == 0
+    assert main(["survey", "retire", "pit__2026-01-01"]) == 2  # its folder is still there
+    assert "move it out first" in capsys.readouterr().err
+    shutil.rmtree(root / "pit__2026-01-01")
+    assert main(["survey", "retire", "pit__2026-01-01"]) == 0
+    assert "retired (partition and 1 warehouse tables: sets)" in capsys.readouterr().out
+    assert read_table(wh, "sets")["survey"].tolist() == ["pit__2026-02-01"]
+    with DagsterInstance.from_config(str(home)) as instance:
+        assert instance.get_dynamic_partitions("survey") == ["pit__2026-02-01"]
