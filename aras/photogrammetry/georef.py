@@ -77,7 +77,13 @@ class Frame:
 
 
 def utm_epsg(lat: float, lon: float) -> int:
+    """WGS 84 / UTM zone of a position, with the grid's exceptions: south-west Norway is zone
+    32 (32V), and Svalbard's zones are 31, 33, 35 and 37 (X band), as surveyors there use."""
     zone = int(np.floor((lon + 180.0) / 6.0)) % 60 + 1
+    if 56.0 <= lat < 64.0 and 3.0 <= lon < 12.0:
+        zone = 32
+    elif 72.0 <= lat < 84.0 and 0.0 <= lon < 42.0:
+        zone = 31 + 2 * int(np.clip((lon + 3.0) // 12.0, 0, 3))
     return (32600 if lat >= 0 else 32700) + zone
 
 

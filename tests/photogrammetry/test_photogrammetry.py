@@ -383,3 +383,11 @@ def test_a_json_of_the_users_beside_the_cloud_is_kept(survey, tmp_path):
     with pytest.raises(InputError, match="site.json: exists and is not an earlier ingest"):
         ingest_images(survey.images_dir, tmp_path / "site.laz")
     assert json.loads(mine.read_text()) == {"site": "north pit"}
+
+
+@pytest.mark.parametrize(("lat", "lon", "epsg"), [
+    (60.39, 5.32, 32632),  # Bergen: 32V, where the national grid's GCPs are
+    (78.22, 15.65, 32633), (78.2, 8.9, 32631), (78.2, 21.1, 32635), (79.0, 35.0, 32637),
+    (38.05, -115.72, 32611), (-33.45, -70.66, 32719), (55.9, 5.0, 32631)])
+def test_the_utm_zone_follows_the_grids_exceptions(lat, lon, epsg):
+    assert utm_epsg(lat, lon) == epsg
