@@ -109,10 +109,14 @@ def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
 
 def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known_sites: set[str],
          now: float | None = None, quiet_s: float | None = None,
-         already_run: Callable[[str, str], bool] | None = None) -> SensorResult | SkipReason:
+         latest_run: Callable[[str], tuple[str, str] | None] | None = None
+         ) -> SensorResult | SkipReason:
     """One sensor tick over the survey root, as a pure function of the folder and the cursor.
-    `already_run(survey, fingerprint)`: whether a run of those inputs succeeded or is under
-    way already (a backfill, the schedule): the cursor learns it and nothing is requested."""
+    `latest_run(survey)`: the run id and inputs fingerprint of the survey's latest run that
+    succeeded or is under way (a backfill, the schedule, this sensor), or None. Where it ran
+    these inputs the cursor learns it and nothing is requested; otherwise the run key names
+    that run too, since the daemon skips a run key it has seen (inputs put back as they were
+    would never run again)."""
     requests, new_surveys, new_sites, seen = [], [], [], dict(cursor)
     waiting = []
     for survey in survey_root.list_surveys():
@@ -122,7 +126,8 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
             continue
         if cursor.get(survey) == state.fingerprint:
             continue
-        if already_run is not None and already_run(survey, state.fingerprint):
+        latest = latest_run(survey) if latest_run is not None else None
+        if latest is not None and latest[1] == state.fingerprint:
             seen[survey] = state.fingerprint
             continue
         if survey not in known:
@@ -132,7 +137,8 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
             new_sites.append(site)
         seen[survey] = state.fingerprint
         requests.append(RunRequest(
-            run_key=f"{survey}:{state.fingerprint}", partition_key=survey,
+            run_key=f"{survey}:{state.fingerprint}"
+            + ("" if latest is None else f":after-{latest[0][:12]}"), partition_key=survey,
             tags={INPUTS_TAG: state.fingerprint, TRIGGER_TAG: "new" if survey not in cursor else "changed"}))
     if not requests:
         skip = "no new or changed ready survey" + (f"; waiting: {', '.join(waiting)}"
@@ -156,15 +162,18 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
     known = set(context.instance.get_dynamic_partitions(survey_partitions.name))
     sites = set(context.instance.get_dynamic_partitions(site_partitions.name))
 
-    def already_run(survey: str, fingerprint: str) -> bool:
-        """Whether the survey's latest run (done or under way) was of these inputs: any older
-        run is not enough, or a cloud put back as it was before would never run again."""
-        latest = context.instance.get_run_records(RunsFilter(
+    def latest_run(survey: str) -> tuple[str, str] | None:
+        """The survey's latest run done or under way, and its inputs: an older run of the same
+        inputs is not enough, or a cloud put back as it was would never run again."""
+        records = context.instance.get_run_records(RunsFilter(
             job_name=survey_job.name, tags={PARTITION_TAG: survey},
             statuses=[DagsterRunStatus.SUCCESS, *IN_FLIGHT]), limit=1)
-        return bool(latest) and latest[0].dagster_run.tags.get(INPUTS_TAG) == fingerprint
+        if not records:
+            return None
+        run = records[0].dagster_run
+        return run.run_id, run.tags.get(INPUTS_TAG, "")
 
-    return scan(survey_root, cursor, known, sites, already_run=already_run)
+    return scan(survey_root, cursor, known, sites, latest_run=latest_run)
 
 
 def survey_of_run(context: RunStatusSensorContext) -> str | None:

@@ -91,11 +91,26 @@ class ModelStore(ConfigurableResource):
                 staged = save_bundle(ModelBundle(bundle.model, name, bundle.inputs,
                                                  bundle.metrics), Path(tmp) / dest.name)
                 try:
-                    os.link(staged, dest)  # atomic, and never over an existing file
+                    _place_new(staged, dest)
                 except FileExistsError:
                     continue  # another run published this version first: take the next
             return name, dest
         raise RuntimeError(f"{self._root()}: no free version of {family} after 1000 tries")
+
+
+def _place_new(staged: Path, dest: Path) -> None:
+    """`staged` at `dest`, never over an existing file (FileExistsError): a hard link, atomic;
+    where the file system has none (FAT, exFAT, some shares), an exclusive create and a
+    copy, which a reader may see half-written for a moment but no publisher can overwrite."""
+    try:
+        os.link(staged, dest)
+        return
+    except FileExistsError:
+        raise
+    except OSError:  # EPERM / ENOTSUP / EXDEV: no hard links here
+        pass
+    with open(dest, "xb") as out, open(staged, "rb") as src:
+        shutil.copyfileobj(src, out)
 
 
 class ComputeDevice(ConfigurableResource):

@@ -119,10 +119,13 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
     status: dict[str, str] = {}
     for k, survey in enumerate(surveys, 1):
         tags = {BACKFILL_TAG: name, **(tags_for(survey) if tags_for else {})}
-        # done: a run of these very inputs (the tags carry their fingerprint) succeeded in it
-        done = instance.get_runs(filters=RunsFilter(
-            tags={**tags, PARTITION_TAG: survey}, statuses=[DagsterRunStatus.SUCCESS]), limit=1)
-        if done:
+        # done: the survey's latest successful run is this backfill's, of these very inputs
+        # (the tags carry their fingerprint): inputs changed, or put back as they were after
+        # another run, run again
+        latest = instance.get_runs(filters=RunsFilter(
+            job_name=job.name, tags={PARTITION_TAG: survey}, statuses=[DagsterRunStatus.SUCCESS]),
+            limit=1)
+        if latest and all(latest[0].tags.get(k) == v for k, v in tags.items()):
             status[survey] = "done"
             echo(f"[{k}/{len(surveys)}] {survey}: already done in backfill {name}")
             continue

@@ -24,8 +24,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help=HELP, description=HELP + ". Writes WEIGHTS.pt, WEIGHTS.json "
                        "(metrics) and WEIGHTS-curve.png.")
     p.add_argument("--out", type=Path, required=True, help="weights file to write (.pt)")
-    p.add_argument("--scenes", type=int, default=24, help="generated training scenes (default 24)")
-    p.add_argument("--val-scenes", type=int, default=2, help="held-out generated scenes (default 2)")
+    p.add_argument("--scenes", type=int, default=24,
+                   help="generated training scenes (default 24, at most 999)")
+    p.add_argument("--val-scenes", type=int, default=2,
+                   help="held-out generated scenes (default 2, at most 999)")
     p.add_argument("--labelled", type=Path, nargs="*", default=[],
                    help="your labelled clouds (LAS/LAZ) to add to the training set")
     p.add_argument("--label-source", default="classification",

@@ -31,7 +31,7 @@ MIN_REGISTERED = 3
 
 
 GCP_TOLERANCE_M = 0.5  # a GCP farther than this from where the photos put it is mistyped
-GPS_AFTER_GCP_TOLERANCE_M = 25.0  # drone GPS is metres off, not tens of metres
+GPS_AFTER_GCP_TOLERANCE_M = 25.0  # drone GPS is metres off horizontally, not tens of metres
 
 
 def _check_meta_path(path: Path) -> None:
@@ -73,11 +73,13 @@ def _check_gcp_fit(gcp: Path, residuals: dict, frame: str) -> None:
             raise InputError(gcp, f"GCP {name} lies {worst:.2f} m from where the photos and the "
                                   f"other GCPs put it (tolerance {GCP_TOLERANCE_M} m): check its "
                                   "coordinates and observations")
-    gps = residuals.get("gps", {}).get("rms_3d_m", 0.0)
+    # horizontal only: drone EXIF heights are often tens of metres off (barometer, geoid), and
+    # the GCPs' heights are what the fit is for; another zone's GCPs are 100s of km off
+    gps = residuals.get("gps", {}).get("rms_horizontal_m", 0.0)
     if gps > GPS_AFTER_GCP_TOLERANCE_M:
-        raise InputError(gcp, f"fitted to the GCPs, the photos lie {gps:.0f} m (RMS) from their "
-                              f"GPS positions: are the GCPs in {frame}? (name their CRS with "
-                              "--gcp-crs)")
+        raise InputError(gcp, f"fitted to the GCPs, the photos lie {gps:.0f} m (horizontal RMS) "
+                              f"from their GPS positions: are the GCPs in {frame}? (name their "
+                              "CRS with --gcp-crs)")
 
 
 def remove_folders(folders: list[Path]) -> None:

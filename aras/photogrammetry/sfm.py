@@ -48,11 +48,13 @@ def _count(db_path: Path, sql: str, timeout_s: float = 0.2) -> int | None:
 # pycolmap steps interrupted by a Ctrl-C (their threads may still run): at interpreter exit
 # COLMAP's threads abort ("terminate called without an active exception", a 60-line stack)
 # unless the process ends without finalising (`aras.cli`)
-NATIVE_WORK_LEFT: list[threading.Thread] = []
+NATIVE_WORK_LEFT: list[threading.Event] = []  # each set when its step's work has returned
 
 
 def colmap_still_running() -> bool:
-    return any(t.is_alive() for t in NATIVE_WORK_LEFT)
+    """Whether an interrupted step's COLMAP work goes on (an interrupted `join` marks its
+    thread stopped on Python 3.11 while COLMAP still runs in it, so the thread cannot say)."""
+    return any(not finished.is_set() for finished in NATIVE_WORK_LEFT)
 
 
 def _mute_native_stderr() -> None:
@@ -77,12 +79,15 @@ def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage
                  progress: Progress | None, period_s: float = 0.5) -> object:
     """Run one pycolmap step in a thread; report the database row count as it grows."""
     box: dict[str, object] = {}
+    finished = threading.Event()
 
     def work() -> None:
         try:
             box["result"] = fn()
         except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
             box["error"] = exc
+        finally:
+            finished.set()
 
     th = threading.Thread(target=work, daemon=True)
     th.start()
@@ -95,9 +100,10 @@ def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage
                 if n is not None and n != last:
                     last = n
                     progress(stage, min(n, total), total)
-    except KeyboardInterrupt:
-        NATIVE_WORK_LEFT.append(th)  # COLMAP goes on in C++: see the CLI's Ctrl-C
-        _mute_native_stderr()
+    except BaseException as exc:  # Ctrl-C, or Dagster's interrupt of the step
+        NATIVE_WORK_LEFT.append(finished)  # COLMAP goes on in C++: see the CLI's Ctrl-C
+        if isinstance(exc, KeyboardInterrupt):
+            _mute_native_stderr()
         raise
     if "error" in box:
         raise box["error"]  # type: ignore[misc]

@@ -40,7 +40,8 @@ def test_photos_closer_than_b_are_flown_slowly_enough_for_the_trigger(pit_tif):
 def test_a_face_pass_round_a_tight_bend_keeps_its_speed(pit_tif):
     """Standing off the pit's inner faces by the range pinched the camera track at a cusp:
     two photos 8 cm apart slowed that whole face line to 0.04 m/s (3 m/s planned), an hour
-    over 100 m. Photos stay no more than b apart along the line all the same."""
+    over 100 m. Photos stay close to b apart all the same (the track's bends take some
+    further: 1.18 b at most here, before and after)."""
     dem = read_dem(pit_tif)
     plan = imaging_plan(MAVIC.camera, 0.01)
     faces = face_lines(dem, dem.area_mask(dem.valid_area()), plan)

@@ -4,7 +4,7 @@
 smooth wall of 4,000 points, which the pipeline processes but which fails its checks. The
 backfill is interrupted once (the second survey's cloud is truncated on the first pass) and
 continued, as an operator would after fixing an upload; then the first survey's cloud is
-uploaded again and the same backfill run once more.
+uploaded again and the same backfill run once more, then put back as it was and run again.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ class Processed:
     second_pass: dict[str, str]
     first_log: list[str]
     third_pass: dict[str, str]
+    fourth_pass: dict[str, str]
 
 
 @pytest.fixture(scope="session")
@@ -60,9 +61,12 @@ def processed(tmp_path_factory, small_scene_dir) -> Processed:
     first = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=first_log.append)
     (root / B / "cloud.laz").write_bytes(good)  # the upload fixed
     second = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=lambda _: None)
-    again = (root / A / "cloud.laz").stat().st_mtime - 60  # A's cloud uploaded again: same
-    os.utime(root / A / "cloud.laz", (again, again))  # bytes, another mtime (not the future)
+    first_upload = (root / A / "cloud.laz").stat()
+    again = first_upload.st_mtime - 60  # A's cloud uploaded again: same bytes, another mtime
+    os.utime(root / A / "cloud.laz", (again, again))  # (not in the future)
     third = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=lambda _: None)
+    os.utime(root / A / "cloud.laz", ns=(first_upload.st_atime_ns, first_upload.st_mtime_ns))
+    fourth = run_backfill(instance, job, [A, BAD, B], "historic", tags, echo=lambda _: None)
     for survey in (A, B, BAD):  # uploads complete: the nightly schedule may look at them
         (root / survey / MARKER).touch()
-    return Processed(root, wh, instance, defs, first, second, first_log, third)
+    return Processed(root, wh, instance, defs, first, second, first_log, third, fourth)

@@ -28,7 +28,9 @@ def test_a_survey_whose_inputs_changed_runs_again_in_the_same_backfill(processed
     """"Done" went by survey id alone: a re-uploaded cloud was "already done" and the
     warehouse kept the old cloud's tables."""
     assert processed.third_pass == {A: "ok", BAD: "done", B: "done"}
-    assert [r.status for r in _runs(processed, A)] == [DagsterRunStatus.SUCCESS] * 2
+    # put back as it was: the inputs of A's first run, but not of its latest
+    assert processed.fourth_pass == {A: "ok", BAD: "done", B: "done"}
+    assert [r.status for r in _runs(processed, A)] == [DagsterRunStatus.SUCCESS] * 3
 
 
 def test_a_failed_survey_says_why_in_one_line(processed):

@@ -123,4 +123,7 @@ def test_a_cloud_put_back_as_it_was_runs_again(root, small_scene_dir, tmp_path):
     assert survey_state(survey_root, "s1", quiet_s=0).fingerprint == fp_a
     result = _tick(instance, root, cursor=json.dumps({"s1": fp_b}))
     assert isinstance(result, SensorResult) and len(result.run_requests) == 1
-    assert result.run_requests[0].tags[INPUTS_TAG] == fp_a
+    request = result.run_requests[0]
+    assert request.tags[INPUTS_TAG] == fp_a
+    # the daemon skips a run key it has seen: A's first request was "s1:<fp A>"
+    assert request.run_key != f"s1:{fp_a}" and request.run_key.startswith(f"s1:{fp_a}:after-")

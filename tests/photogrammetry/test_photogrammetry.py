@@ -366,8 +366,9 @@ def test_a_mistyped_gcp_is_refused_by_name_not_fitted(gcp_survey, tmp_path):
 @pytest.mark.parametrize(("residuals", "said"), [
     ({"gcps_given": 4, "gcps_used": 0}, "none of its 4 GCPs could be placed"),
     ({"gcps_given": 5, "gcps_used": 5, "gcp_per_point_m": {"G1": 0.03, "G2": 0.04},
-      "gps": {"rms_3d_m": 526843.0}}, "the photos lie 526843 m .RMS. from their GPS positions: "
-                                      "are the GCPs in WGS 84 / UTM zone 10N")])
+      "gps": {"rms_horizontal_m": 526843.0, "rms_3d_m": 526843.0}},
+     "the photos lie 526843 m .horizontal RMS. from their GPS positions: are the GCPs in WGS 84 "
+     "/ UTM zone 10N")])
 def test_gcps_the_photos_contradict_are_refused(tmp_path, residuals, said):
     """GCPs of the neighbouring UTM zone moved the cloud 527 km under this zone's CRS, and
     GCPs without observations were dropped without a word; both exited 0."""
@@ -375,6 +376,17 @@ def test_gcps_the_photos_contradict_are_refused(tmp_path, residuals, said):
 
     with pytest.raises(InputError, match=said):
         _check_gcp_fit(tmp_path / "gcp.csv", residuals, "WGS 84 / UTM zone 10N (EPSG:32610)")
+
+
+def test_gcps_are_not_refused_for_photos_whose_heights_are_off(tmp_path):
+    """A drone's EXIF heights tens of metres off (barometer, geoid) made sound GCPs 'contradict'
+    the photos: the check took the 3D RMS, heights and all."""
+    from aras.photogrammetry.ingest import _check_gcp_fit
+
+    _check_gcp_fit(tmp_path / "gcp.csv", {"gcps_given": 5, "gcps_used": 5,
+                                          "gcp_per_point_m": {"G1": 0.05},
+                                          "gps": {"rms_horizontal_m": 1.3, "rms_3d_m": 47.0}},
+                   "WGS 84 / UTM zone 33N (EPSG:32633)")
 
 
 def test_a_json_of_the_users_beside_the_cloud_is_kept(survey, tmp_path):

@@ -100,3 +100,19 @@ def test_a_mistyped_labeller_is_refused_not_taken_for_pointnet(name):
         ExtractionSettings(labeller=name).params()
     with pytest.raises(ParameterError, match=f"labeller '{name}' is none of"):
         make_labeller(name)
+
+
+def test_a_store_without_hard_links_still_publishes(tiny_trained, tmp_path, monkeypatch):
+    """On FAT / exFAT or a share without hard links the publish failed with EPERM and the
+    trained weights were lost."""
+    import errno
+    import os
+
+    def no_links(src, dst):
+        raise PermissionError(errno.EPERM, "Operation not permitted", str(src), None, str(dst))
+
+    monkeypatch.setattr(os, "link", no_links)
+    store = ModelStore(root=str(tmp_path))
+    names = [store.publish(tiny_trained[0])[0] for _ in range(2)]
+    assert names == ["pointnet-slim-v1", "pointnet-slim-v2"]
+    assert load_bundle(tmp_path / "pointnet-slim-v2.pt").name == "pointnet-slim-v2"
