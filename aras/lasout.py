@@ -123,9 +123,10 @@ def _laz_backend(path: Path):  # noqa: ANN202 - laspy.LazBackend
 def _on_input_records(like: str | Path | None, xyz: NDArray, classification: NDArray | None,
                       extra: dict[str, NDArray]):  # noqa: ANN202 - laspy.LasData or None
     """The input LAS's own records with our class and fields, or None when there is no such
-    input (another format, or a file that no longer holds these very points). An input that
-    already carries `input_classification` (an earlier labelled.laz) keeps it: that is the
-    original classification, the current one ARAS's earlier labels."""
+    input (another format, or a file that no longer holds these very points). The input's
+    classification is kept as `input_classification`, and a field of its own that ours
+    replace (joint_id, set_id, ...) as `input_<name>`; an input that already carries one (an
+    earlier labelled.laz) keeps it: that is the original, the current one ARAS's earlier."""
     if like is None or Path(like).suffix.lower() not in (".las", ".laz"):
         return None
     import laspy
@@ -145,6 +146,11 @@ def _on_input_records(like: str | Path | None, xyz: NDArray, classification: NDA
         las.classification = np.asarray(classification, dtype=np.uint8)
     for name, values in extra.items():
         values = np.asarray(values)
+        if name in names and f"input_{name}" not in names:  # the input's own (a scene's truth
+            own = np.asarray(las[name])  # joint_id, say) is kept beside ours, as its class is
+            las.add_extra_dim(laspy.ExtraBytesParams(name=f"input_{name}", type=own.dtype))
+            las[f"input_{name}"] = own
+            names.add(f"input_{name}")
         if name in names and np.asarray(las[name]).dtype != values.dtype:
             las.remove_extra_dim(name)  # a uint8 set_id of the input's would store -1 as 255
             names.discard(name)

@@ -300,6 +300,13 @@ def _ransac_threshold(noise_m: float, params: ExtractParams) -> float:
     return params.ransac_threshold_m or float(np.clip(3.0 * noise_m, 0.015, 0.08))
 
 
+def _width_m(points: NDArray) -> float:
+    """The spread of points across their main direction (the middle axis of their scatter):
+    near zero for points along a line, whose 'plane' has any orientation about it."""
+    centred = points - points.mean(axis=0)
+    return float(np.sqrt(max(np.linalg.eigvalsh(centred.T @ centred / len(points))[1], 0.0)))
+
+
 def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: ExtractParams,
                  progress: Progress | None = None) -> tuple[pd.DataFrame, NDArray[np.int32]]:
     """Planes per segment (sequential RANSAC: a segment that spans two parallel planes, as
@@ -317,6 +324,8 @@ def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: Ext
             if fit.n_inliers < max(params.min_joint_points, params.min_inlier_fraction * len(
                     remaining) if k == 0 else 0.2 * len(idx)):
                 break
+            if _width_m(local[remaining[fit.inliers]]) < threshold / 2:
+                break  # a line (a cable, one scan line): every plane holds it, none is a joint
             point_joint[remaining[fit.inliers]] = len(rows)
             rows.append({"segment": s, "normal": fit.normal, "d": fit.d, "centroid": fit.centroid,
                          "n_points": fit.n_inliers, "rmse_m": fit.rmse})
@@ -659,7 +668,25 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     point_class[point_joint >= 0] = JOINT
     if planes.empty:
         raise NoResultError(f"{source}: only floors were planar; no joint surface found")
+    _describe_members(planes, local, point_joint)
     return JointPlanes(planes, point_joint, point_class)
+
+
+def _describe_members(planes: pd.DataFrame, local: NDArray, point_joint: NDArray) -> None:
+    """Centroid and rmse of each joint's final points (those n_points and labelled.laz count),
+    not of the RANSAC inliers it started from: rims and claimed exposures moved centroids by up
+    to 0.4 m. The centroid is taken onto the plane, so n . c + d = 0 holds as before."""
+    normals = np.vstack(planes["normal"])
+    d = planes["d"].to_numpy()
+    centroids, rmse = [], []
+    for g, n, dk in zip(members_of(point_joint, len(planes)), normals, d, strict=True):
+        pts = local[g]
+        dist = pts @ n + dk
+        c = pts.mean(axis=0)
+        centroids.append(c - (c @ n + dk) * n)
+        rmse.append(float(np.sqrt(np.mean(dist**2))))
+    planes["centroid"] = centroids
+    planes["rmse_m"] = rmse
 
 
 @dataclass

@@ -144,6 +144,28 @@ def test_an_input_field_of_another_type_is_replaced_not_wrapped(tmp_path):
     assert (np.asarray(laspy.read(tmp_path / "out.laz")["set_id"]) == -1).all()
 
 
+def test_an_inputs_own_joint_ids_are_kept_beside_ours(tmp_path):
+    """An `aras synth` cloud holds its truth as joint_id / set_id: labelled.laz wrote ours
+    over them, and the truth a user meant to compare with in CloudCompare was gone."""
+    header = laspy.LasHeader(point_format=3, version="1.2")
+    header.scales, header.offsets = [0.001] * 3, [700000.0, 4350000.0, 1500.0]
+    for name in ("joint_id", "set_id"):
+        header.add_extra_dim(laspy.ExtraBytesParams(name=name, type=np.int32))
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = _xyz().T
+    truth = np.arange(300) % 7 - 1
+    las["joint_id"], las["set_id"] = truth, truth % 3
+    las.write(tmp_path / "scene.las")
+    cloud = read_cloud(tmp_path / "scene.las")
+    ours = np.arange(300) % 4 - 1
+    write_labelled_cloud(tmp_path / "out.laz", cloud, np.zeros(300, dtype=np.uint8), ours,
+                         np.zeros(300))
+    out = laspy.read(tmp_path / "out.laz")
+    assert np.array_equal(out["joint_id"], ours)
+    assert np.array_equal(out["input_joint_id"], truth)
+    assert np.array_equal(out["input_set_id"], truth % 3)
+
+
 def test_an_input_changed_since_it_was_read_is_not_written_over_the_points(tmp_path):
     """Only the point count was checked: an input moved by 50 m since reading gave a
     labelled.laz 50 m off the points that were labelled."""

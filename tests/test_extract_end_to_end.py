@@ -6,6 +6,7 @@ import sys
 import laspy
 import numpy as np
 import pandas as pd
+import pytest
 
 from aras.io import read_cloud
 from aras.orientation import axial_angle_deg
@@ -75,6 +76,18 @@ def test_cli_writes_tables_that_pandas_and_laspy_read(tmp_path, small_scene_dir)
     is_joint = np.asarray(las.classification) == 1
     assert (np.asarray(src.classification)[is_joint] == 1).mean() > 0.85
     assert (out / "stereonet.png").read_bytes()[:4] == b"\x89PNG"
+    # a joint's centroid and rmse are of the points labelled with it (they were of the
+    # RANSAC inliers before its rims and other exposures joined: 0.4 m off)
+    xyz = np.column_stack([las.x, las.y, las.z])
+    jid = np.asarray(las["joint_id"])
+    for row in joints.itertuples():
+        pts = xyz[jid == row.joint_id]
+        normal = np.array([row.normal_x, row.normal_y, row.normal_z])
+        dist = pts @ normal + row.d
+        assert len(pts) == row.n_points
+        mean = pts.mean(axis=0) - dist.mean() * normal  # onto the plane
+        assert np.allclose([row.centroid_x, row.centroid_y, row.centroid_z], mean, atol=1e-3)
+        assert row.rmse_m == pytest.approx(np.sqrt(np.mean(dist**2)), abs=1e-4)
 
 
 def test_green_vegetation_is_never_a_joint(small_scene):

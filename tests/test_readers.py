@@ -119,6 +119,19 @@ def test_cli_bad_input_exits_nonzero_and_writes_nothing(tmp_path):
     assert laspy.read(laspy_path).header.point_count == 3000  # the input is untouched
 
 
+def test_points_along_a_line_are_no_planar_surface(tmp_path):
+    """5,000 points along a cable gave joints of any orientation (34.6/318 with 3 mm noise)
+    and exit 0: every plane holds a line."""
+    rng = np.random.default_rng(0)
+    t = rng.uniform(0, 30, 5000)
+    line = np.column_stack([700000 + 0.45 * t, 4350000 + 0.89 * t, 1500 + 0.1 * t])
+    write_las(tmp_path / "cable.laz", line + rng.normal(0, 0.003, line.shape))
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(tmp_path / "cable.laz"),
+                           "--out", str(tmp_path / "out"), "--quiet"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "cable.laz: no planar surface found" in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
 def test_e57_reads_points_and_colour(tmp_path):
     import pye57
 
