@@ -122,3 +122,35 @@ def _refuse_replacing(inputs: Iterable[str | Path | None], out_dir: str | Path,
         if output in protected:
             raise InputError(output, f"the output {name} in {out_dir} would overwrite this "
                                      "input; choose another --out folder")
+
+
+def remove_folders(folders: list[Path]) -> None:
+    """The work folder whole; the others only when empty (something else was put there)."""
+    shutil.rmtree(folders[0], ignore_errors=True)
+    for folder in folders[1:]:
+        with contextlib.suppress(OSError):
+            folder.rmdir()
+
+
+def remove_after_exit(folders: list[Path]) -> None:
+    """Work left running in a thread of this process (COLMAP after a Ctrl-C) still writes in
+    `folders[0]`: removed under it, it aborts the process. A detached process removes them
+    once this one has ended (`aras.cli` ends it at once), so nothing is left."""
+    import subprocess
+    import sys
+
+    script = ("import os, sys, time\n"
+              "from aras.atomic import remove_folders\n"
+              "from pathlib import Path\n"
+              "pid = int(sys.argv[1])\n"
+              "while True:\n"
+              "    try:\n"
+              "        os.kill(pid, 0)\n"
+              "    except OSError:\n"
+              "        break\n"
+              "    time.sleep(0.1)\n"
+              "remove_folders([Path(p) for p in sys.argv[2:]])\n")
+    subprocess.Popen([sys.executable, "-c", script, str(os.getpid()), *map(str, folders)],
+                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                     stderr=subprocess.DEVNULL, start_new_session=True,
+                     env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})

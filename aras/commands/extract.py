@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(args.gcp, f"--gcp is for a folder of photos; {args.cloud} is a point "
                                    "cloud, whose georeference is its own (nothing would use it)")
     if args.cloud.is_dir():
-        from aras.photogrammetry.ingest import remove_after_exit, remove_folders
+        from aras.atomic import remove_after_exit, remove_folders
         from aras.photogrammetry.sfm import colmap_still_running
 
         made = [p for p in (args.out.parent, *args.out.parent.parents) if not p.exists()]

@@ -8,9 +8,7 @@ when everything succeeded, so a failure leaves nothing half-written.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import shutil
 import tempfile
 import time
 from collections.abc import Callable
@@ -18,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aras.atomic import atomic_path, check_output_file
+from aras.atomic import atomic_path, check_output_file, remove_after_exit, remove_folders
 from aras.errors import ArasError, InputError
 from aras.lasout import write_las
 from aras.photogrammetry.dense import densify, density_pts_per_cm2
@@ -80,38 +78,6 @@ def _check_gcp_fit(gcp: Path, residuals: dict, frame: str) -> None:
         raise InputError(gcp, f"fitted to the GCPs, the photos lie {gps:.0f} m (horizontal RMS) "
                               f"from their GPS positions: are the GCPs in {frame}? (name their "
                               "CRS with --gcp-crs)")
-
-
-def remove_folders(folders: list[Path]) -> None:
-    """The work folder whole; the others only when empty (something else was put there)."""
-    shutil.rmtree(folders[0], ignore_errors=True)
-    for folder in folders[1:]:
-        with contextlib.suppress(OSError):
-            folder.rmdir()
-
-
-def remove_after_exit(folders: list[Path]) -> None:
-    """A Ctrl-C left COLMAP working in its thread on files in `folders[0]`: a detached process
-    removes them once this one has ended (`aras.cli` ends it at once), so nothing is left."""
-    import os
-    import subprocess
-    import sys
-
-    script = ("import os, sys, time\n"
-              "from aras.photogrammetry.ingest import remove_folders\n"
-              "from pathlib import Path\n"
-              "pid = int(sys.argv[1])\n"
-              "while True:\n"
-              "    try:\n"
-              "        os.kill(pid, 0)\n"
-              "    except OSError:\n"
-              "        break\n"
-              "    time.sleep(0.1)\n"
-              "remove_folders([Path(p) for p in sys.argv[2:]])\n")
-    subprocess.Popen([sys.executable, "-c", script, str(os.getpid()), *map(str, folders)],
-                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                     stderr=subprocess.DEVNULL, start_new_session=True,
-                     env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
 
 
 def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
