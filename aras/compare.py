@@ -28,7 +28,7 @@ DEFAULT_SITE = "default"
 SITE_SEPARATOR = "__"
 SITE_FILE = "site.txt"
 _DATE = re.compile(r"(\d{4}-\d{2}-\d{2})")
-_SAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
+_SAFE = re.compile(r"[^\w.\-]+")  # letters of any script: 北矿 and 南矿 are two sites
 
 DRIFT_COLUMNS = ["survey_from", "survey_to", "track", "status", "set_from", "set_to",
                  "dip_from_deg", "dip_to_deg", "dip_direction_from_deg", "dip_direction_to_deg",
@@ -69,9 +69,14 @@ def match_sets(a: pd.DataFrame, b: pd.DataFrame, max_angle_deg: float = 15.0) ->
     if len(a) == 0 or len(b) == 0:
         return []
     na, nb = _normals(a), _normals(b)
-    cost = axial_angle_deg(na[:, None, :], nb[None, :, :])
+    angle = axial_angle_deg(na[:, None, :], nb[None, :, :])
+    # a pair over the limit costs more than all pairs within it together: the assignment
+    # keeps as many pairs within the limit as there are, then the least total angle (not the
+    # least total angle with a pair over the limit thrown away after)
+    penalty = max_angle_deg * (min(len(na), len(nb)) + 1)
+    cost = np.where(angle <= max_angle_deg, angle, penalty)
     rows, cols = linear_sum_assignment(cost)
-    return [(int(i), int(j)) for i, j in zip(rows, cols, strict=True) if cost[i, j] <= max_angle_deg]
+    return [(int(i), int(j)) for i, j in zip(rows, cols, strict=True) if angle[i, j] <= max_angle_deg]
 
 
 def _fp_spacing(spacing: pd.DataFrame) -> dict[int, float]:
@@ -108,17 +113,44 @@ def compare_pair(prev: tuple[pd.DataFrame, pd.DataFrame], nxt: tuple[pd.DataFram
         ida, dipa, dda, spa, na = side(sa, i, fa)
         idb, dipb, ddb, spb, nb = side(sb, j, fb)
         both = na is not None and nb is not None
+        dip_b, dd_b = dipb, ddb  # the change is taken on the earlier normal's side: a steep
+        if both and float(na @ nb) < 0:  # set whose pole crossed the horizontal, 88/090 ->
+            flipped = -nb  # 88/270, changed by d_dip +4 (as 92/090), not d_dd 180
+            dip_b = float(np.degrees(np.arccos(np.clip(flipped[2], -1.0, 1.0))))
+            dd_b = float(np.degrees(np.arctan2(flipped[0], flipped[1])) % 360.0)
         rows.append({
             "status": status, "set_from": ida, "set_to": idb,
             "dip_from_deg": dipa, "dip_to_deg": dipb,
             "dip_direction_from_deg": dda, "dip_direction_to_deg": ddb,
             "angle_deg": float(axial_angle_deg(na, nb)) if both else nan,
-            "d_dip_deg": dipb - dipa if both else nan,
-            "d_dip_direction_deg": ((ddb - dda + 180.0) % 360.0) - 180.0 if both else nan,
+            "d_dip_deg": dip_b - dipa if both else nan,
+            "d_dip_direction_deg": ((dd_b - dda + 180.0) % 360.0) - 180.0 if both else nan,
             "spacing_from_m": spa, "spacing_to_m": spb,
             "d_spacing_m": spb - spa if both else nan,
         })
     return rows
+
+
+def comparable(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]
+               ) -> tuple[dict[str, tuple[pd.DataFrame, pd.DataFrame]], list[str]]:
+    """The surveys whose set normals share the site's frame, and those left out: a cloud
+    that is not georeferenced is in a frame of its own (north, and from photos without GPS
+    even up, unknown), so its sets matched nothing and broke every track through it."""
+    from aras.pipeline import has_north
+
+    kept = {s: t for s, t in tables.items() if has_north(t[0])}
+    return kept, sorted(set(tables) - set(kept))
+
+
+def sites_holding(drift_root: str | Path, survey: str) -> list[str]:
+    """The sites whose drift table (`set_drift/site=<site>/`) compares `survey`: a survey that
+    moved to another site, or was retired, is still in them until they are compared again."""
+    found = []
+    for part in sorted(Path(drift_root).glob("site=*/part-0.parquet")):
+        drift = pd.read_parquet(part, columns=["survey_from", "survey_to"])
+        if (drift["survey_from"] == survey).any() or (drift["survey_to"] == survey).any():
+            found.append(part.parent.name.split("=", 1)[1])
+    return found
 
 
 def compare_site(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]],

@@ -37,12 +37,12 @@ from dagster import (
     sensor,
 )
 
-from aras.compare import site_of
+from aras.compare import site_of, sites_holding
 from aras.errors import InputError
 from assets.survey.common import survey_partitions
 from assets.survey.compare import comparison_job, site_partitions
 from pipelines.jobs import characterisation_job, survey_job
-from resources.survey import SurveyRoot
+from resources.survey import SurveyRoot, Warehouse
 
 MARKER = "_SURVEY_COMPLETE"
 DEFAULT_QUIET_S = 300.0
@@ -184,14 +184,19 @@ def survey_of_run(context: RunStatusSensorContext) -> str | None:
 @run_status_sensor(run_status=DagsterRunStatus.SUCCESS, monitored_jobs=[survey_job],
                    request_job=comparison_job, default_status=DefaultSensorStatus.RUNNING,
                    description="After a survey is processed, refresh its site's comparison.")
-def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyRoot):
+def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyRoot,
+                           warehouse: Warehouse):
     survey = survey_of_run(context)
     if not survey:
         return SkipReason("the run has no survey partition")
     site = site_of(survey, survey_root.survey_dir(survey))
     if not context.instance.has_dynamic_partition(site_partitions.name, site):
         context.instance.add_dynamic_partitions(site_partitions.name, [site])
-    return RunRequest(run_key=f"{context.dagster_run.run_id}:{site}", partition_key=site)
+    # a survey moved to another site (its site.txt) leaves its old site's comparison too
+    sites = [site, *(s for s in sites_holding(Path(warehouse.root) / "set_drift", survey)
+                     if s != site)]
+    return [RunRequest(run_key=f"{context.dagster_run.run_id}:{s}", partition_key=s)
+            for s in sites]
 
 
 @run_status_sensor(run_status=DagsterRunStatus.SUCCESS, monitored_jobs=[survey_job],

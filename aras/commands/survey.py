@@ -196,6 +196,7 @@ def run_register(args: argparse.Namespace) -> int:
 
 def run_retire(args: argparse.Namespace) -> int:
     """Every survey is checked before any is removed: nothing is half retired."""
+    from aras.compare import sites_holding
     from aras.warehouse import remove_partitions
     from pipelines.definitions import build_resources
     from pipelines.partitions import survey_partitions
@@ -211,11 +212,24 @@ def run_retire(args: argparse.Namespace) -> int:
                                      "sensor registers the survey again")
         if survey not in known:
             raise InputError(None, f"survey {survey} is not registered in this instance")
+    sites = sorted({site for survey in args.ids
+                    for site in sites_holding(Path(warehouse.root) / "set_drift", survey)})
     for survey in args.ids:
         tables = remove_partitions(warehouse.root, survey)
         instance.delete_dynamic_partition(survey_partitions.name, survey)
         print(f"survey {survey}: retired (partition and {len(tables)} warehouse tables: "
               f"{', '.join(tables) or 'none'})")
+    from dagster import materialize
+
+    from assets.survey.compare import survey_comparison
+    from pipelines.definitions import QUIET_CONSOLE
+
+    for site in sites:  # compared again without it, with the resources this command reads
+        result = materialize([survey_comparison], partition_key=site, instance=instance,
+                             resources={"survey_root": survey_root, "warehouse": warehouse},
+                             raise_on_error=False, run_config=QUIET_CONSOLE)
+        print(f"site {site}: comparison {'refreshed' if result.success else 'failed'} "
+              f"(run {result.run_id[:8]})")
     return 0
 
 

@@ -24,7 +24,7 @@ from dagster import (
 )
 
 from aras.atomic import atomic_path
-from aras.compare import compare_site, drift_png, site_of, survey_order
+from aras.compare import comparable, compare_site, drift_png, site_of, survey_order
 from aras.outputs import write_parquet
 from assets.survey.common import survey_partitions
 from resources.survey import SurveyRoot, Warehouse
@@ -42,7 +42,7 @@ def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,
     return survey_order([s for s in have if site_of(s, survey_root.survey_dir(s)) == site])
 
 
-@asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="1",
+@asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="2",
        deps=[AssetDep("sets", partition_mapping=AllPartitionMapping()),
              AssetDep("spacing", partition_mapping=AllPartitionMapping())])
 def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
@@ -52,6 +52,10 @@ def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
     known = context.instance.get_dynamic_partitions(survey_partitions.name)
     surveys = surveys_of_site(site, known, survey_root, warehouse)
     tables = {s: (warehouse.read("sets", s), warehouse.read("spacing", s)) for s in surveys}
+    tables, unreferenced = comparable(tables)
+    if unreferenced:
+        context.log.warning(f"site {site}: left out, not georeferenced: {unreferenced}")
+    surveys = [s for s in surveys if s in tables]
     drift = compare_site(tables)
     root = Path(warehouse.root)
     table_path = write_parquet(drift, root / "set_drift" / f"site={site}" / "part-0.parquet")
@@ -65,6 +69,7 @@ def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
     context.log.info(f"site {site}: {len(surveys)} surveys, {len(drift)} set comparisons")
     return MaterializeResult(metadata={
         "surveys": MetadataValue.json(surveys), "n_surveys": len(surveys),
+        "left_out_not_georeferenced": MetadataValue.json(unreferenced),
         "matched": int(counts.get("matched", 0)), "appeared": int(counts.get("appeared", 0)),
         "vanished": int(counts.get("vanished", 0)),
         "max_angle_drift_deg": float(matched["angle_deg"].max()) if len(matched) else 0.0,

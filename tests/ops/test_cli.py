@@ -146,20 +146,38 @@ def test_a_survey_whose_folder_is_gone_can_be_retired(tmp_path, monkeypatch, sma
 
     home, root, wh = tmp_path / "home", tmp_path / "surveys", tmp_path / "warehouse"
     home.mkdir()
+    sets = pd.DataFrame({"set_id": [0], "dip_deg": [60.0], "dip_direction_deg": [210.0],
+                         "normal_x": [-0.433], "normal_y": [-0.75], "normal_z": [0.5]})
     for survey in ("pit__2026-01-01", "pit__2026-02-01"):
         (root / survey).mkdir(parents=True)
         shutil.copy(small_scene_dir / "cloud.laz", root / survey / "cloud.laz")
-        write_partition(wh, "sets", survey, pd.DataFrame({"set_id": [0]}))
+        write_partition(wh, "sets", survey, sets)
+        write_partition(wh, "spacing", survey, pd.DataFrame({"set_id": [0], "kind": ["FP"],
+                                                             "mean_m": [1.2]}))
     monkeypatch.setenv("DAGSTER_HOME", str(home))
     monkeypatch.setenv("ARAS_SURVEY_ROOT", str(root))
     monkeypatch.setenv("ARAS_WAREHOUSE", str(wh))
     for survey in ("pit__2026-01-01", "pit__2026-02-01"):
         assert main(["survey", "register", str(root / survey)]) == 0
+    from dagster import materialize
+
+    from assets.survey.compare import survey_comparison
+    from resources.survey import SurveyRoot, Warehouse
+
+    with DagsterInstance.from_config(str(home)) as instance:  # the site compared, as the
+        assert materialize([survey_comparison], partition_key="pit", instance=instance,  # sensor
+                           resources={"survey_root": SurveyRoot(root=str(root)),  # does
+                                      "warehouse": Warehouse(root=str(wh))}).success
+    drift = wh / "set_drift" / "site=pit"
+    assert set(pd.read_parquet(drift)["survey_from"]) == {"pit__2026-01-01"}
     assert main(["survey", "retire", "pit__2026-01-01"]) == 2  # its folder is still there
     assert "move it out first" in capsys.readouterr().err
     shutil.rmtree(root / "pit__2026-01-01")
     assert main(["survey", "retire", "pit__2026-01-01"]) == 0
-    assert "retired (partition and 1 warehouse tables: sets)" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "retired (partition and 2 warehouse tables: sets, spacing)" in said
+    assert "site pit: comparison refreshed" in said
     assert read_table(wh, "sets")["survey"].tolist() == ["pit__2026-02-01"]
+    assert len(pd.read_parquet(drift)) == 0  # one survey left: nothing to compare it with
     with DagsterInstance.from_config(str(home)) as instance:
         assert instance.get_dynamic_partitions("survey") == ["pit__2026-02-01"]

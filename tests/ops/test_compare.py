@@ -55,6 +55,36 @@ def test_drift_appeared_vanished_and_tracks():
     assert last[last["status"] == "appeared"]["track"].item() == "T4"
 
 
+def test_a_steep_set_whose_pole_crossed_the_horizontal_drifts_by_its_angle():
+    """88/090 -> 88/270 is a 4 deg turn; it was reported as a 180 deg dip-direction change."""
+    d = compare_site({"s__2026-01-01": _tables({0: (88, 90, 1.0)}),
+                      "s__2026-02-01": _tables({0: (88, 270, 1.0)})})
+    row = d.iloc[0]
+    assert row["status"] == "matched" and np.isclose(row["angle_deg"], 4.0)
+    assert np.isclose(row["d_dip_deg"], 4.0) and np.isclose(row["d_dip_direction_deg"], 0.0)
+    assert row["dip_to_deg"] == 88 and row["dip_direction_to_deg"] == 270  # as the survey has it
+
+
+def test_sets_are_paired_within_the_limit_where_they_can_be():
+    """Least total angle paired 46/100 with 61.5/084 (over the limit: thrown away) and left two
+    sets unmatched, where two pairs within 15 deg existed."""
+    d = compare_site({"s__2026-01-01": _tables({0: (46, 100, 1.0), 1: (60, 100, 1.0)}),
+                      "s__2026-02-01": _tables({0: (60, 100, 1.0), 1: (61.5, 84, 1.0)})})
+    assert sorted(d["status"]) == ["matched", "matched"]
+
+
+def test_sites_of_other_scripts_stay_apart_and_unreferenced_surveys_are_left_out():
+    from aras.compare import comparable
+
+    assert site_of("北矿__2026-01-01") != site_of("南矿__2026-01-01")
+    lost = _tables({0: (60, 210, 1.2)})
+    lost[0]["georeferenced"] = False  # a cloud in a frame of its own
+    kept, left_out = comparable({"s__2026-01-01": _tables({0: (60, 210, 1.2)}),
+                                 "s__2026-02-01": lost,
+                                 "s__2026-03-01": _tables({0: (60, 210, 1.2)})})
+    assert sorted(kept) == ["s__2026-01-01", "s__2026-03-01"] and left_out == ["s__2026-02-01"]
+
+
 def test_drift_plot_is_a_png(tmp_path):
     tables = {"a__2026-01-01": _tables({0: (60, 210, 1.2)}), "a__2026-02-01": _tables({0: (62, 212, 1.3)})}
     png = drift_png(compare_site(tables), tables, tmp_path / "d.png")
@@ -81,6 +111,7 @@ def test_a_processed_survey_requests_its_site_comparison(processed):
     with build_run_status_sensor_context(
             sensor_name="site_comparison_sensor", dagster_event=event.dagster_event,
             dagster_instance=processed.instance, dagster_run=run,
-            resources={"survey_root": processed.defs.resources["survey_root"]}) as context:
-        request = site_comparison_sensor(context)
-    assert request.partition_key == "siteX"
+            resources={k: processed.defs.resources[k] for k in ("survey_root", "warehouse")}
+    ) as context:
+        requests = site_comparison_sensor(context)
+    assert [r.partition_key for r in requests] == ["siteX"]
