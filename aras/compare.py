@@ -43,12 +43,20 @@ def site_of(survey: str, folder: str | Path | None = None) -> str:
         if marker.is_file():
             lines = marker.read_text(encoding="utf-8").strip().splitlines()
             if lines and lines[0].strip():
-                return _SAFE.sub("-", lines[0].strip())
+                return _safe(lines[0].strip())
     if SITE_SEPARATOR in survey:
         head = survey.split(SITE_SEPARATOR, 1)[0]
         if head:
-            return _SAFE.sub("-", head)
+            return _safe(head)
     return DEFAULT_SITE
+
+
+def _safe(name: str) -> str:
+    """A site name as a partition key; composed first (NFC), so a name typed on one machine
+    and a folder made on a Mac (decomposed accents) are one site, not 'Été' and 'E-te-'."""
+    import unicodedata
+
+    return _SAFE.sub("-", unicodedata.normalize("NFC", name))
 
 
 def survey_order(surveys: list[str]) -> list[str]:
@@ -145,9 +153,16 @@ def comparable(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]
 def sites_holding(drift_root: str | Path, survey: str) -> list[str]:
     """The sites whose drift table (`set_drift/site=<site>/`) compares `survey`: a survey that
     moved to another site, or was retired, is still in them until they are compared again."""
+    import pyarrow.parquet as pq
+
     found = []
     for part in sorted(Path(drift_root).glob("site=*/part-0.parquet")):
-        drift = pd.read_parquet(part, columns=["survey_from", "survey_to"])
+        try:
+            if not {"survey_from", "survey_to"} <= set(pq.read_schema(part).names):
+                continue  # not a drift table of ours
+            drift = pd.read_parquet(part, columns=["survey_from", "survey_to"])
+        except (OSError, ValueError):  # unreadable: no comparison of ours to refresh
+            continue
         if (drift["survey_from"] == survey).any() or (drift["survey_to"] == survey).any():
             found.append(part.parent.name.split("=", 1)[1])
     return found

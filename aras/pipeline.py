@@ -300,11 +300,15 @@ def _ransac_threshold(noise_m: float, params: ExtractParams) -> float:
     return params.ransac_threshold_m or float(np.clip(3.0 * noise_m, 0.015, 0.08))
 
 
-def _width_m(points: NDArray) -> float:
-    """The spread of points across their main direction (the middle axis of their scatter):
-    near zero for points along a line, whose 'plane' has any orientation about it."""
+def _is_line(points: NDArray) -> bool:
+    """Whether points lie along a line, whose 'plane' may turn any way about it: their spread
+    across the line (the middle axis of their scatter) is no more than their noise off the
+    plane (the least axis). A strip of a real plane, however narrow, spreads wider across than
+    off its plane."""
     centred = points - points.mean(axis=0)
-    return float(np.sqrt(max(np.linalg.eigvalsh(centred.T @ centred / len(points))[1], 0.0)))
+    least, middle, _ = np.sqrt(np.clip(np.linalg.eigvalsh(centred.T @ centred / len(points)),
+                                       0.0, None))
+    return bool(middle < max(1.25 * least, 1e-3))
 
 
 def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: ExtractParams,
@@ -324,7 +328,7 @@ def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: Ext
             if fit.n_inliers < max(params.min_joint_points, params.min_inlier_fraction * len(
                     remaining) if k == 0 else 0.2 * len(idx)):
                 break
-            if _width_m(local[remaining[fit.inliers]]) < threshold / 2:
+            if _is_line(local[remaining[fit.inliers]]):
                 break  # a line (a cable, one scan line): every plane holds it, none is a joint
             point_joint[remaining[fit.inliers]] = len(rows)
             rows.append({"segment": s, "normal": fit.normal, "d": fit.d, "centroid": fit.centroid,

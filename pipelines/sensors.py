@@ -190,11 +190,13 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
     if not survey:
         return SkipReason("the run has no survey partition")
     site = site_of(survey, survey_root.survey_dir(survey))
-    if not context.instance.has_dynamic_partition(site_partitions.name, site):
-        context.instance.add_dynamic_partitions(site_partitions.name, [site])
     # a survey moved to another site (its site.txt) leaves its old site's comparison too
     sites = [site, *(s for s in sites_holding(Path(warehouse.root) / "set_drift", survey)
                      if s != site)]
+    missing = [s for s in sites if not context.instance.has_dynamic_partition(
+        site_partitions.name, s)]
+    if missing:
+        context.instance.add_dynamic_partitions(site_partitions.name, missing)
     return [RunRequest(run_key=f"{context.dagster_run.run_id}:{s}", partition_key=s)
             for s in sites]
 

@@ -221,10 +221,12 @@ def run_retire(args: argparse.Namespace) -> int:
               f"{', '.join(tables) or 'none'})")
     from dagster import materialize
 
-    from assets.survey.compare import survey_comparison
+    from assets.survey.compare import site_partitions, survey_comparison
     from pipelines.definitions import QUIET_CONSOLE
 
     for site in sites:  # compared again without it, with the resources this command reads
+        if not instance.has_dynamic_partition(site_partitions.name, site):
+            instance.add_dynamic_partitions(site_partitions.name, [site])  # a table of old
         result = materialize([survey_comparison], partition_key=site, instance=instance,
                              resources={"survey_root": survey_root, "warehouse": warehouse},
                              raise_on_error=False, run_config=QUIET_CONSOLE)

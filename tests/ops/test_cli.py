@@ -173,6 +173,8 @@ def test_a_survey_whose_folder_is_gone_can_be_retired(tmp_path, monkeypatch, sma
     assert main(["survey", "retire", "pit__2026-01-01"]) == 2  # its folder is still there
     assert "move it out first" in capsys.readouterr().err
     shutil.rmtree(root / "pit__2026-01-01")
+    with DagsterInstance.from_config(str(home)) as instance:  # the site's partition gone too
+        instance.delete_dynamic_partition("survey_site", "pit")  # (another instance, say)
     assert main(["survey", "retire", "pit__2026-01-01"]) == 0
     said = capsys.readouterr().out
     assert "retired (partition and 2 warehouse tables: sets, spacing)" in said

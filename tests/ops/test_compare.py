@@ -77,6 +77,7 @@ def test_sites_of_other_scripts_stay_apart_and_unreferenced_surveys_are_left_out
     from aras.compare import comparable
 
     assert site_of("北矿__2026-01-01") != site_of("南矿__2026-01-01")
+    assert site_of("E\u0301te\u0301__2026-01-01") == site_of("\u00c9t\u00e9__2026-01-01")  # a Mac's
     lost = _tables({0: (60, 210, 1.2)})
     lost[0]["georeferenced"] = False  # a cloud in a frame of its own
     kept, left_out = comparable({"s__2026-01-01": _tables({0: (60, 210, 1.2)}),
@@ -115,3 +116,15 @@ def test_a_processed_survey_requests_its_site_comparison(processed):
     ) as context:
         requests = site_comparison_sensor(context)
     assert [r.partition_key for r in requests] == ["siteX"]
+
+
+def test_sites_holding_a_survey_skip_tables_that_are_not_drift_tables(tmp_path):
+    from aras.compare import sites_holding
+
+    for site, frame in (("a", pd.DataFrame({"survey_from": ["s1"], "survey_to": ["s2"]})),
+                        ("b", pd.DataFrame({"other": [1]}))):
+        (tmp_path / f"site={site}").mkdir()
+        frame.to_parquet(tmp_path / f"site={site}" / "part-0.parquet")
+    (tmp_path / "site=c").mkdir()
+    (tmp_path / "site=c" / "part-0.parquet").write_bytes(b"not parquet")
+    assert sites_holding(tmp_path, "s1") == ["a"] and sites_holding(tmp_path, "s9") == []
