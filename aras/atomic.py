@@ -6,7 +6,7 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 _UMASK = os.umask(0)
@@ -122,6 +122,25 @@ def _refuse_replacing(inputs: Iterable[str | Path | None], out_dir: str | Path,
         if output in protected:
             raise InputError(output, f"the output {name} in {out_dir} would overwrite this "
                                      "input; choose another --out folder")
+
+
+@contextlib.contextmanager
+def scratch_folder(parent: Path, prefix: str,
+                   still_in_use: Callable[[], bool] = lambda: False) -> Iterator[Path]:
+    """A hidden work folder in `parent` (made, with its missing parents, for the run), removed
+    afterwards; a run that fails leaves none of the parents it made either. Where work left
+    running in this process may still write in it (`still_in_use()`: COLMAP after a
+    Ctrl-C), it is removed once the process has ended."""
+    made = [p for p in (parent, *parent.parents) if not p.exists()]
+    parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    done = False
+    try:
+        yield work
+        done = True
+    finally:
+        leftovers = [work, *([] if done else made)]
+        (remove_after_exit if still_in_use() else remove_folders)(leftovers)
 
 
 def remove_folders(folders: list[Path]) -> None:

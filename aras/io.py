@@ -255,9 +255,21 @@ def _read_open3d(path: Path) -> PointCloud:
         elif kind in ("uchar", "uint8", "char", "int8"):
             full = 255.0
         else:  # 16 bits, or wider integers used for 8- or 16-bit values
-            full = 255.0 if stored.max() <= 255 else 65535.0
-        rgb = np.clip(stored / full * 65535, 0, 65535).round().astype(np.uint16)
+            full = _full_scale(stored)
+        rgb = _to_16bit(stored, full)
     return PointCloud(xyz, rgb)
+
+
+def _full_scale(colours: NDArray) -> float:
+    """255 or 65535: the full scale of integer colours where no type or limit says, by their
+    values (every reader's fallback)."""
+    return 255.0 if colours.max() <= 255 else 65535.0
+
+
+def _to_16bit(colours: NDArray, full: float) -> NDArray[np.uint16]:
+    """Colours of full scale `full` as LAS's 16-bit colours."""
+    return np.clip(np.asarray(colours, dtype=np.float64) / full * 65535, 0, 65535).round() \
+        .astype(np.uint16)
 
 
 def _ply_colour_type(lines: list[list[str]]) -> str:
@@ -280,7 +292,7 @@ def _read_e57(path: Path) -> PointCloud:
         if "colorRed" in scan:
             c = np.column_stack([scan["colorRed"], scan["colorGreen"], scan["colorBlue"]])
             top = _e57_colour_max(e57, i, c)
-            colour = np.clip(c.astype(np.float64) / top * 65535, 0, 65535)
+            colour = _to_16bit(c, top)
         colours.append(colour)
     if not parts:
         raise InputError(path, "E57 file holds no scans")
@@ -309,9 +321,9 @@ def _e57_colours(path: Path, e57, parts: list[NDArray],  # noqa: ANN001 - pye57.
         warnings.warn(f"{path}: {len(missing)} of {len(parts)} scans have no colour ({names}): "
                       "their points are read as black (0, 0, 0) and vegetation there is found "
                       "by shape only; the other scans keep their colours", stacklevel=4)
-    filled = [np.zeros((len(p), 3)) if c is None else c for p, c in zip(parts, colours,
-                                                                       strict=True)]
-    return np.vstack(filled).round().astype(np.uint16)
+    filled = [np.zeros((len(p), 3), np.uint16) if c is None else c
+              for p, c in zip(parts, colours, strict=True)]
+    return np.vstack(filled)
 
 
 def _e57_scan_name(e57, index: int) -> str:  # noqa: ANN001 - pye57.E57
@@ -334,7 +346,7 @@ def _e57_colour_max(e57, index: int, colours: NDArray) -> float:  # noqa: ANN001
             return top
     except Exception:  # noqa: BLE001 - colorLimits is optional in E57
         pass
-    return 255.0 if colours.max() <= 255 else 65535.0
+    return _full_scale(colours)
 
 
 # the names a header may give its columns, each axis triple taken whole, in this order
@@ -396,8 +408,7 @@ def _read_text(path: Path) -> PointCloud:
     if colour_cols is not None:
         c = data[:, colour_cols]
         if c.min() >= 0 and c.max() <= 65535:
-            scale = 65535 if c.max() <= 1.0 else (257 if c.max() <= 255 else 1)
-            rgb = (c * scale).round().astype(np.uint16)
+            rgb = _to_16bit(c, 1.0 if c.max() <= 1.0 else _full_scale(c))
     return PointCloud(data[:, xyz_cols].astype(np.float64), rgb)
 
 

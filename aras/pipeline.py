@@ -672,18 +672,18 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     point_class[point_joint >= 0] = JOINT
     if planes.empty:
         raise NoResultError(f"{source}: only floors were planar; no joint surface found")
-    _describe_members(planes, local, point_joint)
+    _describe_members(planes, local, [groups[k] for k in keep])  # remapping moves no point
     return JointPlanes(planes, point_joint, point_class)
 
 
-def _describe_members(planes: pd.DataFrame, local: NDArray, point_joint: NDArray) -> None:
+def _describe_members(planes: pd.DataFrame, local: NDArray, groups: list[NDArray]) -> None:
     """Centroid and rmse of each joint's final points (those n_points and labelled.laz count),
     not of the RANSAC inliers it started from: rims and claimed exposures moved centroids by up
     to 0.4 m. The centroid is taken onto the plane, so n . c + d = 0 holds as before."""
     normals = np.vstack(planes["normal"])
     d = planes["d"].to_numpy()
     centroids, rmse = [], []
-    for g, n, dk in zip(members_of(point_joint, len(planes)), normals, d, strict=True):
+    for g, n, dk in zip(groups, normals, d, strict=True):
         pts = local[g]
         dist = pts @ n + dk
         c = pts.mean(axis=0)

@@ -37,10 +37,10 @@ from dagster import (
     sensor,
 )
 
-from aras.compare import site_of, sites_holding
+from aras.compare import site_of
 from aras.errors import InputError
 from assets.survey.common import survey_partitions
-from assets.survey.compare import comparison_job, site_partitions
+from assets.survey.compare import comparison_job, ensure_sites, site_partitions, sites_comparing
 from pipelines.jobs import characterisation_job, survey_job
 from resources.survey import SurveyRoot, Warehouse
 
@@ -191,12 +191,8 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
         return SkipReason("the run has no survey partition")
     site = site_of(survey, survey_root.survey_dir(survey))
     # a survey moved to another site (its site.txt) leaves its old site's comparison too
-    sites = [site, *(s for s in sites_holding(Path(warehouse.root) / "set_drift", survey)
-                     if s != site)]
-    missing = [s for s in sites if not context.instance.has_dynamic_partition(
-        site_partitions.name, s)]
-    if missing:
-        context.instance.add_dynamic_partitions(site_partitions.name, missing)
+    sites = list(dict.fromkeys([site, *sites_comparing(warehouse, survey)]))
+    ensure_sites(context.instance, sites)
     return [RunRequest(run_key=f"{context.dagster_run.run_id}:{s}", partition_key=s)
             for s in sites]
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
 from pathlib import Path
 
 from aras.atomic import refuse_overwriting
@@ -51,26 +50,14 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(args.gcp, f"--gcp is for a folder of photos; {args.cloud} is a point "
                                    "cloud, whose georeference is its own (nothing would use it)")
     if args.cloud.is_dir():
-        from aras.atomic import remove_after_exit, remove_folders
+        from aras.atomic import scratch_folder
         from aras.photogrammetry.sfm import colmap_still_running
 
-        made = [p for p in (args.out.parent, *args.out.parent.parents) if not p.exists()]
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".aras-photos-", dir=args.out.parent))
-        done = False
-        try:
+        with scratch_folder(args.out.parent, ".aras-photos-", colmap_still_running) as tmp:
             cloud = _cloud_from_photos(args.cloud, tmp, args.gcp, args.gcp_crs, quiet=args.quiet)
             dense = {name: tmp / name for name in PHOTO_CLOUD_FILES
                      if (tmp / name).exists()}  # the dense cloud joins the results
-            code = _extract_and_write(args, params, cloud, also=dense)
-            done = True
-            return code
-        finally:  # a failed run leaves no folder of its own making behind
-            leftovers = [tmp, *([] if done else made)]
-            if colmap_still_running():  # removed under COLMAP, it aborts the process
-                remove_after_exit(leftovers)
-            else:
-                remove_folders(leftovers)
+            return _extract_and_write(args, params, cloud, also=dense)
     return _extract_and_write(args, params, read_cloud(args.cloud))
 
 

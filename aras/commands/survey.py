@@ -82,15 +82,14 @@ def register_survey(instance, survey_root, survey: str) -> tuple[bool, str]:  # 
     """Add the survey's partition and its site's; True when the survey was new."""
     from aras.compare import site_of
     from assets.survey.common import survey_partitions
-    from assets.survey.compare import site_partitions
+    from assets.survey.compare import ensure_sites
 
     survey_root.cloud_path(survey)  # a clear error when the folder holds no cloud
     new = not instance.has_dynamic_partition(survey_partitions.name, survey)
     if new:
         instance.add_dynamic_partitions(survey_partitions.name, [survey])
     site = site_of(survey, survey_root.survey_dir(survey))
-    if not instance.has_dynamic_partition(site_partitions.name, site):
-        instance.add_dynamic_partitions(site_partitions.name, [site])
+    ensure_sites(instance, [site])
     return new, site
 
 
@@ -196,8 +195,8 @@ def run_register(args: argparse.Namespace) -> int:
 
 def run_retire(args: argparse.Namespace) -> int:
     """Every survey is checked before any is removed: nothing is half retired."""
-    from aras.compare import sites_holding
     from aras.warehouse import remove_partitions
+    from assets.survey.compare import ensure_sites, sites_comparing
     from pipelines.definitions import build_resources
     from pipelines.partitions import survey_partitions
 
@@ -212,8 +211,7 @@ def run_retire(args: argparse.Namespace) -> int:
                                      "sensor registers the survey again")
         if survey not in known:
             raise InputError(None, f"survey {survey} is not registered in this instance")
-    sites = sorted({site for survey in args.ids
-                    for site in sites_holding(Path(warehouse.root) / "set_drift", survey)})
+    sites = sorted({site for survey in args.ids for site in sites_comparing(warehouse, survey)})
     for survey in args.ids:
         tables = remove_partitions(warehouse.root, survey)
         instance.delete_dynamic_partition(survey_partitions.name, survey)
@@ -221,12 +219,11 @@ def run_retire(args: argparse.Namespace) -> int:
               f"{', '.join(tables) or 'none'})")
     from dagster import materialize
 
-    from assets.survey.compare import site_partitions, survey_comparison
+    from assets.survey.compare import survey_comparison
     from pipelines.definitions import QUIET_CONSOLE
 
+    ensure_sites(instance, sites)
     for site in sites:  # compared again without it, with the resources this command reads
-        if not instance.has_dynamic_partition(site_partitions.name, site):
-            instance.add_dynamic_partitions(site_partitions.name, [site])  # a table of old
         result = materialize([survey_comparison], partition_key=site, instance=instance,
                              resources={"survey_root": survey_root, "warehouse": warehouse},
                              raise_on_error=False, run_config=QUIET_CONSOLE)

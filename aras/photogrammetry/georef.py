@@ -227,7 +227,7 @@ def model_up_from_gimbal(recon, photos_by_name: dict[str, PhotoMeta]) -> tuple[N
 @dataclass
 class GCP:
     name: str
-    xyz: NDArray[np.float64]  # in the survey's UTM zone (easting, northing, elevation)
+    xyz: NDArray[np.float64]  # easting, northing, elevation: in --gcp-crs, else the photos' zone
     observations: list[tuple[str, float, float]] = field(default_factory=list)
 
 
@@ -350,18 +350,15 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
         crs = gcp_crs or (f"EPSG:{frame.epsg}" if frame.epsg else None)  # the photos' zone
         if crs is None:
             raise ArasError("GCPs in a local East-North-Up frame need their CRS named")
-        model_pts, target = [], []
-        used = []
-        for g in gcps:
-            x = triangulate_gcp(recon, g)
-            if x is not None:
-                model_pts.append(x)
-                target.append(frame.from_projected(g.xyz, crs)[0] - origin)
-                used.append(g.name)
+        placed = [(g, x) for g in gcps if (x := triangulate_gcp(recon, g)) is not None]
+        used = [g.name for g, _ in placed]
+        model_pts = np.array([x for _, x in placed]).reshape(-1, 3)
+        # one transform for them all (the CRS is parsed once)
+        target = (frame.from_projected(np.array([g.xyz for g, _ in placed]), crs) - origin
+                  if placed else np.empty((0, 3)))
         residuals["gcps_given"] = len(gcps)
         residuals["gcps_used"] = len(used)
         if len(used) >= 3:
-            model_pts, target = np.array(model_pts), np.array(target)
             sim = umeyama(model_pts, target) if up is None else \
                 gravity_similarity(model_pts, target, up[0])
             method = "GCP similarity" + ("" if up is None else " + gimbal gravity")
@@ -369,7 +366,7 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
             residuals["gcp"] = _stats(d)
             residuals["gcp_per_point_m"] = {n: float(np.linalg.norm(v)) for n, v in zip(used, d, strict=True)}
         elif used:
-            shift = np.mean(np.array(target) - sim.apply(np.array(model_pts)), axis=0)
+            shift = np.mean(target - sim.apply(model_pts), axis=0)
             sim = Similarity(sim.scale, sim.R, sim.t + shift)
             method += f" + shift to {len(used)} GCP(s)"
     d = sim.apply(centres) - gps

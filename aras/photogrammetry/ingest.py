@@ -9,14 +9,13 @@ when everything succeeded, so a failure leaves nothing half-written.
 from __future__ import annotations
 
 import json
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from aras.atomic import atomic_path, check_output_file, remove_after_exit, remove_folders
+from aras.atomic import atomic_path, check_output_file, scratch_folder
 from aras.errors import ArasError, InputError
 from aras.lasout import write_las
 from aras.photogrammetry.dense import densify, density_pts_per_cm2
@@ -128,85 +127,76 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                 raise InputError(gcp, f"GCP {g.name}: pixel {x:g}, {y:g} lies outside {image} "
                                       f"({sizes[image][0]} x {sizes[image][1]})")
 
-    made = [p for p in (out_cloud.parent, *out_cloud.parent.parents) if not p.exists()]
-    out_cloud.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=f".{out_cloud.stem}.ingest.", dir=out_cloud.parent))
-    done = False
-    try:
-        sfm = run_sfm(images_dir, photos, work, progress=progress, seed=seed)
-        recon = sfm.reconstruction
-        if sfm.n_registered < MIN_REGISTERED:
-            raise ArasError(f"{images_dir}: only {sfm.n_registered} of {len(photos)} photos could be "
-                            "placed in one model; the photos do not overlap enough")
-        timings = dict(sfm.timings_s)
-        meta: dict = {"source": str(images_dir), "georeferenced": georeferenced,
-                      "images_given": len(photos), "images_registered": sfm.n_registered,
-                      "registered_fraction": sfm.n_registered / len(photos),
-                      "unregistered_images": sorted({p.path.name for p in photos}
-                                                    - {im.name for im in recon.images.values()
-                                                       if im.has_pose}),
-                      "matcher": sfm.matcher, "verified_pairs": sfm.n_verified_pairs,
-                      "sparse_points": recon.num_points3D(),
-                      "mean_reprojection_error_px": recon.compute_mean_reprojection_error()}
-        t0 = time.perf_counter()
-        if georeferenced:
-            frame = choose_frame(photos)
-            gps_xyz = frame.from_wgs84([p.lat for p in photos], [p.lon for p in photos],
-                                       [p.alt for p in photos])
-            origin = np.floor(gps_xyz.mean(axis=0))
-            alignment = align(recon, photos, frame, origin=origin, gcps=gcps, gcp_crs=gcp_crs)
-            if gcps is not None:
-                _check_gcp_fit(gcp, alignment.residuals, gcp_crs or frame.description)
-            recon.transform(alignment.similarity.to_pycolmap())
-            meta["crs"] = {"frame": frame.name, "epsg": frame.epsg, "wkt": frame.crs_wkt,
-                           "description": frame.description,
-                           "north": "grid north of the UTM zone" if frame.name == "utm"
-                           else "true north at the ENU origin"}
-            meta["alignment"] = {"method": alignment.method, **alignment.residuals}
-        else:
-            origin = np.zeros(3)
-            meta["crs"] = None
-            meta["alignment"] = {"method": "none: arbitrary SfM frame (no GPS); scale, north and "
-                                           "up are unknown, so dips and dip directions are not "
-                                           "meaningful"}
-        meta["origin"] = origin.tolist()
-        timings["georeference"] = time.perf_counter() - t0
-        meta["camera_centres"] = {im.name: (np.asarray(im.projection_center()) + origin).tolist()
-                                  for im in recon.images.values() if im.has_pose}
+    with scratch_folder(out_cloud.parent, f".{out_cloud.stem}.ingest.",
+                        colmap_still_running) as work:
+        try:
+            sfm = run_sfm(images_dir, photos, work, progress=progress, seed=seed)
+            recon = sfm.reconstruction
+            if sfm.n_registered < MIN_REGISTERED:
+                raise ArasError(f"{images_dir}: only {sfm.n_registered} of {len(photos)} photos could be "
+                                "placed in one model; the photos do not overlap enough")
+            timings = dict(sfm.timings_s)
+            meta: dict = {"source": str(images_dir), "georeferenced": georeferenced,
+                          "images_given": len(photos), "images_registered": sfm.n_registered,
+                          "registered_fraction": sfm.n_registered / len(photos),
+                          "unregistered_images": sorted({p.path.name for p in photos}
+                                                        - {im.name for im in recon.images.values()
+                                                           if im.has_pose}),
+                          "matcher": sfm.matcher, "verified_pairs": sfm.n_verified_pairs,
+                          "sparse_points": recon.num_points3D(),
+                          "mean_reprojection_error_px": recon.compute_mean_reprojection_error()}
+            t0 = time.perf_counter()
+            if georeferenced:
+                frame = choose_frame(photos)
+                gps_xyz = frame.from_wgs84([p.lat for p in photos], [p.lon for p in photos],
+                                           [p.alt for p in photos])
+                origin = np.floor(gps_xyz.mean(axis=0))
+                alignment = align(recon, photos, frame, origin=origin, gcps=gcps, gcp_crs=gcp_crs)
+                if gcps is not None:
+                    _check_gcp_fit(gcp, alignment.residuals, gcp_crs or frame.description)
+                recon.transform(alignment.similarity.to_pycolmap())
+                meta["crs"] = {"frame": frame.name, "epsg": frame.epsg, "wkt": frame.crs_wkt,
+                               "description": frame.description,
+                               "north": "grid north of the UTM zone" if frame.name == "utm"
+                               else "true north at the ENU origin"}
+                meta["alignment"] = {"method": alignment.method, **alignment.residuals}
+            else:
+                origin = np.zeros(3)
+                meta["crs"] = None
+                meta["alignment"] = {"method": "none: arbitrary SfM frame (no GPS); scale, north and "
+                                               "up are unknown, so dips and dip directions are not "
+                                               "meaningful"}
+            meta["origin"] = origin.tolist()
+            timings["georeference"] = time.perf_counter() - t0
+            meta["camera_centres"] = {im.name: (np.asarray(im.projection_center()) + origin).tolist()
+                                      for im in recon.images.values() if im.has_pose}
 
-        dense = densify(recon, images_dir, work, progress=progress)
-        timings.update({f"dense_{k}": v for k, v in dense.timings_s.items()
-                        if isinstance(v, float)})
-        t0 = time.perf_counter()
-        # without GPS the frame has no metric scale, so a density per cm^2 would be invented
-        density = density_pts_per_cm2(dense.xyz, seed=seed) if georeferenced else None
-        meta["dense"] = {"method": dense.method, "n_points": int(len(dense.xyz)),
-                         "n_depth_maps": dense.n_depth_maps, "density_pts_per_cm2": density,
-                         "density_note": "median points within a 5 cm disc, per cm^2" if georeferenced
-                         else "unknown: the unreferenced frame has no metric scale"}
-        meta["density_pts_per_cm2"] = density
-        timings["density"] = time.perf_counter() - t0
-        timings["total"] = time.perf_counter() - t_start
-        meta["timings_s"] = timings
-        import pycolmap
+            dense = densify(recon, images_dir, work, progress=progress)
+            timings.update({f"dense_{k}": v for k, v in dense.timings_s.items()
+                            if isinstance(v, float)})
+            t0 = time.perf_counter()
+            # without GPS the frame has no metric scale, so a density per cm^2 would be invented
+            density = density_pts_per_cm2(dense.xyz, seed=seed) if georeferenced else None
+            meta["dense"] = {"method": dense.method, "n_points": int(len(dense.xyz)),
+                             "n_depth_maps": dense.n_depth_maps, "density_pts_per_cm2": density,
+                             "density_note": "median points within a 5 cm disc, per cm^2" if georeferenced
+                             else "unknown: the unreferenced frame has no metric scale"}
+            meta["density_pts_per_cm2"] = density
+            timings["density"] = time.perf_counter() - t0
+            timings["total"] = time.perf_counter() - t_start
+            meta["timings_s"] = timings
+            import pycolmap
 
-        meta["software"] = {"pycolmap": pycolmap.__version__, "pycolmap_cuda": bool(pycolmap.has_cuda)}
-        meta["cloud"] = out_cloud.name
+            meta["software"] = {"pycolmap": pycolmap.__version__, "pycolmap_cuda": bool(pycolmap.has_cuda)}
+            meta["cloud"] = out_cloud.name
 
-        meta_path = out_cloud.with_suffix(".json")
-        with atomic_path(meta_path) as tmp_meta:
-            tmp_meta.write_text(json.dumps(meta, indent=1))
-            write_las(out_cloud, dense.xyz + origin, rgb=dense.rgb,
-                      crs_wkt=meta["crs"]["wkt"] if meta["crs"] else None)
-        done = True
-        return meta
-    except (ArasError, KeyboardInterrupt):
-        raise
-    except Exception as exc:  # noqa: BLE001 - a pycolmap/OpenCV failure becomes one message
-        raise ArasError(f"{images_dir}: reconstruction failed: {exc}") from exc
-    finally:
-        leftovers = [work, *([] if done else made)]  # a failed run leaves no folder it made
-        if colmap_still_running():
-            remove_after_exit(leftovers)  # removed under COLMAP, it aborts the process
-        else:
-            remove_folders(leftovers)
+            meta_path = out_cloud.with_suffix(".json")
+            with atomic_path(meta_path) as tmp_meta:
+                tmp_meta.write_text(json.dumps(meta, indent=1))
+                write_las(out_cloud, dense.xyz + origin, rgb=dense.rgb,
+                          crs_wkt=meta["crs"]["wkt"] if meta["crs"] else None)
+            return meta
+        except (ArasError, KeyboardInterrupt):
+            raise
+        except Exception as exc:  # noqa: BLE001 - a pycolmap/OpenCV failure becomes one message
+            raise ArasError(f"{images_dir}: reconstruction failed: {exc}") from exc

@@ -24,13 +24,28 @@ from dagster import (
 )
 
 from aras.atomic import atomic_path
-from aras.compare import comparable, compare_site, drift_png, site_of, survey_order
+from aras.compare import comparable, compare_site, drift_png, site_of, sites_holding, survey_order
 from aras.outputs import write_parquet
 from assets.survey.common import survey_partitions
 from resources.survey import SurveyRoot, Warehouse
 
 site_partitions = DynamicPartitionsDefinition(name="survey_site")
 COMPARISON_GROUP = "survey_comparison"
+DRIFT_TABLE = "set_drift"  # the warehouse table of drift, one partition per site
+
+
+def ensure_sites(instance, sites: list[str]) -> None:  # noqa: ANN001 - a DagsterInstance
+    """The sites' comparison partitions, added where missing (a new site, or one whose drift
+    table outlived its partition)."""
+    missing = [s for s in dict.fromkeys(sites)
+               if not instance.has_dynamic_partition(site_partitions.name, s)]
+    if missing:
+        instance.add_dynamic_partitions(site_partitions.name, missing)
+
+
+def sites_comparing(warehouse: Warehouse, survey: str) -> list[str]:
+    """The sites whose drift table holds `survey` (`aras.compare.sites_holding`)."""
+    return sites_holding(Path(warehouse.root) / DRIFT_TABLE, survey)
 
 
 def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,
@@ -58,7 +73,7 @@ def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
     surveys = [s for s in surveys if s in tables]
     drift = compare_site(tables)
     root = Path(warehouse.root)
-    table_path = write_parquet(drift, root / "set_drift" / f"site={site}" / "part-0.parquet")
+    table_path = write_parquet(drift, root / DRIFT_TABLE / f"site={site}" / "part-0.parquet")
     png_path = root / "files" / f"site={site}" / "drift.png"
     with tempfile.TemporaryDirectory() as tmp, atomic_path(png_path) as staged:
         drift_png(drift, tables, Path(tmp) / "drift.png", f"site {site}: set drift")
