@@ -72,6 +72,7 @@ class ExtractParams:
     min_set_plane_area_m2: float = 0.5
     max_set_angle_deg: float = 15.0
     sparse_surfaces: bool = True  # also grow planes on joint voxels too sparse to link
+    coplanar_exposures: bool = True  # claim a plane's sparse exposures anywhere on the face
     coplanar_gap_m: float = 0.1
     seed: int = 0
 
@@ -460,6 +461,81 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
     return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
 
 
+def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray[np.bool_],
+                             point_joint: NDArray[np.int32], planes: pd.DataFrame,
+                             threshold: float, min_points: int,
+                             max_angle_deg: float = 5.0, max_rmse_ratio: float = 1.15,
+                             gap_voxels: float = 3.0, min_on_plane: float = 0.4,
+                             ) -> NDArray[np.int32]:
+    """Claim exposures of a fitted plane anywhere on the face, however sparse.
+
+    A persistent joint shows in several places; the small, sparse ones (a surface seen
+    edge-on: 40 points over a square metre) are labelled rock and are too sparse for voxel
+    patches (`claim_facets`), and their voxel normals, taken over neighbourhoods that reach
+    the surfaces around them, are 15 to 30 deg off. A patch of free points within the band
+    counts as an exposure when it is big enough for a joint, its own plane agrees with the
+    joint's, its scatter is that of the planes' noise (a surface crossing the plane fills the
+    band evenly: half as much again, measured on generated scenes), and a good share of the
+    surface around it stays on the plane (a crossing leaves it on either side).
+    """
+    if planes.empty:
+        return point_joint
+    normals = np.vstack(planes["normal"])
+    d = planes["d"].to_numpy()
+    vox = _voxel_joints(grid, point_joint)
+    free = np.flatnonzero((vox < 0) & claimable)
+    if len(free) == 0:
+        return point_joint
+    out = point_joint.copy()
+    taken = np.zeros(len(grid.centres), dtype=bool)
+    order = np.argsort(grid.inverse, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(grid.counts)[:-1]])
+    all_centres = cKDTree(grid.centres)
+    max_rmse = max_rmse_ratio * _weighted_median(planes["rmse_m"].to_numpy(),
+                                                 planes["n_points"].to_numpy())
+    for j in np.argsort(-planes["n_points"].to_numpy(), kind="stable"):  # large planes first
+        on = free[~taken[free]]
+        on = on[np.abs(grid.centres[on] @ normals[j] + d[j]) < threshold]
+        if grid.counts[on].sum() < min_points:
+            continue
+        pairs = cKDTree(plane_uv(grid.centres[on], normals[j])).query_pairs(
+            gap_voxels * grid.size, output_type="ndarray")
+        comp = pair_components(pairs, len(on))
+        for c in np.flatnonzero(np.bincount(comp, weights=grid.counts[on]) >= min_points):
+            patch = on[comp == c]
+            pts = _points_of(order, starts, grid.counts, patch)
+            pts = pts[(out[pts] < 0) & _on_plane(local[pts], np.full(len(pts), j), normals, d,
+                                                 threshold)]
+            if len(pts) < min_points or _is_line(local[pts]):
+                continue
+            centred = local[pts] - local[pts].mean(axis=0)
+            own = np.linalg.svd(centred, full_matrices=False)[2][2]
+            if (axial_angle_deg(own, normals[j]) > max_angle_deg
+                    or np.sqrt(np.mean((centred @ own) ** 2)) > max_rmse):
+                continue
+            around = np.unique(np.concatenate(all_centres.query_ball_point(
+                grid.centres[patch], 2.0 * grid.size)))
+            if np.mean(np.abs(grid.centres[around] @ normals[j] + d[j]) < threshold) < min_on_plane:
+                continue
+            out[pts] = j
+            taken[patch] = True
+    return out
+
+
+def _points_of(order: NDArray, starts: NDArray, counts: NDArray, voxels: NDArray) -> NDArray:
+    """The points of these voxels, from the points sorted by voxel (`order`)."""
+    n = counts[voxels]
+    first = np.repeat(starts[voxels] - np.cumsum(n) + n, n)
+    return order[first + np.arange(n.sum())]
+
+
+# Rim points are tested one by one against half the band: the joint's own rim points lie
+# within a quarter of it (median), rock meeting the joint there spreads evenly across it
+# (medians of 0.25 to 0.29 and 0.56 to 0.58 of the band, measured on generated and
+# evaluation scenes; BENCHMARKS.md section 1, tenth session).
+RIM_BAND = 0.5
+
+
 def grow_rim_points(local: NDArray, point_joint: NDArray[np.int32], planes: pd.DataFrame,
                     free: NDArray[np.bool_], threshold: float, radius: float,
                     iterations: int = 2, grid: VoxelGrid | None = None) -> NDArray[np.int32]:
@@ -569,6 +645,19 @@ def too_rough(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
     return rmse > params.max_rmse_ratio * _weighted_median(rmse, planes["n_points"].to_numpy())
 
 
+def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32],
+               params: ExtractParams) -> tuple[pd.DataFrame, NDArray[np.int32]]:
+    """Planes of broken rock (`too_rough`) dropped as soon as they are fitted, before any
+    plane grows: their points are free again, to be claimed where they are an exposure of a
+    joint (a sparse exposure fitted on its own scatters more than a large one)."""
+    if planes.empty:
+        return planes, point_joint
+    keep = np.flatnonzero(~too_rough(planes, params))
+    remap = np.full(len(planes) + 1, -1, dtype=np.int32)
+    remap[keep] = np.arange(len(keep))
+    return planes.iloc[keep].reset_index(drop=True), remap[point_joint]
+
+
 def _weighted_median(values: NDArray, weights: NDArray) -> float:
     """The value at which half the weight lies below (planes' residuals by their points)."""
     order = np.argsort(values)
@@ -640,14 +729,18 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     """Planes per segment, grown to their rims and other exposures, floors set apart."""
     noise = surface_noise(feats.rms_small[labels.is_joint])
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
+    planes, point_joint = drop_rough(planes, point_joint, params)
     band = _ransac_threshold(noise, params)
     point_joint = grow_joints(local, grid, point_joint, planes, band,
                               params.large_radius_voxels * grid.size / 2,
                               blocked=labels.in_bush)
     claimable = claimable_voxels(labels, feats, params)
     point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band)
-    point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse], band,
-                                  1.5 * grid.size, grid=grid)
+    if params.coplanar_exposures:
+        point_joint = claim_coplanar_exposures(local, grid, claimable, point_joint,
+                                               planes, band, params.min_joint_points)
+    point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse],
+                                  RIM_BAND * band, 1.5 * grid.size, grid=grid)
     if not params.ransac_threshold_m:  # a band the user set is the band
         point_joint = claim_noise_tails(local, grid, feats.normals, point_joint, planes, band)
     if not planes.empty:
@@ -662,9 +755,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                             "(is this a rock face?)")
     floors = find_floors(planes, params)
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
-    rough = np.zeros(len(planes), dtype=bool)
-    rough[~floors] = too_rough(planes[~floors], params)  # floors are smoother than any joint
-    keep = np.flatnonzero(~floors & ~rough)
+    keep = np.flatnonzero(~floors)
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))
     point_joint = remap[point_joint]  # -1 stays -1 through the last slot

@@ -1,7 +1,7 @@
 """Score `aras extract` on the evaluation scenes and on the project's own generated scenes.
 
     .venv/bin/python bench/bench_eval.py [--scenes small_a medium_a ...] [--generated 4]
-        [--hard 0] [--labeller geometric|pointnet] [--out data/runs/bench_eval]
+        [--hard 0] [--skip GEN HARD] [--labeller geometric|pointnet] [--out data/runs/bench_eval]
 
 Runs the CLI as a user would (one process per scene, wall time and peak memory from
 /usr/bin/time), scores each result with ../shared/eval/score.py, and prints a markdown table
@@ -9,7 +9,8 @@ for BENCHMARKS.md. Generated scenes use seeds 1000.. (never used in tests or tra
 `--hard` adds noisy, scattered ones (seeds 3000..: 3 sets of Fisher K 15 to 25 with
 exponential-like spacing, 15 mm noise, 35 % broken rock), the project's own stand-in for
 the hardest kind of evaluation scene, to choose between methods on without looking at the
-evaluation scenes.
+evaluation scenes. `--scenes --generated 10 --hard 12 --skip 4 6` runs only the held-out
+gen_1004..1009 and hard_3006..3011, which no change is chosen on.
 """
 
 from __future__ import annotations
@@ -91,13 +92,13 @@ def hard_spec(seed: int) -> SlopeSpec:
     return spec
 
 
-def generated(n: int, root: Path, hard: bool = False) -> list[tuple[str, Path, Path]]:
+def generated(n: int, root: Path, hard: bool = False, skip: int = 0) -> list[tuple[str, Path, Path]]:
     from aras.synthetic.io import write_scene
     from aras.synthetic.slope import generate_slope, random_spec
 
     scenes = []
     first, kind = (3000, "hard") if hard else (1000, "gen")
-    for seed in range(first, first + n):
+    for seed in range(first + skip, first + n):
         folder = root / f"{kind}_{seed}"
         if not (folder / "cloud.laz").exists():
             write_scene(generate_slope(hard_spec(seed) if hard else random_spec(seed)), folder)
@@ -136,14 +137,18 @@ def main() -> int:
                                                      "dissertation_c"])
     ap.add_argument("--generated", type=int, default=4)
     ap.add_argument("--hard", type=int, default=0, help="noisy, scattered generated scenes")
+    ap.add_argument("--skip", type=int, nargs=2, default=(0, 0), metavar=("GEN", "HARD"),
+                    help="leave out the first GEN generated and HARD hard scenes (--scenes "
+                         "--generated 10 --hard 12 --skip 4 6: the held-out gen_1004.. and "
+                         "hard_3006..)")
     ap.add_argument("--labeller", default="geometric")
     ap.add_argument("--out", type=Path, default=REPO / "data" / "runs" / "bench_eval")
     ap.add_argument("--extract-args", default="", help="extra `aras extract` flags, quoted")
     args = ap.parse_args()
     todo = [(s, EVAL / "scenes" / s / "cloud.laz", EVAL / "scenes" / s / "truth.json")
             for s in args.scenes]
-    todo += generated(args.generated, args.out / "scenes")
-    todo += generated(args.hard, args.out / "scenes", hard=True)
+    todo += generated(args.generated, args.out / "scenes", skip=args.skip[0])
+    todo += generated(args.hard, args.out / "scenes", hard=True, skip=args.skip[1])
     rows = [run_scene(n, c, t, args.out / args.labeller / n, args.labeller,
                       args.extract_args.split()) for n, c, t in todo]
     print(table(rows))

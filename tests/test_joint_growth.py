@@ -9,9 +9,11 @@ from aras.orientation import axial_angle_deg, normal_from_dip, plane_basis
 from aras.pipeline import (
     ExtractParams,
     analyse_geometry,
+    claim_coplanar_exposures,
     claim_facets,
     claim_noise_tails,
     claimable_voxels,
+    drop_rough,
     fit_segments,
     grow_rim_points,
     surface_noise,
@@ -223,3 +225,46 @@ def test_rock_coloured_voxels_the_labeller_called_vegetation_are_claimed_green_o
                        np.where(part == 0, 0, -1).astype(np.int32), planes, threshold=0.015)
     assert (out[part == 1] == 0).mean() > 0.9
     assert (out[part == 2] == -1).all()
+
+
+def test_a_sparse_exposure_far_along_the_plane_is_claimed_and_crossings_are_not():
+    """A persistent joint seen edge-on elsewhere on the face: 40 points per m^2, labelled
+    rock, 6 m from the fitted exposure. A surface crossing the plane, broken rock whose mean
+    surface is the plane (4 cm relief), and a parallel joint 0.2 m off it stay unclaimed."""
+    rng = np.random.default_rng(3)
+    normal = normal_from_dip(60.0, 135.0)
+    u, v = plane_basis(normal)
+    first = _patch(normal, np.zeros(3), 1.5, rng)
+    sparse = _patch(normal, 6.0 * u, 1.2, rng, density=40)
+    crossing = _patch(normal_from_dip(25.0, 300.0), -3.0 * u, 1.5, rng, density=300,
+                      roughness=0.04)
+    parallel = _patch(normal, 3.0 * v + 0.2 * normal, 1.2, rng, density=40)
+    rough = _patch(normal, -3.0 * v, 1.5, rng, density=300, roughness=0.04)
+    parts = [first, sparse, crossing, parallel, rough]
+    xyz = np.vstack(parts)
+    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    grid, feats = analyse_geometry(xyz, ExtractParams())
+    vox_part = np.zeros(len(grid.centres), dtype=int)
+    vox_part[grid.inverse] = part
+    labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
+    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0], "rmse_m": [0.002],
+                           "n_points": [len(first)]})
+    out = claim_coplanar_exposures(xyz, grid, claimable_voxels(labels, feats, ExtractParams()),
+                                   point_joint, planes, threshold=0.008, min_points=30)
+
+    assert (out[part == 1] == 0).mean() > 0.8
+    assert (out[part == 2] == 0).mean() < 0.01
+    assert (out[part == 3] == 0).sum() == 0
+    assert (out[part == 4] == 0).mean() < 0.01
+
+
+def test_points_of_a_rough_plane_are_free_before_any_plane_grows():
+    """A plane of broken rock gives its points back at once, so that a joint's exposure
+    among them can still be claimed; the other planes keep theirs, renumbered."""
+    planes = pd.DataFrame({"normal": [np.array([0.0, 0.0, 1.0])] * 3, "d": [0.0, -1.0, -2.0],
+                           "rmse_m": [0.005, 0.012, 0.005], "n_points": [4000, 300, 2000]})
+    point_joint = np.array([0, 0, 1, 1, 2, -1], dtype=np.int32)
+    kept, out = drop_rough(planes, point_joint, ExtractParams())
+    assert kept["d"].tolist() == [0.0, -2.0]
+    assert out.tolist() == [0, 0, -1, -1, 1, -1]

@@ -11,6 +11,8 @@ from aras.pipeline import ExtractParams
 CHOICES = {"segmentation": ["region", "dbscan"], "set_method": ["watson", "dbscan"]}
 HELP = {"sparse_surfaces": "also grow planes on sparse joint surfaces region growing cannot "
                            "link (with --segmentation region only) ",
+        "coplanar_exposures": "also claim sparse exposures of a fitted plane anywhere on the "
+                              "face (a persistent joint seen edge-on elsewhere) ",
         "sets_eps": "sin^2 radius of the dissertation's set DBSCAN (--set-method dbscan "
                     "only) ",
         "sets_min_joints": "joints a set needs (--set-method dbscan only) ",
