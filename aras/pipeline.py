@@ -463,7 +463,7 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
 
 def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray[np.bool_],
                              point_joint: NDArray[np.int32], planes: pd.DataFrame,
-                             threshold: float, min_points: int,
+                             threshold: float, min_points: int, joint_rmse: float,
                              max_angle_deg: float = 5.0, max_rmse_ratio: float = 1.15,
                              gap_voxels: float = 3.0, min_on_plane: float = 0.4,
                              ) -> NDArray[np.int32]:
@@ -474,9 +474,9 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     patches (`claim_facets`), and their voxel normals, taken over neighbourhoods that reach
     the surfaces around them, are 15 to 30 deg off. A patch of free points within the band
     counts as an exposure when it is big enough for a joint, its own plane agrees with the
-    joint's, its scatter is that of the planes' noise (a surface crossing the plane fills the
-    band evenly: half as much again, measured on generated scenes), and a good share of the
-    surface around it stays on the plane (a crossing leaves it on either side).
+    joint's, its scatter is that of a joint's (`joint_rmse`; a surface crossing the plane
+    fills the band evenly: half as much again, measured on generated scenes), and a good
+    share of the surface around it stays on the plane (a crossing leaves it on either side).
     """
     if planes.empty:
         return point_joint
@@ -491,8 +491,7 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     order = np.argsort(grid.inverse, kind="stable")
     starts = np.concatenate([[0], np.cumsum(grid.counts)[:-1]])
     all_centres = cKDTree(grid.centres)
-    max_rmse = max_rmse_ratio * _weighted_median(planes["rmse_m"].to_numpy(),
-                                                 planes["n_points"].to_numpy())
+    max_rmse = max_rmse_ratio * joint_rmse
     for j in np.argsort(-planes["n_points"].to_numpy(), kind="stable"):  # large planes first
         on = free[~taken[free]]
         on = on[np.abs(grid.centres[on] @ normals[j] + d[j]) < threshold]
@@ -632,27 +631,42 @@ def claim_noise_tails(local: NDArray, grid: VoxelGrid, voxel_normals: NDArray,
     return out
 
 
+def joint_residual(planes: pd.DataFrame, params: ExtractParams) -> float:
+    """The residual of a typical joint: the point-weighted median rmse of the planes steeper
+    than a floor (a bench floor, smoother than any joint and often the largest plane, would
+    set it otherwise), of all planes where none is."""
+    rmse, n = planes["rmse_m"].to_numpy(), planes["n_points"].to_numpy()
+    steep = ~_flat(planes, params)
+    return _weighted_median(rmse[steep], n[steep]) if steep.any() else _weighted_median(rmse, n)
+
+
 def too_rough(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
     """Planes whose residual exceeds what the cloud's noise explains: patches of broken rock.
 
-    The reference is the point-weighted median residual of all planes, dominated by the large
-    joints; a plane fit's rmse is tight (a few % for hundreds of points), so a broken-rock
-    patch that is only roughly planar stands out.
+    The reference is `joint_residual`, dominated by the large joints; a plane fit's rmse is
+    tight (a few % for hundreds of points), so a broken-rock patch that is only roughly
+    planar stands out.
     """
     if not params.max_rmse_ratio or planes.empty:
         return np.zeros(len(planes), dtype=bool)
-    rmse = planes["rmse_m"].to_numpy()
-    return rmse > params.max_rmse_ratio * _weighted_median(rmse, planes["n_points"].to_numpy())
+    return planes["rmse_m"].to_numpy() > params.max_rmse_ratio * joint_residual(planes, params)
+
+
+def _flat(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
+    """Planes that dip no more than a floor can."""
+    return dip_and_direction(np.vstack(planes["normal"]))[0] <= params.floor_max_dip_deg
 
 
 def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32],
                params: ExtractParams) -> tuple[pd.DataFrame, NDArray[np.int32]]:
     """Planes of broken rock (`too_rough`) dropped as soon as they are fitted, before any
     plane grows: their points are free again, to be claimed where they are an exposure of a
-    joint (a sparse exposure fitted on its own scatters more than a large one)."""
+    joint (a sparse exposure fitted on its own scatters more than a large one). Planes flat
+    enough for a floor wait for the floor rule, which needs their grown area: a rough road
+    is still a road (`fit_joints` judges the flat ones that are not floors)."""
     if planes.empty:
         return planes, point_joint
-    keep = np.flatnonzero(~too_rough(planes, params))
+    keep = np.flatnonzero(~(too_rough(planes, params) & ~_flat(planes, params)))
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))
     return planes.iloc[keep].reset_index(drop=True), remap[point_joint]
@@ -736,9 +750,10 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                               blocked=labels.in_bush)
     claimable = claimable_voxels(labels, feats, params)
     point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band)
-    if params.coplanar_exposures:
-        point_joint = claim_coplanar_exposures(local, grid, claimable, point_joint,
-                                               planes, band, params.min_joint_points)
+    if params.coplanar_exposures and not planes.empty:
+        point_joint = claim_coplanar_exposures(local, grid, claimable, point_joint, planes,
+                                               band, params.min_joint_points,
+                                               joint_residual(planes, params))
     point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse],
                                   RIM_BAND * band, 1.5 * grid.size, grid=grid)
     if not params.ransac_threshold_m:  # a band the user set is the band
@@ -755,7 +770,8 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                             "(is this a rock face?)")
     floors = find_floors(planes, params)
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
-    keep = np.flatnonzero(~floors)
+    flat_rough = too_rough(planes, params) & _flat(planes, params) & ~floors  # not a floor
+    keep = np.flatnonzero(~floors & ~flat_rough)
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))
     point_joint = remap[point_joint]  # -1 stays -1 through the last slot

@@ -251,7 +251,8 @@ def test_a_sparse_exposure_far_along_the_plane_is_claimed_and_crossings_are_not(
     planes = pd.DataFrame({"normal": [normal], "d": [0.0], "rmse_m": [0.002],
                            "n_points": [len(first)]})
     out = claim_coplanar_exposures(xyz, grid, claimable_voxels(labels, feats, ExtractParams()),
-                                   point_joint, planes, threshold=0.008, min_points=30)
+                                   point_joint, planes, threshold=0.008, min_points=30,
+                                   joint_rmse=0.002)
 
     assert (out[part == 1] == 0).mean() > 0.8
     assert (out[part == 2] == 0).mean() < 0.01
@@ -262,7 +263,7 @@ def test_a_sparse_exposure_far_along_the_plane_is_claimed_and_crossings_are_not(
 def test_points_of_a_rough_plane_are_free_before_any_plane_grows():
     """A plane of broken rock gives its points back at once, so that a joint's exposure
     among them can still be claimed; the other planes keep theirs, renumbered."""
-    planes = pd.DataFrame({"normal": [np.array([0.0, 0.0, 1.0])] * 3, "d": [0.0, -1.0, -2.0],
+    planes = pd.DataFrame({"normal": [normal_from_dip(60.0, 90.0)] * 3, "d": [0.0, -1.0, -2.0],
                            "rmse_m": [0.005, 0.012, 0.005], "n_points": [4000, 300, 2000]})
     point_joint = np.array([0, 0, 1, 1, 2, -1], dtype=np.int32)
     kept, out = drop_rough(planes, point_joint, ExtractParams())

@@ -6,7 +6,7 @@ from aras.io import PointCloud
 from aras.labelling import LabelResult
 from aras.orientation import axial_angle_deg, normal_from_dip, plane_basis
 from aras.pipeline import ExtractParams, extract_joints
-from aras.synthetic.slope import JOINT, OTHER_ROCK
+from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
 
 
 def _plane(normal, centre, size_u, size_v, density, rng, noise=0.004):
@@ -82,3 +82,28 @@ def test_dense_rough_rock_called_joint_gains_no_planes():
     without = extract_joints(cloud, ExtractParams(sparse_surfaces=False),
                              labeller=JointAndPatchyRock())
     assert len(with_step.joints) == len(without.joints)
+
+
+def _floor_and_joints(floor_m, floor_density, floor_noise, joint_noise, n_joints=2):
+    rng = np.random.default_rng(1)
+    floor = _plane(np.array([0.0, 0.0, 1.0]), np.zeros(3), floor_m, floor_m, floor_density,
+                   rng, noise=floor_noise)
+    joints = [_plane(normal_from_dip(70.0, a), np.array(c), 2.0, 2.0, 1500, rng, noise=joint_noise)
+              for a, c in [(120.0, [0.0, -6.0, 2.0]), (250.0, [6.0, 0.0, 2.0]),
+                           (10.0, [-6.0, 0.0, 2.0])][:n_joints]]
+    xyz = np.vstack([floor, *joints]) + [600000.0, 4100000.0, 900.0]
+    return extract_joints(PointCloud(xyz), labeller=AllJoint()), len(floor)
+
+
+def test_a_smooth_bench_floor_does_not_make_every_joint_broken_rock():
+    """The floor is the largest and smoothest plane; joints are judged against joints."""
+    result, _ = _floor_and_joints(7.0, 600, floor_noise=0.002, joint_noise=0.004)
+    assert sorted(result.joints["dip_direction_deg"].round()) == [120.0, 250.0]
+
+
+def test_a_rough_bench_floor_is_still_a_floor():
+    """A road rougher than the joints, with fewer points than they have together."""
+    result, n_floor = _floor_and_joints(6.0, 400, floor_noise=0.006, joint_noise=0.003,
+                                        n_joints=3)
+    assert (result.point_class[:n_floor] == FLOOR).mean() > 0.95
+    assert len(result.joints) == 3
