@@ -421,13 +421,20 @@ def claimable_voxels(labels: LabelResult, feats: Features,
     return claimable
 
 
+# An exposure claimed for a joint scatters about its own plane as a joint does: at most this
+# many times `joint_residual` (a surface crossing the band fills it evenly, half as much again)
+EXPOSURE_RMSE_RATIO = 1.15
+
+
 def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: NDArray[np.bool_],
                  point_joint: NDArray[np.int32], planes: pd.DataFrame, threshold: float,
                  max_angle_deg: float = 12.0, reach_m: float = 3.0,
-                 min_voxels: int = 10) -> NDArray[np.int32]:
+                 min_voxels: int = 10, joint_rmse: float | None = None) -> NDArray[np.int32]:
     """Claim other exposures of a fitted joint plane: patches of `claimable` voxels that lie
     on the plane, face its way, and are big enough not to be a chance crossing (a rough
-    surface meets a plane along a line, not over a patch)."""
+    surface meets a plane along a line, not over a patch). With `joint_rmse`, a patch whose
+    points scatter about their own plane by more than `EXPOSURE_RMSE_RATIO` times it is
+    broken rock that happens to face the plane's way, and stays unclaimed."""
     if planes.empty:
         return point_joint
     normals = np.vstack(planes["normal"])
@@ -458,14 +465,31 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
                            len(claimed))
     big = np.bincount(comp)[comp] >= min_voxels
     vox[free[claimed[big]]] = best[claimed[big]]
-    return _claim_points(local, grid, point_joint, vox, normals, d, threshold)
+    out = _claim_points(local, grid, point_joint, vox, normals, d, threshold)
+    if joint_rmse is None:
+        return out
+    patch_of = np.full(len(grid.centres), -1, dtype=np.int64)
+    patch_of[free[claimed[big]]] = comp[big]
+    new = np.flatnonzero((out >= 0) & (point_joint < 0))
+    patch = patch_of[grid.inverse[new]]
+    new, patch = new[patch >= 0], patch[patch >= 0]
+    for pts in members_of(patch, int(comp.max()) + 1):
+        if len(pts) >= 3 and _own_plane_rmse(local[new[pts]]) > EXPOSURE_RMSE_RATIO * joint_rmse:
+            out[new[pts]] = -1
+    return out
+
+
+def _own_plane_rmse(points: NDArray) -> float:
+    """Scatter of points about their own best-fitting plane."""
+    centred = points - points.mean(axis=0)
+    return float(np.linalg.svd(centred, compute_uv=False)[-1] / np.sqrt(len(points)))
 
 
 def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray[np.bool_],
                              point_joint: NDArray[np.int32], planes: pd.DataFrame,
                              threshold: float, min_points: int, joint_rmse: float,
-                             max_angle_deg: float = 5.0, max_rmse_ratio: float = 1.15,
-                             gap_voxels: float = 3.0, min_on_plane: float = 0.4,
+                             max_angle_deg: float = 5.0, gap_voxels: float = 3.0,
+                             min_on_plane: float = 0.4,
                              ) -> NDArray[np.int32]:
     """Claim exposures of a fitted plane anywhere on the face, however sparse.
 
@@ -491,7 +515,7 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     order = np.argsort(grid.inverse, kind="stable")
     starts = np.concatenate([[0], np.cumsum(grid.counts)[:-1]])
     all_centres = cKDTree(grid.centres)
-    max_rmse = max_rmse_ratio * joint_rmse
+    max_rmse = EXPOSURE_RMSE_RATIO * joint_rmse
     for j in np.argsort(-planes["n_points"].to_numpy(), kind="stable"):  # large planes first
         on = free[~taken[free]]
         on = on[np.abs(grid.centres[on] @ normals[j] + d[j]) < threshold]
@@ -507,10 +531,9 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
                                                  threshold)]
             if len(pts) < min_points or _is_line(local[pts]):
                 continue
-            centred = local[pts] - local[pts].mean(axis=0)
-            own = np.linalg.svd(centred, full_matrices=False)[2][2]
+            own = np.linalg.svd(local[pts] - local[pts].mean(axis=0), full_matrices=False)[2][2]
             if (axial_angle_deg(own, normals[j]) > max_angle_deg
-                    or np.sqrt(np.mean((centred @ own) ** 2)) > max_rmse):
+                    or _own_plane_rmse(local[pts]) > max_rmse):
                 continue
             around = np.unique(np.concatenate(all_centres.query_ball_point(
                 grid.centres[patch], 2.0 * grid.size)))
@@ -749,11 +772,12 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                               params.large_radius_voxels * grid.size / 2,
                               blocked=labels.in_bush)
     claimable = claimable_voxels(labels, feats, params)
-    point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band)
-    if params.coplanar_exposures and not planes.empty:
+    joint_rmse = joint_residual(planes, params) if not planes.empty else None
+    point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band,
+                               joint_rmse=joint_rmse)
+    if params.coplanar_exposures and joint_rmse is not None:
         point_joint = claim_coplanar_exposures(local, grid, claimable, point_joint, planes,
-                                               band, params.min_joint_points,
-                                               joint_residual(planes, params))
+                                               band, params.min_joint_points, joint_rmse)
     point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse],
                                   RIM_BAND * band, 1.5 * grid.size, grid=grid)
     if not params.ransac_threshold_m:  # a band the user set is the band

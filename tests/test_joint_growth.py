@@ -269,3 +269,31 @@ def test_points_of_a_rough_plane_are_free_before_any_plane_grows():
     kept, out = drop_rough(planes, point_joint, ExtractParams())
     assert kept["d"].tolist() == [0.0, -2.0]
     assert out.tolist() == [0, 0, -1, -1, 1, -1]
+
+
+def test_broken_rock_facing_the_plane_is_not_claimed_as_an_exposure():
+    """Rough rock whose mean surface is the joint's plane faces its way voxel by voxel, but
+    scatters about its own plane far more than a joint: no exposure of it."""
+    rng = np.random.default_rng(4)
+    normal = normal_from_dip(60.0, 135.0)
+    u, _ = plane_basis(normal)
+    first = _patch(normal, np.zeros(3), 1.2, rng)
+    second = _patch(normal, 2.0 * u, 0.8, rng)
+    rough = _patch(normal, -2.0 * u, 1.0, rng, roughness=0.012)
+    parts = [first, second, rough]
+    xyz = np.vstack(parts)
+    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    grid, feats = analyse_geometry(xyz, ExtractParams())
+    vox_part = np.zeros(len(grid.centres), dtype=int)
+    vox_part[grid.inverse] = part
+    labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
+    claimable = claimable_voxels(labels, feats, ExtractParams())
+    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
+    loose = claim_facets(xyz, grid, feats, claimable, point_joint, planes, threshold=0.015)
+    out = claim_facets(xyz, grid, feats, claimable, point_joint, planes, threshold=0.015,
+                       joint_rmse=0.002)
+
+    assert (loose[part == 2] == 0).mean() > 0.3  # the voxel rules alone take it
+    assert (out[part == 1] == 0).mean() > 0.9
+    assert (out[part == 2] == 0).mean() < 0.05
