@@ -421,20 +421,15 @@ def claimable_voxels(labels: LabelResult, feats: Features,
     return claimable
 
 
-# An exposure claimed for a joint scatters about its own plane as a joint does: at most this
-# many times `joint_residual` (a surface crossing the band fills it evenly, half as much again)
-EXPOSURE_RMSE_RATIO = 1.15
-
-
 def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: NDArray[np.bool_],
                  point_joint: NDArray[np.int32], planes: pd.DataFrame, threshold: float,
                  max_angle_deg: float = 12.0, reach_m: float = 3.0,
-                 min_voxels: int = 10, joint_rmse: float | None = None) -> NDArray[np.int32]:
+                 min_voxels: int = 10, max_rmse: float = np.inf) -> NDArray[np.int32]:
     """Claim other exposures of a fitted joint plane: patches of `claimable` voxels that lie
     on the plane, face its way, and are big enough not to be a chance crossing (a rough
-    surface meets a plane along a line, not over a patch). With `joint_rmse`, a patch whose
-    points scatter about their own plane by more than `EXPOSURE_RMSE_RATIO` times it is
-    broken rock that happens to face the plane's way, and stays unclaimed."""
+    surface meets a plane along a line, not over a patch). A patch whose points scatter
+    about their own plane by more than `max_rmse` (`exposure_rmse`) is broken rock that
+    happens to face the plane's way, and stays unclaimed."""
     if planes.empty:
         return point_joint
     normals = np.vstack(planes["normal"])
@@ -466,7 +461,7 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
     big = np.bincount(comp)[comp] >= min_voxels
     vox[free[claimed[big]]] = best[claimed[big]]
     out = _claim_points(local, grid, point_joint, vox, normals, d, threshold)
-    if joint_rmse is None:
+    if not np.isfinite(max_rmse):
         return out
     patch_of = np.full(len(grid.centres), -1, dtype=np.int64)
     patch_of[free[claimed[big]]] = comp[big]
@@ -474,20 +469,28 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
     patch = patch_of[grid.inverse[new]]
     new, patch = new[patch >= 0], patch[patch >= 0]
     for pts in members_of(patch, int(comp.max()) + 1):
-        if len(pts) >= 3 and _own_plane_rmse(local[new[pts]]) > EXPOSURE_RMSE_RATIO * joint_rmse:
+        if len(pts) >= 3 and _own_plane(local[new[pts]])[1] > max_rmse:
             out[new[pts]] = -1
     return out
 
 
-def _own_plane_rmse(points: NDArray) -> float:
-    """Scatter of points about their own best-fitting plane."""
-    centred = points - points.mean(axis=0)
-    return float(np.linalg.svd(centred, compute_uv=False)[-1] / np.sqrt(len(points)))
+def _own_plane(points: NDArray) -> tuple[NDArray, float]:
+    """Normal of the points' own best-fitting plane, and their scatter about it."""
+    _, spread, axes = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
+    return axes[-1], float(spread[-1] / np.sqrt(len(points)))
+
+
+def exposure_rmse(joint_rmse: float, params: ExtractParams) -> float:
+    """The most an exposure claimed for a joint may scatter about its own plane: what a
+    joint plane may (`max_rmse_ratio` times a typical joint's residual; a surface crossing
+    the band fills it evenly, half as much again). No limit where the user keeps every
+    plane (`max_rmse_ratio` 0)."""
+    return params.max_rmse_ratio * joint_rmse if params.max_rmse_ratio else np.inf
 
 
 def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray[np.bool_],
                              point_joint: NDArray[np.int32], planes: pd.DataFrame,
-                             threshold: float, min_points: int, joint_rmse: float,
+                             threshold: float, min_points: int, max_rmse: float,
                              max_angle_deg: float = 5.0, gap_voxels: float = 3.0,
                              min_on_plane: float = 0.4,
                              ) -> NDArray[np.int32]:
@@ -498,9 +501,10 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     patches (`claim_facets`), and their voxel normals, taken over neighbourhoods that reach
     the surfaces around them, are 15 to 30 deg off. A patch of free points within the band
     counts as an exposure when it is big enough for a joint, its own plane agrees with the
-    joint's, its scatter is that of a joint's (`joint_rmse`; a surface crossing the plane
-    fills the band evenly: half as much again, measured on generated scenes), and a good
-    share of the surface around it stays on the plane (a crossing leaves it on either side).
+    joint's, it scatters no more than a joint may (`max_rmse`, `exposure_rmse`; a surface
+    crossing the plane fills the band evenly: half as much again, measured on generated
+    scenes), and a good share of the surface around it stays on the plane (a crossing leaves
+    it on either side).
     """
     if planes.empty:
         return point_joint
@@ -515,7 +519,6 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     order = np.argsort(grid.inverse, kind="stable")
     starts = np.concatenate([[0], np.cumsum(grid.counts)[:-1]])
     all_centres = cKDTree(grid.centres)
-    max_rmse = EXPOSURE_RMSE_RATIO * joint_rmse
     for j in np.argsort(-planes["n_points"].to_numpy(), kind="stable"):  # large planes first
         on = free[~taken[free]]
         on = on[np.abs(grid.centres[on] @ normals[j] + d[j]) < threshold]
@@ -531,9 +534,8 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
                                                  threshold)]
             if len(pts) < min_points or _is_line(local[pts]):
                 continue
-            own = np.linalg.svd(local[pts] - local[pts].mean(axis=0), full_matrices=False)[2][2]
-            if (axial_angle_deg(own, normals[j]) > max_angle_deg
-                    or _own_plane_rmse(local[pts]) > max_rmse):
+            own, scatter = _own_plane(local[pts])
+            if axial_angle_deg(own, normals[j]) > max_angle_deg or scatter > max_rmse:
                 continue
             around = np.unique(np.concatenate(all_centres.query_ball_point(
                 grid.centres[patch], 2.0 * grid.size)))
@@ -654,25 +656,29 @@ def claim_noise_tails(local: NDArray, grid: VoxelGrid, voxel_normals: NDArray,
     return out
 
 
-def joint_residual(planes: pd.DataFrame, params: ExtractParams) -> float:
+def joint_residual(planes: pd.DataFrame, params: ExtractParams, band: float = 0.0) -> float:
     """The residual of a typical joint: the point-weighted median rmse of the planes steeper
     than a floor (a bench floor, smoother than any joint and often the largest plane, would
-    set it otherwise), of all planes where none is."""
+    set it otherwise), of all planes where none is; at least a tenth of the RANSAC `band`
+    (below that it is round-off of noise-free data, and every real exposure would exceed it)."""
     rmse, n = planes["rmse_m"].to_numpy(), planes["n_points"].to_numpy()
     steep = ~_flat(planes, params)
-    return _weighted_median(rmse[steep], n[steep]) if steep.any() else _weighted_median(rmse, n)
+    typical = _weighted_median(rmse[steep], n[steep]) if steep.any() else _weighted_median(rmse, n)
+    return max(typical, 0.1 * band)
 
 
-def too_rough(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
+def too_rough(planes: pd.DataFrame, params: ExtractParams,
+              joint_rmse: float | None = None) -> NDArray[np.bool_]:
     """Planes whose residual exceeds what the cloud's noise explains: patches of broken rock.
 
-    The reference is `joint_residual`, dominated by the large joints; a plane fit's rmse is
-    tight (a few % for hundreds of points), so a broken-rock patch that is only roughly
-    planar stands out.
+    The reference is a typical joint's residual (`joint_residual`, of these planes unless
+    given), dominated by the large joints; a plane fit's rmse is tight (a few % for hundreds
+    of points), so a broken-rock patch that is only roughly planar stands out.
     """
     if not params.max_rmse_ratio or planes.empty:
         return np.zeros(len(planes), dtype=bool)
-    return planes["rmse_m"].to_numpy() > params.max_rmse_ratio * joint_residual(planes, params)
+    reference = joint_residual(planes, params) if joint_rmse is None else joint_rmse
+    return planes["rmse_m"].to_numpy() > params.max_rmse_ratio * reference
 
 
 def _flat(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
@@ -680,8 +686,8 @@ def _flat(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
     return dip_and_direction(np.vstack(planes["normal"]))[0] <= params.floor_max_dip_deg
 
 
-def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32],
-               params: ExtractParams) -> tuple[pd.DataFrame, NDArray[np.int32]]:
+def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32], params: ExtractParams,
+               joint_rmse: float) -> tuple[pd.DataFrame, NDArray[np.int32]]:
     """Planes of broken rock (`too_rough`) dropped as soon as they are fitted, before any
     plane grows: their points are free again, to be claimed where they are an exposure of a
     joint (a sparse exposure fitted on its own scatters more than a large one). Planes flat
@@ -689,7 +695,7 @@ def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32],
     is still a road (`fit_joints` judges the flat ones that are not floors)."""
     if planes.empty:
         return planes, point_joint
-    keep = np.flatnonzero(~(too_rough(planes, params) & ~_flat(planes, params)))
+    keep = np.flatnonzero(~(too_rough(planes, params, joint_rmse) & ~_flat(planes, params)))
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))
     return planes.iloc[keep].reset_index(drop=True), remap[point_joint]
@@ -766,18 +772,20 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     """Planes per segment, grown to their rims and other exposures, floors set apart."""
     noise = surface_noise(feats.rms_small[labels.is_joint])
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
-    planes, point_joint = drop_rough(planes, point_joint, params)
     band = _ransac_threshold(noise, params)
+    # one reference for every judgement of scatter below, taken from the planes as fitted
+    joint_rmse = joint_residual(planes, params, band) if not planes.empty else band
+    planes, point_joint = drop_rough(planes, point_joint, params, joint_rmse)
     point_joint = grow_joints(local, grid, point_joint, planes, band,
                               params.large_radius_voxels * grid.size / 2,
                               blocked=labels.in_bush)
     claimable = claimable_voxels(labels, feats, params)
-    joint_rmse = joint_residual(planes, params) if not planes.empty else None
     point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band,
-                               joint_rmse=joint_rmse)
-    if params.coplanar_exposures and joint_rmse is not None:
+                               max_rmse=exposure_rmse(joint_rmse, params))
+    if params.coplanar_exposures:
         point_joint = claim_coplanar_exposures(local, grid, claimable, point_joint, planes,
-                                               band, params.min_joint_points, joint_rmse)
+                                               band, params.min_joint_points,
+                                               exposure_rmse(joint_rmse, params))
     point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse],
                                   RIM_BAND * band, 1.5 * grid.size, grid=grid)
     if not params.ransac_threshold_m:  # a band the user set is the band
@@ -794,7 +802,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                             "(is this a rock face?)")
     floors = find_floors(planes, params)
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
-    flat_rough = too_rough(planes, params) & _flat(planes, params) & ~floors  # not a floor
+    flat_rough = too_rough(planes, params, joint_rmse) & _flat(planes, params) & ~floors
     keep = np.flatnonzero(~floors & ~flat_rough)
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))

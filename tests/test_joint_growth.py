@@ -252,7 +252,7 @@ def test_a_sparse_exposure_far_along_the_plane_is_claimed_and_crossings_are_not(
                            "n_points": [len(first)]})
     out = claim_coplanar_exposures(xyz, grid, claimable_voxels(labels, feats, ExtractParams()),
                                    point_joint, planes, threshold=0.008, min_points=30,
-                                   joint_rmse=0.002)
+                                   max_rmse=1.15 * 0.002)
 
     assert (out[part == 1] == 0).mean() > 0.8
     assert (out[part == 2] == 0).mean() < 0.01
@@ -266,7 +266,7 @@ def test_points_of_a_rough_plane_are_free_before_any_plane_grows():
     planes = pd.DataFrame({"normal": [normal_from_dip(60.0, 90.0)] * 3, "d": [0.0, -1.0, -2.0],
                            "rmse_m": [0.005, 0.012, 0.005], "n_points": [4000, 300, 2000]})
     point_joint = np.array([0, 0, 1, 1, 2, -1], dtype=np.int32)
-    kept, out = drop_rough(planes, point_joint, ExtractParams())
+    kept, out = drop_rough(planes, point_joint, ExtractParams(), joint_rmse=0.005)
     assert kept["d"].tolist() == [0.0, -2.0]
     assert out.tolist() == [0, 0, -1, -1, 1, -1]
 
@@ -292,7 +292,7 @@ def test_broken_rock_facing_the_plane_is_not_claimed_as_an_exposure():
     planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
     loose = claim_facets(xyz, grid, feats, claimable, point_joint, planes, threshold=0.015)
     out = claim_facets(xyz, grid, feats, claimable, point_joint, planes, threshold=0.015,
-                       joint_rmse=0.002)
+                       max_rmse=1.15 * 0.002)
 
     assert (loose[part == 2] == 0).mean() > 0.3  # the voxel rules alone take it
     assert (out[part == 1] == 0).mean() > 0.9

@@ -107,3 +107,46 @@ def test_a_rough_bench_floor_is_still_a_floor():
                                         n_joints=3)
     assert (result.point_class[:n_floor] == FLOOR).mean() > 0.95
     assert len(result.joints) == 3
+
+
+def test_a_flat_rough_piece_that_is_no_floor_is_not_a_joint():
+    """3 x 3 m of rough ground (12 mm) beside two joints: too small for a floor, too rough
+    for a joint."""
+    rng = np.random.default_rng(2)
+    joints = [_plane(normal_from_dip(70.0, a), np.array(c), 3.0, 3.0, 1500, rng, noise=0.003)
+              for a, c in [(180.0, [0.0, -2.0, 1.5]), (60.0, [8.0, -4.0, 1.5])]]
+    ground = _plane(np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.5, 0.0]), 3.0, 3.0, 1500, rng,
+                    noise=0.012)
+    xyz = np.vstack([*joints, ground]) + [600000.0, 4100000.0, 900.0]
+    result = extract_joints(PointCloud(xyz), labeller=AllJoint())
+    assert (result.joints["dip_deg"] > 10.0).all()
+    assert (result.point_class[-len(ground):] == JOINT).mean() < 0.05
+
+
+class _FirstExposureOnly:
+    """Joint within 2 m of the first exposure along the strike, rock beyond: the second
+    exposure is left to the claims."""
+
+    name = "first-exposure"
+
+    def __init__(self, strike):
+        self.strike = strike
+
+    def __call__(self, xyz, features):
+        along = (xyz - xyz.mean(axis=0)) @ self.strike
+        joint = along - along.min() < 2.0
+        return LabelResult(np.where(joint, JOINT, OTHER_ROCK).astype(np.int32), self.name)
+
+
+def test_a_second_exposure_of_a_noise_free_plane_is_claimed():
+    """Noise-free planes fit with a residual of round-off: the exposure claim still takes
+    an exposure 6 m along the strike that lies exactly on the plane."""
+    rng = np.random.default_rng(6)
+    normal = normal_from_dip(60.0, 90.0)
+    u, _ = plane_basis(normal)
+    first = _plane(normal, np.zeros(3), 1.5, 1.5, 1500, rng, noise=0.0)
+    second = _plane(normal, 6.0 * u, 1.0, 1.0, 1500, rng, noise=0.0)
+    xyz = np.vstack([first, second]) + [600000.0, 4100000.0, 900.0]
+    result = extract_joints(PointCloud(xyz), labeller=_FirstExposureOnly(u))
+    assert len(result.joints) == 1
+    assert (result.point_joint_id[len(first):] == 0).mean() > 0.9
