@@ -297,3 +297,52 @@ def test_broken_rock_facing_the_plane_is_not_claimed_as_an_exposure():
     assert (loose[part == 2] == 0).mean() > 0.3  # the voxel rules alone take it
     assert (out[part == 1] == 0).mean() > 0.9
     assert (out[part == 2] == 0).mean() < 0.05
+
+
+def _claim_one_plane(parts, normal, **rules):
+    """The sparse-exposure claim on the plane `normal . p = 0`: the first part labelled
+    joint and fitted (rmse 2 mm), the others rock; joint id per point and part."""
+    xyz = np.vstack(parts)
+    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    grid, feats = analyse_geometry(xyz, ExtractParams())
+    vox_part = np.zeros(len(grid.centres), dtype=int)
+    vox_part[grid.inverse] = part
+    labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0], "rmse_m": [0.002],
+                           "n_points": [len(parts[0])]})
+    out = claim_coplanar_exposures(xyz, grid, claimable_voxels(labels, feats, ExtractParams()),
+                                   np.where(part == 0, 0, -1).astype(np.int32), planes,
+                                   threshold=0.008, min_points=30, max_rmse=1.15 * 0.002,
+                                   **rules)
+    return out, part
+
+
+def test_a_small_facet_inside_the_band_but_tilted_is_not_an_exposure():
+    """10 x 10 cm tilted 8 deg stays within the 8 mm band; its own plane tells it apart."""
+    rng = np.random.default_rng(8)
+    normal = normal_from_dip(60.0, 135.0)
+    u, _ = plane_basis(normal)
+    tilted = normal_from_dip(68.0, 135.0)
+    parts = [_patch(normal, np.zeros(3), 1.5, rng),
+             _patch(tilted, 5.0 * u, 0.1, rng, density=6000)]
+    out, part = _claim_one_plane(parts, normal)
+    loose, _ = _claim_one_plane(parts, normal, max_angle_deg=90.0)
+    assert (loose[part == 1] == 0).mean() > 0.9  # nothing else tells it apart
+    assert (out[part == 1] == 0).sum() == 0
+
+
+def test_a_spot_on_the_plane_amid_rock_off_it_is_not_an_exposure():
+    """A smooth 20 x 20 cm spot on the plane in a surface 4 cm in front of it: the surface
+    around it leaves the plane."""
+    rng = np.random.default_rng(9)
+    normal = normal_from_dip(60.0, 135.0)
+    u, v = plane_basis(normal)
+    spot = _patch(normal, 5.0 * u, 0.2, rng)
+    around = _patch(normal, 5.0 * u + 0.04 * normal, 1.2, rng)
+    a, b = (around - 5.0 * u) @ u, (around - 5.0 * u) @ v
+    parts = [_patch(normal, np.zeros(3), 1.5, rng), spot,
+             around[(np.abs(a) > 0.12) | (np.abs(b) > 0.12)]]
+    out, part = _claim_one_plane(parts, normal)
+    loose, _ = _claim_one_plane(parts, normal, min_on_plane=0.0)
+    assert (loose[part == 1] == 0).mean() > 0.7  # nothing else tells it apart
+    assert (out[part == 1] == 0).sum() == 0
