@@ -656,15 +656,20 @@ def claim_noise_tails(local: NDArray, grid: VoxelGrid, voxel_normals: NDArray,
     return out
 
 
-def joint_residual(planes: pd.DataFrame, params: ExtractParams, band: float = 0.0) -> float:
+# A residual below this is round-off of noise-free data, not any survey's noise (a laser
+# scanner's is about 0.5 mm, 1 mm LAS coordinates alone give 0.3 mm)
+ROUND_OFF_M = 1e-4
+
+
+def joint_residual(planes: pd.DataFrame, params: ExtractParams) -> float:
     """The residual of a typical joint: the point-weighted median rmse of the planes steeper
     than a floor (a bench floor, smoother than any joint and often the largest plane, would
-    set it otherwise), of all planes where none is; at least a tenth of the RANSAC `band`
-    (below that it is round-off of noise-free data, and every real exposure would exceed it)."""
+    set it otherwise), of all planes where none is; at least `ROUND_OFF_M` (against a
+    reference of round-off every real exposure would be too rough)."""
     rmse, n = planes["rmse_m"].to_numpy(), planes["n_points"].to_numpy()
     steep = ~_flat(planes, params)
     typical = _weighted_median(rmse[steep], n[steep]) if steep.any() else _weighted_median(rmse, n)
-    return max(typical, 0.1 * band)
+    return max(typical, ROUND_OFF_M)
 
 
 def too_rough(planes: pd.DataFrame, params: ExtractParams,
@@ -774,7 +779,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     planes, point_joint = fit_segments(local, seg_vox[grid.inverse], noise, params, progress)
     band = _ransac_threshold(noise, params)
     # one reference for every judgement of scatter below, taken from the planes as fitted
-    joint_rmse = joint_residual(planes, params, band) if not planes.empty else band
+    joint_rmse = joint_residual(planes, params) if not planes.empty else band
     planes, point_joint = drop_rough(planes, point_joint, params, joint_rmse)
     point_joint = grow_joints(local, grid, point_joint, planes, band,
                               params.large_radius_voxels * grid.size / 2,

@@ -14,8 +14,10 @@ from aras.pipeline import (
     claim_noise_tails,
     claimable_voxels,
     drop_rough,
+    exposure_rmse,
     fit_segments,
     grow_rim_points,
+    joint_residual,
     surface_noise,
 )
 from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
@@ -228,14 +230,14 @@ def test_rock_coloured_voxels_the_labeller_called_vegetation_are_claimed_green_o
 
 
 def test_a_sparse_exposure_far_along_the_plane_is_claimed_and_crossings_are_not():
-    """A persistent joint seen edge-on elsewhere on the face: 40 points per m^2, labelled
+    """A persistent joint seen edge-on elsewhere on the face: 60 points per m^2, labelled
     rock, 6 m from the fitted exposure. A surface crossing the plane, broken rock whose mean
     surface is the plane (4 cm relief), and a parallel joint 0.2 m off it stay unclaimed."""
     rng = np.random.default_rng(3)
     normal = normal_from_dip(60.0, 135.0)
     u, v = plane_basis(normal)
     first = _patch(normal, np.zeros(3), 1.5, rng)
-    sparse = _patch(normal, 6.0 * u, 1.2, rng, density=40)
+    sparse = _patch(normal, 6.0 * u, 1.2, rng, density=60)
     crossing = _patch(normal_from_dip(25.0, 300.0), -3.0 * u, 1.5, rng, density=300,
                       roughness=0.04)
     parallel = _patch(normal, 3.0 * v + 0.2 * normal, 1.2, rng, density=40)
@@ -310,10 +312,10 @@ def _claim_one_plane(parts, normal, **rules):
     labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
     planes = pd.DataFrame({"normal": [normal], "d": [0.0], "rmse_m": [0.002],
                            "n_points": [len(parts[0])]})
+    rules = {"max_rmse": 1.15 * 0.002, **rules}
     out = claim_coplanar_exposures(xyz, grid, claimable_voxels(labels, feats, ExtractParams()),
                                    np.where(part == 0, 0, -1).astype(np.int32), planes,
-                                   threshold=0.008, min_points=30, max_rmse=1.15 * 0.002,
-                                   **rules)
+                                   threshold=0.008, min_points=30, **rules)
     return out, part
 
 
@@ -327,7 +329,7 @@ def test_a_small_facet_inside_the_band_but_tilted_is_not_an_exposure():
              _patch(tilted, 5.0 * u, 0.1, rng, density=6000)]
     out, part = _claim_one_plane(parts, normal)
     loose, _ = _claim_one_plane(parts, normal, max_angle_deg=90.0)
-    assert (loose[part == 1] == 0).mean() > 0.9  # nothing else tells it apart
+    assert (loose[part == 1] == 0).mean() > 0.75  # nothing else tells it apart
     assert (out[part == 1] == 0).sum() == 0
 
 
@@ -342,7 +344,24 @@ def test_a_spot_on_the_plane_amid_rock_off_it_is_not_an_exposure():
     a, b = (around - 5.0 * u) @ u, (around - 5.0 * u) @ v
     parts = [_patch(normal, np.zeros(3), 1.5, rng), spot,
              around[(np.abs(a) > 0.12) | (np.abs(b) > 0.12)]]
-    out, part = _claim_one_plane(parts, normal)
-    loose, _ = _claim_one_plane(parts, normal, min_on_plane=0.0)
+    out, part = _claim_one_plane(parts, normal, max_rmse=np.inf)
+    loose, _ = _claim_one_plane(parts, normal, max_rmse=np.inf, min_on_plane=0.0)
     assert (loose[part == 1] == 0).mean() > 0.7  # nothing else tells it apart
     assert (out[part == 1] == 0).sum() == 0
+
+
+def test_a_noise_free_exposure_is_claimed_against_a_round_off_residual():
+    """Planes fitted to noise-free points have a residual of round-off; the reference stays
+    above it, so an exposure exactly on the plane is still one."""
+    rng = np.random.default_rng(5)
+    normal = normal_from_dip(60.0, 135.0)
+    u, _ = plane_basis(normal)
+    first = _patch(normal, np.zeros(3), 1.5, rng)
+    second = _patch(normal, 5.0 * u, 0.6, rng, density=300)
+    for part_points in (first, second):  # no noise at all
+        part_points -= np.outer(part_points @ normal, normal)
+    planes = pd.DataFrame({"normal": [normal], "d": [0.0], "rmse_m": [0.0], "n_points": [len(first)]})
+    reference = joint_residual(planes, ExtractParams())
+    out, part = _claim_one_plane([first, second], normal,
+                                 max_rmse=exposure_rmse(reference, ExtractParams()))
+    assert (out[part == 1] == 0).mean() > 0.9

@@ -150,3 +150,17 @@ def test_a_second_exposure_of_a_noise_free_plane_is_claimed():
     result = extract_joints(PointCloud(xyz), labeller=_FirstExposureOnly(u))
     assert len(result.joints) == 1
     assert (result.point_joint_id[len(first):] == 0).mean() > 0.9
+
+
+def test_on_a_low_noise_scan_a_piece_three_times_rougher_is_still_broken_rock():
+    """Laser-scanner noise (0.5 mm) on the joints: the rough rule judges against it, not
+    against some floor of its own."""
+    rng = np.random.default_rng(2)
+    joints = [_plane(normal_from_dip(70.0, a), np.array(c), 3.0, 3.0, 1500, rng, noise=0.0005)
+              for a, c in [(180.0, [0.0, -2.0, 1.5]), (60.0, [8.0, -4.0, 1.5])]]
+    rough = _plane(normal_from_dip(65.0, 300.0), np.array([4.0, 3.0, 1.5]), 2.0, 2.0, 1500, rng,
+                   noise=0.0015)
+    xyz = np.vstack([*joints, rough]) + [600000.0, 4100000.0, 900.0]
+    result = extract_joints(PointCloud(xyz), labeller=AllJoint())
+    assert len(result.joints) == 2
+    assert (result.point_joint_id[-len(rough):] < 0).all()
