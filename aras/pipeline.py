@@ -499,7 +499,7 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     A persistent joint shows in several places; the small, sparse ones (a surface seen
     edge-on: 40 points over a square metre) are labelled rock and are too sparse for voxel
     patches (`claim_facets`), and their voxel normals, taken over neighbourhoods that reach
-    the surfaces around them, are 15 to 30 deg off. A patch of free points within the band
+    the surfaces around them, are 17 to 28 deg off. A patch of free points within the band
     counts as an exposure when it is big enough for a joint, its own plane agrees with the
     joint's, it scatters no more than a joint may (`max_rmse`, `exposure_rmse`; a surface
     crossing the plane fills the band evenly: half as much again, measured on generated
@@ -554,7 +554,7 @@ def _points_of(order: NDArray, starts: NDArray, counts: NDArray, voxels: NDArray
 
 
 # Rim points are tested one by one against half the band: the joint's own rim points lie
-# within a quarter of it (median), rock meeting the joint there spreads evenly across it
+# within about a quarter of it (median), rock meeting the joint there spreads evenly across it
 # (medians of 0.25 to 0.29 and 0.56 to 0.58 of the band, measured on generated and
 # evaluation scenes; BENCHMARKS.md section 1, tenth session).
 RIM_BAND = 0.5

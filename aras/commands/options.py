@@ -13,6 +13,9 @@ HELP = {"sparse_surfaces": "also grow planes on sparse joint surfaces region gro
                            "link (with --segmentation region only) ",
         "coplanar_exposures": "also claim sparse exposures of a fitted plane anywhere on the "
                               "face (a persistent joint seen edge-on elsewhere) ",
+        "max_rmse_ratio": "a plane scattering more than this times a typical joint is broken "
+                          "rock, and an exposure claimed for a joint may scatter no more; 0 "
+                          "keeps every plane and every exposure ",
         "sets_eps": "sin^2 radius of the dissertation's set DBSCAN (--set-method dbscan "
                     "only) ",
         "sets_min_joints": "joints a set needs (--set-method dbscan only) ",
