@@ -421,6 +421,16 @@ def claimable_voxels(labels: LabelResult, feats: Features,
     return claimable
 
 
+def _free_voxels(grid: VoxelGrid, point_joint: NDArray[np.int32], planes: pd.DataFrame,
+                 claimable: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The joint of each voxel (-1 none), and the claimable voxels that hold no joint's
+    point: what a plane's other exposures may be made of (none without a plane)."""
+    vox = _voxel_joints(grid, point_joint)
+    if planes.empty:
+        return vox, np.zeros(0, dtype=np.int64)
+    return vox, np.flatnonzero((vox < 0) & claimable)
+
+
 def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: NDArray[np.bool_],
                  point_joint: NDArray[np.int32], planes: pd.DataFrame, threshold: float,
                  max_angle_deg: float = 12.0, reach_m: float = 3.0,
@@ -430,14 +440,10 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
     surface meets a plane along a line, not over a patch). A patch whose points scatter
     about their own plane by more than `max_rmse` (`exposure_rmse`) is broken rock that
     happens to face the plane's way, and stays unclaimed."""
-    if planes.empty:
-        return point_joint
-    normals = np.vstack(planes["normal"])
-    d = planes["d"].to_numpy()
-    vox = _voxel_joints(grid, point_joint)
-    free = np.flatnonzero((vox < 0) & claimable)
+    vox, free = _free_voxels(grid, point_joint, planes, claimable)
     if len(free) == 0:
         return point_joint
+    normals, d = np.vstack(planes["normal"]), planes["d"].to_numpy()
     centres, vn = grid.centres[free], feats.normals[free]
     best = np.full(len(free), -1, dtype=np.int64)
     best_dist = np.full(len(free), np.inf)
@@ -506,19 +512,15 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     scenes), and a good share of the surface around it stays on the plane (a crossing leaves
     it on either side).
     """
-    if planes.empty:
-        return point_joint
-    normals = np.vstack(planes["normal"])
-    d = planes["d"].to_numpy()
-    vox = _voxel_joints(grid, point_joint)
-    free = np.flatnonzero((vox < 0) & claimable)
+    _, free = _free_voxels(grid, point_joint, planes, claimable)
     if len(free) == 0:
         return point_joint
+    normals, d = np.vstack(planes["normal"]), planes["d"].to_numpy()
     out = point_joint.copy()
     taken = np.zeros(len(grid.centres), dtype=bool)
     order = np.argsort(grid.inverse, kind="stable")
     starts = np.concatenate([[0], np.cumsum(grid.counts)[:-1]])
-    all_centres = cKDTree(grid.centres)
+    all_centres = None  # built for the first patch that gets as far as its surroundings
     for j in np.argsort(-planes["n_points"].to_numpy(), kind="stable"):  # large planes first
         on = free[~taken[free]]
         on = on[np.abs(grid.centres[on] @ normals[j] + d[j]) < threshold]
@@ -537,6 +539,8 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
             own, scatter = _own_plane(local[pts])
             if axial_angle_deg(own, normals[j]) > max_angle_deg or scatter > max_rmse:
                 continue
+            if all_centres is None:
+                all_centres = cKDTree(grid.centres)
             around = np.unique(np.concatenate(all_centres.query_ball_point(
                 grid.centres[patch], 2.0 * grid.size)))
             if np.mean(np.abs(grid.centres[around] @ normals[j] + d[j]) < threshold) < min_on_plane:
@@ -673,17 +677,16 @@ def joint_residual(planes: pd.DataFrame, params: ExtractParams) -> float:
 
 
 def too_rough(planes: pd.DataFrame, params: ExtractParams,
-              joint_rmse: float | None = None) -> NDArray[np.bool_]:
+              joint_rmse: float) -> NDArray[np.bool_]:
     """Planes whose residual exceeds what the cloud's noise explains: patches of broken rock.
 
-    The reference is a typical joint's residual (`joint_residual`, of these planes unless
-    given), dominated by the large joints; a plane fit's rmse is tight (a few % for hundreds
-    of points), so a broken-rock patch that is only roughly planar stands out.
+    The reference is a typical joint's residual (`joint_residual`), dominated by the large
+    joints; a plane fit's rmse is tight (a few % for hundreds of points), so a broken-rock
+    patch that is only roughly planar stands out.
     """
     if not params.max_rmse_ratio or planes.empty:
         return np.zeros(len(planes), dtype=bool)
-    reference = joint_residual(planes, params) if joint_rmse is None else joint_rmse
-    return planes["rmse_m"].to_numpy() > params.max_rmse_ratio * reference
+    return planes["rmse_m"].to_numpy() > params.max_rmse_ratio * joint_rmse
 
 
 def _flat(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
@@ -785,12 +788,12 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                               params.large_radius_voxels * grid.size / 2,
                               blocked=labels.in_bush)
     claimable = claimable_voxels(labels, feats, params)
+    max_rmse = exposure_rmse(joint_rmse, params)
     point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band,
-                               max_rmse=exposure_rmse(joint_rmse, params))
+                               max_rmse=max_rmse)
     if params.coplanar_exposures:
         point_joint = claim_coplanar_exposures(local, grid, claimable, point_joint, planes,
-                                               band, params.min_joint_points,
-                                               exposure_rmse(joint_rmse, params))
+                                               band, params.min_joint_points, max_rmse)
     point_joint = grow_rim_points(local, point_joint, planes, claimable[grid.inverse],
                                   RIM_BAND * band, 1.5 * grid.size, grid=grid)
     if not params.ransac_threshold_m:  # a band the user set is the band

@@ -31,19 +31,26 @@ def _patch(normal, centre, size, rng, density=1500, roughness=0.0):
     return centre + a[:, None] * u + b[:, None] * v + (w + rng.normal(0, 0.002, n))[:, None] * normal
 
 
-def _claim(parts, other_class, normal):
-    """Claim on the one plane `normal . p = 0`: the first part labelled joint and already
-    fitted, the others labelled `other_class`; returns the joint id per point and its part."""
+def _scene(parts, other_class=OTHER_ROCK):
+    """The parts as one cloud: the first labelled joint and already that joint's (id 0),
+    the others labelled `other_class`. Points, part per point, the analysis grid and its
+    features, the claimable voxels and the joint id per point."""
     xyz = np.vstack(parts)
     part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
     grid, feats = analyse_geometry(xyz, ExtractParams())
     vox_part = np.zeros(len(grid.centres), dtype=int)
     vox_part[grid.inverse] = part
     labels = LabelResult(np.where(vox_part == 0, JOINT, other_class).astype(np.int32), "test")
-    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
+    claimable = claimable_voxels(labels, feats, ExtractParams())
+    return xyz, part, grid, feats, claimable, np.where(part == 0, 0, -1).astype(np.int32)
+
+
+def _claim(parts, other_class, normal):
+    """Claim on the one plane `normal . p = 0`: the first part labelled joint and already
+    fitted, the others labelled `other_class`; returns the joint id per point and its part."""
+    xyz, part, grid, feats, claimable, point_joint = _scene(parts, other_class)
     planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
-    out = claim_facets(xyz, grid, feats, claimable_voxels(labels, feats, ExtractParams()),
-                       point_joint, planes, threshold=0.015)
+    out = claim_facets(xyz, grid, feats, claimable, point_joint, planes, threshold=0.015)
     return out, part
 
 
@@ -242,19 +249,7 @@ def test_a_sparse_exposure_far_along_the_plane_is_claimed_and_crossings_are_not(
                       roughness=0.04)
     parallel = _patch(normal, 3.0 * v + 0.2 * normal, 1.2, rng, density=40)
     rough = _patch(normal, -3.0 * v, 1.5, rng, density=300, roughness=0.04)
-    parts = [first, sparse, crossing, parallel, rough]
-    xyz = np.vstack(parts)
-    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
-    grid, feats = analyse_geometry(xyz, ExtractParams())
-    vox_part = np.zeros(len(grid.centres), dtype=int)
-    vox_part[grid.inverse] = part
-    labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
-    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
-    planes = pd.DataFrame({"normal": [normal], "d": [0.0], "rmse_m": [0.002],
-                           "n_points": [len(first)]})
-    out = claim_coplanar_exposures(xyz, grid, claimable_voxels(labels, feats, ExtractParams()),
-                                   point_joint, planes, threshold=0.008, min_points=30,
-                                   max_rmse=1.15 * 0.002)
+    out, part = _claim_one_plane([first, sparse, crossing, parallel, rough], normal)
 
     assert (out[part == 1] == 0).mean() > 0.8
     assert (out[part == 2] == 0).mean() < 0.01
@@ -282,15 +277,7 @@ def test_broken_rock_facing_the_plane_is_not_claimed_as_an_exposure():
     first = _patch(normal, np.zeros(3), 1.2, rng)
     second = _patch(normal, 2.0 * u, 0.8, rng)
     rough = _patch(normal, -2.0 * u, 1.0, rng, roughness=0.012)
-    parts = [first, second, rough]
-    xyz = np.vstack(parts)
-    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
-    grid, feats = analyse_geometry(xyz, ExtractParams())
-    vox_part = np.zeros(len(grid.centres), dtype=int)
-    vox_part[grid.inverse] = part
-    labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
-    claimable = claimable_voxels(labels, feats, ExtractParams())
-    point_joint = np.where(part == 0, 0, -1).astype(np.int32)
+    xyz, part, grid, feats, claimable, point_joint = _scene([first, second, rough])
     planes = pd.DataFrame({"normal": [normal], "d": [0.0]})
     loose = claim_facets(xyz, grid, feats, claimable, point_joint, planes, threshold=0.015)
     out = claim_facets(xyz, grid, feats, claimable, point_joint, planes, threshold=0.015,
@@ -304,18 +291,12 @@ def test_broken_rock_facing_the_plane_is_not_claimed_as_an_exposure():
 def _claim_one_plane(parts, normal, **rules):
     """The sparse-exposure claim on the plane `normal . p = 0`: the first part labelled
     joint and fitted (rmse 2 mm), the others rock; joint id per point and part."""
-    xyz = np.vstack(parts)
-    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
-    grid, feats = analyse_geometry(xyz, ExtractParams())
-    vox_part = np.zeros(len(grid.centres), dtype=int)
-    vox_part[grid.inverse] = part
-    labels = LabelResult(np.where(vox_part == 0, JOINT, OTHER_ROCK).astype(np.int32), "test")
+    xyz, part, grid, _, claimable, point_joint = _scene(parts)
     planes = pd.DataFrame({"normal": [normal], "d": [0.0], "rmse_m": [0.002],
                            "n_points": [len(parts[0])]})
     rules = {"max_rmse": 1.15 * 0.002, **rules}
-    out = claim_coplanar_exposures(xyz, grid, claimable_voxels(labels, feats, ExtractParams()),
-                                   np.where(part == 0, 0, -1).astype(np.int32), planes,
-                                   threshold=0.008, min_points=30, **rules)
+    out = claim_coplanar_exposures(xyz, grid, claimable, point_joint, planes, threshold=0.008,
+                                   min_points=30, **rules)
     return out, part
 
 
