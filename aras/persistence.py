@@ -23,7 +23,7 @@ from scipy.spatial import ConvexHull, Delaunay, cKDTree
 from aras.grouping import members_of, pair_components
 from aras.orientation import axial_mean, dip_and_direction, plane_basis, plane_uv
 from aras.pipeline import has_north, mark_not_georeferenced
-from aras.planes import coplanar_links
+from aras.planes import attach_to_larger_planes, coplanar_links
 from aras.tables import typed_frame
 
 PLANE_COLUMNS = ["plane_id", "set_id", "joint_ids", "n_joints", "n_points", "dip_deg",
@@ -170,19 +170,22 @@ def connected_exposures(uv: NDArray, max_gap_m: float, min_points: int) -> NDArr
 
 
 def merge_coplanar(normals: NDArray, d_local: NDArray, centroids: NDArray, set_ids: NDArray,
-                   params: PersistenceParams) -> NDArray[np.int64]:
+                   areas: NDArray, params: PersistenceParams) -> NDArray[np.int64]:
     """Merged-plane id per joint, numbered in order of first joint.
 
     Exposures of one plane (normals within an angle, each centroid within a distance of the
-    other's plane, as `aras.planes.coplanar_groups`) merge when they are of one set, or when
-    one of them is in no set: a piece the set clustering left out is still part of the plane.
-    Exposures of two different sets never merge, not even through joints in no set.
+    other's plane, as `aras.planes.coplanar_groups`, then small tilted exposures that lie on
+    a larger one's plane) merge when they are of one set, or when one of them is in no set: a
+    piece the set clustering left out is still part of the plane. Exposures of two different
+    sets never merge, not even through joints in no set.
     """
     if len(normals) == 0:
         return np.zeros(0, dtype=np.int64)
     same, angle = coplanar_links(normals, d_local, centroids, max_gap_m=params.coplanar_gap_m,
                                  max_angle_deg=params.coplanar_angle_deg)
     groups = _groups_of_one_set(np.argwhere(np.triu(same, 1)), angle, set_ids)
+    groups = attach_to_larger_planes(groups, normals, d_local, centroids, areas,
+                                     max_gap_m=params.coplanar_gap_m, set_ids=set_ids)
     first = np.unique(groups, return_index=True)[1]
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(first)] = np.arange(len(first))
@@ -233,7 +236,8 @@ def measure_persistence(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame
     normals, d_local, centroids = joint_arrays(joints, origin)
     set_ids = joints["set_id"].to_numpy(dtype=np.int64)
     weights = joints["n_points"].to_numpy(dtype=float)
-    joint_plane = merge_coplanar(normals, d_local, centroids, set_ids, params)
+    joint_plane = merge_coplanar(normals, d_local, centroids, set_ids,
+                                 joints["area_m2"].to_numpy(dtype=float), params)
     members = members_of(point_joint, len(joints))
     rows, outlines = [], []
     for p in range(int(joint_plane.max()) + 1 if len(joint_plane) else 0):

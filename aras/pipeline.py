@@ -27,7 +27,7 @@ from aras.orientation import (
     fisher_statistics,
     plane_uv,
 )
-from aras.planes import coplanar_groups, fit_plane
+from aras.planes import attach_to_larger_planes, coplanar_groups, fit_plane
 from aras.segmentation import dbscan_xyz, plane_growing, region_growing
 from aras.sets import dbscan_sin2, reassign_to_nearest_set, watson_mixture
 from aras.spacing import set_spacing
@@ -855,10 +855,15 @@ def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams,
     that is not georeferenced gets no dip directions (`mark_not_georeferenced`)."""
     normals = np.vstack(jp.planes["normal"])
     weights = jp.planes["n_points"].to_numpy(dtype=float)
-    groups = coplanar_groups(normals, jp.planes["d"].to_numpy(), np.vstack(jp.planes["centroid"]),
-                             max_gap_m=params.coplanar_gap_m)
-    set_of_joint = cluster_sets(normals, weights, groups, jp.planes["area_m2"].to_numpy(), params)
-    sets, spacing, values = _set_tables(jp.planes, normals, weights, set_of_joint, groups)
+    d, centroids, areas = jp.planes["d"].to_numpy(), np.vstack(jp.planes["centroid"]), \
+        jp.planes["area_m2"].to_numpy()
+    groups = coplanar_groups(normals, d, centroids, max_gap_m=params.coplanar_gap_m)
+    set_of_joint = cluster_sets(normals, weights, groups, areas, params)
+    # spacing counts a plane once, with the small tilted exposures that lie on it
+    planes_of_set = attach_to_larger_planes(groups, normals, d, centroids, areas,
+                                            max_gap_m=params.coplanar_gap_m,
+                                            set_ids=set_of_joint)
+    sets, spacing, values = _set_tables(jp.planes, normals, weights, set_of_joint, planes_of_set)
     joints = _joint_table(jp.planes, normals, set_of_joint, origin)
     point_set = np.where(jp.point_joint >= 0, set_of_joint[np.maximum(jp.point_joint, 0)], -1)
     sets = _to_input_frame_sets(sets)

@@ -28,9 +28,13 @@ def _patch(normal, d, u0, u1, v0, v1, spacing=0.04, seed=0, noise=0.002):
             + rng.normal(scale=noise, size=(uu.size, 3)))
 
 
-def _joints(rows):
-    return pd.DataFrame(rows, columns=["joint_id", "set_id", "normal_x", "normal_y", "normal_z",
-                                       "d", "centroid_x", "centroid_y", "centroid_z", "n_points"])
+def _joints(rows, point_spacing=0.04):
+    """A joints table as `aras extract` writes it; areas from `_patch`'s point spacing."""
+    table = pd.DataFrame(rows, columns=["joint_id", "set_id", "normal_x", "normal_y",
+                                        "normal_z", "d", "centroid_x", "centroid_y",
+                                        "centroid_z", "n_points"])
+    table["area_m2"] = table["n_points"] * point_spacing**2
+    return table
 
 
 def test_rectangle_extents_and_area():
