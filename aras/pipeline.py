@@ -204,20 +204,34 @@ def analyse_geometry(local: NDArray, params: ExtractParams, mapper: Mapper = ser
 
 def segment(grid: VoxelGrid, feats: Features, labels: LabelResult,
             params: ExtractParams) -> NDArray[np.int64]:
-    """Segment id per analysis voxel (-1 for none)."""
-    joint = labels.is_joint
+    """Segment id per analysis voxel (-1 for none).
+
+    The voxels labelled joint are segmented, and apart from them those labelled road or
+    floor, so that a level joint the labeller took for road still becomes a plane and the
+    plane stage's floor rule (`find_floors`: level and at least 25 m^2 over its coplanar
+    pieces) decides which is which (dissertation_c: 7,557 points of a 4.5 deg joint, 8.8 m
+    above the road, had been left as road). Apart, because a gently dipping joint beside the
+    road would otherwise grow into one segment with it and lose its plane."""
+    seg = _segment_voxels(grid, feats, labels.is_joint, params, sparse=params.sparse_surfaces)
+    floor = _segment_voxels(grid, feats, labels.cls == FLOOR, params, sparse=False)
+    return np.where(floor >= 0, floor + seg.max() + 1, seg)
+
+
+def _segment_voxels(grid: VoxelGrid, feats: Features, chosen: NDArray[np.bool_],
+                    params: ExtractParams, *, sparse: bool) -> NDArray[np.int64]:
+    """Segments over the `chosen` voxels only."""
     seg = np.full(len(grid.centres), -1, dtype=np.int64)
-    pts = grid.centres[joint]
+    pts = grid.centres[chosen]
     if params.segmentation == "region":
-        seg[joint] = region_growing(pts, feats.normals[joint], 2.0 * grid.size,
-                                    max_angle_deg=params.region_angle_deg,
-                                    max_offset_m=max(0.4 * grid.size, 0.02),
-                                    min_points=params.min_segment_voxels)
-        if params.sparse_surfaces:
-            band = _ransac_threshold(surface_noise(feats.rms_small[joint]), params)
-            seg = add_sparse_surfaces(grid, seg, np.flatnonzero(joint & (seg < 0)), band, params)
+        seg[chosen] = region_growing(pts, feats.normals[chosen], 2.0 * grid.size,
+                                     max_angle_deg=params.region_angle_deg,
+                                     max_offset_m=max(0.4 * grid.size, 0.02),
+                                     min_points=params.min_segment_voxels)
+        if sparse:
+            band = _ransac_threshold(surface_noise(feats.rms_small[chosen]), params)
+            seg = add_sparse_surfaces(grid, seg, np.flatnonzero(chosen & (seg < 0)), band, params)
     elif params.segmentation == "dbscan":
-        seg[joint] = dbscan_xyz(pts, params.dbscan_eps_m, params.dbscan_min_points)
+        seg[chosen] = dbscan_xyz(pts, params.dbscan_eps_m, params.dbscan_min_points)
     else:
         raise ValueError(f"unknown segmentation '{params.segmentation}' (region or dbscan)")
     return seg

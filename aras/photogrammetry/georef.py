@@ -192,12 +192,18 @@ def robust_fit(src: NDArray, dst: NDArray, up_model: NDArray | None, *, iteratio
     return sim, keep
 
 
+# Beyond this many robust sigmas a GPS height is a bad fix. At 3, the MAD's sigma from a few
+# dozen photos is often low enough to trim honest tail values: on rendered flights of 36
+# photos that moved the height by 0.12 to 0.21 m, against 0.25 m for the whole mean's error.
+GPS_OUTLIER_SIGMAS = 5.0
+
+
 def _robust_mean(x: NDArray) -> float:
-    """Mean of the values within 3 robust sigmas of the median: efficient, but not fooled by
-    one bad GPS fix."""
+    """Mean of the values within `GPS_OUTLIER_SIGMAS` robust sigmas of the median: the plain
+    mean of honest fixes, not fooled by one bad fix (a multipath jump of metres)."""
     med = np.median(x)
     sigma = 1.4826 * np.median(np.abs(x - med)) + 1e-9
-    return float(np.mean(x[np.abs(x - med) <= 3 * sigma]))
+    return float(np.mean(x[np.abs(x - med) <= GPS_OUTLIER_SIGMAS * sigma]))
 
 
 def model_up_from_gimbal(recon, photos_by_name: dict[str, PhotoMeta]) -> tuple[NDArray, float, int] | None:

@@ -36,7 +36,7 @@ def _write_with_sets(context: AssetExecutionContext, warehouse: Warehouse, table
                                  "params": MetadataValue.json(params.to_dict())})
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="4")
 def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
                       joint_planes: JointPlanes, joint_sets: JointSets, warehouse: Warehouse,
                       characterisation: CharacterisationSettings) -> Persistence:

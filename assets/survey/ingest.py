@@ -10,7 +10,7 @@ from assets.survey.common import log_progress, survey_partitions, user_errors
 from resources.survey import SurveyRoot, gcp_file
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="4")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="5")
 def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> PointCloud:
     """The point cloud of one survey, in its own coordinates."""
     started = time.perf_counter()

@@ -12,7 +12,7 @@ from assets.survey.common import survey_partitions
 from resources.settings import ExtractionSettings
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
 def joint_segments(context: AssetExecutionContext, analysis_voxels: dict, point_labels: LabelResult,
                    extraction: ExtractionSettings) -> np.ndarray:
     """Segment id per analysis voxel (-1 for none)."""

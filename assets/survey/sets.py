@@ -12,7 +12,7 @@ from assets.survey.common import survey_partitions
 from resources.settings import ExtractionSettings
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
 def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                extraction: ExtractionSettings) -> JointSets:
     started = time.perf_counter()

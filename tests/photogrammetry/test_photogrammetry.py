@@ -12,7 +12,14 @@ import pytest
 
 from aras.errors import ArasError, InputError
 from aras.photogrammetry.exif import dji_xmp, exif_bytes, insert_xmp, read_photo_meta
-from aras.photogrammetry.georef import Frame, gravity_similarity, read_gcp_csv, umeyama, utm_epsg
+from aras.photogrammetry.georef import (
+    Frame,
+    _robust_mean,
+    gravity_similarity,
+    read_gcp_csv,
+    umeyama,
+    utm_epsg,
+)
 from aras.photogrammetry.ingest import ingest_images
 from aras.photogrammetry.render import render_survey
 
@@ -107,6 +114,20 @@ def test_similarity_recovers_known_gps_transform():
     free = umeyama(model, noisy)
     tilt_free = np.degrees(np.arccos(np.clip((free.R @ up_model)[2], -1, 1)))
     assert tilt_free > 0.5  # GPS alone leaves the sheet tilted
+
+
+def test_the_flight_height_takes_every_honest_gps_fix_and_no_bad_one():
+    """The barometer gives heights relative to take-off and the GPS their common offset. A
+    flight's honest fixes (consumer GNSS, 1.5 m vertical) all count, or the offset is biased
+    (trimming at 3 robust sigmas dropped one in a fifth of 36-photo flights and moved the
+    height by up to 0.2 m); a fix metres off (multipath) does not count."""
+    rng = np.random.default_rng(0)
+    flights = [rng.normal(0.0, 1.5, 36) for _ in range(500)]
+    biased = sum(_robust_mean(x) != pytest.approx(x.mean(), abs=1e-12) for x in flights)
+    assert biased <= 10  # 1 in 50
+    x = flights[0].copy()
+    x[7] = 25.0
+    assert _robust_mean(x) == pytest.approx(np.delete(x, 7).mean(), abs=1e-12)
 
 
 def test_frames_utm_zone_and_enu():
