@@ -20,7 +20,7 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
-from aras.grouping import members_of, pair_components
+from aras.grouping import join_within_sets, members_of, pair_components
 from aras.orientation import axial_mean, dip_and_direction, plane_basis, plane_uv
 from aras.pipeline import has_north, mark_not_georeferenced
 from aras.planes import attach_to_larger_planes, coplanar_links
@@ -183,35 +183,15 @@ def merge_coplanar(normals: NDArray, d_local: NDArray, centroids: NDArray, set_i
         return np.zeros(0, dtype=np.int64)
     same, angle = coplanar_links(normals, d_local, centroids, max_gap_m=params.coplanar_gap_m,
                                  max_angle_deg=params.coplanar_angle_deg)
-    groups = _groups_of_one_set(np.argwhere(np.triu(same, 1)), angle, set_ids)
+    pairs = np.argwhere(np.triu(same, 1))  # the closest pairs (smallest angle) join first
+    groups = join_within_sets(pairs[np.argsort(angle[pairs[:, 0], pairs[:, 1]], kind="stable")],
+                              set_ids)
     groups = attach_to_larger_planes(groups, normals, d_local, centroids, areas,
                                      max_gap_m=params.coplanar_gap_m, set_ids=set_ids)
     first = np.unique(groups, return_index=True)[1]
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(first)] = np.arange(len(first))
     return rank[groups]
-
-
-def _groups_of_one_set(pairs: NDArray, angle: NDArray, set_ids: NDArray) -> NDArray[np.int64]:
-    """Connected components of the linked pairs in which no component holds two sets: the
-    closest pairs (smallest angle) join first, and a link that would join two sets, directly
-    or through joints in no set, is left out."""
-    parent = np.arange(len(set_ids))
-    group_set = set_ids.astype(np.int64).copy()
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for i, j in pairs[np.argsort(angle[pairs[:, 0], pairs[:, 1]], kind="stable")]:
-        a, b = root(int(i)), root(int(j))
-        if a == b or (group_set[a] >= 0 and group_set[b] >= 0 and group_set[a] != group_set[b]):
-            continue
-        parent[b] = a
-        group_set[a] = max(group_set[a], group_set[b])
-    return np.unique([root(i) for i in range(len(set_ids))], return_inverse=True)[1].astype(np.int64)
 
 
 def joint_arrays(joints: pd.DataFrame, origin: NDArray) -> tuple[NDArray, NDArray, NDArray]:

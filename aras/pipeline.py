@@ -207,11 +207,13 @@ def segment(grid: VoxelGrid, feats: Features, labels: LabelResult,
     """Segment id per analysis voxel (-1 for none).
 
     The voxels labelled joint are segmented, and apart from them those labelled road or
-    floor, so that a level joint the labeller took for road still becomes a plane and the
-    plane stage's floor rule (`find_floors`: level and at least 25 m^2 over its coplanar
-    pieces) decides which is which (dissertation_c: 7,557 points of a 4.5 deg joint, 8.8 m
-    above the road, had been left as road). Apart, because a gently dipping joint beside the
-    road would otherwise grow into one segment with it and lose its plane."""
+    floor, so that the plane stage decides what the labeller's road is: a floor where it is
+    level and at least 25 m^2 over its coplanar pieces (`find_floors`), a joint otherwise
+    (dissertation_c: 7,557 points of a joint dipping 4.5 deg, 8.8 m above the road, had
+    been left as road). So a level road smaller than that, which the labeller got right, is
+    taken for a joint too (BENCHMARKS.md section 1 measures both ways). Apart, because a
+    segment of both would fit one plane to a joint and the road beside it (gen_1008: three
+    joints dipping 16 to 21 deg lost their planes)."""
     seg = _segment_voxels(grid, feats, labels.is_joint, params, sparse=params.sparse_surfaces)
     floor = _segment_voxels(grid, feats, labels.cls == FLOOR, params, sparse=False)
     return np.where(floor >= 0, floor + seg.max() + 1, seg)
@@ -876,6 +878,7 @@ def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams,
     # spacing counts a plane once, with the small tilted exposures that lie on it
     planes_of_set = attach_to_larger_planes(groups, normals, d, centroids, areas,
                                             max_gap_m=params.coplanar_gap_m,
+                                            max_tilt_deg=params.max_set_angle_deg,
                                             set_ids=set_of_joint)
     sets, spacing, values = _set_tables(jp.planes, normals, weights, set_of_joint, planes_of_set)
     joints = _joint_table(jp.planes, normals, set_of_joint, origin)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from aras.grouping import pair_components
+from aras.grouping import join_within_sets, pair_components
 from aras.orientation import axial_angle_deg, upward
 
 
@@ -105,18 +105,20 @@ def coplanar_groups(normals: NDArray, d: NDArray, centroids: NDArray, *, max_gap
 
 
 def attach_to_larger_planes(groups: NDArray, normals: NDArray, d: NDArray, centroids: NDArray,
-                            areas: NDArray, *, max_gap_m: float,
+                            areas: NDArray, *, max_gap_m: float, max_tilt_deg: float = 15.0,
                             set_ids: NDArray | None = None) -> NDArray[np.int64]:
-    """Join each group of exposures to the larger group on whose plane it lies.
+    """Join each group of exposures to a larger group on whose plane it lies.
 
     A small exposure's own normal tilts with the joint's waviness (4 to 10 deg on exposures
     of a few hundred points), so the larger plane's centroid lies far off the small one's
-    plane and `coplanar_links` keeps them apart, though every point of the small one lies on
-    the larger plane. Here a group lies on another's plane when each of its exposures does
-    over its whole extent (centroid gap plus radius times the sine of the tilt within
-    `max_gap_m` of the other group's largest exposure). Each group joins one host, the one it
-    lies closest to, and only a larger one, so two large planes are never bridged by a small
-    piece between them. With `set_ids`, groups of two different sets never join.
+    plane and `coplanar_links` keeps them apart, though the small one lies on the larger
+    plane. Here a group lies on another's plane when each of its exposures, tilted at most
+    `max_tilt_deg` from it, does over its extent (centroid gap plus the radius of a disc of
+    its area times the sine of the tilt within `max_gap_m` of the other group's largest
+    exposure; a long thin exposure reaches further than that disc). Each group joins one
+    host, the larger one it lies closest to, so two large planes are never bridged by a small
+    piece between them. With `set_ids`, a group joins only a host of its own set or in no
+    set, and no component ends up holding two sets.
     """
     _, groups = np.unique(groups, return_inverse=True)
     n = int(groups.max()) + 1 if len(groups) else 0
@@ -126,24 +128,21 @@ def attach_to_larger_planes(groups: NDArray, normals: NDArray, d: NDArray, centr
     host_piece = np.array([np.flatnonzero(groups == g)[np.argmax(areas[groups == g])]
                            for g in range(n)])
     radius = np.sqrt(np.asarray(areas, dtype=float) / np.pi)
-    tilt = np.sin(np.radians(axial_angle_deg(normals[:, None, :], normals[None, host_piece, :])))
+    tilt = axial_angle_deg(normals[:, None, :], normals[None, host_piece, :])
     gap = np.abs(centroids @ normals[host_piece].T + d[host_piece][None, :])
-    reach = gap + radius[:, None] * tilt  # (exposure, host group): farthest point off its plane
+    # (exposure, host group): its farthest point off the host's plane
+    reach = np.where(tilt <= max_tilt_deg, gap + radius[:, None] * np.sin(np.radians(tilt)),
+                     np.inf)
     worst = np.full((n, n), -np.inf)
     np.maximum.at(worst, groups, reach)
-    allowed = group_area[None, :] > group_area[:, None]
     group_set = np.full(n, -1, dtype=np.int64)
     if set_ids is not None:
         np.maximum.at(group_set, groups, np.asarray(set_ids, dtype=np.int64))
+    allowed = ((group_area[None, :] > group_area[:, None])
+               & ((group_set[:, None] < 0) | (group_set[None, :] < 0)
+                  | (group_set[:, None] == group_set[None, :])))
     worst = np.where(allowed, worst, np.inf)
     host = np.where(worst.min(axis=1) < max_gap_m, worst.argmin(axis=1), -1)
-    root = np.arange(n)
-    for g in np.argsort(-group_area, kind="stable"):  # a host is larger, so settled first
-        if host[g] < 0:
-            continue
-        r = root[host[g]]
-        if group_set[g] >= 0 and group_set[r] >= 0 and group_set[g] != group_set[r]:
-            continue
-        root[g] = r
-        group_set[r] = max(group_set[r], group_set[g])
-    return np.unique(root[groups], return_inverse=True)[1].astype(np.int64)
+    order = np.argsort(-group_area, kind="stable")  # a host is larger, so settled first
+    links = np.array([(host[g], g) for g in order if host[g] >= 0]).reshape(-1, 2)
+    return join_within_sets(links, group_set)[groups]

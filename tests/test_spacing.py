@@ -2,8 +2,10 @@
 small exposure tilted by the joint's waviness is still an exposure of its plane."""
 
 import numpy as np
+import pandas as pd
 
 from aras.orientation import normal_from_dip
+from aras.pipeline import ExtractParams, JointPlanes, group_sets
 from aras.planes import attach_to_larger_planes, coplanar_groups
 from aras.spacing import set_spacing
 
@@ -77,3 +79,40 @@ def test_tilted_exposure_off_the_plane_or_too_large_stays_apart():
         spacing = _fp_spacing(normals, d, centroids, np.array([20000, 20000, 400]),
                               np.array([20.0, 20.0, area]))
         assert len(spacing) == 2
+
+
+def test_a_set_counts_a_joint_once_with_its_small_tilted_exposure():
+    """Through the sets stage: two parallel joints 1.5 m apart and a small exposure of the
+    first, 6 m along strike, its fitted normal 8 deg off: one gap of 1.5 m."""
+    n = normal_from_dip(60.0, 120.0)
+    along = np.cross([0.0, 0.0, 1.0], n)
+    along /= np.linalg.norm(along)
+    exposures = [_exposure(n, 0.0, [0, 0, 0]), _exposure(n, 1.5, [0, 0, 0]),
+                 _piece(_tilted(n, 8.0), 6 * along)]
+    planes = pd.DataFrame({"normal": [e[0] for e in exposures], "d": [e[1] for e in exposures],
+                           "centroid": [e[2] for e in exposures], "n_points": [20000, 20000, 400],
+                           "rmse_m": [0.005] * 3, "area_m2": [20.0, 20.0, 0.4]})
+    jp = JointPlanes(planes, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.uint8))
+    sets = group_sets(jp, np.zeros(3), ExtractParams())
+    fp = sets.spacing[sets.spacing["kind"] == "FP"]
+    assert len(sets.sets) == 1 and (sets.joints["set_id"] == 0).all()
+    assert fp["n"].tolist() == [1] and abs(fp["mean_m"].iloc[0] - 1.5) < 0.01
+
+
+def test_an_exposure_joins_a_plane_of_its_own_set_only():
+    """A piece that lies on the planes of two larger groups joins the one of its own set, even
+    where the other set's plane lies closer; an equal-sized group is no host."""
+    n = normal_from_dip(60.0, 120.0)
+    along = np.cross([0.0, 0.0, 1.0], n)
+    along /= np.linalg.norm(along)
+    own = _exposure(n, 0.0, [0, 0, 0])
+    other = _exposure(n, 0.04, 3 * along)  # another set's plane, 4 cm off (a test's liberty)
+    piece = _exposure(n, 0.03, 6 * along)
+    normals, d, centroids = _set_of_planes([own, other, piece])
+    groups = np.arange(3)
+    joined = attach_to_larger_planes(groups, normals, d, centroids, np.array([20.0, 30.0, 0.4]),
+                                     max_gap_m=0.1, set_ids=np.array([0, 1, 0]))
+    assert joined[2] == joined[0] != joined[1]
+    alone = attach_to_larger_planes(groups, normals, d, centroids, np.array([0.4, 0.4, 0.4]),
+                                    max_gap_m=0.1, set_ids=np.array([0, 0, 0]))
+    assert len(set(alone.tolist())) == 3

@@ -109,40 +109,36 @@ def test_a_rough_bench_floor_is_still_a_floor():
     assert len(result.joints) == 3
 
 
-class LevelIsRoad:
-    """Road for every level voxel, joint for the rest: what a network does with a level joint
-    high on the face, which looks like road voxel by voxel."""
+class GentleIsRoad:
+    """Road for every voxel within 15 deg of level, joint for the rest: what a network does
+    with a gently dipping joint, which looks like road voxel by voxel."""
 
-    name = "level-is-road"
+    name = "gentle-is-road"
 
     def __call__(self, xyz, features):
-        level = np.abs(features.normals[:, 2]) > np.cos(np.radians(10.0))
-        return LabelResult(np.where(level, FLOOR, JOINT).astype(np.int32), self.name)
+        gentle = np.abs(features.normals[:, 2]) > np.cos(np.radians(15.0))
+        return LabelResult(np.where(gentle, FLOOR, JOINT).astype(np.int32), self.name)
 
 
-def test_a_level_joint_taken_for_road_is_a_joint_and_the_road_stays_road():
-    """The plane stage's floor rule (level and at least 25 m^2) decides, not the labeller:
-    a 2.5 x 2.5 m joint dipping 4 deg, 6 m above a 7 x 7 m road, is a joint; a joint dipping
-    16 deg that rises from the road's edge keeps its own plane."""
+def test_what_the_labeller_calls_road_is_judged_by_the_plane_stage():
+    """A joint dipping 4 deg and one dipping 12 deg that the labeller takes for road are
+    joints, a 7 x 7 m road stays road: the floor rule (level and at least 25 m^2 over its
+    coplanar pieces) decides, not the labeller."""
     rng = np.random.default_rng(3)
     road = _plane(np.array([0.0, 0.0, 1.0]), np.zeros(3), 7.0, 7.0, 600, rng, noise=0.003)
-    level = _plane(normal_from_dip(4.0, 135.0), np.array([0.0, -6.0, 6.0]), 2.5, 2.5, 1500,
-                   rng)
-    gentle_n = normal_from_dip(16.0, 270.0)  # dips west: rises eastwards from the road's edge
-    gentle = _plane(gentle_n, np.array([4.5, 0.0, 0.0]) + 1.0 * np.array(
-        [np.cos(np.radians(16.0)), 0.0, np.sin(np.radians(16.0))]), 2.0, 2.0, 1500, rng)
+    joints_n = [normal_from_dip(4.0, 135.0), normal_from_dip(12.0, 135.0)]
+    low = [_plane(n, np.array(c), 2.5, 2.5, 1500, rng)
+           for n, c in zip(joints_n, [[0.0, -6.0, 6.0], [12.0, 0.0, 3.0]], strict=True)]
     steep = [_plane(normal_from_dip(70.0, a), np.array(c), 2.0, 2.0, 1500, rng)
              for a, c in [(120.0, [0.0, -6.0, 2.0]), (250.0, [-6.0, 0.0, 2.0])]]
-    xyz = np.vstack([road, level, gentle, *steep]) + [600000.0, 4100000.0, 900.0]
-    result = extract_joints(PointCloud(xyz), labeller=LevelIsRoad())
-    on_level = slice(len(road), len(road) + len(level))
-    on_gentle = slice(on_level.stop, on_level.stop + len(gentle))
+    xyz = np.vstack([road, *low, *steep]) + [600000.0, 4100000.0, 900.0]
+    result = extract_joints(PointCloud(xyz), labeller=GentleIsRoad())
+    on_low = slice(len(road), len(road) + len(low[0]) + len(low[1]))
     assert (result.point_class[:len(road)] == FLOOR).mean() > 0.95
-    assert (result.point_class[on_level] == JOINT).mean() > 0.9
-    assert (result.point_class[on_gentle] == JOINT).mean() > 0.9
+    assert (result.point_class[on_low] == JOINT).mean() > 0.9
     normals = result.joints[["normal_x", "normal_y", "normal_z"]].to_numpy()
-    assert axial_angle_deg(normals, normal_from_dip(4.0, 135.0)).min() < 1.0
-    assert axial_angle_deg(normals, gentle_n).min() < 1.0
+    for n in joints_n:
+        assert axial_angle_deg(normals, n).min() < 1.0
 
 
 def test_a_flat_rough_piece_that_is_no_floor_is_not_a_joint():

@@ -1,4 +1,4 @@
-"""Joint points into individual joint surfaces."""
+"""Joint points (and what the labeller called road, apart) into individual planar surfaces."""
 
 
 import time
