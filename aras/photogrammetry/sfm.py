@@ -1,14 +1,21 @@
 """Structure from motion with pycolmap: SIFT, matching, incremental mapping, with progress.
 
-pycolmap's steps are single long calls; they run in a worker thread while this thread polls
-the COLMAP database (keypoints written, pairs verified) so the CLI and Dagster can show
-progress per image and per pair. Matching is exhaustive for small sets and GPS-neighbour
-(spatial) for large ones, or sequential when the photos carry no GPS.
+pycolmap's steps are single long calls; they run in a worker thread while a child process
+polls the COLMAP database (keypoints written, pairs verified) so the CLI and Dagster can show
+progress per image and per pair. A child, because pycolmap carries its own copy of SQLite:
+a second copy in the same process (Python's sqlite3) releases the process's POSIX locks on
+the database each time it closes it, under COLMAP's writer ("SQLite error: database disk
+image is malformed" or "locking protocol" in the test runs; sqlite.org/howtocorrupt.html,
+2.2.1). Between steps, when COLMAP holds no connection, the counts are read here.
+Matching is exhaustive for small sets and GPS-neighbour (spatial) for large ones, or
+sequential when the photos carry no GPS.
 """
 
 from __future__ import annotations
 
 import sqlite3
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -34,7 +41,8 @@ class SfmResult:
 
 
 def _count(db_path: Path, sql: str, timeout_s: float = 0.2) -> int | None:
-    """A row count read alongside COLMAP's writer; None while the database is locked."""
+    """A row count of the database; None while it is locked. Only where no COLMAP step runs
+    in this process (see the module's note); the poller's child runs it during steps."""
     try:
         con = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=timeout_s)
         try:
@@ -75,11 +83,40 @@ def _mute_native_stderr() -> None:
         pass
 
 
+# the child's loop: print the row count every period, until the parent ends it
+_POLLER = (
+    "import sys, time\n"
+    "from aras.photogrammetry.sfm import _count\n"
+    "while True:\n"
+    "    n = _count(sys.argv[1], sys.argv[2])\n"
+    "    if n is not None:\n"
+    "        print(n, flush=True)\n"
+    "    time.sleep(float(sys.argv[3]))\n"
+)
+
+
+def _start_poller(db_path: Path, sql: str, period_s: float, latest: dict[str, int]
+                  ) -> subprocess.Popen:
+    """A child process printing the row count; a thread keeps the latest in `latest`."""
+    child = subprocess.Popen([sys.executable, "-c", _POLLER, str(db_path), sql, str(period_s)],
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+    def read() -> None:
+        for line in child.stdout:  # type: ignore[union-attr]
+            latest["n"] = int(line)
+
+    threading.Thread(target=read, daemon=True).start()
+    return child
+
+
 def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage: str, total: int,
                  progress: Progress | None, period_s: float = 0.5) -> object:
     """Run one pycolmap step in a thread; report the database row count as it grows."""
     box: dict[str, object] = {}
     finished = threading.Event()
+    latest: dict[str, int] = {}
+    poller = (_start_poller(db_path, sql, period_s, latest)
+              if progress is not None and sql is not None else None)
 
     def work() -> None:
         try:
@@ -95,16 +132,19 @@ def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage
     try:
         while th.is_alive():
             th.join(period_s)
-            if progress is not None and sql is not None:
-                n = _count(db_path, sql)
-                if n is not None and n != last:
-                    last = n
-                    progress(stage, min(n, total), total)
+            n = latest.get("n")
+            if progress is not None and n is not None and n != last:
+                last = n
+                progress(stage, min(n, total), total)
     except BaseException as exc:  # Ctrl-C, or Dagster's interrupt of the step
         NATIVE_WORK_LEFT.append(finished)  # COLMAP goes on in C++: see the CLI's Ctrl-C
         if isinstance(exc, KeyboardInterrupt):
             _mute_native_stderr()
         raise
+    finally:
+        if poller is not None:
+            poller.kill()
+            poller.wait()
     if "error" in box:
         raise box["error"]  # type: ignore[misc]
     return box.get("result")
