@@ -116,3 +116,16 @@ def test_an_exposure_joins_a_plane_of_its_own_set_only():
     alone = attach_to_larger_planes(groups, normals, d, centroids, np.array([0.4, 0.4, 0.4]),
                                     max_gap_m=0.1, set_ids=np.array([0, 0, 0]))
     assert len(set(alone.tolist())) == 3
+
+
+def test_a_small_exposure_crossing_a_plane_steeply_is_not_an_exposure_of_it():
+    """A sliver of another surface whose centre lies on a joint's plane, crossing it at
+    60 deg, is not part of it, however small (a disc of its area would fit the band)."""
+    n = normal_from_dip(60.0, 120.0)
+    along = np.cross([0.0, 0.0, 1.0], n)
+    along /= np.linalg.norm(along)
+    normals, d, centroids = _set_of_planes([_exposure(n, 0.0, [0, 0, 0]),
+                                            _piece(_tilted(n, 60.0), 6 * along)])
+    joined = attach_to_larger_planes(np.arange(2), normals, d, centroids, np.array([20.0, 0.02]),
+                                     max_gap_m=0.1)
+    assert joined[0] != joined[1]

@@ -83,27 +83,40 @@ def _mute_native_stderr() -> None:
         pass
 
 
-# the child's loop: print the row count every period, until the parent ends it
+# the child's loop: print the row count every period until the parent ends it or is gone
+# (the few lines of `_count`, not an import of it: the child must start wherever the parent
+# runs, aras importable there or not)
 _POLLER = (
-    "import sys, time\n"
-    "from aras.photogrammetry.sfm import _count\n"
-    "while True:\n"
-    "    n = _count(sys.argv[1], sys.argv[2])\n"
-    "    if n is not None:\n"
-    "        print(n, flush=True)\n"
+    "import os, sqlite3, sys, time\n"
+    "parent = os.getppid()\n"
+    "while os.getppid() == parent:\n"
+    "    try:\n"
+    "        con = sqlite3.connect(f'file:{sys.argv[1]}?mode=ro', uri=True, timeout=0.2)\n"
+    "        try:\n"
+    "            print(int(con.execute(sys.argv[2]).fetchone()[0]), flush=True)\n"
+    "        finally:\n"
+    "            con.close()\n"
+    "    except sqlite3.Error:\n"
+    "        pass\n"
     "    time.sleep(float(sys.argv[3]))\n"
 )
 
 
 def _start_poller(db_path: Path, sql: str, period_s: float, latest: dict[str, int]
-                  ) -> subprocess.Popen:
-    """A child process printing the row count; a thread keeps the latest in `latest`."""
-    child = subprocess.Popen([sys.executable, "-c", _POLLER, str(db_path), sql, str(period_s)],
-                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                  ) -> subprocess.Popen | None:
+    """A child process printing the row count; a thread keeps the latest in `latest`. None
+    where no child can be started: the step then runs without progress."""
+    try:
+        child = subprocess.Popen([sys.executable, "-c", _POLLER, str(db_path), sql,
+                                  str(period_s)], stdout=subprocess.PIPE,
+                                 stderr=subprocess.DEVNULL, text=True)
+    except OSError:
+        return None
 
     def read() -> None:
         for line in child.stdout:  # type: ignore[union-attr]
-            latest["n"] = int(line)
+            if line.strip().isdigit():
+                latest["n"] = int(line)
 
     threading.Thread(target=read, daemon=True).start()
     return child
@@ -115,8 +128,7 @@ def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage
     box: dict[str, object] = {}
     finished = threading.Event()
     latest: dict[str, int] = {}
-    poller = (_start_poller(db_path, sql, period_s, latest)
-              if progress is not None and sql is not None else None)
+    poller = None
 
     def work() -> None:
         try:
@@ -126,10 +138,12 @@ def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage
         finally:
             finished.set()
 
-    th = threading.Thread(target=work, daemon=True)
-    th.start()
     last = -1
+    th = threading.Thread(target=work, daemon=True)
     try:
+        if progress is not None and sql is not None:
+            poller = _start_poller(db_path, sql, period_s, latest)
+        th.start()
         while th.is_alive():
             th.join(period_s)
             n = latest.get("n")
@@ -137,7 +151,8 @@ def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage
                 last = n
                 progress(stage, min(n, total), total)
     except BaseException as exc:  # Ctrl-C, or Dagster's interrupt of the step
-        NATIVE_WORK_LEFT.append(finished)  # COLMAP goes on in C++: see the CLI's Ctrl-C
+        if th.ident is not None:  # started: COLMAP goes on in C++, see the CLI's Ctrl-C
+            NATIVE_WORK_LEFT.append(finished)
         if isinstance(exc, KeyboardInterrupt):
             _mute_native_stderr()
         raise
