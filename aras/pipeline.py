@@ -27,7 +27,7 @@ from aras.orientation import (
     fisher_statistics,
     plane_uv,
 )
-from aras.planes import attach_to_larger_planes, coplanar_groups, fit_plane
+from aras.planes import attach_to_larger_planes, coplanar_groups, fit_plane, least_squares_plane
 from aras.segmentation import dbscan_xyz, plane_growing, region_growing
 from aras.sets import dbscan_sin2, reassign_to_nearest_set, watson_mixture
 from aras.spacing import set_spacing
@@ -454,7 +454,7 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
     """Claim other exposures of a fitted joint plane: patches of `claimable` voxels that lie
     on the plane, face its way, and are big enough not to be a chance crossing (a rough
     surface meets a plane along a line, not over a patch). A patch whose points scatter
-    about their own plane by more than `max_rmse` (`exposure_rmse`) is broken rock that
+    about their own plane by more than `max_rmse` (`rough_limit`) is broken rock that
     happens to face the plane's way, and stays unclaimed."""
     vox, free = _free_voxels(grid, point_joint, planes, claimable)
     if len(free) == 0:
@@ -498,15 +498,16 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
 
 def _own_plane(points: NDArray) -> tuple[NDArray, float]:
     """Normal of the points' own best-fitting plane, and their scatter about it."""
-    _, spread, axes = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
-    return axes[-1], float(spread[-1] / np.sqrt(len(points)))
+    normal, d, _ = least_squares_plane(points)
+    return normal, float(np.sqrt(np.mean((points @ normal + d) ** 2)))
 
 
-def exposure_rmse(joint_rmse: float, params: ExtractParams) -> float:
-    """The most an exposure claimed for a joint may scatter about its own plane: what a
-    joint plane may (`max_rmse_ratio` times a typical joint's residual; a surface crossing
-    the band fills it evenly, half as much again). No limit where the user keeps every
-    plane (`max_rmse_ratio` 0)."""
+def rough_limit(joint_rmse: float, params: ExtractParams) -> float:
+    """The most a joint may scatter about its own plane: `max_rmse_ratio` times a typical
+    joint's residual (`joint_residual`). Fitted planes that scatter more are broken rock
+    (`too_rough`), and so are exposures claimed for a joint (a surface crossing the band
+    fills it evenly, half as much again). No limit where the user keeps every plane
+    (`max_rmse_ratio` 0)."""
     return params.max_rmse_ratio * joint_rmse if params.max_rmse_ratio else np.inf
 
 
@@ -523,7 +524,7 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     patches (`claim_facets`), and their voxel normals, taken over neighbourhoods that reach
     the surfaces around them, are 17 to 28 deg off. A patch of free points within the band
     counts as an exposure when it is big enough for a joint, its own plane agrees with the
-    joint's, it scatters no more than a joint may (`max_rmse`, `exposure_rmse`; a surface
+    joint's, it scatters no more than a joint may (`max_rmse`, `rough_limit`; a surface
     crossing the plane fills the band evenly: half as much again, measured on generated
     scenes), and a good share of the surface around it stays on the plane (a crossing leaves
     it on either side).
@@ -692,17 +693,12 @@ def joint_residual(planes: pd.DataFrame, params: ExtractParams) -> float:
     return max(typical, ROUND_OFF_M)
 
 
-def too_rough(planes: pd.DataFrame, params: ExtractParams,
-              joint_rmse: float) -> NDArray[np.bool_]:
-    """Planes whose residual exceeds what the cloud's noise explains: patches of broken rock.
-
-    The reference is a typical joint's residual (`joint_residual`), dominated by the large
-    joints; a plane fit's rmse is tight (a few % for hundreds of points), so a broken-rock
-    patch that is only roughly planar stands out.
-    """
-    if not params.max_rmse_ratio or planes.empty:
-        return np.zeros(len(planes), dtype=bool)
-    return planes["rmse_m"].to_numpy() > params.max_rmse_ratio * joint_rmse
+def too_rough(planes: pd.DataFrame, max_rmse: float) -> NDArray[np.bool_]:
+    """Planes whose residual exceeds what the cloud's noise explains (`rough_limit`):
+    patches of broken rock. The limit's reference is a typical joint's residual, dominated
+    by the large joints; a plane fit's rmse is tight (a few % for hundreds of points), so a
+    broken-rock patch that is only roughly planar stands out."""
+    return planes["rmse_m"].to_numpy() > max_rmse
 
 
 def _flat(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
@@ -711,7 +707,7 @@ def _flat(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
 
 
 def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32], params: ExtractParams,
-               joint_rmse: float) -> tuple[pd.DataFrame, NDArray[np.int32]]:
+               max_rmse: float) -> tuple[pd.DataFrame, NDArray[np.int32]]:
     """Planes of broken rock (`too_rough`) dropped as soon as they are fitted, before any
     plane grows: their points are free again, to be claimed where they are an exposure of a
     joint (a sparse exposure fitted on its own scatters more than a large one). Planes flat
@@ -719,7 +715,7 @@ def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32], params: Ext
     is still a road (`fit_joints` judges the flat ones that are not floors)."""
     if planes.empty:
         return planes, point_joint
-    keep = np.flatnonzero(~(too_rough(planes, params, joint_rmse) & ~_flat(planes, params)))
+    keep = np.flatnonzero(~(too_rough(planes, max_rmse) & ~_flat(planes, params)))
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))
     return planes.iloc[keep].reset_index(drop=True), remap[point_joint]
@@ -799,12 +795,12 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     band = _ransac_threshold(noise, params)
     # one reference for every judgement of scatter below, taken from the planes as fitted
     joint_rmse = joint_residual(planes, params) if not planes.empty else band
-    planes, point_joint = drop_rough(planes, point_joint, params, joint_rmse)
+    max_rmse = rough_limit(joint_rmse, params)
+    planes, point_joint = drop_rough(planes, point_joint, params, max_rmse)
     point_joint = grow_joints(local, grid, point_joint, planes, band,
                               params.large_radius_voxels * grid.size / 2,
                               blocked=labels.in_bush)
     claimable = claimable_voxels(labels, feats, params)
-    max_rmse = exposure_rmse(joint_rmse, params)
     point_joint = claim_facets(local, grid, feats, claimable, point_joint, planes, band,
                                max_rmse=max_rmse)
     if params.coplanar_exposures:
@@ -826,7 +822,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                             "(is this a rock face?)")
     floors = find_floors(planes, params)
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
-    flat_rough = too_rough(planes, params, joint_rmse) & _flat(planes, params) & ~floors
+    flat_rough = too_rough(planes, max_rmse) & _flat(planes, params) & ~floors
     keep = np.flatnonzero(~floors & ~flat_rough)
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from aras.grouping import join_within_sets, pair_components
+from aras.grouping import join_within_sets, members_of, pair_components
 from aras.orientation import axial_angle_deg, upward
 
 
@@ -125,8 +125,7 @@ def attach_to_larger_planes(groups: NDArray, normals: NDArray, d: NDArray, centr
     if n < 2:
         return groups.astype(np.int64)
     group_area = np.bincount(groups, weights=areas, minlength=n)
-    host_piece = np.array([np.flatnonzero(groups == g)[np.argmax(areas[groups == g])]
-                           for g in range(n)])
+    host_piece = np.array([m[np.argmax(areas[m])] for m in members_of(groups, n)])
     radius = np.sqrt(np.asarray(areas, dtype=float) / np.pi)
     tilt = axial_angle_deg(normals[:, None, :], normals[None, host_piece, :])
     gap = np.abs(centroids @ normals[host_piece].T + d[host_piece][None, :])

@@ -14,10 +14,10 @@ from aras.pipeline import (
     claim_noise_tails,
     claimable_voxels,
     drop_rough,
-    exposure_rmse,
     fit_segments,
     grow_rim_points,
     joint_residual,
+    rough_limit,
     surface_noise,
 )
 from aras.synthetic.slope import FLOOR, JOINT, OTHER_ROCK
@@ -263,7 +263,8 @@ def test_points_of_a_rough_plane_are_free_before_any_plane_grows():
     planes = pd.DataFrame({"normal": [normal_from_dip(60.0, 90.0)] * 3, "d": [0.0, -1.0, -2.0],
                            "rmse_m": [0.005, 0.012, 0.005], "n_points": [4000, 300, 2000]})
     point_joint = np.array([0, 0, 1, 1, 2, -1], dtype=np.int32)
-    kept, out = drop_rough(planes, point_joint, ExtractParams(), joint_rmse=0.005)
+    kept, out = drop_rough(planes, point_joint, ExtractParams(),
+                           rough_limit(0.005, ExtractParams()))
     assert kept["d"].tolist() == [0.0, -2.0]
     assert out.tolist() == [0, 0, -1, -1, 1, -1]
 
@@ -344,5 +345,5 @@ def test_a_noise_free_exposure_is_claimed_against_a_round_off_residual():
     planes = pd.DataFrame({"normal": [normal], "d": [0.0], "rmse_m": [0.0], "n_points": [len(first)]})
     reference = joint_residual(planes, ExtractParams())
     out, part = _claim_one_plane([first, second], normal,
-                                 max_rmse=exposure_rmse(reference, ExtractParams()))
+                                 max_rmse=rough_limit(reference, ExtractParams()))
     assert (out[part == 1] == 0).mean() > 0.9

@@ -13,7 +13,6 @@ sequential when the photos carry no GPS.
 
 from __future__ import annotations
 
-import sqlite3
 import subprocess
 import sys
 import threading
@@ -23,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aras.errors import ArasError
+from aras.photogrammetry import dbcount
 from aras.photogrammetry.exif import PhotoMeta
 
 Progress = Callable[[str, int, int], None]
@@ -38,19 +38,6 @@ class SfmResult:
     n_verified_pairs: int
     matcher: str
     timings_s: dict[str, float] = field(default_factory=dict)
-
-
-def _count(db_path: Path, sql: str, timeout_s: float = 0.2) -> int | None:
-    """A row count of the database; None while it is locked. Only where no COLMAP step runs
-    in this process (see the module's note); the poller's child runs it during steps."""
-    try:
-        con = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=timeout_s)
-        try:
-            return int(con.execute(sql).fetchone()[0])
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return None
 
 
 # pycolmap steps interrupted by a Ctrl-C (their threads may still run): at interpreter exit
@@ -83,31 +70,12 @@ def _mute_native_stderr() -> None:
         pass
 
 
-# the child's loop: print the row count every period until the parent ends it or is gone
-# (the few lines of `_count`, not an import of it: the child must start wherever the parent
-# runs, aras importable there or not)
-_POLLER = (
-    "import os, sqlite3, sys, time\n"
-    "parent = os.getppid()\n"
-    "while os.getppid() == parent:\n"
-    "    try:\n"
-    "        con = sqlite3.connect(f'file:{sys.argv[1]}?mode=ro', uri=True, timeout=0.2)\n"
-    "        try:\n"
-    "            print(int(con.execute(sys.argv[2]).fetchone()[0]), flush=True)\n"
-    "        finally:\n"
-    "            con.close()\n"
-    "    except sqlite3.Error:\n"
-    "        pass\n"
-    "    time.sleep(float(sys.argv[3]))\n"
-)
-
-
 def _start_poller(db_path: Path, sql: str, period_s: float, latest: dict[str, int]
                   ) -> subprocess.Popen | None:
-    """A child process printing the row count; a thread keeps the latest in `latest`. None
-    where no child can be started: the step then runs without progress."""
+    """A child process printing the row count (`dbcount.poll`); a thread keeps the latest in
+    `latest`. None where no child can be started: the step then runs without progress."""
     try:
-        child = subprocess.Popen([sys.executable, "-c", _POLLER, str(db_path), sql,
+        child = subprocess.Popen([sys.executable, dbcount.__file__, str(db_path), sql,
                                   str(period_s)], stdout=subprocess.PIPE,
                                  stderr=subprocess.DEVNULL, text=True)
     except OSError:
@@ -211,7 +179,7 @@ def run_sfm(images_dir: Path, photos: list[PhotoMeta], work_dir: Path, *,
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = num_threads
     # spatial matching needs COLMAP's own GPS priors, which it reads from JPEG EXIF only
-    priors = _count(db_path, "SELECT COUNT(*) FROM pose_priors", 30.0) or 0
+    priors = dbcount.count(db_path, "SELECT COUNT(*) FROM pose_priors", 30.0) or 0
     has_gps = all(p.has_gps for p in photos) and priors >= n
     t0 = time.perf_counter()
     if n <= EXHAUSTIVE_MAX_IMAGES:
@@ -235,7 +203,7 @@ def run_sfm(images_dir: Path, photos: list[PhotoMeta], work_dir: Path, *,
     _run_polling(fn, db_path, "SELECT COUNT(*) FROM matches", "matched pairs",
                  total, progress)
     timings["matching"] = time.perf_counter() - t0
-    verified = _count(db_path, "SELECT COUNT(*) FROM two_view_geometries WHERE rows >= 15", 30.0) or 0
+    verified = dbcount.count(db_path, "SELECT COUNT(*) FROM two_view_geometries WHERE rows >= 15", 30.0) or 0
     if progress is not None:
         progress("matched pairs", total, total)
     if verified == 0:
