@@ -881,7 +881,7 @@ def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams,
     point_set = np.where(jp.point_joint >= 0, set_of_joint[np.maximum(jp.point_joint, 0)], -1)
     sets = _to_input_frame_sets(sets)
     if not georeferenced:
-        mark_not_georeferenced(sets, joints)
+        mark_not_georeferenced(sets, joints, spacing)
     return JointSets(joints, sets, spacing, values, point_set.astype(np.int32))
 
 

@@ -42,11 +42,30 @@ def test_extraction_is_deterministic(small_scene_dir):
     assert (a.point_joint_id == b.point_joint_id).all()
 
 
-def test_dissertation_methods_run_side_by_side(small_scene_dir, small_scene):
-    cloud = read_cloud(small_scene_dir / "cloud.laz")
-    params = ExtractParams(segmentation="dbscan", set_method="dbscan", dbscan_min_points=30)
-    result = extract_joints(cloud, params)
-    assert len(result.joints) > 0 and (result.joints["rmse_m"] < 0.05).all()
+def test_dissertation_set_clustering_finds_true_sets(small_scene_dir, small_scene):
+    """The dissertation's DBSCAN over sin^2 of the angle between normals (eps 0.021, min 5),
+    which the user can choose instead of the mixture: no set it reports is spurious. (It
+    misses the gentle set of this small face, which has 7 exposed joints; BENCHMARKS.md
+    section 1 compares the methods on the evaluation scenes.)"""
+    result = extract_joints(read_cloud(small_scene_dir / "cloud.laz"),
+                            ExtractParams(set_method="dbscan"))
+    truth = np.array([s["normal"] for s in small_scene.truth["sets"]])
+    found = result.sets[["normal_x", "normal_y", "normal_z"]].to_numpy()
+    assert len(found) >= 2, result.sets
+    assert max(axial_angle_deg(truth, f).min() for f in found) < 5.0, result.sets
+
+
+def test_dissertation_segmentation_gives_planes_of_true_sets(small_scene_dir, small_scene):
+    """DBSCAN on the joint points (the dissertation's segmentation) merges touching joints
+    into few segments, but the planes it fits lie on true sets: most of their points on
+    planes within 10 deg of one."""
+    result = extract_joints(read_cloud(small_scene_dir / "cloud.laz"),
+                            ExtractParams(segmentation="dbscan", dbscan_min_points=30))
+    truth = np.array([s["normal"] for s in small_scene.truth["sets"]])
+    joints = result.joints
+    near = np.array([axial_angle_deg(truth, n).min() < 10.0
+                     for n in joints[["normal_x", "normal_y", "normal_z"]].to_numpy()])
+    assert joints["n_points"][near].sum() >= 0.8 * joints["n_points"].sum(), joints
 
 
 def test_cli_writes_tables_that_pandas_and_laspy_read(tmp_path, small_scene_dir):
@@ -113,5 +132,6 @@ def test_a_cloud_without_north_reports_no_dip_directions(small_scene_dir):
     result = extract_joints(cloud)
     for table in (result.sets, result.joints):
         assert table["dip_direction_deg"].isna().all()
+    for table in (result.sets, result.joints, result.spacing):  # no scale either: spacing too
         assert (~table["georeferenced"]).all()
     assert result.sets["dip_deg"].notna().all()

@@ -7,35 +7,64 @@ from aras.orientation import (
     dip_and_direction,
     fisher_statistics,
     normal_from_dip,
-    plane_basis,
     upward,
 )
 from aras.planes import fit_plane
 
+# Upward normals written out by hand from the convention of DOMAIN.md (x East, y North, z Up;
+# dip direction clockwise from North), not from the module under test: a plane dipping due
+# North leans its upward normal North (+y), one dipping South-East leans it +x and -y.
+HAND_NORMALS = {
+    (30, 45): (0.353553, 0.353553, 0.866025),  # NE quadrant
+    (60, 135): (0.612372, -0.612372, 0.5),  # SE
+    (45, 225): (-0.5, -0.5, 0.707107),  # SW
+    (75, 315): (-0.683013, 0.683013, 0.258819),  # NW
+    (50, 0): (0.0, 0.766044, 0.642788),  # due North
+    (50, 90): (0.766044, 0.0, 0.642788),  # due East
+    (50, 180): (0.0, -0.766044, 0.642788),  # due South
+    (50, 270): (-0.766044, 0.0, 0.642788),  # due West
+    (70, 359.5): (-0.0082, 0.939657, 0.34202),  # either side of 0/360
+    (70, 0.5): (0.0082, 0.939657, 0.34202),
+    (88, 1.0): (0.017442, 0.999239, 0.034899),  # near vertical
+    (89.5, 180.0): (0.0, -0.999962, 0.008727),
+    (3, 133): (0.038276, -0.035693, 0.99863),  # sub-horizontal
+    (0.5, 270): (-0.008727, 0.0, 0.999962),
+}
+UTM = np.array([700123.25, 4350456.75, 1512.5])
 
-def plane_points(dip, dip_dir, n=2000, seed=0, noise=0.002, origin=(700000.0, 4350000.0, 1500.0)):
-    """Points on a plane of known orientation, at UTM-sized coordinates."""
+
+def plane_points(normal, n=2000, seed=0, noise=0.002, origin=UTM):
+    """Points on the plane with this upward normal, at UTM coordinates."""
     rng = np.random.default_rng(seed)
-    nrm = normal_from_dip(dip, dip_dir)
-    a, b = plane_basis(nrm)
+    nrm = np.asarray(normal) / np.linalg.norm(normal)
+    a = np.cross(nrm, [0.0, 0.0, 1.0] if abs(nrm[2]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(nrm, a)
     uv = rng.uniform(-2, 2, (n, 2))
     pts = uv[:, :1] * a + uv[:, 1:] * b + rng.normal(scale=noise, size=(n, 1)) * nrm
-    return pts + np.asarray(origin) - np.floor(np.asarray(origin))
+    return pts + origin
 
 
-@pytest.mark.parametrize("dip,dip_dir", [
-    (30, 45), (60, 135), (45, 225), (75, 315),  # the four quadrants
-    (70, 359.5), (70, 0.5), (88, 1.0), (89.5, 180.0),  # across 0/360, near vertical
-    (3, 133), (0.5, 270),  # sub-horizontal
-])
+@pytest.mark.parametrize("dip,dip_dir", list(HAND_NORMALS))
 def test_fitted_plane_recovers_dip_and_direction(dip, dip_dir):
-    fit = fit_plane(plane_points(dip, dip_dir), threshold=0.01)
+    hand = np.array(HAND_NORMALS[dip, dip_dir])
+    fit = fit_plane(plane_points(hand), threshold=0.01)
     got_dip, got_dd = dip_and_direction(fit.normal)
     assert fit.normal[2] >= 0
     assert abs(got_dip - dip) < 0.3
-    assert axial_angle_deg(fit.normal, normal_from_dip(dip, dip_dir)) < 0.3
+    assert np.degrees(np.arccos(min(1.0, abs(fit.normal @ hand)))) < 0.3
     if dip > 5:  # dip direction is ill-defined for sub-horizontal planes
         assert abs((got_dd - dip_dir + 180) % 360 - 180) < 0.5
+    assert abs(fit.normal @ UTM + fit.d) < 0.01  # the plane passes where the points are
+
+
+@pytest.mark.parametrize("dip,dip_dir", list(HAND_NORMALS))
+def test_conventions_match_the_hand_written_normals(dip, dip_dir):
+    hand = np.array(HAND_NORMALS[dip, dip_dir])
+    np.testing.assert_allclose(normal_from_dip(dip, dip_dir), hand, atol=2e-6)
+    got_dip, got_dd = dip_and_direction(-hand)  # the downward normal names the same plane
+    assert got_dip == pytest.approx(dip, abs=1e-3)
+    assert (got_dd - dip_dir + 180) % 360 - 180 == pytest.approx(0, abs=0.05)
 
 
 def test_dip_direction_is_azimuth_of_the_upward_normal():

@@ -96,7 +96,7 @@ def test_a_laz_without_a_laz_backend_blames_the_backend_not_the_file(tmp_path, m
     write_las(tmp_path / "e.las", _xyz())
 
 
-def test_a_cloud_without_a_crs_is_written_as_las_1_4_that_pdal_opens(tmp_path):
+def test_a_cloud_without_a_crs_is_written_with_the_las_1_4_wkt_bit(tmp_path):
     """An XYZ or PLY cloud's labelled.laz was point format 7 without the global encoding's
     WKT bit: LAS 1.4 calls that a file error, and PDAL (QGIS) refuses the file."""
     np.savetxt(tmp_path / "c.xyz", _xyz(), fmt="%.3f")

@@ -58,6 +58,9 @@ def _bad_inputs(tmp_path):
     nan = _cloud()
     nan[7, 1] = np.nan
     np.savetxt(tmp_path / "nan.xyz", nan)
+    inf = _cloud()
+    inf[3, 2] = np.inf
+    np.savetxt(tmp_path / "inf.xyz", inf)
     write_las(tmp_path / "few.laz", _cloud(50))
     import open3d as o3d
 
@@ -69,7 +72,9 @@ def _bad_inputs(tmp_path):
         ply.replace(b"element vertex 5000", b"element vertex 99999999"))
     (tmp_path / "header_only.csv").write_text("x,y,z\n")
     return {"missing.laz": "not found", "empty.laz": "empty", "truncated.laz": "truncated",
-            "notacloud.las": "not a readable", "nan.xyz": "NaN", "few.laz": "only 50 points",
+            "notacloud.las": "not a readable", "nan.xyz": "NaN",
+            "inf.xyz": "1 points have NaN or infinite coordinates (first at index 3)",
+            "few.laz": "only 50 points",
             "truncated.ply": "truncated: its header declares 5,000 points",
             "overcounted.ply": "declares 99,999,999 points", "header_only.csv": "holds no points"}
 
@@ -104,19 +109,32 @@ def test_an_unreadable_file_says_permission_denied(tmp_path, monkeypatch):
         read_cloud(cloud)
 
 
-def test_cli_bad_input_exits_nonzero_and_writes_nothing(tmp_path):
-    _bad_inputs(tmp_path)
+def test_cli_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
+    from aras.cli import main
+
+    causes = _bad_inputs(tmp_path)
     # random points in a cube: readable, but no planar surface in it
-    laspy_path = tmp_path / "noise.laz"
-    write_las(laspy_path, np.random.default_rng(1).uniform(0, 3, (3000, 3)))
-    for name in ["truncated.laz", "nan.xyz", "noise.laz"]:
+    noise = tmp_path / "noise.laz"
+    write_las(noise, np.random.default_rng(1).uniform(0, 3, (3000, 3)))
+    causes["noise.laz"] = "no planar surface"
+    for name, cause in causes.items():
         out = tmp_path / f"out_{name}"
-        proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(tmp_path / name),
-                               "--out", str(out), "--quiet"], capture_output=True, text=True)
-        assert proc.returncode != 0
-        assert name in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert main(["extract", str(tmp_path / name), "--out", str(out), "--quiet"]) == 2, name
+        err = capsys.readouterr().err.strip()
+        assert name in err and cause in err and "Traceback" not in err, err
+        assert len(err.splitlines()) == 1, err
         assert not out.exists() or not any(out.iterdir())
-    assert laspy.read(laspy_path).header.point_count == 3000  # the input is untouched
+    assert laspy.read(noise).header.point_count == 3000  # the input is untouched
+
+
+def test_cli_bad_input_from_a_fresh_process(tmp_path):
+    """The same from the installed entry point: the exit status a shell or a scheduler sees."""
+    _bad_inputs(tmp_path)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(tmp_path / "nan.xyz"),
+                           "--out", str(out), "--quiet"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "nan.xyz" in proc.stderr and "NaN" in proc.stderr
+    assert "Traceback" not in proc.stderr and not out.exists()
 
 
 def test_points_along_a_line_are_no_planar_surface(tmp_path):

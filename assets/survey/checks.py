@@ -99,7 +99,7 @@ def check_schema(table: str, df: pd.DataFrame) -> AssetCheckResult:
     """Columns, types and order of README.md; the `georeferenced` column of a cloud without
     north (README.md) may follow them."""
     want = dict(SCHEMAS[table])
-    if GEOREFERENCED in df and table in ("sets", "joints"):
+    if GEOREFERENCED in df and table in ("sets", "joints", "spacing"):
         want[GEOREFERENCED] = "b"
     got = {c: df[c].dtype.kind for c in df.columns}
     problems = [f"missing {c}" for c in want if c not in got]

@@ -19,16 +19,30 @@ def test_orthogonal_sets_give_the_product_of_spacings():
     assert block_volume(np.eye(3), [1.0, 1.0, 5.0])["shape"] == "columnar"
 
 
-def test_oblique_sets_follow_cai_formula():
+def _hull_volume(normals, spacings) -> float:
+    """The block's volume measured, not from the formula under test: the eight corners where
+    three planes meet (n_i . x = 0 or s_i for each set), and the volume of their hull."""
+    from itertools import product
+
+    from scipy.spatial import ConvexHull
+
+    n = np.asarray(normals, dtype=float)
+    corners = [np.linalg.solve(n, np.asarray(pick) * spacings) for pick in product((0, 1), repeat=3)]
+    return float(ConvexHull(np.array(corners)).volume)
+
+
+def test_oblique_sets_give_the_measured_block_and_cai_volume():
     normals = np.vstack([normal_from_dip(80, 0), normal_from_dip(80, 50), normal_from_dip(10, 200)])
     s = np.array([1.0, 1.5, 0.8])
     b = block_volume(normals, s)
-    a12 = np.arccos(abs(normals[0] @ normals[1]))
-    a23 = np.arccos(abs(normals[1] @ normals[2]))
-    a13 = np.arccos(abs(normals[0] @ normals[2]))
-    assert b["volume_m3"] == pytest.approx(s.prod() / (np.sin(a12) * np.sin(a23) * np.sin(a13)))
-    assert b["volume_parallelepiped_m3"] == pytest.approx(s.prod() / abs(np.linalg.det(normals)))
+    assert b["volume_parallelepiped_m3"] == pytest.approx(_hull_volume(normals, s), rel=1e-9)
     assert b["shape"] == "rhombohedral"  # sets 0 and 1 meet at 50 degrees
+    # Cai et al.: s1 s2 s3 / (sin g12 sin g23 sin g13); two vertical sets 60 deg apart and a
+    # level one: 1 x 2 x 3 / (sin 60 x 1 x 1) = 6.928203 m^3, the measured block as well
+    pair = np.vstack([[1.0, 0.0, 0.0], [0.5, 0.866025404, 0.0], [0.0, 0.0, 1.0]])
+    b = block_volume(pair, [1.0, 2.0, 3.0])
+    assert b["volume_m3"] == pytest.approx(6.928203, rel=1e-6)
+    assert b["volume_parallelepiped_m3"] == pytest.approx(_hull_volume(pair, [1.0, 2.0, 3.0]))
 
 
 def test_every_combination_of_three_sets_and_the_principal_block():
@@ -64,11 +78,11 @@ def test_generated_block_volume_against_the_generators(characterised):
     """Cai volume of the three generated sets: the generator's spacings and normals vs the
     extracted ones (Terzaghi-corrected spacing, set-normal spacing where blind)."""
     truth_sets = characterised.scene.truth["sets"]
-    true_v = block_volume(np.array([s["normal_generating"] for s in truth_sets]),
-                          np.array([s["spacing_mean_m"] for s in truth_sets]))["volume_m3"]
+    true_v = _hull_volume(np.array([s["normal_generating"] for s in truth_sets]),
+                          np.array([s["spacing_mean_m"] for s in truth_sets]))
     blocks = characterised.char.blocks
     assert blocks["principal"].sum() == 1
-    v = float(blocks.loc[blocks["principal"], "volume_m3"].iloc[0])
+    v = float(blocks.loc[blocks["principal"], "volume_parallelepiped_m3"].iloc[0])
     assert 0.5 * true_v < v < 2.0 * true_v, (v, true_v)
     terz = characterised.char.terzaghi
     seen = terz[~terz["blind_zone"]]

@@ -66,7 +66,7 @@ def test_las_scalar_fields_read_back_with_laspy(written, characterised):
 
 
 def test_geopackage_outlines_read_back_in_3d(written, characterised):
-    pyogrio = pytest.importorskip("pyogrio")
+    import pyogrio
     import shapely
 
     path = written[0] / "joint_outlines.gpkg"
@@ -103,7 +103,7 @@ def test_geopackage_tables_follow_the_spec(written):
 
 
 def test_geopackage_carries_the_survey_crs(tmp_path):
-    pyogrio = pytest.importorskip("pyogrio")
+    import pyogrio
     from pyproj import CRS
 
     ring = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 1], [0, 1, 1], [0, 0, 0]], float) + [500000, 4e6, 900]

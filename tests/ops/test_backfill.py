@@ -51,8 +51,9 @@ def test_every_partition_complete_once(processed):
         assert (processed.warehouse / "files" / f"survey={survey}" / "labelled.laz").exists()
 
 
-def test_backfilled_partitions_equal_a_single_run(processed):
-    """A and B hold the same cloud and were processed in separate runs: identical tables."""
+def test_backfilled_partitions_of_one_cloud_are_identical(processed):
+    """A and B hold the same cloud and were processed in separate runs of the backfill:
+    identical tables (no state leaks from one partition's run into another's)."""
     for table in TABLES:
         a = pd.read_parquet(processed.warehouse / table / f"survey={A}")
         b = pd.read_parquet(processed.warehouse / table / f"survey={B}")

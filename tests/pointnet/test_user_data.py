@@ -28,36 +28,40 @@ def labelled_las(tmp_path_factory):
     """A small scene written the way a user would label it: ASPRS-ish codes and an extra dim."""
     scene = generate_slope(training_spec(31, **SMALL))
     codes = np.array([1, 20, 5, 8, 2])[scene.cls].astype(np.uint8)  # user's own code list
-    path = tmp_path_factory.mktemp("user") / "labelled.laz"
+    folder = tmp_path_factory.mktemp("user")
+    path = folder / "labelled.laz"
     write_las(path, scene.xyz, rgb=scene.rgb, classification=codes,
               extra={"rockclass": scene.cls.astype(np.uint8)})
-    return path, scene
+    ours = folder / "ours.laz"  # the same points with ARAS's own class codes
+    write_las(ours, scene.xyz, rgb=scene.rgb, classification=scene.cls.astype(np.uint8))
+    return path, ours, scene
 
 
 def test_classification_codes_are_mapped(labelled_las):
-    path, scene = labelled_las
+    path, ours, _ = labelled_las
     mapping = parse_class_map('{"1": 0, "20": 1, "5": 2, "8": 3, "2": 4}')
     cloud = user_cloud(path, "classification", mapping)
+    # the user's code list, mapped, gives the labels ARAS's own codes give
+    np.testing.assert_array_equal(cloud.labels, user_cloud(ours).labels)
     assert set(np.unique(cloud.labels)) == {0, 1, 2, 3, 4}
-    joint_share = np.mean(cloud.labels == 1)
-    assert 0.1 < joint_share < 0.8
 
 
 def test_extra_dimension_and_unmapped_codes(labelled_las):
-    path, _ = labelled_las
+    path, ours, _ = labelled_las
     cloud = user_cloud(path, "rockclass", {1: 1, 0: 0})  # vegetation, debris, floor ignored
-    assert set(np.unique(cloud.labels)) <= {-1, 0, 1}
-    assert (cloud.labels == -1).any()
+    np.testing.assert_array_equal(cloud.labels, user_cloud(ours, "classification",
+                                                           {1: 1, 0: 0}).labels)
+    assert set(np.unique(cloud.labels)) == {-1, 0, 1}
 
 
 def test_missing_extra_dimension_names_the_file(labelled_las):
-    path, _ = labelled_las
+    path, *_ = labelled_las
     with pytest.raises(InputError, match="labelled.laz: has no extra dimension 'labels'"):
         user_cloud(path, "labels")
 
 
 def test_a_map_sending_every_code_to_ignore_says_so(labelled_las):
-    path, _ = labelled_las  # codes 1, 20, 5, 8, 2: each named, each ignored
+    path, *_ = labelled_las  # codes 1, 20, 5, 8, 2: each named, each ignored
     with pytest.raises(InputError, match="every class code of its points maps to ignore"):
         user_cloud(path, "classification", {1: -1, 20: -1, 5: -1, 8: -1, 2: -1})
 
@@ -104,7 +108,7 @@ def test_train_refuses_an_out_folder_before_training(tmp_path, capsys):
 def test_finetune_from_the_cli(labelled_las, tiny_trained, tmp_path, capsys):
     from aras.pointnet.model import save_bundle
 
-    path, _ = labelled_las
+    path, *_ = labelled_las
     base = save_bundle(tiny_trained[0], tmp_path / "base.pt")
     out = tmp_path / "mine.pt"
     rc = main(["train", "--finetune", str(path), "--from", str(base), "--label-source", "rockclass",
@@ -119,7 +123,7 @@ def test_finetune_from_the_cli(labelled_las, tiny_trained, tmp_path, capsys):
 
 
 def test_cli_reports_unusable_weights(labelled_las, tmp_path, capsys):
-    path, _ = labelled_las
+    path, *_ = labelled_las
     rc = main(["train", "--finetune", str(path), "--from", str(tmp_path / "gone.pt"),
                "--out", str(tmp_path / "x.pt")])
     assert rc == 2
@@ -150,7 +154,7 @@ def test_weights_named_json_are_refused_before_training(tmp_path, capsys):
 
 def test_a_training_set_file_with_a_finetune_is_refused_not_ignored(labelled_las, tmp_path,
                                                                     capsys):
-    path, _ = labelled_las
+    path, *_ = labelled_las
     rc = main(["train", "--finetune", str(path), "--training-set", str(tmp_path / "ts.npz"),
                "--out", str(tmp_path / "x.pt")])
     assert rc == 2 and "--training-set is for training from scratch" in capsys.readouterr().err
@@ -197,7 +201,7 @@ def test_a_finetune_keeps_its_models_width_and_refuses_a_cloud_too_small(labelle
     for one tile was left out without a word while mixed scenes trained the model."""
     from aras.pointnet.model import save_bundle
 
-    path, scene = labelled_las
+    path, _, scene = labelled_las
     base = save_bundle(tiny_trained[0], tmp_path / "base.pt")
     args = ["train", "--from", str(base), "--label-source", "rockclass", "--val-scenes", "0",
             "--epochs", "1"]

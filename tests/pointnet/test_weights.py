@@ -19,11 +19,15 @@ def test_saved_and_reloaded_model_labels_identically(tiny_trained, tiny_set, tmp
     again = load_bundle(path)
     assert again.name == bundle.name and again.inputs == bundle.inputs
     cloud = tiny_set.val[0]
-    from aras.pointnet.infer import predict_classes
+    from aras.pointnet.infer import predict_classes, predict_probabilities
 
     a = predict_classes(bundle.model, cloud.xyz, cloud.feats, bundle.inputs)
     b = predict_classes(again.model, cloud.xyz, cloud.feats, again.inputs)
     np.testing.assert_array_equal(a, b)
+    # the probabilities too: a tiny model may give one class everywhere, its scores differ
+    np.testing.assert_array_equal(
+        predict_probabilities(bundle.model, cloud.xyz, cloud.feats, bundle.inputs),
+        predict_probabilities(again.model, cloud.xyz, cloud.feats, again.inputs))
 
 
 def test_missing_weights_name_the_file(tmp_path):
