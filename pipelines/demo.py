@@ -34,9 +34,10 @@ def main(survey: str = "demo") -> int:
     instance.add_dynamic_partitions(survey_partitions.name, [survey])
     job = defs.resolve_job_def("survey_job")
     result = job.execute_in_process(partition_key=survey, instance=instance,
-                                    run_config=QUIET_CONSOLE)
-    if not result.success:
-        print("survey_job failed", file=sys.stderr)
+                                    run_config=QUIET_CONSOLE, raise_on_error=False)
+    if not result.success:  # the failed step's own message (a file and its cause)
+        causes = [_cause(e.step_failure_data) for e in result.all_events if e.is_step_failure]
+        print(f"survey_job failed: {'; '.join(causes) or 'see the run log'}", file=sys.stderr)
         return 1
     warehouse = resources["warehouse"]
     sets = warehouse.read("sets", survey)
@@ -47,6 +48,13 @@ def main(survey: str = "demo") -> int:
         print(f"{table}: {Path(warehouse.root) / table}/survey={survey}/part-0.parquet")
     print(f"labelled cloud and stereonet: {warehouse.files_dir(survey)}")
     return 0
+
+
+def _cause(failure) -> str:  # noqa: ANN001 - dagster's StepFailureData
+    """A data error's one line (`assets.survey.common.user_errors`), else the error's."""
+    if failure.user_failure_data is not None and failure.user_failure_data.description:
+        return failure.user_failure_data.description
+    return failure.error.message.strip() if failure.error is not None else "unknown"
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ from assets.survey.common import survey_partitions
 from pipelines.jobs import characterisation_job, survey_job
 from pipelines.sensors import IN_FLIGHT, INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
 from resources.model import ModelStore, labeller_for
-from resources.settings import ExtractionSettings
+from resources.settings import CharacterisationSettings, ExtractionSettings
 from resources.survey import SurveyRoot
 
 CODE_VERSION_TAG = "dagster/code_version"
@@ -216,12 +216,14 @@ def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoo
           default_status=DefaultScheduleStatus.RUNNING,
           description="04:00 UTC: characterise processed surveys not yet characterised with "
                       "the current code.")
-def nightly_recharacterise(context: ScheduleEvaluationContext, survey_root: SurveyRoot):
+def nightly_recharacterise(context: ScheduleEvaluationContext, survey_root: SurveyRoot,
+                           characterisation: CharacterisationSettings):
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
     requests = plan_reprocessing(context.instance, survey_root,
                                  job_code_versions(context, characterisation_job.name), None, tick,
                                  requires=AssetKey("joint_sets"),
-                                 job_name=characterisation_job.name)
+                                 job_name=characterisation_job.name,
+                                 settings=characterisation.model_dump())  # a fix lets it run
     return requests or SkipReason("every processed survey is characterised")
 
 

@@ -15,13 +15,11 @@ ready survey adds its `survey` partition (and its `survey_site` partition) and r
 """
 
 
-import hashlib
 import json
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 from dagster import (
     AddDynamicPartitionsRequest,
@@ -42,9 +40,8 @@ from aras.errors import InputError
 from assets.survey.common import survey_partitions
 from assets.survey.compare import comparison_job, ensure_sites, site_partitions, sites_comparing
 from pipelines.jobs import characterisation_job, survey_job
-from resources.survey import SurveyRoot, Warehouse
+from resources.survey import MARKER, SurveyRoot, Warehouse, fingerprint, input_files
 
-MARKER = "_SURVEY_COMPLETE"
 DEFAULT_QUIET_S = 300.0
 INPUTS_TAG = "aras/inputs"
 TRIGGER_TAG = "aras/trigger"
@@ -66,23 +63,6 @@ class SurveyState:
 
 def quiet_period_s() -> float:
     return float(os.environ.get("ARAS_SURVEY_QUIET_S", DEFAULT_QUIET_S))
-
-
-def input_files(folder: Path) -> list[Path]:
-    """The survey's input files: everything but hidden paths and the completeness marker."""
-    out = []
-    for dirpath, dirnames, filenames in os.walk(folder):
-        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
-        out += [Path(dirpath) / f for f in sorted(filenames) if not f.startswith(".") and f != MARKER]
-    return out
-
-
-def fingerprint(folder: Path, stats: list[tuple[Path, os.stat_result]]) -> str:
-    """A hash of the inputs' relative paths, sizes and modification times (nanoseconds)."""
-    h = hashlib.sha256()
-    for p, st in stats:
-        h.update(f"{p.relative_to(folder).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
-    return h.hexdigest()[:16]
 
 
 def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
@@ -124,10 +104,13 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
         if not state.ready:
             waiting.append(f"{survey} ({state.reason})")
             continue
-        if cursor.get(survey) == state.fingerprint:
+        # a survey with no partition (new, or retired and put back as it was) is added and
+        # run whatever the cursor or an earlier run of its partition say
+        registered = survey in known
+        if registered and cursor.get(survey) == state.fingerprint:
             continue
         latest = latest_run(survey) if latest_run is not None else None
-        if latest is not None and latest[1] == state.fingerprint:
+        if registered and latest is not None and latest[1] == state.fingerprint:
             seen[survey] = state.fingerprint
             continue
         if survey not in known:

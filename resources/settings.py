@@ -81,3 +81,4 @@ class CharacterisationSettings(_CharacterisationBase):  # type: ignore[misc, val
                                     scan_band_m=self.scan_band_m)
         params.validate()  # as ExtractionSettings.params: a bad value fails the step naming it
         return params
+

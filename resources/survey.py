@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
 from pathlib import Path
 
 import pandas as pd
@@ -18,12 +20,19 @@ REPO = Path(__file__).resolve().parents[1]
 # at most 255 bytes on the file systems surveys live on.
 MAX_SURVEY_ID_BYTES = 200
 STRUCTURED_CLOUDS = {".las", ".laz", ".e57", ".ply", ".pcd"}
+MARKER = "_SURVEY_COMPLETE"  # an uploader's "every file is here"
 
 
 class SurveyRoot(ConfigurableResource):
     """A folder holding one folder per survey; each holds a cloud file and/or `images/`."""
 
     root: str = str(REPO / "data" / "surveys")
+    # how a survey of photos becomes its cloud (`aras ingest`'s --gcp-crs,
+    # --allow-unreferenced, --seed); its reconstruction is reused while the photos, its GCP
+    # file and these stay as they were
+    photo_gcp_crs: str = ""  # the CRS of the survey's gcp*.csv when not the photos' UTM zone
+    photo_allow_unreferenced: bool = False  # photos without GPS: an arbitrary frame, marked so
+    photo_seed: int = 0
 
     def survey_dir(self, survey: str) -> Path:
         """The survey's folder; an id that is not one folder name in the root is refused."""
@@ -92,6 +101,23 @@ def _sidecar(path: Path) -> bool:
 
     return path.name == SITE_FILE or (path.stem.lower().startswith("gcp")
                                       and path.suffix.lower() not in STRUCTURED_CLOUDS)
+
+
+def input_files(folder: Path) -> list[Path]:
+    """The survey's input files: everything but hidden paths and the completeness marker."""
+    out = []
+    for dirpath, dirnames, filenames in os.walk(folder):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+        out += [Path(dirpath) / f for f in sorted(filenames) if not f.startswith(".") and f != MARKER]
+    return out
+
+
+def fingerprint(folder: Path, stats: list[tuple[Path, os.stat_result]]) -> str:
+    """A hash of the inputs' relative paths, sizes and modification times (nanoseconds)."""
+    h = hashlib.sha256()
+    for p, st in stats:
+        h.update(f"{p.relative_to(folder).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()[:16]
 
 
 class Warehouse(ConfigurableResource):

@@ -114,6 +114,21 @@ def test_synth_refuses_bad_values_and_writes_a_scene_whole_or_not_at_all(tmp_pat
     assert [p.name for p in blocked.iterdir()] == ["truth.json"]  # no cloud without its truth
 
 
+def test_synth_replaces_its_own_scene_but_not_a_users_cloud(tmp_path):
+    """`aras synth --out` a survey's folder wrote over the survey's own cloud.laz."""
+    survey = tmp_path / "survey"
+    survey.mkdir()
+    (survey / "cloud.laz").write_bytes(b"the user's own cloud")
+    proc = _aras("synth", "--out", survey, "--width", "6", "--density", "100")
+    assert proc.returncode == 2 and "cloud.laz: exists and is not part of a scene" in proc.stderr
+    assert (survey / "cloud.laz").read_bytes() == b"the user's own cloud"
+    assert sorted(p.name for p in survey.iterdir()) == ["cloud.laz"]
+    scene = tmp_path / "scene"
+    for seed in ("1", "2"):  # an earlier generated scene is replaced
+        proc = _aras("synth", "--out", scene, "--width", "6", "--density", "100", "--seed", seed)
+        assert proc.returncode == 0, proc.stderr
+
+
 @pytest.mark.parametrize(("flag", "value"), [("--scan-azimuth", "nan"), ("--coplanar-gap", "-1"),
                                              ("--sample-interval", "0"), ("--scan-band", "0")])
 def test_characterise_refuses_a_setting_out_of_range_before_any_work(tmp_path, flag, value):

@@ -86,20 +86,24 @@ def test_a_survey_folders_notes_are_not_its_cloud(tmp_path, small_scene_dir):
         root.cloud_path(folder.name)
 
 
-def test_a_photo_surveys_gcp_file_refines_its_georeference(tmp_path, small_scene_dir,
-                                                           monkeypatch):
+def test_a_photo_surveys_gcp_file_and_settings_reach_its_reconstruction(tmp_path,
+                                                                        small_scene_dir,
+                                                                        monkeypatch):
     """gcp*.csv was set aside as the survey's GCPs, and then never given to the photo
-    reconstruction: the survey was georeferenced by GPS alone."""
+    reconstruction: the survey was georeferenced by GPS alone. `aras ingest`'s --gcp-crs and
+    --seed had no setting in Dagster, and every run (a nightly one for a new model too)
+    reconstructed the photos again."""
     import aras.photogrammetry.ingest as ingest
     from assets.survey.ingest import survey_cloud
 
     folder = tmp_path / "surveys" / "pit__2026-07-01"
     (folder / "images").mkdir(parents=True)
+    (folder / "images" / "p1.jpg").write_bytes(b"a photo")
     (folder / "GCP_pit.csv").write_text("name,easting,northing,elevation\n")
-    given = {}
+    calls = []
 
-    def fake_ingest(images, out, *, gcp=None, **_):
-        given["gcp"] = gcp
+    def fake_ingest(images, out, *, gcp=None, **kwargs):
+        calls.append({"gcp": gcp, **kwargs})
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(small_scene_dir / "cloud.laz", out)
         return {}
@@ -107,6 +111,19 @@ def test_a_photo_surveys_gcp_file_refines_its_georeference(tmp_path, small_scene
     monkeypatch.setattr(ingest, "ingest_images", fake_ingest)
     instance = DagsterInstance.ephemeral()
     instance.add_dynamic_partitions(survey_partitions.name, ["pit__2026-07-01"])
-    result = materialize([survey_cloud], partition_key="pit__2026-07-01", instance=instance,
-                         resources={"survey_root": SurveyRoot(root=str(tmp_path / "surveys"))})
-    assert result.success and given["gcp"] == folder / "GCP_pit.csv"
+
+    def run(crs: str, seed: int) -> None:
+        root = SurveyRoot(root=str(tmp_path / "surveys"), photo_gcp_crs=crs, photo_seed=seed)
+        result = materialize([survey_cloud], partition_key="pit__2026-07-01", instance=instance,
+                             resources={"survey_root": root})
+        assert result.success
+
+    run("EPSG:2193", 3)
+    assert len(calls) == 1 and calls[0]["gcp"] == folder / "GCP_pit.csv"
+    assert calls[0]["gcp_crs"] == "EPSG:2193" and calls[0]["seed"] == 3
+    run("EPSG:2193", 3)  # nothing changed: the cloud is reused
+    assert len(calls) == 1
+    (folder / "images" / "p2.jpg").write_bytes(b"another photo")
+    run("EPSG:2193", 3)  # a photo added: reconstructed again
+    run("EPSG:2193", 4)  # another setting: again
+    assert len(calls) == 3

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -16,8 +17,9 @@ from aras.commands.options import (
     warn_if_unreferenced,
 )
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
-from aras.errors import InputError
-from aras.io import read_cloud
+from aras.errors import ArasError, InputError
+from aras.io import PointCloud, read_cloud
+from aras.labelling import Labeller
 from aras.outputs import LABELLED_CLOUD, format_set_table, write_extraction
 from aras.pipeline import ExtractParams, extract_joints
 
@@ -45,25 +47,47 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     params = extract_params(args)
+    labeller = labeller_from_args(args)  # a mistyped --weights before the photos' minutes
     refuse_overwriting(args.cloud, args.out, [LABELLED_CLOUD])  # before the work, not after
     if args.gcp is not None and not args.cloud.is_dir():
         raise InputError(args.gcp, f"--gcp is for a folder of photos; {args.cloud} is a point "
                                    "cloud, whose georeference is its own (nothing would use it)")
     if args.cloud.is_dir():
         from aras.atomic import scratch_folder
+        from aras.photogrammetry.ingest import check_replaceable
         from aras.photogrammetry.sfm import colmap_still_running
 
+        check_replaceable(args.out / PHOTO_CLOUD_FILES[0])
         with scratch_folder(args.out.parent, ".aras-photos-", colmap_still_running) as tmp:
             cloud = _cloud_from_photos(args.cloud, tmp, args.gcp, args.gcp_crs, quiet=args.quiet)
             dense = {name: tmp / name for name in PHOTO_CLOUD_FILES
                      if (tmp / name).exists()}  # the dense cloud joins the results
-            return _extract_and_write(args, params, cloud, also=dense)
-    return _extract_and_write(args, params, read_cloud(args.cloud))
+            try:
+                return _extract_and_write(args, params, labeller, cloud, also=dense)
+            except ArasError as exc:  # the reconstruction took minutes: keep it for a rerun
+                kept = _keep_dense_cloud(dense, args.out)
+                if kept is None:
+                    raise
+                raise ArasError(f"{exc}; the dense cloud made from the photos is kept: {kept} "
+                                f"(aras extract {kept} --out ... reads it)") from exc
+    return _extract_and_write(args, params, labeller, read_cloud(args.cloud))
 
 
-def _extract_and_write(args: argparse.Namespace, params: ExtractParams, cloud,
-                       also: dict[str, Path] | None = None) -> int:
-    labeller = labeller_from_args(args)
+def _keep_dense_cloud(dense: dict[str, Path], out_dir: Path) -> Path | None:
+    """Move the photos' cloud and its JSON into `out_dir` (together, atomically)."""
+    from aras.atomic import atomic_dir
+
+    left = {name: path for name, path in dense.items() if path.exists()}
+    if PHOTO_CLOUD_FILES[0] not in left:
+        return None
+    with atomic_dir(out_dir) as tmp:
+        for name, path in left.items():
+            shutil.move(path, tmp / name)
+    return out_dir / PHOTO_CLOUD_FILES[0]
+
+
+def _extract_and_write(args: argparse.Namespace, params: ExtractParams, labeller: Labeller,
+                       cloud: PointCloud, also: dict[str, Path] | None = None) -> int:
     warn_if_unreferenced(cloud)
     with progress_bar(args.quiet) as bar:
         result = extract_joints(cloud, params, labeller, progress=bar)

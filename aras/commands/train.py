@@ -99,7 +99,7 @@ def _is_training_metrics(path: Path) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    from aras.errors import InputError, check_range
+    from aras.errors import InputError
     from aras.pointnet.dataset import (
         build_training_set,
         load_training_set,
@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     from aras.pointnet.device import resolve_device
     from aras.pointnet.labeller import SHIPPED_WEIGHTS
     from aras.pointnet.model import load_bundle, save_bundle
-    from aras.pointnet.train import TrainConfig, plot_history, train_model
+    from aras.pointnet.train import TrainConfig, check_train_settings, plot_history, train_model
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
@@ -126,14 +126,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(args.training_set, "--training-set is for training from scratch; a "
                                             "fine-tune builds its own from --finetune and "
                                             "--mix-scenes (drop one of the two)")
-    for flag, value, low, high, low_open in (
-            ("--epochs", args.epochs, 1, 10_000, False), ("--lr", args.lr, 0.0, 1.0, True),
-            ("--batch-size", args.batch_size, 2, 4096, False),
-            ("--threads", args.threads, 1, 1024, False),
-            ("--tilt-deg", args.tilt_deg, 0.0, 90.0, False),
-            ("--time-budget-min", args.time_budget_min, 0.0, 1e6, False)):
-        if value is not None:
-            check_range(flag, value, low, high, low_open)
+    check_train_settings({name: getattr(args, name) for name in (
+        "epochs", "lr", "batch_size", "threads", "tilt_deg", "time_budget_min")},
+        label=lambda name: "--" + name.replace("_", "-"))
     finetune = args.finetune is not None
     try:
         train_seeds = training_seeds(args.seed, args.mix_scenes if finetune else args.scenes)
@@ -168,13 +163,16 @@ def run(args: argparse.Namespace) -> int:
                       batch_size=args.batch_size,
                       tilt_deg=args.tilt_deg, time_budget_s=args.time_budget_min * 60,
                       seed=args.seed, threads=args.threads, name=args.out.stem)
-    bundle, history = train_model(ts, cfg, device, init=init, log=log)
-    if finetune:
+    if finetune:  # the fit to the user's cloud itself, not to a mixed scene, before and after
         from aras.pointnet.train import evaluate
 
-        bundle.metrics["finetune_cloud"] = str(args.finetune)
-        bundle.metrics["finetune_cloud_fit"] = evaluate(bundle.model, users[:1], bundle.inputs,
-                                                        device)  # the cloud, not a mixed scene
+        before = evaluate(init.model, users[:1], init.inputs, device)
+    bundle, history = train_model(ts, cfg, device, init=init, log=log)
+    if finetune:
+        bundle.metrics.update({"finetune_cloud": str(args.finetune),
+                               "finetune_cloud_fit_before": before,
+                               "finetune_cloud_fit": evaluate(bundle.model, users[:1],
+                                                              bundle.inputs, device)})
     metrics_path, curve_path = _paths(args.out)
     save_bundle(bundle, args.out)
     from aras.atomic import atomic_path

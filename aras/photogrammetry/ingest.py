@@ -31,16 +31,29 @@ GCP_TOLERANCE_M = 0.5  # a GCP farther than this from where the photos put it is
 GPS_AFTER_GCP_TOLERANCE_M = 25.0  # drone GPS is metres off horizontally, not tens of metres
 
 
-def _check_meta_path(path: Path) -> None:
-    """The JSON written beside the cloud must not replace a file of the user's."""
-    if path.exists():
-        try:
-            ours = "images_registered" in json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError, TypeError):
-            ours = False
-        if not ours:
-            raise InputError(path, "exists and is not an earlier ingest's metadata, but the "
-                                   "cloud's JSON would be written there; choose another --out")
+def _earlier_ingest_meta(path: Path) -> dict | None:
+    """The metadata an earlier ingest wrote at `path`, or None where the file is not that."""
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, TypeError):
+        return None
+    return meta if isinstance(meta, dict) and "images_registered" in meta else None
+
+
+def check_replaceable(out_cloud: Path) -> None:
+    """The cloud and the JSON an ingest writes must not replace files of the user's (a
+    Metashape cloud of the same name): only an earlier ingest's cloud, named by its JSON
+    beside it, and that JSON are replaced."""
+    out_cloud = Path(out_cloud)
+    meta_path = out_cloud.with_suffix(".json")
+    meta = _earlier_ingest_meta(meta_path) if meta_path.exists() else None
+    if meta_path.exists() and meta is None:
+        raise InputError(meta_path, "exists and is not an earlier ingest's metadata, but the "
+                                    "cloud's JSON would be written there; choose another --out")
+    if out_cloud.exists() and (meta is None or meta.get("cloud") != out_cloud.name):
+        raise InputError(out_cloud, "exists and is not a cloud an earlier ingest made (no ingest "
+                                    "JSON beside it names it); it would be replaced: move it or "
+                                    "choose another --out")
 
 
 def _check_gcp_crs(crs: str) -> None:
@@ -86,7 +99,7 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
     """Reconstruct the photos in `images_dir` into `out_cloud` (LAZ) and its JSON metadata."""
     images_dir, out_cloud = Path(images_dir), Path(out_cloud)
     check_output_file(out_cloud, (".laz", ".las"))  # before minutes of reconstruction
-    _check_meta_path(out_cloud.with_suffix(".json"))
+    check_replaceable(out_cloud)
     t_start = time.perf_counter()
     paths = list_photos(images_dir)
     if not paths and (images_dir / "images").is_dir():  # a survey folder holding images/

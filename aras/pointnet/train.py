@@ -20,6 +20,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from aras.errors import check_range
 from aras.orientation import upward
 from aras.pointnet.dataset import (
     IGNORE,
@@ -34,6 +35,22 @@ from aras.pointnet.dataset import (
 from aras.pointnet.infer import cut_tiles, predict_classes, sample_chunks, tile_radius
 from aras.pointnet.model import ModelBundle, PointNetConfig, PointNetSeg, n_parameters
 from aras.synthetic.slope import CLASS_NAMES, DEBRIS, FLOOR, JOINT, VEGETATION
+
+# (lowest, highest, lowest excluded) of each training setting a user gives, by its name in
+# TrainConfig or the training assets' config (`aras train` names them --epochs, ...)
+TRAIN_SETTING_RANGES = {"epochs": (1, 10_000, False), "lr": (0.0, 1.0, True),
+                        "batch_size": (2, 4096, False), "threads": (1, 1024, False),
+                        "tilt_deg": (0.0, 90.0, False), "time_budget_min": (0.0, 1e6, False),
+                        "mix_scenes": (0, 999, False)}
+
+
+def check_train_settings(values: dict[str, float | None],
+                         label: Callable[[str], str] = lambda name: name) -> None:
+    """Refuse a training setting out of range before any work (`epochs` 0 would publish an
+    untrained network as the next model); `label` names it as the user wrote it."""
+    for name, value in values.items():
+        if value is not None:
+            check_range(label(name), value, *TRAIN_SETTING_RANGES[name])
 
 
 @dataclass

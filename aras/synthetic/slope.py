@@ -21,6 +21,7 @@ from aras.orientation import axial_mean, dip_and_direction, normal_from_dip, pla
 OTHER_ROCK, JOINT, VEGETATION, DEBRIS, FLOOR = 0, 1, 2, 3, 4
 CLASS_NAMES = {OTHER_ROCK: "other_rock", JOINT: "joint", VEGETATION: "vegetation",
                DEBRIS: "debris", FLOOR: "road_bench"}
+GENERATOR = "aras.synthetic.slope"  # named in every truth.json this module makes
 
 
 @dataclass
@@ -447,7 +448,7 @@ def _truth(spec, pn, pd, pset, poffset, xyz, jid, face_n, centre, origin) -> dic
             "n_exposed_joints": len(members), "persistence": js.persistence,
         })
     return {
-        "generator": "aras.synthetic.slope", "spec": asdict(spec),
+        "generator": GENERATOR, "spec": asdict(spec),
         "conventions": "x=East, y=North, z=Up; upward normals; n . X + d = 0 in real coordinates",
         "origin_local_to_real": origin.tolist(), "n_points": int(len(xyz)),
         "spacing_reference_point": (centre + origin).tolist(),

@@ -2,6 +2,7 @@
 the exports (Dips, CloudCompare, GeoPackage, DuckDB views over the warehouse)."""
 
 
+import numpy as np
 from dagster import AssetExecutionContext, MaterializeResult, MetadataValue, asset
 
 from aras import isrm
@@ -13,7 +14,7 @@ from aras.isrm import IsrmSummary, write_report
 from aras.persistence import Persistence, measure_persistence
 from aras.pipeline import JointPlanes, JointSets
 from aras.roughness import Roughness, measure_roughness
-from assets.survey.common import survey_partitions
+from assets.survey.common import survey_partitions, user_errors
 from resources.settings import CharacterisationSettings
 from resources.survey import Warehouse
 
@@ -37,6 +38,7 @@ def _write_with_sets(context: AssetExecutionContext, warehouse: Warehouse, table
 
 
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="4")
+@user_errors()
 def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
                       joint_planes: JointPlanes, joint_sets: JointSets, warehouse: Warehouse,
                       characterisation: CharacterisationSettings) -> Persistence:
@@ -51,6 +53,7 @@ def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
 
 
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="2")
+@user_errors()
 def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
                     joint_planes: JointPlanes, joint_sets: JointSets, warehouse: Warehouse,
                     characterisation: CharacterisationSettings) -> Roughness:
@@ -65,6 +68,7 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
 
 
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
+@user_errors()
 def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                joint_sets: JointSets, joint_persistence: Persistence, warehouse: Warehouse,
                characterisation: CharacterisationSettings) -> dict:
@@ -86,14 +90,17 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_p
         **_table_meta(path, blocks),
         "block_volume_m3": float(principal["volume_m3"].iloc[0]) if len(principal) else float("nan"),
         "terzaghi": MetadataValue.md(terz.to_markdown(index=False)),
-        "scanline": MetadataValue.json({"azimuth_deg": params.scan_azimuth_deg,
-                                        "plunge_deg": params.scan_plunge_deg,
-                                        "band_m": params.scan_band_m}),
+        "scanline": MetadataValue.json({  # as used: the face's strike unless one was set
+            "azimuth_deg": next((float(a) for a in terz["scan_azimuth_deg"] if np.isfinite(a)),
+                                None),  # none without north
+            "azimuth_from": "setting" if params.scan_azimuth_deg is not None else "face strike",
+            "plunge_deg": params.scan_plunge_deg, "band_m": params.scan_band_m}),
     })
     return {"terzaghi": terz, "blocks": blocks}
 
 
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="2")
+@user_errors()
 def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
                  joint_persistence: Persistence, joint_roughness: Roughness, block_size: dict,
                  warehouse: Warehouse, characterisation: CharacterisationSettings) -> IsrmSummary:
@@ -116,6 +123,7 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
 
 
 @asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
+@user_errors()
 def survey_exports(context: AssetExecutionContext, survey_cloud: PointCloud,
                    joint_planes: JointPlanes, joint_sets: JointSets, joint_persistence: Persistence,
                    joint_roughness: Roughness, block_size: dict, isrm_summary: IsrmSummary,

@@ -26,7 +26,7 @@ from dagster import (
 from aras.atomic import atomic_path
 from aras.compare import comparable, compare_site, drift_png, site_of, sites_holding, survey_order
 from aras.outputs import write_parquet
-from assets.survey.common import survey_partitions
+from assets.survey.common import survey_partitions, user_errors
 from resources.survey import SurveyRoot, Warehouse
 
 site_partitions = DynamicPartitionsDefinition(name="survey_site")
@@ -60,6 +60,7 @@ def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,
 @asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="2",
        deps=[AssetDep("sets", partition_mapping=AllPartitionMapping()),
              AssetDep("spacing", partition_mapping=AllPartitionMapping())])
+@user_errors()
 def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
                       warehouse: Warehouse) -> MaterializeResult:
     """Set drift between consecutive surveys of one site: matched, appeared, vanished sets."""

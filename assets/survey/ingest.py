@@ -1,13 +1,15 @@
 """The survey's cloud: read from its folder (or made from its photos)."""
 
 
+import json
 import time
+from pathlib import Path
 
 from dagster import AssetExecutionContext, asset
 
 from aras.io import PointCloud, read_cloud
 from assets.survey.common import log_progress, survey_partitions, user_errors
-from resources.survey import SurveyRoot, gcp_file
+from resources.survey import SurveyRoot, fingerprint, gcp_file, input_files
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="5")
@@ -18,14 +20,7 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
     with user_errors():
         source = survey_root.cloud_path(survey)
         if source.is_dir():  # photos only: structure from motion first
-            from aras.photogrammetry.ingest import ingest_images
-
-            folder = survey_root.survey_dir(survey)
-            gcp = gcp_file(folder)  # the survey's gcp.csv refines the georeference, as --gcp
-            meta = ingest_images(source, folder / ".aras" / "photos_cloud.laz", gcp=gcp,
-                                 progress=log_progress(context))
-            context.log.info(f"photos -> cloud: {meta}")
-            source = folder / ".aras" / "photos_cloud.laz"
+            source = _photos_cloud(context, survey_root.survey_dir(survey), source, survey_root)
         cloud = read_cloud(source)  # georeferenced or not, from the ingest's JSON beside it
     lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
     context.add_output_metadata({
@@ -37,4 +32,27 @@ def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> Poi
     return cloud
 
 
+def _photos_cloud(context: AssetExecutionContext, folder: Path, images: Path,
+                  settings: SurveyRoot) -> Path:
+    """The survey's dense cloud from its photos (`.aras/photos_cloud.laz`), reconstructed
+    only when the photos, the GCP file or the settings changed since the last one."""
+    from aras.atomic import atomic_path
+    from aras.photogrammetry.ingest import ingest_images
 
+    cloud = folder / ".aras" / "photos_cloud.laz"
+    gcp = gcp_file(folder)  # the survey's gcp.csv refines the georeference, as --gcp
+    files = [*input_files(images), *([gcp] if gcp is not None else [])]
+    made_from = json.dumps({"inputs": fingerprint(folder, [(p, p.stat()) for p in files]),
+                            "settings": [settings.photo_gcp_crs, settings.photo_allow_unreferenced,
+                                         settings.photo_seed]}, sort_keys=True)
+    record = cloud.with_suffix(".inputs.json")
+    if cloud.exists() and record.exists() and record.read_text() == made_from:
+        context.log.info(f"photos unchanged since {cloud.name} was made: reusing it")
+        return cloud
+    meta = ingest_images(images, cloud, gcp=gcp, gcp_crs=settings.photo_gcp_crs or None,
+                         allow_unreferenced=settings.photo_allow_unreferenced,
+                         progress=log_progress(context), seed=settings.photo_seed)
+    with atomic_path(record) as tmp:
+        tmp.write_text(made_from)
+    context.log.info(f"photos -> cloud: {meta}")
+    return cloud

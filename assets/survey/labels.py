@@ -8,12 +8,13 @@ from dagster import AssetExecutionContext, asset
 
 from aras.labelling import LabelResult, label_voxels
 from aras.synthetic.slope import CLASS_NAMES
-from assets.survey.common import survey_partitions
+from assets.survey.common import survey_partitions, user_errors
 from resources.model import ComputeDevice, ModelStore, labeller_for
 from resources.settings import ExtractionSettings
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
+@user_errors()
 def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
                  extraction: ExtractionSettings, compute_device: ComputeDevice,
                  model_store: ModelStore) -> LabelResult:

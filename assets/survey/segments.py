@@ -8,11 +8,12 @@ from dagster import AssetExecutionContext, asset
 
 from aras.labelling import LabelResult
 from aras.pipeline import segment
-from assets.survey.common import survey_partitions
+from assets.survey.common import survey_partitions, user_errors
 from resources.settings import ExtractionSettings
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
+@user_errors()
 def joint_segments(context: AssetExecutionContext, analysis_voxels: dict, point_labels: LabelResult,
                    extraction: ExtractionSettings) -> np.ndarray:
     """Segment id per analysis voxel (-1 for none)."""

@@ -8,11 +8,12 @@ from dagster import AssetExecutionContext, MetadataValue, asset
 from aras.io import PointCloud
 from aras.outputs import format_set_table
 from aras.pipeline import JointPlanes, JointSets, group_sets
-from assets.survey.common import survey_partitions
+from assets.survey.common import survey_partitions, user_errors
 from resources.settings import ExtractionSettings
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
+@user_errors()
 def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                extraction: ExtractionSettings) -> JointSets:
     started = time.perf_counter()

@@ -10,7 +10,7 @@ from aras.io import PointCloud
 from aras.labelling import LabelResult
 from aras.outputs import LABELLED_CLOUD, format_set_table, stereonet_for, write_labelled_cloud
 from aras.pipeline import JointPlanes, JointSets
-from assets.survey.common import survey_partitions
+from assets.survey.common import survey_partitions, user_errors
 from resources.survey import Warehouse
 
 
@@ -28,6 +28,7 @@ def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js:
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@user_errors()
 def sets(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
          warehouse: Warehouse) -> MaterializeResult:
     """`sets` table: set_id, dip_deg, dip_direction_deg, normal_*, n_joints, n_points, fisher_k,
@@ -39,6 +40,7 @@ def sets(context: AssetExecutionContext, joint_sets: JointSets, point_labels: La
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@user_errors()
 def joints(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
            warehouse: Warehouse) -> MaterializeResult:
     """`joints` table: one row per joint plane, in the input's coordinates."""
@@ -46,6 +48,7 @@ def joints(context: AssetExecutionContext, joint_sets: JointSets, point_labels: 
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@user_errors()
 def spacing(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
             warehouse: Warehouse) -> MaterializeResult:
     """`spacing` table: FP and NP spacing statistics per set."""
@@ -53,6 +56,7 @@ def spacing(context: AssetExecutionContext, joint_sets: JointSets, point_labels:
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
+@user_errors()
 def survey_files(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                  joint_sets: JointSets, warehouse: Warehouse) -> MaterializeResult:
     """labelled.laz (class, joint_id, set_id per input point) and stereonet.png."""

@@ -8,12 +8,13 @@ from dagster import AssetExecutionContext, asset
 
 from aras.io import PointCloud
 from aras.pipeline import analyse_geometry, feature_tile_m
-from assets.survey.common import log_progress, survey_partitions
+from assets.survey.common import log_progress, survey_partitions, user_errors
 from resources.compute import TileCompute
 from resources.settings import ExtractionSettings
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@user_errors()
 def analysis_voxels(context: AssetExecutionContext, survey_cloud: PointCloud,
                     extraction: ExtractionSettings, tile_compute: TileCompute) -> dict:
     """Analysis voxels with features, computed tile by tile (in-process or on Dask)."""

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from dagster import AssetExecutionContext, Config, MetadataValue, asset
 
-from aras.errors import InputError
+from aras.errors import InputError, ParameterError
 from aras.pointnet.dataset import (
     TrainingSet,
     build_training_set,
@@ -20,8 +20,9 @@ from aras.pointnet.dataset import (
     user_cloud,
     validation_seeds,
 )
-from aras.pointnet.model import load_bundle
-from aras.pointnet.train import TrainConfig, evaluate, plot_history, train_model
+from aras.pointnet.model import WIDTHS, load_bundle
+from aras.pointnet.train import TrainConfig, check_train_settings, evaluate, plot_history, train_model
+from assets.survey.common import user_errors
 from resources.model import ComputeDevice, ModelStore
 
 
@@ -56,6 +57,7 @@ class FinetuneConfig(Config):
     epochs: int = 4
     lr: float = 5e-4
     mix_scenes: int = 4
+    val_scenes: int = 2  # held-out generated scenes, as `aras train --val-scenes`
     seed: int = 0
 
 
@@ -75,12 +77,17 @@ def _model_metadata(name: str, path: Path, metrics: dict, png: Path) -> dict:
 
 
 @asset(group_name="training", code_version="2")
+@user_errors()
 def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> TrainingSet:
     """Voxel clouds of generated slopes and users' labelled clouds, with held-out scenes."""
-    mapping = parse_class_map(config.class_map or None)
+    try:
+        mapping = parse_class_map(config.class_map or None)
+        seeds = training_seeds(config.seed, config.n_scenes)
+        val = validation_seeds(config.val_scenes)
+    except ValueError as exc:
+        raise InputError(None, f"training_set config (class_map, seed, n_scenes, val_scenes): "
+                               f"{exc}") from exc
     users = [user_cloud(p, config.label_source, mapping) for p in config.labelled_clouds]
-    seeds = training_seeds(config.seed, config.n_scenes)
-    val = validation_seeds(config.val_scenes)
     over = {"width_m": config.scene_width_m} if config.scene_width_m > 0 else None
     ts = build_training_set(seeds, val, users, progress=context.log.info, scene_overrides=over)
     context.add_output_metadata({"summary": MetadataValue.json(ts.summary())})
@@ -88,9 +95,14 @@ def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> T
 
 
 @asset(group_name="training", code_version="2")
+@user_errors()
 def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, training_set: TrainingSet,
                    model_store: ModelStore, compute_device: ComputeDevice) -> dict:
     """Train from scratch and publish the next `pointnet-<width>-vN` in the model store."""
+    check_train_settings({name: getattr(config, name) for name in (
+        "epochs", "lr", "batch_size", "tilt_deg", "time_budget_min")})
+    if config.width not in WIDTHS:
+        raise ParameterError(f"width must be one of {', '.join(WIDTHS)}, not {config.width!r}")
     cfg = TrainConfig(width=config.width, epochs=config.epochs, lr=config.lr,
                       batch_size=config.batch_size, tilt_deg=config.tilt_deg,
                       time_budget_s=config.time_budget_min * 60, seed=config.seed,
@@ -105,24 +117,33 @@ def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, tra
 
 
 @asset(group_name="training", code_version="3")
+@user_errors()
 def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, model_store: ModelStore,
                        compute_device: ComputeDevice) -> dict:
     """Fine-tune a stored model on a user's labelled cloud; publish `<family>-ft-vN`."""
+    check_train_settings({name: getattr(config, name) for name in ("epochs", "lr", "mix_scenes")})
     device = compute_device.torch_device()
     src = model_store.path(config.from_model) if config.from_model else model_store.newest()
     if src is None:
         raise InputError(model_store.root, "no model in the model store to fine-tune (name one "
                                            "with from_model, or publish one first)")
     init = load_bundle(src, device)
-    cloud = user_cloud(config.cloud, config.label_source, parse_class_map(config.class_map or None))
+    try:
+        mapping = parse_class_map(config.class_map or None)
+        seeds = training_seeds(config.seed, config.mix_scenes)
+        val = validation_seeds(config.val_scenes)
+    except ValueError as exc:
+        raise InputError(None, f"pointnet_finetuned config (class_map, seed, mix_scenes, "
+                               f"val_scenes): {exc}") from exc
+    cloud = user_cloud(config.cloud, config.label_source, mapping)
     before = evaluate(init.model, [cloud], init.inputs, device)
-    ts = build_training_set(training_seeds(config.seed, config.mix_scenes), validation_seeds(1),
-                            [cloud])
+    ts = build_training_set(seeds, val, [cloud])
     cfg = TrainConfig(epochs=config.epochs, lr=config.lr, seed=config.seed,
                       threads=compute_device.threads)
     bundle, history = train_model(ts, cfg, device, init=init, log=context.log.info)
-    bundle.metrics.update({"finetune_cloud": config.cloud, "cloud_fit_before": before,
-                           "cloud_fit_after": evaluate(bundle.model, [cloud], bundle.inputs, device)})
+    bundle.metrics.update({"finetune_cloud": config.cloud, "finetune_cloud_fit_before": before,
+                           "finetune_cloud_fit": evaluate(bundle.model, [cloud], bundle.inputs,
+                                                          device)})  # as `aras train` writes them
     family = src.stem.rsplit("-v", 1)[0]
     family = family if family.endswith("-ft") else family + "-ft"
     with tempfile.TemporaryDirectory() as tmp:

@@ -27,7 +27,8 @@ from resources.survey import SurveyRoot
 def _schedule_context(processed):
     return build_schedule_context(
         instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 4, tzinfo=UTC),
-        resources={"survey_root": processed.defs.resources["survey_root"]},
+        resources={name: processed.defs.resources[name]
+                   for name in ("survey_root", "characterisation")},
         repository_def=processed.defs.get_repository_def())
 
 

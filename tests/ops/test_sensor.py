@@ -94,9 +94,29 @@ def test_a_survey_a_backfill_already_processed_is_not_run_again(root, small_scen
     fp = survey_state(SurveyRoot(root=str(root)), "s1", quiet_s=0).fingerprint
     instance.add_run(DagsterRun(job_name="survey_job", status=DagsterRunStatus.SUCCESS,
                                 tags={"dagster/partition": "s1", INPUTS_TAG: fp}))
+    instance.add_dynamic_partitions("survey", ["s1"])  # the backfill registered it
     result = _tick(instance, root)
     assert isinstance(result, SensorResult) and not result.run_requests
     assert json.loads(result.cursor) == {"s1": fp}  # learnt: no query for it next tick
+
+
+def test_a_retired_survey_put_back_as_it_was_is_added_and_run(root, small_scene_dir):
+    """`aras survey retire` removes the partition; the folder put back unchanged was skipped
+    for ever, its fingerprint in the cursor and in its earlier run."""
+    from dagster import DagsterRunStatus
+    from dagster._core.storage.dagster_run import DagsterRun
+
+    instance = DagsterInstance.ephemeral()
+    _upload(root, "s1", small_scene_dir / "cloud.laz")
+    first = _tick(instance, root)
+    instance.add_run(DagsterRun(job_name="survey_job", status=DagsterRunStatus.SUCCESS,
+                                tags={"dagster/partition": "s1",
+                                      **first.run_requests[0].tags}))  # it ran, then retired
+    again = _tick(instance, root, first.cursor)  # no partition registered
+    assert [r.partition_key for r in again.run_requests] == ["s1"]
+    assert {r.partitions_def_name: r.partition_keys
+            for r in again.dynamic_partitions_requests}["survey"] == ["s1"]
+    assert again.run_requests[0].run_key != first.run_requests[0].run_key
 
 
 def test_a_cloud_put_back_as_it_was_runs_again(root, small_scene_dir, tmp_path):

@@ -418,6 +418,53 @@ def test_a_json_of_the_users_beside_the_cloud_is_kept(survey, tmp_path):
     assert json.loads(mine.read_text()) == {"site": "north pit"}
 
 
+def test_a_cloud_of_the_users_is_not_replaced(survey, tmp_path, capsys):
+    """`aras ingest --out site.laz` replaced a Metashape site.laz without a word, and `aras
+    extract PHOTOS --out DIR` a DIR/cloud.laz; both refuse now, before the reconstruction.
+    A mistyped --weights is refused before it too (it was, after the dense stereo)."""
+    from aras.cli import main
+
+    mine = tmp_path / "site.laz"
+    mine.write_bytes(b"a Metashape cloud")
+    with pytest.raises(InputError, match="site.laz: exists and is not a cloud an earlier ingest"):
+        ingest_images(survey.images_dir, mine)
+    out = tmp_path / "result"
+    out.mkdir()
+    (out / "cloud.laz").write_bytes(b"a Metashape cloud")
+    assert main(["extract", str(survey.images_dir), "--out", str(out), "--quiet"]) == 2
+    assert "cloud.laz: exists and is not a cloud an earlier ingest" in capsys.readouterr().err
+    assert main(["extract", str(survey.images_dir), "--out", str(tmp_path / "w"), "--quiet",
+                 "--weights", str(tmp_path / "nope.pt")]) == 2
+    assert "nope.pt" in capsys.readouterr().err
+    assert mine.read_bytes() == (out / "cloud.laz").read_bytes() == b"a Metashape cloud"
+    assert sorted(_leftovers(tmp_path)) == ["result", "site.laz"]
+
+
+def test_a_reconstruction_is_kept_when_the_joints_then_fail(tmp_path, monkeypatch, capsys):
+    """`aras extract PHOTOS`: a cloud with no planar surface failed after the reconstruction,
+    and the scratch folder took the dense cloud with it (minutes to hours of work)."""
+    import aras.commands.extract as extract_cmd
+    from aras.cli import main
+    from aras.io import read_cloud
+    from aras.lasout import write_las
+
+    def fake_photos(images, out, gcp, gcp_crs, quiet):  # a dense cloud of pure noise
+        write_las(out / "cloud.laz", np.random.default_rng(0).uniform(0, 3, (3000, 3)))
+        (out / "cloud.json").write_text(json.dumps({"images_registered": 5, "cloud": "cloud.laz"}))
+        return read_cloud(out / "cloud.laz")
+
+    monkeypatch.setattr(extract_cmd, "_cloud_from_photos", fake_photos)
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    out = tmp_path / "result"
+    assert main(["extract", str(photos), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "no planar surface" in err and "the dense cloud made from the photos is kept" in err
+    assert _leftovers(out) == ["cloud.json", "cloud.laz"]
+    assert len(read_cloud(out / "cloud.laz")) == 3000
+    assert _leftovers(tmp_path) == ["photos", "result"]  # no scratch folder left
+
+
 @pytest.mark.parametrize(("lat", "lon", "epsg"), [
     (60.39, 5.32, 32632),  # Bergen: 32V, where the national grid's GCPs are
     (78.22, 15.65, 32633), (78.2, 8.9, 32631), (78.2, 21.1, 32635), (79.0, 35.0, 32637),

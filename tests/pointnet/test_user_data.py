@@ -119,6 +119,7 @@ def test_finetune_from_the_cli(labelled_las, tiny_trained, tmp_path, capsys):
     metrics = json.loads(out.with_suffix(".json").read_text())
     assert metrics["finetuned_from"] == tiny_trained[0].name
     assert 0.0 <= metrics["finetune_cloud_fit"]["accuracy"] <= 1.0
+    assert 0.0 <= metrics["finetune_cloud_fit_before"]["accuracy"] <= 1.0
     assert out.with_name("mine-curve.png").read_bytes()[:4] == b"\x89PNG"
 
 
