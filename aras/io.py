@@ -22,6 +22,37 @@ CLOUD_SUFFIXES = {".las", ".laz", ".ply", ".pcd", ".e57", ".xyz", ".csv", ".txt"
 LAZ_BACKEND_HINT = "pip install lazrs (the backend ARAS pins), or reinstall ARAS"
 
 
+STRUCTURED_CLOUDS = {".las", ".laz", ".e57", ".ply", ".pcd"}
+
+
+def folder_cloud(folder: Path) -> Path:
+    """A survey folder's cloud file, or its `images/` folder when it holds photos and no
+    LAS/LAZ, E57, PLY or PCD (text files beside photos are notes and flight logs, a text file
+    beside a structured cloud a note; `site.txt` and `gcp*.csv` are never the cloud)."""
+    from aras.compare import SITE_FILE
+
+    def sidecar(path: Path) -> bool:
+        return path.name == SITE_FILE or (path.stem.lower().startswith("gcp")
+                                          and path.suffix.lower() not in STRUCTURED_CLOUDS)
+
+    clouds = [p for p in sorted(folder.iterdir())
+              if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
+              and not p.name.startswith(".") and not sidecar(p)]
+    structured = [p for p in clouds if p.suffix.lower() in STRUCTURED_CLOUDS]
+    photos = (folder / "images").is_dir()
+    clouds = structured or ([] if photos else clouds)
+    if len(clouds) > 1:
+        raise InputError(folder, f"holds {len(clouds)} point clouds ("
+                                 f"{', '.join(p.name for p in clouds)}); a survey folder "
+                                 "holds one: move the others out")
+    if clouds:
+        return clouds[0]
+    if photos:
+        return folder / "images"
+    raise InputError(folder, "holds no point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT, PTS) "
+                             "and no images/ folder")
+
+
 @dataclass
 class PointCloud:
     xyz: NDArray[np.float64]

@@ -10,7 +10,7 @@ import dagster as dg
 class MissionStore(dg.ConfigurableResource):
     """Site folders under `root`: <site>/dem.tif, optional <site>/area.geojson, work files."""
 
-    root: str = "data/missions"
+    root: str = str(Path(__file__).resolve().parents[1] / "data" / "missions")  # as the others
 
     def site_dir(self, site: str) -> Path:
         return Path(self.root) / site
@@ -23,6 +23,6 @@ class MissionStore(dg.ConfigurableResource):
         return p if p.exists() else None
 
     def work(self, site: str) -> Path:
-        p = self.site_dir(site) / "work"
-        p.mkdir(parents=True, exist_ok=True)
-        return p
+        """The site's work folder; the stages make it when they first write there, so a
+        site whose DEM is refused leaves none behind."""
+        return self.site_dir(site) / "work"

@@ -45,11 +45,15 @@ class ExtractionSettings(_ExtractionBase):  # type: ignore[misc, valid-type]
     def params(self) -> ExtractParams:
         """The settings as ExtractParams, checked (a value out of range fails the step that
         reads it, with the setting named, rather than being ignored)."""
+        from aras.errors import ParameterError
         from aras.labelling import check_labeller_name
 
         params = _from_fields(ExtractParams, self)
         params.validate()
         check_labeller_name(self.labeller)  # before the work, not at the labelling step
+        if self.labeller == "geometric" and self.model:
+            raise ParameterError(f"model {self.model!r} is for the pointnet labeller; the "
+                                 "geometric labeller has none (drop one of the two)")
         return params
 
 

@@ -10,7 +10,7 @@ import pandas as pd
 from dagster import ConfigurableResource
 
 from aras.errors import InputError
-from aras.io import CLOUD_SUFFIXES
+from aras.io import folder_cloud
 from aras.warehouse import partition_dir, read_table, write_partition
 
 REPO = Path(__file__).resolve().parents[1]
@@ -19,7 +19,6 @@ REPO = Path(__file__).resolve().parents[1]
 # A partition folder is staged as ".survey=<id>.<8 random>" (aras.warehouse); file names are
 # at most 255 bytes on the file systems surveys live on.
 MAX_SURVEY_ID_BYTES = 200
-STRUCTURED_CLOUDS = {".las", ".laz", ".e57", ".ply", ".pcd"}
 MARKER = "_SURVEY_COMPLETE"  # an uploader's "every file is here"
 
 
@@ -60,29 +59,12 @@ class SurveyRoot(ConfigurableResource):
             if base.exists() else []
 
     def cloud_path(self, survey: str) -> Path:
-        """The survey's cloud file, or its `images/` folder when it holds photos and no LAS/LAZ,
-        E57, PLY or PCD (text files beside photos are taken for notes and logs, not clouds)."""
+        """The survey's cloud file, or its `images/` folder (`aras.io.folder_cloud`)."""
         folder = self.survey_dir(survey)
         if not folder.is_dir():
             raise InputError(folder, "is a file, not a survey folder" if folder.exists()
                              else "survey folder not found")
-        clouds = [p for p in sorted(folder.iterdir())
-                  if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
-                  and not p.name.startswith(".") and not _sidecar(p)]
-        structured = [p for p in clouds if p.suffix.lower() in STRUCTURED_CLOUDS]
-        photos = (folder / "images").is_dir()
-        # a .txt beside a .laz is a note, not the survey; beside photos, a note or a flight log
-        clouds = structured or ([] if photos else clouds)
-        if len(clouds) > 1:
-            raise InputError(folder, f"holds {len(clouds)} point clouds ("
-                                     f"{', '.join(p.name for p in clouds)}); a survey folder "
-                                     "holds one: move the others out")
-        if clouds:
-            return clouds[0]
-        if photos:
-            return folder / "images"
-        raise InputError(folder, "holds no point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT, PTS) and no "
-                                 "images/ folder")
+        return folder_cloud(folder)
 
 
 def gcp_file(folder: Path) -> Path | None:
@@ -93,14 +75,6 @@ def gcp_file(folder: Path) -> Path | None:
         raise InputError(folder, f"holds {len(found)} GCP files ({', '.join(p.name for p in found)});"
                                  " a survey folder holds one")
     return found[0] if found else None
-
-
-def _sidecar(path: Path) -> bool:
-    """Text files a survey folder holds beside its cloud: its site name, its GCPs."""
-    from aras.compare import SITE_FILE
-
-    return path.name == SITE_FILE or (path.stem.lower().startswith("gcp")
-                                      and path.suffix.lower() not in STRUCTURED_CLOUDS)
 
 
 def input_files(folder: Path) -> list[Path]:

@@ -135,3 +135,19 @@ def test_a_cloud_without_north_reports_no_dip_directions(small_scene_dir):
     for table in (result.sets, result.joints, result.spacing):  # no scale either: spacing too
         assert (~table["georeferenced"]).all()
     assert result.sets["dip_deg"].notna().all()
+
+
+def test_a_survey_folder_is_read_as_dagster_reads_it(tmp_path, small_scene_dir, capsys):
+    """`aras extract SURVEY_FOLDER` took the folder for photos ("only 0 photos found"); it
+    reads the folder's cloud, as the survey assets do."""
+    from aras.cli import main
+
+    out = tmp_path / "out"
+    assert main(["extract", str(small_scene_dir), "--out", str(out), "--quiet",
+                 "--labeller", "geometric", "--no-labelled-cloud"]) == 0
+    assert f"{small_scene_dir / 'cloud.laz'}:" in capsys.readouterr().out
+    assert len(pd.read_parquet(out / "sets.parquet")) >= 2
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["extract", str(empty), "--out", str(tmp_path / "o2"), "--quiet"]) == 2
+    assert "holds no point cloud" in capsys.readouterr().err

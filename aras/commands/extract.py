@@ -18,9 +18,10 @@ from aras.commands.options import (
 )
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 from aras.errors import ArasError, InputError
-from aras.io import PointCloud, read_cloud
+from aras.io import PointCloud, folder_cloud, read_cloud
 from aras.labelling import Labeller
 from aras.outputs import LABELLED_CLOUD, format_set_table, write_extraction
+from aras.photogrammetry.exif import list_photos
 from aras.pipeline import ExtractParams, extract_joints
 
 PHOTO_CLOUD_FILES = ("cloud.laz", "cloud.json")
@@ -48,6 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     params = extract_params(args)
     labeller = labeller_from_args(args)  # a mistyped --weights before the photos' minutes
+    if args.cloud.is_dir() and not list_photos(args.cloud):  # a survey folder, as Dagster's
+        args.cloud = folder_cloud(args.cloud)  # its cloud file, or its images/
     refuse_overwriting(args.cloud, args.out, [LABELLED_CLOUD])  # before the work, not after
     if args.gcp is not None and not args.cloud.is_dir():
         raise InputError(args.gcp, f"--gcp is for a folder of photos; {args.cloud} is a point "

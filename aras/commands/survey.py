@@ -205,7 +205,9 @@ def run_retire(args: argparse.Namespace) -> int:
     instance = _instance()
     known = set(instance.get_dynamic_partitions(survey_partitions.name))
     for survey in args.ids:
-        folder = survey_root.survey_dir(survey)
+        # a plain join, not survey_dir: a partition registered under an id no longer accepted
+        # (an over-long one) must be retirable too
+        folder = Path(survey_root.root) / survey
         if folder.exists():
             raise InputError(folder, "is still in the survey root: move it out first, or the "
                                      "sensor registers the survey again")

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from aras.atomic import atomic_dir, atomic_path
+from aras.errors import InputError
 from aras.missions import plots
 from aras.missions.camera import ImagingPlan
 from aras.missions.model import FlightLine, Route
@@ -41,8 +42,26 @@ def _stamp(path: Path) -> list:
 
 
 def _write_json(path: Path, doc: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(doc))
+
+
+# each stage's file and the stage (the Dagster asset) that writes it
+_MADE_BY = {"lines.json": "waypoints (mission_waypoints)", "tour.json": "tour (mission_tour)",
+            "routes.json": "sorties (mission_sorties)"}
+
+
+def _read_stage(work: Path, name: str) -> dict:
+    """An earlier stage's output, or a clear error saying which stage to run first."""
+    path = work / name
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(path, f"not made yet: run the {_MADE_BY[name]} stage first") from None
+    except ValueError as exc:
+        raise InputError(path, f"unreadable ({exc}): run the {_MADE_BY[name]} stage again") \
+            from exc
 
 
 def _settings(doc: dict, **overrides) -> MissionSettings:
@@ -86,7 +105,7 @@ def stage_waypoints(dem: Path, area: Path | None, work: Path, settings: MissionS
 
 
 def _load_lines(work: Path) -> tuple[dict, ImagingPlan, list[FlightLine]]:
-    doc = json.loads((work / "lines.json").read_text())
+    doc = _read_stage(work, "lines.json")
     return doc, ImagingPlan(**doc["imaging"]), [FlightLine.from_dict(d) for d in doc["lines"]]
 
 
@@ -107,7 +126,7 @@ def stage_tour(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
 
 def stage_sorties(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
     _, plan, lines = _load_lines(work)
-    tdoc = json.loads((work / "tour.json").read_text())
+    tdoc = _read_stage(work, "tour.json")
     settings = _settings(tdoc["settings"], **overrides)
     site = load_site(dem, area, settings.vertical_datum)
     problem = build_problem(site, plan, lines, settings)
@@ -124,8 +143,8 @@ def stage_sorties(dem: Path, area: Path | None, work: Path, **overrides) -> dict
 
 def stage_exports(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
     _, plan, lines = _load_lines(work)
-    tdoc = json.loads((work / "tour.json").read_text())
-    rdoc = json.loads((work / "routes.json").read_text())
+    tdoc = _read_stage(work, "tour.json")
+    rdoc = _read_stage(work, "routes.json")
     settings = _settings(rdoc["settings"], **overrides)
     site = load_site(dem, area, settings.vertical_datum)
     problem = build_problem(site, plan, lines, settings)

@@ -64,7 +64,8 @@ def default_labeller(weights: Path | None, required: bool, device: str = "cpu"):
     shipped = shipped_weights()
     if shipped is None:
         if required:
-            raise InputError(SHIPPED_WEIGHTS, "the shipped PointNet weights are missing; pass "
-                                              "--weights or train them with `aras train`")
+            raise InputError(SHIPPED_WEIGHTS, "the shipped PointNet weights are missing; name "
+                                              "others (--weights, or the extraction resource's "
+                                              "model in Dagster) or train them with `aras train`")
         return GeometricLabeller()
     return PointNetLabeller.from_file(shipped, device)

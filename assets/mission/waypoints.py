@@ -5,6 +5,7 @@
 
 import dagster as dg
 
+from aras.errors import ParameterError
 from aras.missions.plan import MissionSettings
 from aras.missions.stages import stage_waypoints
 from assets.mission.common import GROUP, site_partitions
@@ -21,6 +22,16 @@ class WaypointConfig(dg.Config):
     side_overlap: float = 0.8
     height_cap: float = 120.0
     vertical_datum: str | None = None
+    home: list[float] | None = None  # take-off point E, N in the DEM CRS (as --home)
+
+
+def _settings(config: WaypointConfig) -> MissionSettings:
+    values = config.model_dump()
+    if values["home"] is not None:
+        if len(values["home"]) != 2:
+            raise ParameterError(f"home must be two numbers, E and N, not {values['home']}")
+        values["home"] = tuple(values["home"])
+    return MissionSettings(**values)
 
 
 @dg.asset(partitions_def=site_partitions, group_name=GROUP, deps=[mission_dem])
@@ -29,6 +40,6 @@ def mission_waypoints(context: dg.AssetExecutionContext, config: WaypointConfig,
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_waypoints(mission_store.dem(site), mission_store.area(site),
-                            mission_store.work(site), MissionSettings(**config.model_dump()))
+                            mission_store.work(site), _settings(config))
     return dg.MaterializeResult(metadata={k: dg.MetadataValue.float(float(v)) if
                                           isinstance(v, float) else v for k, v in s.items()})

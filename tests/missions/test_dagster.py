@@ -78,3 +78,49 @@ def test_a_dem_without_crs_fails_the_step_with_the_librarys_message(pit, tmp_pat
     error = failure.event_specific_data.error
     assert "dem.tif: the DEM has no CRS" in error.message
     assert error.cls_name == "Failure"  # the message itself, not a wrapped traceback
+
+
+def test_a_stage_run_before_its_predecessor_says_which_to_run(pit_tif, tmp_path):
+    """mission_tour on a site whose waypoints were never planned failed with a bare
+    FileNotFoundError; a refused DEM left the site an empty work folder."""
+    from assets.mission.tour import mission_tour
+
+    root = tmp_path / "missions"
+    (root / "pit").mkdir(parents=True)
+    shutil.copy(pit_tif, root / "pit" / "dem.tif")
+    instance = dg.DagsterInstance.ephemeral()
+    instance.add_dynamic_partitions("site", ["pit", "nodem"])
+    (root / "nodem").mkdir()
+    store = {"mission_store": MissionStore(root=str(root))}
+    result = dg.materialize([mission_tour], partition_key="pit", instance=instance,
+                            resources=store, raise_on_error=False)
+    failure = next(e for e in result.all_events if e.is_step_failure).step_failure_data
+    assert "lines.json: not made yet: run the waypoints (mission_waypoints) stage first" in \
+        failure.user_failure_data.description
+    from assets.mission.dem import mission_dem
+
+    result = dg.materialize([mission_dem], partition_key="nodem", instance=instance,
+                            resources=store, raise_on_error=False)
+    assert not result.success and not (root / "nodem" / "work").exists()
+
+
+def test_the_take_off_point_can_be_set_in_dagster(pit_tif, tmp_path):
+    """`aras mission --home` had no Dagster setting: every plan took off at the default."""
+    import json
+
+    from aras.missions.dem import read_dem
+    from assets.mission.waypoints import mission_waypoints
+
+    root = tmp_path / "missions"
+    (root / "pit").mkdir(parents=True)
+    shutil.copy(pit_tif, root / "pit" / "dem.tif")
+    x0, y0, x1, y1 = read_dem(root / "pit" / "dem.tif").bounds
+    home = [float((x0 + x1) / 2), float((y0 + y1) / 2)]
+    instance = dg.DagsterInstance.ephemeral()
+    instance.add_dynamic_partitions("site", ["pit"])
+    result = dg.materialize([mission_waypoints], partition_key="pit", instance=instance,
+                            resources={"mission_store": MissionStore(root=str(root))},
+                            run_config={"ops": {"mission_waypoints": {"config": {"home": home}}}})
+    assert result.success
+    doc = json.loads((root / "pit" / "work" / "lines.json").read_text())
+    assert doc["settings"]["home"] == home

@@ -183,3 +183,21 @@ def test_a_survey_whose_folder_is_gone_can_be_retired(tmp_path, monkeypatch, sma
     assert len(pd.read_parquet(drift)) == 0  # one survey left: nothing to compare it with
     with DagsterInstance.from_config(str(home)) as instance:
         assert instance.get_dynamic_partitions("survey") == ["pit__2026-02-01"]
+
+
+def test_a_partition_under_an_id_no_longer_accepted_can_be_retired(tmp_path, monkeypatch,
+                                                                    capsys):
+    """A partition registered before ids were limited (an over-long one) could not be
+    retired: the check that its folder is gone refused the id itself."""
+    home, root = tmp_path / "home", tmp_path / "surveys"
+    home.mkdir()
+    root.mkdir()
+    monkeypatch.setenv("DAGSTER_HOME", str(home))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(root))
+    monkeypatch.setenv("ARAS_WAREHOUSE", str(tmp_path / "warehouse"))
+    long_id = "pit__" + "x" * 240
+    with DagsterInstance.from_config(str(home)) as instance:
+        instance.add_dynamic_partitions("survey", [long_id])
+    assert main(["survey", "retire", long_id]) == 0, capsys.readouterr().err
+    with DagsterInstance.from_config(str(home)) as instance:
+        assert instance.get_dynamic_partitions("survey") == []

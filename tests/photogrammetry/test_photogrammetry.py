@@ -456,6 +456,7 @@ def test_a_reconstruction_is_kept_when_the_joints_then_fail(tmp_path, monkeypatc
     monkeypatch.setattr(extract_cmd, "_cloud_from_photos", fake_photos)
     photos = tmp_path / "photos"
     photos.mkdir()
+    (photos / "DJI_0001.JPG").write_bytes(b"a photo")
     out = tmp_path / "result"
     assert main(["extract", str(photos), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err

@@ -83,8 +83,10 @@ def test_surveys_label_with_the_model_the_extraction_resource_names(tiny_trained
     assert labeller_for(ExtractionSettings(model="latest"), store).name == "pointnet-slim-v2"
     assert labeller_for(ExtractionSettings(model="pointnet-slim-v1"), store).name \
         == "pointnet-slim-v1"
-    assert labeller_for(ExtractionSettings(labeller="geometric", model="latest"),
-                        store).name.startswith("geometric")
+    from aras.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="'latest' is for the pointnet labeller"):
+        ExtractionSettings(labeller="geometric", model="latest").params()  # not ignored
     store.publish(bundle, "pointnet-slim-ft")  # a fine-tune published after: it is the latest
     assert labeller_for(ExtractionSettings(model="latest"), store).name == "pointnet-slim-ft-v1"
 
