@@ -1,6 +1,7 @@
 """The Dagster layer: definitions load, a survey partition materialises in-process."""
 
 import shutil
+from pathlib import Path
 
 import duckdb
 import pandas as pd
@@ -46,24 +47,52 @@ def test_partitioned_materialisation_writes_hive_parquet(tmp_path, small_scene_d
     assert (wh / "files" / "survey=2026-01-05" / "labelled.laz").exists()
 
 
-def test_bad_survey_fails_with_the_file_named(tmp_path):
+def _bad_clouds(folder: Path) -> dict[str, str]:
+    """Each bad input of README's list as a survey's cloud, with the cause its message names."""
+    import numpy as np
+
+    from aras.lasout import write_las
+
+    rng = np.random.default_rng(0)
+    good = rng.uniform(0, 5, (3000, 3)) + [700000.0, 4350000.0, 1500.0]
+    made = {}
+    for name, cause in (("empty", "empty"), ("garbage", "not a readable"),
+                        ("truncated", "truncated"), ("nan", "NaN or infinite"),
+                        ("few", "only 50 points"), ("noise", "no planar surface")):
+        (folder / name).mkdir(parents=True)
+        made[name] = cause
+    (folder / "empty" / "cloud.laz").write_bytes(b"")
+    (folder / "garbage" / "cloud.laz").write_bytes(b"not a las file at all")
+    write_las(folder / "noise" / "cloud.laz", good)  # points in a box: no plane
+    whole = (folder / "noise" / "cloud.laz").read_bytes()
+    (folder / "truncated" / "cloud.laz").write_bytes(whole[:3000])
+    nan = good.copy()
+    nan[5, 0] = np.nan
+    np.savetxt(folder / "nan" / "cloud.xyz", nan)
+    write_las(folder / "few" / "cloud.laz", good[:50])
+    return made
+
+
+def test_each_bad_survey_fails_its_step_with_the_file_and_the_cause(tmp_path):
+    """A failed step whose message names the file and the cause (not a traceback), and no
+    table written: for every bad input of README's list."""
     root = tmp_path / "surveys"
-    (root / "broken").mkdir(parents=True)
-    (root / "broken" / "cloud.laz").write_bytes(b"not a las file at all")
+    causes = _bad_clouds(root)
     instance = DagsterInstance.ephemeral()
-    instance.add_dynamic_partitions(survey_partitions.name, ["broken"])
-    result = materialize(survey_assets, partition_key="broken", instance=instance,
-                         raise_on_error=False,
-                         resources={"survey_root": SurveyRoot(root=str(root)),
-                                    "warehouse": Warehouse(root=str(tmp_path / "wh")),
-                                    "extraction": ExtractionSettings(), "tile_compute": TileCompute(),
-                                    "compute_device": ComputeDevice(), "model_store": ModelStore()})
-    assert not result.success
-    failures = [e for e in result.all_events if e.event_type_value == "STEP_FAILURE"]
-    error = failures[0].event_specific_data.error
-    text = error.message + str(error.cause or "")
-    assert "cloud.laz" in text and "not a readable" in text, text
-    assert not (tmp_path / "wh" / "sets").exists()
+    instance.add_dynamic_partitions(survey_partitions.name, list(causes))
+    resources = {"survey_root": SurveyRoot(root=str(root)),
+                 "warehouse": Warehouse(root=str(tmp_path / "wh")),
+                 "extraction": ExtractionSettings(labeller="geometric"),
+                 "tile_compute": TileCompute(), "compute_device": ComputeDevice(),
+                 "model_store": ModelStore()}
+    for survey, cause in causes.items():
+        result = materialize(survey_assets, partition_key=survey, instance=instance,
+                             raise_on_error=False, resources=resources)
+        assert not result.success, survey
+        failures = [e.step_failure_data for e in result.all_events if e.is_step_failure]
+        said = failures[0].user_failure_data.description  # the one-line Failure
+        assert f"{survey}/cloud." in said and cause in said, (survey, said)
+    assert not (tmp_path / "wh").exists()
 
 
 def test_a_survey_folders_notes_are_not_its_cloud(tmp_path, small_scene_dir):

@@ -250,6 +250,11 @@ def run_backfill_command(args: argparse.Namespace) -> int:
                 print(f"{survey}: skipped, {state.reason}", file=sys.stderr)
     else:
         surveys = list(dict.fromkeys(args.ids))
+        for survey in surveys:  # named: processed as asked, but not without a word
+            state = survey_state(survey_root, survey)
+            if not state.ready:
+                print(f"{survey}: warning: {state.reason}; processed as asked (--all would "
+                      "skip it)", file=sys.stderr)
     if not surveys:
         print("no survey to backfill", file=sys.stderr)
         return 1

@@ -26,13 +26,22 @@ def _table_meta(path, df) -> dict:
             "preview": MetadataValue.md(df.head(20).to_markdown(index=False))}
 
 
+def _provenance(characterisation: CharacterisationSettings, cloud: PointCloud | None = None
+                ) -> dict[str, str]:
+    """The Parquet key-value metadata `aras characterise` writes too: settings and source."""
+    meta = {"aras.characterise": str(characterisation.params().to_dict())}
+    if cloud is not None:
+        meta["aras.source"] = str(cloud.source or "")
+    return meta
+
+
 def _write_with_sets(context: AssetExecutionContext, warehouse: Warehouse, table: str,
-                     rows, sets, params, **extra) -> None:
+                     rows, sets, params, provenance: dict[str, str], **extra) -> None:
     """A per-plane table and its per-set statistics (`<table>_sets`) into the survey's
     partition, with the measurement's parameters in the metadata."""
     survey = context.partition_key
-    warehouse.write(table, survey, rows)
-    path = warehouse.write(f"{table}_sets", survey, sets)
+    warehouse.write(table, survey, rows, provenance)
+    path = warehouse.write(f"{table}_sets", survey, sets, provenance)
     context.add_output_metadata({**_table_meta(path, sets), **extra,
                                  "params": MetadataValue.json(params.to_dict())})
 
@@ -48,7 +57,7 @@ def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
     pers = measure_persistence(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                                survey_cloud.origin, params)
     _write_with_sets(context, warehouse, "persistence", pers.planes, pers.sets, params,
-                     n_planes=len(pers.planes))
+                     _provenance(characterisation, survey_cloud), n_planes=len(pers.planes))
     return pers
 
 
@@ -63,7 +72,7 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
     rough = measure_roughness(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                               survey_cloud.origin, params)
     _write_with_sets(context, warehouse, "roughness", rough.joints, rough.sets, params,
-                     sample_m=params.sample_m)
+                     _provenance(characterisation, survey_cloud), sample_m=params.sample_m)
     return rough
 
 
@@ -83,8 +92,9 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_p
                                       params.scan_plunge_deg,
                                       params.scan_band_m)
     survey = context.partition_key
-    warehouse.write("spacing_terzaghi", survey, terz)
-    path = warehouse.write("blocks", survey, blocks)
+    provenance = _provenance(characterisation, survey_cloud)
+    warehouse.write("spacing_terzaghi", survey, terz, provenance)
+    path = warehouse.write("blocks", survey, blocks, provenance)
     principal = blocks[blocks["principal"]]
     context.add_output_metadata({
         **_table_meta(path, blocks),
@@ -110,13 +120,13 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
                                 joint_persistence.sets, joint_roughness.sets, block_size["terzaghi"],
                                 block_size["blocks"], characterisation.params().roughness.sample_m)
     survey = context.partition_key
-    warehouse.write("isrm_sets", survey, summary.sets)
-    warehouse.write("isrm_survey", survey, summary.survey)
+    warehouse.write("isrm_sets", survey, summary.sets, _provenance(characterisation))
+    warehouse.write("isrm_survey", survey, summary.survey, _provenance(characterisation))
     report = write_report(warehouse.files_dir(survey) / "report.html", summary, joint_sets.joints,
                           joint_sets.sets, joint_sets.spacing_values, block_size["blocks"],
                           block_size["terzaghi"], f"ARAS survey {survey}")
     char = Characterisation(joint_persistence, joint_roughness, block_size["terzaghi"],
-                            block_size["blocks"], summary, {})
+                            block_size["blocks"], summary, characterisation.params().to_dict())
     context.add_output_metadata({"report": MetadataValue.path(str(report)),
                                  "summary": MetadataValue.md(format_summary(char))})
     return summary
@@ -127,12 +137,13 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
 def survey_exports(context: AssetExecutionContext, survey_cloud: PointCloud,
                    joint_planes: JointPlanes, joint_sets: JointSets, joint_persistence: Persistence,
                    joint_roughness: Roughness, block_size: dict, isrm_summary: IsrmSummary,
-                   warehouse: Warehouse) -> MaterializeResult:
+                   warehouse: Warehouse, characterisation: CharacterisationSettings
+                   ) -> MaterializeResult:
     """dips_planes.csv, dips_sets.csv, cloudcompare.las, joint_outlines.gpkg in the survey's
     files, and `aras.duckdb` (views over every warehouse table) at the warehouse root."""
     out = warehouse.files_dir(context.partition_key)
     char = Characterisation(joint_persistence, joint_roughness, block_size["terzaghi"],
-                            block_size["blocks"], isrm_summary, {})
+                            block_size["blocks"], isrm_summary, characterisation.params().to_dict())
     files = write_exports(out, char, survey_cloud, joint_planes.point_class,
                           joint_planes.point_joint, joint_sets.point_set, joint_sets.joints,
                           joint_sets.sets)

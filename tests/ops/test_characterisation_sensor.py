@@ -63,6 +63,11 @@ def test_a_processed_survey_is_characterised_then_left_alone(processed):
     assert int(summary["n_sets"].iloc[0]) == len(sets) >= 2
     persistence = pd.read_parquet(processed.warehouse / "persistence" / part)
     assert len(persistence) > 0 and (persistence["area_m2"] > 0).all()
+    import pyarrow.parquet as pq  # the settings and the source, as `aras characterise` writes
+
+    meta = pq.read_schema(next((processed.warehouse / "persistence" / part).glob("*.parquet"))
+                          ).metadata
+    assert b"coplanar_gap_m" in meta[b"aras.characterise"] and meta[b"aras.source"].endswith(b".laz")
     assert (processed.warehouse / "files" / part / "report.html").exists()
 
     assert _planned(processed, code) == {A: "not processed", BAD: "not processed"}
