@@ -824,15 +824,63 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
     flat_rough = too_rough(planes, max_rmse) & _flat(planes, params) & ~floors
     keep = np.flatnonzero(~floors & ~flat_rough)
-    remap = np.full(len(planes) + 1, -1, dtype=np.int32)
-    remap[keep] = np.arange(len(keep))
-    point_joint = remap[point_joint]  # -1 stays -1 through the last slot
-    planes = planes.iloc[keep].reset_index(drop=True)
+    planes, point_joint = _keep_planes(planes, point_joint, keep)
     point_class[point_joint >= 0] = JOINT
     if planes.empty:
         raise NoResultError(f"{source}: only floors were planar; no joint surface found")
     _describe_members(planes, local, [groups[k] for k in keep])  # remapping moves no point
+    face = excavated_face_normal(grid, feats, labels, point_joint)
+    face_rock = face_rock_planes(planes, face, params)
+    if face_rock.any() and not face_rock.all():
+        point_class[np.isin(point_joint, np.flatnonzero(face_rock))] = OTHER_ROCK
+        planes, point_joint = _keep_planes(planes, point_joint, np.flatnonzero(~face_rock))
     return JointPlanes(planes, point_joint, point_class)
+
+
+def _keep_planes(planes: pd.DataFrame, point_joint: NDArray[np.int32], keep: NDArray[np.int64]
+                 ) -> tuple[pd.DataFrame, NDArray[np.int32]]:
+    """Only the planes `keep`, renumbered; the others' points belong to no joint."""
+    remap = np.full(len(planes) + 1, -1, dtype=np.int32)
+    remap[keep] = np.arange(len(keep))
+    return planes.iloc[keep].reset_index(drop=True), remap[point_joint]  # -1 stays -1
+
+
+MIN_FACE_VOXELS = 200  # broken-rock voxels needed to say which way the face looks
+FACE_SET_MAX_DEG = 15.0  # a set this close to the face's orientation may be the face itself
+
+
+def excavated_face_normal(grid: VoxelGrid, feats: Features, labels: LabelResult,
+                          point_joint: NDArray[np.int32]) -> NDArray[np.float64] | None:
+    """The excavated face's own orientation: the mean axis of the normals of the voxels of
+    broken rock (labelled rock, on no joint), which is the surface the blast or the cut left.
+    A benched slope's overall plane would be shallower than its faces; the rock lies on the
+    faces. None where too little broken rock shows."""
+    rock = (labels.cls == OTHER_ROCK) & (_voxel_joints(grid, point_joint) < 0)
+    return axial_mean(feats.normals[rock]) if rock.sum() >= MIN_FACE_VOXELS else None
+
+
+def face_rock_planes(planes: pd.DataFrame, face: NDArray | None,
+                     params: ExtractParams) -> NDArray[np.bool_]:
+    """Planes of a set that lies along the excavated face (within `FACE_SET_MAX_DEG`) and
+    whose planes scatter, point-weighted, more than `max_rmse_ratio` times a typical joint:
+    patches of the face's broken rock, each only a little too rough for the per-plane rule,
+    that together pose as a joint set parallel to the face. A set of joints the face was cut
+    along scatters as joints do, and stays."""
+    out = np.zeros(len(planes), dtype=bool)
+    if face is None or not params.max_rmse_ratio or len(planes) < 2:
+        return out
+    normals = np.vstack(planes["normal"])
+    weights = planes["n_points"].to_numpy(dtype=float)
+    groups = coplanar_groups(normals, planes["d"].to_numpy(), np.vstack(planes["centroid"]),
+                             max_gap_m=params.coplanar_gap_m)
+    sets = cluster_sets(normals, weights, groups, planes["area_m2"].to_numpy(), params)
+    ratio = planes["rmse_m"].to_numpy() / joint_residual(planes, params)
+    for s in range(int(sets.max()) + 1):
+        m = sets == s
+        if (axial_angle_deg(axial_mean(normals[m], weights[m]), face) <= FACE_SET_MAX_DEG
+                and np.average(ratio[m], weights=weights[m]) > params.max_rmse_ratio):
+            out |= m
+    return out
 
 
 def _describe_members(planes: pd.DataFrame, local: NDArray, groups: list[NDArray]) -> None:

@@ -72,3 +72,36 @@ def test_background_planes_stay_out_and_sets_stay_numbered_from_zero():
     out = reassign_to_nearest_set(normals, labels)
     assert (out[:10] == -1).all()
     assert sorted(set(out[10:])) == [0, 1]
+
+
+def _plane_table(rmse_of_set: dict[int, float], seed: int = 0):
+    """Planes of the three SETS as the plane stage leaves them, each set's planes scattering
+    by `rmse_of_set` about their own fits (apart in space: no two coplanar)."""
+    import pandas as pd
+
+    normals, truth = _planes(12, seed)
+    rng = np.random.default_rng(seed)
+    centroids = rng.uniform(0, 40, (len(normals), 3))
+    return pd.DataFrame({
+        "normal": list(normals), "d": -np.sum(normals * centroids, axis=1),
+        "centroid": list(centroids), "n_points": rng.integers(800, 3000, len(normals)),
+        "rmse_m": [rmse_of_set[s] for s in truth], "area_m2": rng.uniform(1.0, 4.0, len(normals)),
+    }), truth
+
+
+def test_a_rough_set_along_the_excavated_face_is_its_broken_rock():
+    """A set parallel to the face whose planes scatter 30 % more than the joints' is patches
+    of the face's broken rock (hard_3004 reported one as a fourth set, 5 deg off its face;
+    photo clouds too): its planes go. Smooth, it is a set the face was cut along and stays;
+    rough but across the face, the per-set rule leaves it too."""
+    from aras.pipeline import ExtractParams, face_rock_planes
+
+    params = ExtractParams()
+    face = normal_from_dip(*SETS[1][:2])  # the face cut along set 1's orientation
+    planes, truth = _plane_table({0: 0.010, 1: 0.013, 2: 0.010})
+    assert (face_rock_planes(planes, face, params) == (truth == 1)).all()
+    smooth, _ = _plane_table({0: 0.010, 1: 0.0105, 2: 0.010})
+    assert not face_rock_planes(smooth, face, params).any()
+    elsewhere = normal_from_dip(45.0, 300.0)  # no set within 15 deg of this face
+    assert not face_rock_planes(planes, elsewhere, params).any()
+    assert not face_rock_planes(planes, None, params).any()  # no face seen: nothing dropped
