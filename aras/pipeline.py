@@ -682,15 +682,37 @@ def claim_noise_tails(local: NDArray, grid: VoxelGrid, voxel_normals: NDArray,
 ROUND_OFF_M = 1e-4
 
 
+ROUGH_NORMAL_RATIO = 1.5  # of a typical joint's normal deviation: rough, not just noisy
+
+
+def normal_deviation(grid: VoxelGrid, feats: Features, planes: pd.DataFrame,
+                     point_joint: NDArray[np.int32]) -> NDArray[np.float64]:
+    """Per plane, the median angle (deg) between its voxels' neighbourhood normals and its
+    own normal. Noise scatters points about a plane but averages out in a neighbourhood's
+    fit; the undulations of broken rock tilt the neighbourhoods themselves. So on a cloud
+    whose noise differs from surface to surface (a photogrammetric one: range, obliquity) a
+    noisy joint scatters like rock but keeps its normals, and rock does not."""
+    out = np.zeros(len(planes))
+    for k, g in enumerate(members_of(point_joint, len(planes))):
+        vox = np.unique(grid.inverse[g])
+        out[k] = np.median(axial_angle_deg(feats.normals[vox], planes["normal"].iloc[k]))
+    return out
+
+
+def _typical(values: NDArray, planes: pd.DataFrame, params: ExtractParams) -> float:
+    """The point-weighted median of `values` over the planes steeper than a floor (all
+    planes where none is), as `joint_residual` takes a typical joint's residual."""
+    n = planes["n_points"].to_numpy()
+    steep = ~_flat(planes, params)
+    return _weighted_median(values[steep], n[steep]) if steep.any() else _weighted_median(values, n)
+
+
 def joint_residual(planes: pd.DataFrame, params: ExtractParams) -> float:
     """The residual of a typical joint: the point-weighted median rmse of the planes steeper
     than a floor (a bench floor, smoother than any joint and often the largest plane, would
     set it otherwise), of all planes where none is; at least `ROUND_OFF_M` (against a
     reference of round-off every real exposure would be too rough)."""
-    rmse, n = planes["rmse_m"].to_numpy(), planes["n_points"].to_numpy()
-    steep = ~_flat(planes, params)
-    typical = _weighted_median(rmse[steep], n[steep]) if steep.any() else _weighted_median(rmse, n)
-    return max(typical, ROUND_OFF_M)
+    return max(_typical(planes["rmse_m"].to_numpy(), planes, params), ROUND_OFF_M)
 
 
 def too_rough(planes: pd.DataFrame, max_rmse: float) -> NDArray[np.bool_]:
@@ -715,7 +737,11 @@ def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32], params: Ext
     is still a road (`fit_joints` judges the flat ones that are not floors)."""
     if planes.empty:
         return planes, point_joint
-    keep = np.flatnonzero(~(too_rough(planes, max_rmse) & ~_flat(planes, params)))
+    rough = too_rough(planes, max_rmse)
+    if "normal_dev_deg" in planes:  # noise alone does not tilt the neighbourhoods' normals
+        dev = planes["normal_dev_deg"].to_numpy()
+        rough &= dev > ROUGH_NORMAL_RATIO * _typical(dev, planes, params)
+    keep = np.flatnonzero(~(rough & ~_flat(planes, params)))
     remap = np.full(len(planes) + 1, -1, dtype=np.int32)
     remap[keep] = np.arange(len(keep))
     return planes.iloc[keep].reset_index(drop=True), remap[point_joint]
@@ -796,6 +822,8 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     # one reference for every judgement of scatter below, taken from the planes as fitted
     joint_rmse = joint_residual(planes, params) if not planes.empty else band
     max_rmse = rough_limit(joint_rmse, params)
+    if not planes.empty:
+        planes["normal_dev_deg"] = normal_deviation(grid, feats, planes, point_joint)
     planes, point_joint = drop_rough(planes, point_joint, params, max_rmse)
     point_joint = grow_joints(local, grid, point_joint, planes, band,
                               params.large_radius_voxels * grid.size / 2,

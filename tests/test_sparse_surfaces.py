@@ -196,3 +196,51 @@ def test_on_a_low_noise_scan_a_piece_three_times_rougher_is_still_broken_rock():
     result = extract_joints(PointCloud(xyz), labeller=AllJoint())
     assert len(result.joints) == 2
     assert (result.point_joint_id[-len(rough):] < 0).all()
+
+
+# joints undulate gently (1 cm over 1.2 m), broken rock more (1.8 cm over 0.6 m)
+WAVE_M, JOINT_AMPLITUDE_M, ROCK_AMPLITUDE_M = 1.2, 0.01, 0.018
+
+
+def test_a_noisy_joint_stays_and_broken_rock_goes_however_much_each_scatters():
+    """On a photogrammetric cloud the noise differs from surface to surface, so a joint seen
+    obliquely scatters as much as broken rock. Noise leaves the neighbourhoods' normals on
+    the plane and rock's undulations tilt them: of two patches that both scatter beyond the
+    limit, about as much, the noisy joint is kept and the rock dropped (the rule on scatter
+    alone dropped both)."""
+    from aras.pipeline import (
+        ExtractParams,
+        analyse_geometry,
+        drop_rough,
+        fit_segments,
+        joint_residual,
+        normal_deviation,
+        rough_limit,
+    )
+
+    rng = np.random.default_rng(0)
+    patches, seg = [], []
+    for k in range(6):  # patches 4 x 4 m, 4 m apart, on vertical planes
+        uv = rng.uniform(0, 4, (6000, 2))
+        phase = rng.uniform(0, 2 * np.pi, 2)
+        wave = np.sin(uv[:, 0] / WAVE_M * 2 * np.pi + phase[0]) * np.sin(
+            uv[:, 1] / WAVE_M * 2 * np.pi + phase[1])
+        if k < 4:  # joints: a gentle waviness, 4 mm noise
+            depth = JOINT_AMPLITUDE_M * wave + rng.normal(0, 0.004, 6000)
+        elif k == 4:  # a joint seen obliquely: twice the noise
+            depth = JOINT_AMPLITUDE_M * wave + rng.normal(0, 0.008, 6000)
+        else:  # broken rock: undulations of 0.6 m
+            rough = np.sin(uv[:, 0] / 0.6 * 2 * np.pi) * np.sin(uv[:, 1] / 0.6 * 2 * np.pi)
+            depth = ROCK_AMPLITUDE_M * rough + rng.normal(0, 0.004, 6000)
+        patches.append(np.c_[uv[:, 0] + 8.0 * k, depth, uv[:, 1]])
+        seg.append(np.full(6000, k))
+    local, point_seg = np.vstack(patches), np.concatenate(seg)
+    params = ExtractParams()
+    grid, feats = analyse_geometry(local, params)
+    planes, point_joint = fit_segments(local, point_seg, 0.004, params)
+    assert len(planes) == 6 and abs(planes["rmse_m"][4] / planes["rmse_m"][5] - 1) < 0.15
+    planes["normal_dev_deg"] = normal_deviation(grid, feats, planes, point_joint)
+    limit = rough_limit(joint_residual(planes, params), params)
+    assert planes["rmse_m"][4] > limit and planes["rmse_m"][5] > limit  # both too rough by rmse
+    kept, _ = drop_rough(planes, point_joint, params, limit)
+    assert sorted(kept["segment"]) == [0, 1, 2, 3, 4]
