@@ -8,7 +8,9 @@ import dagster as dg
 
 
 class MissionStore(dg.ConfigurableResource):
-    """Site folders under `root`: <site>/dem.tif, optional <site>/area.geojson, work files."""
+    """Site folders under `root`: <site>/dem.tif, optional <site>/area.geojson and
+    <site>/power_log.csv (telemetry to fit the drone's power model, as `aras mission
+    --power-log`), work files."""
 
     root: str = str(Path(__file__).resolve().parents[1] / "data" / "missions")  # as the others
 
@@ -20,6 +22,10 @@ class MissionStore(dg.ConfigurableResource):
 
     def area(self, site: str) -> Path | None:
         p = self.site_dir(site) / "area.geojson"
+        return p if p.exists() else None
+
+    def power_log(self, site: str) -> Path | None:
+        p = self.site_dir(site) / "power_log.csv"
         return p if p.exists() else None
 
     def work(self, site: str) -> Path:

@@ -17,6 +17,7 @@ from aras.atomic import atomic_dir, atomic_path
 from aras.errors import InputError
 from aras.missions import plots
 from aras.missions.camera import ImagingPlan
+from aras.missions.energy import PowerModel, fit_power_model
 from aras.missions.model import FlightLine, Route
 from aras.missions.plan import (
     STALE_OUTPUTS,
@@ -104,16 +105,23 @@ def stage_waypoints(dem: Path, area: Path | None, work: Path, settings: MissionS
             "spacing_across_m": plan.spacing_across_m, "speed_mps": plan.speed_mps}
 
 
+def _power(power_log: Path | None) -> PowerModel | None:
+    """The drone's power model fitted to its own telemetry (as `aras mission --power-log`),
+    else the built-in one."""
+    return fit_power_model(power_log) if power_log is not None else None
+
+
 def _load_lines(work: Path) -> tuple[dict, ImagingPlan, list[FlightLine]]:
     doc = _read_stage(work, "lines.json")
     return doc, ImagingPlan(**doc["imaging"]), [FlightLine.from_dict(d) for d in doc["lines"]]
 
 
-def stage_tour(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
+def stage_tour(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
+               **overrides) -> dict:
     doc, plan, lines = _load_lines(work)
     settings = _settings(doc["settings"], **overrides)
     site = load_site(dem, area, settings.vertical_datum)
-    problem = build_problem(site, plan, lines, settings)
+    problem = build_problem(site, plan, lines, settings, _power(power_log))
     tours = optimise(problem, settings)
     baseline = (parallel_grid_baseline(site, plan, lines, problem)
                 if settings.compare and settings.mode != "area" else None)
@@ -124,12 +132,13 @@ def stage_tour(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
             "baseline": baseline}
 
 
-def stage_sorties(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
+def stage_sorties(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
+                  **overrides) -> dict:
     _, plan, lines = _load_lines(work)
     tdoc = _read_stage(work, "tour.json")
     settings = _settings(tdoc["settings"], **overrides)
     site = load_site(dem, area, settings.vertical_datum)
-    problem = build_problem(site, plan, lines, settings)
+    problem = build_problem(site, plan, lines, settings, _power(power_log))
     tour = TourResult.from_dict(tdoc["tours"][settings.solver])
     floor = floor_for(plan, settings)
     routes = split_sorties(problem, tour.order, site.dem, get_drone(settings.drone).battery_j,
@@ -141,13 +150,14 @@ def stage_sorties(dem: Path, area: Path | None, work: Path, **overrides) -> dict
             "profile_png": plots.profile_png(site.dem, routes, floor, settings.height_cap)}
 
 
-def stage_exports(dem: Path, area: Path | None, work: Path, **overrides) -> dict:
+def stage_exports(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
+                  **overrides) -> dict:
     _, plan, lines = _load_lines(work)
     tdoc = _read_stage(work, "tour.json")
     rdoc = _read_stage(work, "routes.json")
     settings = _settings(rdoc["settings"], **overrides)
     site = load_site(dem, area, settings.vertical_datum)
-    problem = build_problem(site, plan, lines, settings)
+    problem = build_problem(site, plan, lines, settings, _power(power_log))
     tours = {k: TourResult.from_dict(v) for k, v in tdoc["tours"].items()}
     routes = [Route.from_dict(r) for r in rdoc["routes"]]
     drone = get_drone(settings.drone)

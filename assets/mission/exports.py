@@ -22,7 +22,8 @@ def mission_exports(context: dg.AssetExecutionContext, config: ExportConfig,
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_exports(mission_store.dem(site), mission_store.area(site),
-                          mission_store.work(site), **config.model_dump())
+                          mission_store.work(site), mission_store.power_log(site),
+                          **config.model_dump())
     return dg.MaterializeResult(metadata={
         "out_dir": dg.MetadataValue.path(s["out_dir"]),
         "files": dg.MetadataValue.json(s["files"]),

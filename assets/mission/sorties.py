@@ -23,7 +23,8 @@ def mission_sorties(context: dg.AssetExecutionContext, config: SortieConfig,
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_sorties(mission_store.dem(site), mission_store.area(site),
-                          mission_store.work(site), **config.model_dump())
+                          mission_store.work(site), mission_store.power_log(site),
+                          **config.model_dump())
     return dg.MaterializeResult(metadata={
         "batteries": len(s["sorties"]),
         "energy_kj": [round(x["energy_j"] / 1000, 1) for x in s["sorties"]],

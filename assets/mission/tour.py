@@ -28,7 +28,7 @@ def mission_tour(context: dg.AssetExecutionContext, config: TourConfig,
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_tour(mission_store.dem(site), mission_store.area(site), mission_store.work(site),
-                       **config.model_dump())
+                       mission_store.power_log(site), **config.model_dump())
     table = "| solver | energy (kJ) | time (min) | solve (s) |\n|---|---|---|---|\n" + "\n".join(
         f"| {k} | {v['energy_kj']:.1f} | {v['time_min']:.1f} | {v['solve_s']:.2f} |"
         for k, v in s["tours"].items())
