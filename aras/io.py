@@ -53,6 +53,16 @@ def folder_cloud(folder: Path) -> Path:
                              "and no images/ folder")
 
 
+def folder_gcp_file(folder: Path) -> Path | None:
+    """A photo survey's ground control points: its `gcp*.csv`, if it holds one."""
+    found = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() == ".csv"
+                   and p.stem.lower().startswith("gcp") and not p.name.startswith("."))
+    if len(found) > 1:
+        raise InputError(folder, f"holds {len(found)} GCP files ({', '.join(p.name for p in found)});"
+                                 " a survey folder holds one")
+    return found[0] if found else None
+
+
 @dataclass
 class PointCloud:
     xyz: NDArray[np.float64]

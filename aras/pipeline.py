@@ -715,12 +715,19 @@ def joint_residual(planes: pd.DataFrame, params: ExtractParams) -> float:
     return max(_typical(planes["rmse_m"].to_numpy(), planes, params), ROUND_OFF_M)
 
 
-def too_rough(planes: pd.DataFrame, max_rmse: float) -> NDArray[np.bool_]:
-    """Planes whose residual exceeds what the cloud's noise explains (`rough_limit`):
-    patches of broken rock. The limit's reference is a typical joint's residual, dominated
-    by the large joints; a plane fit's rmse is tight (a few % for hundreds of points), so a
-    broken-rock patch that is only roughly planar stands out."""
-    return planes["rmse_m"].to_numpy() > max_rmse
+def too_rough(planes: pd.DataFrame, max_rmse: float, params: ExtractParams) -> NDArray[np.bool_]:
+    """Patches of broken rock: planes whose residual exceeds what the cloud's noise explains
+    (`rough_limit`) and, where the plane stage measured them (`normal_deviation`), whose
+    neighbourhood normals stray from the plane more than `ROUGH_NORMAL_RATIO` times a
+    typical joint's. The references are a typical joint's, dominated by the large joints; a
+    plane fit's rmse is tight (a few % for hundreds of points), so a broken-rock patch that
+    is only roughly planar stands out. A joint that scatters only because its noise is
+    high (seen obliquely in a photogrammetric cloud) keeps its normals."""
+    rough = planes["rmse_m"].to_numpy() > max_rmse
+    if "normal_dev_deg" in planes:
+        dev = planes["normal_dev_deg"].to_numpy()
+        rough &= dev > ROUGH_NORMAL_RATIO * _typical(dev, planes, params)
+    return rough
 
 
 def _flat(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
@@ -737,14 +744,8 @@ def drop_rough(planes: pd.DataFrame, point_joint: NDArray[np.int32], params: Ext
     is still a road (`fit_joints` judges the flat ones that are not floors)."""
     if planes.empty:
         return planes, point_joint
-    rough = too_rough(planes, max_rmse)
-    if "normal_dev_deg" in planes:  # noise alone does not tilt the neighbourhoods' normals
-        dev = planes["normal_dev_deg"].to_numpy()
-        rough &= dev > ROUGH_NORMAL_RATIO * _typical(dev, planes, params)
-    keep = np.flatnonzero(~(rough & ~_flat(planes, params)))
-    remap = np.full(len(planes) + 1, -1, dtype=np.int32)
-    remap[keep] = np.arange(len(keep))
-    return planes.iloc[keep].reset_index(drop=True), remap[point_joint]
+    return _keep_planes(planes, point_joint, np.flatnonzero(
+        ~(too_rough(planes, max_rmse, params) & ~_flat(planes, params))))
 
 
 def _weighted_median(values: NDArray, weights: NDArray) -> float:
@@ -850,7 +851,9 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
                             "(is this a rock face?)")
     floors = find_floors(planes, params)
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
-    flat_rough = too_rough(planes, max_rmse) & _flat(planes, params) & ~floors
+    # flat pieces that are no floor, by their scatter alone: with the normals' test as well
+    # a held-out scene's spacing was worse (BENCHMARKS.md section 1)
+    flat_rough = (planes["rmse_m"].to_numpy() > max_rmse) & _flat(planes, params) & ~floors
     keep = np.flatnonzero(~floors & ~flat_rough)
     planes, point_joint = _keep_planes(planes, point_joint, keep)
     point_class[point_joint >= 0] = JOINT

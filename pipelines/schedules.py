@@ -44,7 +44,7 @@ from pipelines.jobs import characterisation_job, survey_job
 from pipelines.sensors import IN_FLIGHT, INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
 from resources.model import ModelStore, labeller_for
 from resources.settings import CharacterisationSettings, ExtractionSettings
-from resources.survey import SurveyRoot
+from resources.survey import SurveyRoot, photo_settings
 
 CODE_VERSION_TAG = "dagster/code_version"
 CODE_TAG = "aras/code"  # code_key() of the code versions and labeller a run was requested under
@@ -208,7 +208,9 @@ def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoo
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
     labeller = current_labeller_name(extraction.labeller, model_store, extraction.model)
     requests = plan_reprocessing(context.instance, survey_root, job_code_versions(context),
-                                 labeller, tick, settings=extraction.model_dump())
+                                 labeller, tick, settings={  # a fixed setting lets it run
+                                     **extraction.model_dump(),
+                                     "photos": photo_settings(survey_root)})
     return requests or SkipReason("every survey is up to date")
 
 

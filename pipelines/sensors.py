@@ -122,7 +122,8 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
         requests.append(RunRequest(
             run_key=f"{survey}:{state.fingerprint}"
             + ("" if latest is None else f":after-{latest[0][:12]}"), partition_key=survey,
-            tags={INPUTS_TAG: state.fingerprint, TRIGGER_TAG: "new" if survey not in cursor else "changed"}))
+            tags={INPUTS_TAG: state.fingerprint,
+                  TRIGGER_TAG: "changed" if registered and survey in cursor else "new"}))
     if not requests:
         skip = "no new or changed ready survey" + (f"; waiting: {', '.join(waiting)}"
                                                    if waiting else "")

@@ -67,14 +67,11 @@ class SurveyRoot(ConfigurableResource):
         return folder_cloud(folder)
 
 
-def gcp_file(folder: Path) -> Path | None:
-    """A photo survey's ground control points: its `gcp*.csv`, if it holds one."""
-    found = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() == ".csv"
-                   and p.stem.lower().startswith("gcp") and not p.name.startswith("."))
-    if len(found) > 1:
-        raise InputError(folder, f"holds {len(found)} GCP files ({', '.join(p.name for p in found)});"
-                                 " a survey folder holds one")
-    return found[0] if found else None
+def photo_settings(survey_root: SurveyRoot, with_gcp: bool = True) -> list:
+    """What a photo survey's reconstruction depends on beyond its files (the GCPs' CRS only
+    where the survey has GCPs): a change lets a reconstruction, or a failed one, run again."""
+    return [survey_root.photo_gcp_crs if with_gcp else "", survey_root.photo_allow_unreferenced,
+            survey_root.photo_seed]
 
 
 def input_files(folder: Path) -> list[Path]:

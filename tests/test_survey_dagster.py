@@ -156,3 +156,6 @@ def test_a_photo_surveys_gcp_file_and_settings_reach_its_reconstruction(tmp_path
     run("EPSG:2193", 3)  # a photo added: reconstructed again
     run("EPSG:2193", 4)  # another setting: again
     assert len(calls) == 3
+    (folder / "GCP_pit.csv").unlink()  # a survey without GCPs: the CRS of none is not passed
+    run("EPSG:2193", 4)
+    assert len(calls) == 4 and calls[-1]["gcp"] is None and calls[-1]["gcp_crs"] is None

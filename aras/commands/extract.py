@@ -18,7 +18,7 @@ from aras.commands.options import (
 )
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 from aras.errors import ArasError, InputError
-from aras.io import PointCloud, folder_cloud, read_cloud
+from aras.io import PointCloud, folder_cloud, folder_gcp_file, read_cloud
 from aras.labelling import Labeller
 from aras.outputs import LABELLED_CLOUD, format_set_table, write_extraction
 from aras.photogrammetry.exif import list_photos
@@ -32,8 +32,9 @@ HELP = ("find joints, joint sets and spacing in a point cloud (LAS/LAZ, PLY, PCD
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("extract", help=HELP, description=HELP + ". Writes sets.parquet, "
                        "joints.parquet, spacing.parquet, labelled.laz and stereonet.png into DIR.")
-    p.add_argument("cloud", type=Path, help="the survey's point cloud, or a folder of geotagged "
-                   "photos (reconstructed first, as `aras ingest` does)")
+    p.add_argument("cloud", type=Path, help="the survey's point cloud, a folder of geotagged "
+                   "photos (reconstructed first, as `aras ingest` does), or a survey folder "
+                   "(its cloud, or its images/ with its gcp*.csv)")
     p.add_argument("--gcp", type=Path, default=None, help="ground control points CSV (photos "
                    "only; as `aras ingest --gcp`)")
     p.add_argument("--gcp-crs", default=None, metavar="CRS",
@@ -50,7 +51,9 @@ def run(args: argparse.Namespace) -> int:
     params = extract_params(args)
     labeller = labeller_from_args(args)  # a mistyped --weights before the photos' minutes
     if args.cloud.is_dir() and not list_photos(args.cloud):  # a survey folder, as Dagster's
-        args.cloud = folder_cloud(args.cloud)  # its cloud file, or its images/
+        folder, args.cloud = args.cloud, folder_cloud(args.cloud)  # its cloud, or its images/
+        if args.cloud.is_dir() and args.gcp is None:
+            args.gcp = folder_gcp_file(folder)  # and its gcp*.csv, as the survey assets take it
     refuse_overwriting(args.cloud, args.out, [LABELLED_CLOUD])  # before the work, not after
     if args.gcp is not None and not args.cloud.is_dir():
         raise InputError(args.gcp, f"--gcp is for a folder of photos; {args.cloud} is a point "
@@ -77,16 +80,25 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _keep_dense_cloud(dense: dict[str, Path], out_dir: Path) -> Path | None:
-    """Move the photos' cloud and its JSON into `out_dir` (together, atomically)."""
+    """Move the photos' cloud and its JSON into `out_dir` together (atomically). Where an
+    earlier run's cloud is there, with the tables made from it, this one is kept beside it
+    as cloud-2.laz (-3, ...) so that no table is left beside a cloud it was not made from."""
     from aras.atomic import atomic_dir
 
-    left = {name: path for name, path in dense.items() if path.exists()}
-    if PHOTO_CLOUD_FILES[0] not in left:
+    laz, meta = (dense.get(name) for name in PHOTO_CLOUD_FILES)
+    if laz is None or not laz.exists():
         return None
+    name, k = PHOTO_CLOUD_FILES[0], 1
+    while (out_dir / name).exists() or (out_dir / Path(name).with_suffix(".json")).exists():
+        k += 1
+        name = f"cloud-{k}.laz"
     with atomic_dir(out_dir) as tmp:
-        for name, path in left.items():
-            shutil.move(path, tmp / name)
-    return out_dir / PHOTO_CLOUD_FILES[0]
+        shutil.move(laz, tmp / name)
+        if meta is not None and meta.exists():  # the JSON names its cloud (georeferenced?)
+            doc = json.loads(meta.read_text(encoding="utf-8"))
+            doc["cloud"] = name
+            (tmp / name).with_suffix(".json").write_text(json.dumps(doc, indent=1))
+    return out_dir / name
 
 
 def _extract_and_write(args: argparse.Namespace, params: ExtractParams, labeller: Labeller,

@@ -126,7 +126,9 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                                      f"GPS (first: {no_gps[0].path.name}, {no_gps[0].gps_problem});"
                                      " without it the cloud has no scale, north or up. Fix the "
                                      "GPS tags, or ask for an unreferenced reconstruction "
-                                     "(`aras ingest --allow-unreferenced`), whose outputs are then "
+                                     "(`aras ingest --allow-unreferenced`; in Dagster the "
+                                     "survey_root resource's photo_allow_unreferenced), whose "
+                                     "outputs are then "
                                      "marked not georeferenced")
     if gcps is not None and not georeferenced:
         raise InputError(gcp, "GCPs need photos with GPS here (the UTM zone comes from the GPS)")

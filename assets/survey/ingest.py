@@ -7,9 +7,9 @@ from pathlib import Path
 
 from dagster import AssetExecutionContext, asset
 
-from aras.io import PointCloud, read_cloud
+from aras.io import PointCloud, folder_gcp_file, read_cloud
 from assets.survey.common import log_progress, survey_partitions, user_errors
-from resources.survey import SurveyRoot, fingerprint, gcp_file, input_files
+from resources.survey import SurveyRoot, fingerprint, input_files, photo_settings
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="5")
@@ -40,16 +40,17 @@ def _photos_cloud(context: AssetExecutionContext, folder: Path, images: Path,
     from aras.photogrammetry.ingest import ingest_images
 
     cloud = folder / ".aras" / "photos_cloud.laz"
-    gcp = gcp_file(folder)  # the survey's gcp.csv refines the georeference, as --gcp
+    gcp = folder_gcp_file(folder)  # the survey's gcp.csv refines the georeference, as --gcp
     files = [*input_files(images), *([gcp] if gcp is not None else [])]
     made_from = json.dumps({"inputs": fingerprint(folder, [(p, p.stat()) for p in files]),
-                            "settings": [settings.photo_gcp_crs, settings.photo_allow_unreferenced,
-                                         settings.photo_seed]}, sort_keys=True)
+                            "settings": photo_settings(settings, with_gcp=gcp is not None)},
+                           sort_keys=True)
     record = cloud.with_suffix(".inputs.json")
     if cloud.exists() and record.exists() and record.read_text() == made_from:
         context.log.info(f"photos unchanged since {cloud.name} was made: reusing it")
         return cloud
-    meta = ingest_images(images, cloud, gcp=gcp, gcp_crs=settings.photo_gcp_crs or None,
+    meta = ingest_images(images, cloud, gcp=gcp,  # the CRS of GCPs, where the survey has them
+                         gcp_crs=(settings.photo_gcp_crs or None) if gcp is not None else None,
                          allow_unreferenced=settings.photo_allow_unreferenced,
                          progress=log_progress(context), seed=settings.photo_seed)
     with atomic_path(record) as tmp:

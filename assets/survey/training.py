@@ -61,6 +61,18 @@ class FinetuneConfig(Config):
     seed: int = 0
 
 
+def _scene_config(asset: str, class_map: str, seed: int, n_scenes: int, val_scenes: int
+                  ) -> tuple[dict | None, list[int], list[int]]:
+    """The class map and the generated scenes' seeds of a training config, or one clear
+    error naming the config (as `aras train` names its flags)."""
+    try:
+        return (parse_class_map(class_map or None), training_seeds(seed, n_scenes),
+                validation_seeds(val_scenes))
+    except ValueError as exc:
+        raise InputError(None, f"{asset} config (class_map, seed, scenes, val_scenes): "
+                               f"{exc}") from exc
+
+
 def _curve_markdown(png: Path) -> MetadataValue:
     data = base64.b64encode(png.read_bytes()).decode("ascii")
     return MetadataValue.md(f"![training curve](data:image/png;base64,{data})")
@@ -80,13 +92,8 @@ def _model_metadata(name: str, path: Path, metrics: dict, png: Path) -> dict:
 @user_errors()
 def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> TrainingSet:
     """Voxel clouds of generated slopes and users' labelled clouds, with held-out scenes."""
-    try:
-        mapping = parse_class_map(config.class_map or None)
-        seeds = training_seeds(config.seed, config.n_scenes)
-        val = validation_seeds(config.val_scenes)
-    except ValueError as exc:
-        raise InputError(None, f"training_set config (class_map, seed, n_scenes, val_scenes): "
-                               f"{exc}") from exc
+    mapping, seeds, val = _scene_config("training_set", config.class_map, config.seed,
+                                        config.n_scenes, config.val_scenes)
     users = [user_cloud(p, config.label_source, mapping) for p in config.labelled_clouds]
     over = {"width_m": config.scene_width_m} if config.scene_width_m > 0 else None
     ts = build_training_set(seeds, val, users, progress=context.log.info, scene_overrides=over)
@@ -116,7 +123,7 @@ def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, tra
     return {"name": name, "path": str(path), "val": bundle.metrics.get("val", {})}
 
 
-@asset(group_name="training", code_version="3")
+@asset(group_name="training", code_version="4")
 @user_errors()
 def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, model_store: ModelStore,
                        compute_device: ComputeDevice) -> dict:
@@ -128,13 +135,8 @@ def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, m
         raise InputError(model_store.root, "no model in the model store to fine-tune (name one "
                                            "with from_model, or publish one first)")
     init = load_bundle(src, device)
-    try:
-        mapping = parse_class_map(config.class_map or None)
-        seeds = training_seeds(config.seed, config.mix_scenes)
-        val = validation_seeds(config.val_scenes)
-    except ValueError as exc:
-        raise InputError(None, f"pointnet_finetuned config (class_map, seed, mix_scenes, "
-                               f"val_scenes): {exc}") from exc
+    mapping, seeds, val = _scene_config("pointnet_finetuned", config.class_map, config.seed,
+                                        config.mix_scenes, config.val_scenes)
     cloud = user_cloud(config.cloud, config.label_source, mapping)
     before = evaluate(init.model, [cloud], init.inputs, device)
     ts = build_training_set(seeds, val, [cloud])

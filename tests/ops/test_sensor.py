@@ -117,6 +117,7 @@ def test_a_retired_survey_put_back_as_it_was_is_added_and_run(root, small_scene_
     assert {r.partitions_def_name: r.partition_keys
             for r in again.dynamic_partitions_requests}["survey"] == ["s1"]
     assert again.run_requests[0].run_key != first.run_requests[0].run_key
+    assert again.run_requests[0].tags["aras/trigger"] == "new"
 
 
 def test_a_cloud_put_back_as_it_was_runs_again(root, small_scene_dir, tmp_path):

@@ -464,6 +464,33 @@ def test_a_reconstruction_is_kept_when_the_joints_then_fail(tmp_path, monkeypatc
     assert _leftovers(out) == ["cloud.json", "cloud.laz"]
     assert len(read_cloud(out / "cloud.laz")) == 3000
     assert _leftovers(tmp_path) == ["photos", "result"]  # no scratch folder left
+    (out / "sets.parquet").write_bytes(b"an earlier run's table, from cloud.laz")
+    assert main(["extract", str(photos), "--out", str(out), "--quiet"]) == 2  # again
+    assert "kept: " + str(out / "cloud-2.laz") in capsys.readouterr().err
+    assert _leftovers(out) == ["cloud-2.json", "cloud-2.laz", "cloud.json", "cloud.laz",
+                               "sets.parquet"]  # the earlier cloud stays with its tables
+    assert json.loads((out / "cloud-2.json").read_text())["cloud"] == "cloud-2.laz"
+
+
+def test_a_photo_survey_folder_is_read_with_its_gcps(tmp_path, monkeypatch, capsys):
+    """`aras extract SURVEY_FOLDER` of a photo survey: its images/ and its gcp*.csv, as the
+    survey assets take them (the CLI had ignored the GCP file the folder held)."""
+    import aras.commands.extract as extract_cmd
+    from aras.cli import main
+
+    given = {}
+
+    def fake_photos(images, out, gcp, gcp_crs, quiet):
+        given.update(images=images, gcp=gcp)
+        raise InputError(images, "stop here")
+
+    monkeypatch.setattr(extract_cmd, "_cloud_from_photos", fake_photos)
+    survey = tmp_path / "pit__2026-07-01"
+    (survey / "images").mkdir(parents=True)
+    (survey / "images" / "DJI_0001.JPG").write_bytes(b"a photo")
+    (survey / "gcp.csv").write_text("name,easting,northing,elevation\n")
+    assert main(["extract", str(survey), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert given == {"images": survey / "images", "gcp": survey / "gcp.csv"}
 
 
 @pytest.mark.parametrize(("lat", "lon", "epsg"), [
