@@ -723,11 +723,17 @@ def too_rough(planes: pd.DataFrame, max_rmse: float, params: ExtractParams) -> N
     plane fit's rmse is tight (a few % for hundreds of points), so a broken-rock patch that
     is only roughly planar stands out. A joint that scatters only because its noise is
     high (seen obliquely in a photogrammetric cloud) keeps its normals."""
-    rough = planes["rmse_m"].to_numpy() > max_rmse
+    rough = scatters_too_much(planes, max_rmse)
     if "normal_dev_deg" in planes:
         dev = planes["normal_dev_deg"].to_numpy()
         rough &= dev > ROUGH_NORMAL_RATIO * _typical(dev, planes, params)
     return rough
+
+
+def scatters_too_much(planes: pd.DataFrame, max_rmse: float) -> NDArray[np.bool_]:
+    """Planes whose residual exceeds `max_rmse` (`rough_limit`): the first half of
+    `too_rough`, and all of the judgement of flat pieces that are no floor."""
+    return planes["rmse_m"].to_numpy() > max_rmse
 
 
 def _flat(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.bool_]:
@@ -804,6 +810,18 @@ def cluster_sets(normals: NDArray, weights: NDArray, groups: NDArray, areas: NDA
     return plane_sets[groups]
 
 
+def plane_sets(planes: pd.DataFrame, params: ExtractParams
+               ) -> tuple[NDArray, NDArray, NDArray[np.int64], NDArray[np.int64]]:
+    """The planes' normals and point weights, their coplanar groups, and the set of each
+    plane (`cluster_sets`): what the sets stage and the face-rock rule both judge from."""
+    normals = np.vstack(planes["normal"])
+    weights = planes["n_points"].to_numpy(dtype=float)
+    groups = coplanar_groups(normals, planes["d"].to_numpy(), np.vstack(planes["centroid"]),
+                             max_gap_m=params.coplanar_gap_m)
+    return normals, weights, groups, cluster_sets(normals, weights, groups,
+                                                  planes["area_m2"].to_numpy(), params)
+
+
 @dataclass
 class JointPlanes:
     """The planes stage: accepted joint planes (local coordinates) and per-point labels."""
@@ -853,7 +871,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     point_class[np.isin(point_joint, np.flatnonzero(floors))] = FLOOR
     # flat pieces that are no floor, by their scatter alone: with the normals' test as well
     # a held-out scene's spacing was worse (BENCHMARKS.md section 1)
-    flat_rough = (planes["rmse_m"].to_numpy() > max_rmse) & _flat(planes, params) & ~floors
+    flat_rough = scatters_too_much(planes, max_rmse) & _flat(planes, params) & ~floors
     keep = np.flatnonzero(~floors & ~flat_rough)
     planes, point_joint = _keep_planes(planes, point_joint, keep)
     point_class[point_joint >= 0] = JOINT
@@ -900,11 +918,7 @@ def face_rock_planes(planes: pd.DataFrame, face: NDArray | None,
     out = np.zeros(len(planes), dtype=bool)
     if face is None or not params.max_rmse_ratio or len(planes) < 2:
         return out
-    normals = np.vstack(planes["normal"])
-    weights = planes["n_points"].to_numpy(dtype=float)
-    groups = coplanar_groups(normals, planes["d"].to_numpy(), np.vstack(planes["centroid"]),
-                             max_gap_m=params.coplanar_gap_m)
-    sets = cluster_sets(normals, weights, groups, planes["area_m2"].to_numpy(), params)
+    normals, weights, _, sets = plane_sets(planes, params)
     ratio = planes["rmse_m"].to_numpy() / joint_residual(planes, params)
     for s in range(int(sets.max()) + 1):
         m = sets == s
@@ -944,12 +958,9 @@ def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams,
                georeferenced: bool = True) -> JointSets:
     """Sets, their Fisher statistics and spacing; tables in the input's coordinates. A cloud
     that is not georeferenced gets no dip directions (`mark_not_georeferenced`)."""
-    normals = np.vstack(jp.planes["normal"])
-    weights = jp.planes["n_points"].to_numpy(dtype=float)
+    normals, weights, groups, set_of_joint = plane_sets(jp.planes, params)
     d, centroids, areas = jp.planes["d"].to_numpy(), np.vstack(jp.planes["centroid"]), \
         jp.planes["area_m2"].to_numpy()
-    groups = coplanar_groups(normals, d, centroids, max_gap_m=params.coplanar_gap_m)
-    set_of_joint = cluster_sets(normals, weights, groups, areas, params)
     # spacing counts a plane once, with the small tilted exposures that lie on it
     planes_of_set = attach_to_larger_planes(groups, normals, d, centroids, areas,
                                             max_gap_m=params.coplanar_gap_m,

@@ -120,8 +120,9 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
                                 joint_persistence.sets, joint_roughness.sets, block_size["terzaghi"],
                                 block_size["blocks"], characterisation.params().roughness.sample_m)
     survey = context.partition_key
-    warehouse.write("isrm_sets", survey, summary.sets, _provenance(characterisation))
-    warehouse.write("isrm_survey", survey, summary.survey, _provenance(characterisation))
+    provenance = _provenance(characterisation)
+    warehouse.write("isrm_sets", survey, summary.sets, provenance)
+    warehouse.write("isrm_survey", survey, summary.survey, provenance)
     report = write_report(warehouse.files_dir(survey) / "report.html", summary, joint_sets.joints,
                           joint_sets.sets, joint_sets.spacing_values, block_size["blocks"],
                           block_size["terzaghi"], f"ARAS survey {survey}")
