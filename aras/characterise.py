@@ -129,7 +129,8 @@ def write_exports(out: Path, char: Characterisation, cloud: PointCloud, point_cl
             (out / name).unlink(missing_ok=True)
     files[EXPORT_CLOUD] = write_cloudcompare_las(out / EXPORT_CLOUD, cloud.xyz, point_class,
                                                  point_joint, point_set, joints, cloud.rgb,
-                                                 cloud.crs_wkt, like=cloud.source)
+                                                 cloud.crs_wkt, like=cloud.source,
+                                                 georeferenced=cloud.georeferenced)
     files["joint_outlines.gpkg"] = write_outlines_gpkg(out / "joint_outlines.gpkg",
                                                        char.persistence.outlines, planes,
                                                        cloud.crs_wkt)

@@ -83,7 +83,7 @@ def _cell(value: float, spec: str) -> str:
 def write_cloudcompare_las(path: str | Path, xyz: NDArray, point_class: NDArray,
                            point_joint: NDArray, point_set: NDArray, joints: pd.DataFrame,
                            rgb: NDArray | None = None, crs_wkt: str | None = None,
-                           like: str | Path | None = None) -> Path:
+                           like: str | Path | None = None, georeferenced: bool = True) -> Path:
     """The cloud with class, joint id, set id, dip and dip direction as scalar fields (on the
     input LAS's own records, `like`, when it was one: `aras.lasout`)."""
     jid = np.asarray(point_joint, dtype=np.int32)
@@ -99,7 +99,8 @@ def write_cloudcompare_las(path: str | Path, xyz: NDArray, point_class: NDArray,
         dip[on], ddir[on] = dip_of[jid[on]], dd_of[jid[on]]
     return write_las(path, xyz, rgb=rgb, classification=np.asarray(point_class, dtype=np.uint8),
                      extra={"joint_id": jid, "set_id": np.asarray(point_set, dtype=np.int32),
-                            "dip": dip, "dip_direction": ddir}, crs_wkt=crs_wkt, like=like)
+                            "dip": dip, "dip_direction": ddir}, crs_wkt=crs_wkt, like=like,
+                     georeferenced=georeferenced)
 
 
 def _srs_row(crs_wkt: str | None) -> tuple[int, str, str, int, str]:

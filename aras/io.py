@@ -115,7 +115,7 @@ def read_cloud(path: str | Path) -> PointCloud:
         raise InputError(path, f"not a readable {suffix[1:].upper()} point cloud "
                                f"(truncated or corrupt?): {first_line(exc)}") from exc
     cloud.source = path
-    cloud.georeferenced = _sidecar_georeferenced(path)
+    cloud.georeferenced = cloud.georeferenced and _sidecar_georeferenced(path)
     validate(cloud)
     return cloud
 
@@ -170,8 +170,10 @@ def _read_las(path: Path) -> PointCloud:
         crs = las.header.parse_crs()
     except Exception:  # noqa: BLE001 - a local grid pyproj cannot parse: the points still are
         crs = None
+    from aras.lasout import is_marked_unreferenced
+
     return PointCloud(xyz, rgb, cls, crs_wkt=crs.to_wkt() if crs is not None else None,
-                      extra=extra)
+                      extra=extra, georeferenced=not is_marked_unreferenced(las.header))
 
 
 def _check_laz_backend(path: Path, header) -> None:  # noqa: ANN001 - laspy.LasHeader

@@ -17,6 +17,25 @@ from numpy.typing import NDArray
 from aras.atomic import atomic_path
 from aras.errors import ArasError
 
+# A VLR that marks a cloud reconstructed in an arbitrary frame (no scale, north or up). It
+# travels inside the file, so a copy without its JSON, or a labelled.laz written on its
+# records, is still known for what it is.
+UNREFERENCED_VLR = ("ARAS", 1)
+UNREFERENCED_TEXT = b"not georeferenced: arbitrary SfM frame; scale, north and up are unknown"
+
+
+def is_marked_unreferenced(header) -> bool:  # noqa: ANN001 - laspy.LasHeader
+    return any(v.user_id == UNREFERENCED_VLR[0] and v.record_id == UNREFERENCED_VLR[1]
+               for v in header.vlrs)
+
+
+def _mark_unreferenced(header) -> None:  # noqa: ANN001 - laspy.LasHeader
+    import laspy
+
+    if not is_marked_unreferenced(header):
+        header.vlrs.append(laspy.VLR(UNREFERENCED_VLR[0], UNREFERENCED_VLR[1],
+                                     "ARAS: not georeferenced", UNREFERENCED_TEXT))
+
 
 def _claim_no_extent(header) -> None:  # noqa: ANN001 - laspy.LasHeader
     """Clear the "min / max given" flags of every extra dimension.
@@ -57,14 +76,18 @@ def write_las(
     crs_wkt: str | None = None,
     scale: float = 0.001,
     like: str | Path | None = None,
+    georeferenced: bool = True,
 ) -> Path:
     """Write points atomically; `extra` arrays become extra dimensions (scalar fields).
-    `like`: the LAS/LAZ these very points were read from, in its order."""
+    `like`: the LAS/LAZ these very points were read from, in its order. `georeferenced`
+    False marks the file itself as in an arbitrary frame."""
     import laspy
 
     path = Path(path)
     las = _on_input_records(like, xyz, classification, extra or {})
     if las is not None:
+        if not georeferenced:
+            _mark_unreferenced(las.header)
         _write(las, path)
         return path
     header = laspy.LasHeader(point_format=7, version="1.4")
@@ -85,6 +108,8 @@ def write_las(
             header.add_crs(CRS.from_wkt(crs_wkt))
         except Exception:  # noqa: BLE001 - a CRS we cannot encode must not block the cloud
             pass
+    if not georeferenced:
+        _mark_unreferenced(header)
     las = laspy.LasData(header)
     las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     if rgb is not None:

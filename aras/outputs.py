@@ -53,7 +53,8 @@ def write_labelled_cloud(path: str | Path, cloud: PointCloud, point_class: NDArr
     return write_las(path, cloud.xyz, rgb=cloud.rgb, classification=point_class,
                      extra={"joint_id": np.asarray(point_joint, dtype=np.int32),
                             "set_id": np.asarray(point_set, dtype=np.int32)},
-                     crs_wkt=cloud.crs_wkt, like=cloud.source)
+                     crs_wkt=cloud.crs_wkt, like=cloud.source,
+                     georeferenced=cloud.georeferenced)
 
 
 def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str | Path,

@@ -208,6 +208,26 @@ def test_a_cloud_aras_ingest_marked_unreferenced_stays_so_in_aras_extract(tmp_pa
     assert sets["dip_deg"].notna().all() and not sets["georeferenced"].any()
 
 
+def test_the_unreferenced_mark_travels_in_the_file_itself(tmp_path, small_scene_dir):
+    """The cloud copied without its JSON, and the labelled.laz made from it, are still read
+    as unreferenced: `aras extract r/labelled.laz` reported dip directions against the SfM
+    frame's arbitrary axes."""
+    import pandas as pd
+
+    from aras.lasout import write_las
+
+    source = read_cloud(small_scene_dir / "cloud.laz")
+    cloud = write_las(tmp_path / "copied.laz", source.xyz, rgb=source.rgb, georeferenced=False)
+    assert not (tmp_path / "copied.json").exists() and not read_cloud(cloud).georeferenced
+    out = tmp_path / "r"
+    proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(cloud), "--out",
+                           str(out), "--quiet", "--labeller", "geometric"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert pd.read_parquet(out / "sets.parquet")["dip_direction_deg"].isna().all()
+    assert not read_cloud(out / "labelled.laz").georeferenced
+
+
 def test_an_output_never_replaces_the_input_it_is_made_from(tmp_path, small_scene_dir,
                                                             refuses_to_overwrite):
     """`aras extract DIR/labelled.laz --out DIR` would write labelled.laz over the user's

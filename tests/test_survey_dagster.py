@@ -135,6 +135,7 @@ def test_a_photo_surveys_gcp_file_and_settings_reach_its_reconstruction(tmp_path
         calls.append({"gcp": gcp, **kwargs})
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(small_scene_dir / "cloud.laz", out)
+        out.with_suffix(".json").write_text('{"cloud": "photos_cloud.laz"}')  # as ingest does
         return {}
 
     monkeypatch.setattr(ingest, "ingest_images", fake_ingest)

@@ -125,5 +125,7 @@ def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, gcp_crs: str |
     quiet_colmap()
     target = out / "cloud.laz"
     with progress_bar(quiet, PHOTO_UNITS) as bar:
-        ingest_images(images, target, gcp=gcp, gcp_crs=gcp_crs, progress=bar)
+        meta = ingest_images(images, target, gcp=gcp, gcp_crs=gcp_crs, progress=bar)
+    for warning in meta.get("warnings", []):
+        print(f"warning: {warning}", file=sys.stderr)
     return read_cloud(target)  # not georeferenced when the JSON beside it says so

@@ -26,6 +26,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gcp-crs", default=None, metavar="CRS",
                    help="the CRS of the GCP coordinates when not that UTM zone, e.g. "
                         "EPSG:2193 (any projected CRS pyproj reads)")
+    p.add_argument("--frame", choices=("utm", "enu"), default="utm",
+                   help="the cloud's coordinates: the photos' UTM zone (grid north; default) or "
+                        "local East-North-Up about their mean position (true north; the LAZ then "
+                        "holds no CRS, the JSON says where the origin is)")
     p.add_argument("--allow-unreferenced", action="store_true",
                    help="reconstruct photos without GPS in an arbitrary frame (marked not "
                         "georeferenced)")
@@ -43,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar(args.quiet, PHOTO_UNITS) as bar:
         meta = ingest_images(args.images, args.out, gcp=args.gcp, gcp_crs=args.gcp_crs,
                              allow_unreferenced=args.allow_unreferenced, progress=bar,
-                             seed=args.seed)
+                             seed=args.seed, frame=args.frame)
     gps = meta["alignment"].get("gps", {})
     density = meta["density_pts_per_cm2"]
     print(f"{args.images}: {meta['images_registered']} of {meta['images_given']} photos registered; "
@@ -57,6 +61,10 @@ def run(args: argparse.Namespace) -> int:
                   f"({meta['alignment']['gcps_used']} GCPs)")
     else:
         print("NOT georeferenced: arbitrary frame; dip directions from this cloud mean nothing")
+    for warning in meta.get("warnings", []):
+        print(f"warning: {warning}", file=sys.stderr)
+    if meta["dense"].get("cuda_fallback"):
+        print(f"dense stereo ran on the CPU: {meta['dense']['cuda_fallback']}", file=sys.stderr)
     print("stage times (s): " + json.dumps({k: round(v, 1) for k, v in meta["timings_s"].items()}))
     print(f"wrote {args.out} and {args.out.with_suffix('.json')}", file=sys.stderr)
     return 0

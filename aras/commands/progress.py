@@ -9,7 +9,8 @@ from tqdm import tqdm
 
 CLOUD_UNITS = {"features": "pt", "planes": "seg"}  # aras.pipeline's stages
 PHOTO_UNITS = {"reading photos": "img", "features": "img", "matched pairs": "pair",
-               "registered images": "img", "depth maps": "pair"}  # aras.photogrammetry's
+               "registered images": "img", "depth maps": "pair",
+               "fused depth maps": "map"}  # aras.photogrammetry's stages
 
 
 class ProgressBar:

@@ -2,17 +2,18 @@
 
 With CUDA, COLMAP's own PatchMatch stereo and fusion. pycolmap's PyPI build has no CUDA and
 its PatchMatch refuses to run, so on the CPU this module does multi-view stereo of its own:
-each photo is paired with a side neighbour, the pair is rectified and matched with OpenCV's
-semi-global matching (left-right checked), the disparities become a depth map of that photo,
-and depth maps are fused: a pixel's 3D point is kept only where at least `min_consistent`
-other depth maps see the same depth there. The sparse SfM cloud is never used as output.
+each photo is paired with a neighbour to its side or below, the pair is rectified and matched
+with OpenCV's semi-global matching (left-right checked), the disparities become a depth map of
+that photo, and depth maps are fused: a pixel's 3D point is kept only where at least
+`min_consistent` of the depth maps of its photo's neighbours (those sharing the most sparse
+points) see the same depth there. The sparse SfM cloud is never used as output.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,9 @@ from aras.errors import ArasError
 
 Progress = Callable[[str, int, int], None]
 
+DENSE_MAX_IMAGE_PX = 3200  # long side the photos are undistorted to for dense stereo
+FUSION_NEIGHBOURS = 24  # depth maps each one is checked against
+
 
 @dataclass
 class DenseResult:
@@ -30,6 +34,21 @@ class DenseResult:
     method: str
     n_depth_maps: int
     timings_s: dict[str, float] = field(default_factory=dict)
+    cuda_fallback: str | None = None  # why COLMAP's CUDA PatchMatch was not what ran
+
+
+def gpu_device_present() -> bool:
+    """A CUDA device node exists. pycolmap's `has_cuda` says only how it was built; on a machine
+    without a GPU its PatchMatch may abort the process instead of raising."""
+    return any(Path("/dev").glob("nvidia[0-9]*")) or _torch_cuda()
+
+
+def _torch_cuda() -> bool:
+    try:
+        from aras.pointnet.device import cuda_usable
+    except ImportError:
+        return False
+    return cuda_usable()
 
 
 @dataclass
@@ -63,10 +82,16 @@ def _load_views(recon, image_dir: Path) -> dict[int, _View]:
     return views
 
 
+def _along_rows_or_columns(b_cam: NDArray) -> bool:
+    """The baseline runs to the right along the rows (a facade strip) or down the columns (a
+    strip flown forward under a nadir camera), so the rectification stays near the views."""
+    return b_cam[0] > 2 * abs(b_cam[1]) or b_cam[1] > 2 * abs(b_cam[0])
+
+
 def select_pairs(views: dict[int, _View], recon, *, min_shared: int = 60,
                  ratio: tuple[float, float] = (0.07, 0.4)) -> list[tuple[int, int]]:
-    """For each photo, its best right-hand neighbour: shared points, baseline/depth in range,
-    baseline along the image rows (so the rectification stays near the original views)."""
+    """For each photo, its best neighbour to the right or below: shared points, baseline /
+    depth in range, baseline along the image rows or columns."""
     pts = {pid: p.xyz for pid, p in recon.points3D.items()}
     pairs = []
     for i, vi in views.items():
@@ -83,7 +108,7 @@ def select_pairs(views: dict[int, _View], recon, *, min_shared: int = 60,
                 continue
             b_cam = vi.R @ (vj.centre - vi.centre)
             b = np.linalg.norm(b_cam)
-            if not ratio[0] <= b / depth <= ratio[1] or b_cam[0] <= 2 * abs(b_cam[1]):
+            if not ratio[0] <= b / depth <= ratio[1] or not _along_rows_or_columns(b_cam):
                 continue
             score = shared * min(1.0, b / depth / 0.15)
             if score > best_score:
@@ -93,8 +118,29 @@ def select_pairs(views: dict[int, _View], recon, *, min_shared: int = 60,
     return pairs
 
 
+# the camera frame turned a quarter about its optical axis: its y axis becomes x
+_QUARTER = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _quarter_turned(v: _View) -> _View:
+    """The view as a camera rolled by 90 deg would see it (`np.rot90` of its pixels), so that
+    a baseline down its columns runs along the rows SGBM matches on."""
+    w = v.gray.shape[1]
+    k = np.array([[v.K[1, 1], 0.0, v.K[1, 2]], [0.0, v.K[0, 0], w - v.K[0, 2]], [0.0, 0.0, 1.0]])
+    return replace(v, K=k, R=_QUARTER @ v.R, t=_QUARTER @ v.t,
+                   gray=np.ascontiguousarray(np.rot90(v.gray)))
+
+
 def _pair_depth(vi: _View, vj: _View, sparse_world: NDArray) -> NDArray | None:
     """SGBM on the rectified pair; a depth map in photo i's own (undistorted) pixels."""
+    b_cam = vi.R @ (vj.centre - vi.centre)
+    if abs(b_cam[1]) > abs(b_cam[0]):  # down the columns: match the quarter-turned photos
+        depth = _pair_depth_along_rows(_quarter_turned(vi), _quarter_turned(vj), sparse_world)
+        return None if depth is None else np.ascontiguousarray(np.rot90(depth, -1))
+    return _pair_depth_along_rows(vi, vj, sparse_world)
+
+
+def _pair_depth_along_rows(vi: _View, vj: _View, sparse_world: NDArray) -> NDArray | None:
     import cv2
 
     h, w = vi.gray.shape
@@ -142,11 +188,28 @@ def _pair_depth(vi: _View, vj: _View, sparse_world: NDArray) -> NDArray | None:
     return depth.reshape(h, w)
 
 
+def fusion_neighbours(views: dict[int, _View], ids: list[int], most: int) -> dict[int, list[int]]:
+    """For each depth map, the `most` others that share the most sparse points with its photo:
+    the ones that see its pixels, so that a survey of hundreds of photos makes a number of
+    reprojections linear in their number, not quadratic."""
+    out = {}
+    for i in ids:
+        shared = sorted(((len(views[i].point_ids & views[k].point_ids), k) for k in ids if k != i),
+                        reverse=True)
+        out[i] = [k for n, k in shared[:most] if n > 0]
+    return out
+
+
 def fuse(views: dict[int, _View], depths: dict[int, NDArray], *, min_consistent: int = 2,
-         rel_tol: float = 0.006, stride: int = 2) -> tuple[NDArray, NDArray]:
-    """Keep a depth-map pixel only where `min_consistent` other depth maps agree with it."""
+         rel_tol: float = 0.006, stride: int = 2, progress: Progress | None = None,
+         neighbours: int = FUSION_NEIGHBOURS) -> tuple[NDArray, NDArray]:
+    """Keep a depth-map pixel only where `min_consistent` of its neighbours' depth maps agree
+    with it."""
     xyz_parts, rgb_parts = [], []
-    for i, di in depths.items():
+    near = fusion_neighbours(views, list(depths), neighbours)
+    for n_done, (i, di) in enumerate(depths.items()):
+        if progress is not None:
+            progress("fused depth maps", n_done, len(depths))
         vi = views[i]
         h, w = di.shape
         vv, uu = np.mgrid[0:h:stride, 0:w:stride]
@@ -158,10 +221,8 @@ def fuse(views: dict[int, _View], depths: dict[int, NDArray], *, min_consistent:
         world = (cam - vi.t) @ vi.R
         count = np.zeros(len(world), dtype=np.int32)
         ratio_sum = np.ones(len(world))
-        for k, dk in depths.items():
-            if k == i:
-                continue
-            vk = views[k]
+        for k in near[i]:
+            dk, vk = depths[k], views[k]
             ck = world @ vk.R.T + vk.t
             front = ck[:, 2] > 0
             zk = np.where(front, ck[:, 2], 1.0)
@@ -226,8 +287,11 @@ def density_pts_per_cm2(xyz: NDArray, radius_m: float = 0.05, n_query: int = 200
 
 
 def densify(recon, images_dir: Path, work_dir: Path, *, progress: Progress | None = None,
-            voxel_m: float = 0.01, min_consistent: int = 2, force_cpu: bool = False) -> DenseResult:
-    """Dense points of the scene in the reconstruction's frame (CUDA PatchMatch or CPU SGBM)."""
+            voxel_m: float = 0.01, min_consistent: int = 2, force_cpu: bool = False,
+            max_image_px: int = DENSE_MAX_IMAGE_PX) -> DenseResult:
+    """Dense points of the scene in the reconstruction's frame (CUDA PatchMatch or CPU SGBM).
+    Photos are undistorted to at most `max_image_px` on their long side: a 20 MP survey's
+    stereo at full size takes hours and holds every view in memory at once."""
     import pycolmap
 
     timings: dict[str, float] = {}
@@ -236,18 +300,37 @@ def densify(recon, images_dir: Path, work_dir: Path, *, progress: Progress | Non
     recon.write(sparse_dir)
     dense_dir = work_dir / "dense"
     t0 = time.perf_counter()
-    pycolmap.undistort_images(dense_dir, sparse_dir, images_dir)
+    undistort = pycolmap.UndistortCameraOptions()
+    undistort.max_image_size = max_image_px
+    pycolmap.undistort_images(dense_dir, sparse_dir, images_dir, undistort_options=undistort)
     timings["undistort"] = time.perf_counter() - t0
+    fallback = None
     if pycolmap.has_cuda and not force_cpu:
-        try:
-            return _densify_cuda(dense_dir, progress, timings)
-        except Exception as exc:  # noqa: BLE001 - a failing GPU path falls back to the CPU
-            timings["cuda_failed"] = str(exc)  # type: ignore[assignment]
+        if not gpu_device_present():
+            fallback = "pycolmap is built with CUDA, but no GPU device is present"
+        else:
+            try:
+                return _densify_cuda(dense_dir, progress, timings)
+            except Exception as exc:  # noqa: BLE001 - a failing GPU path falls back to the CPU
+                fallback = f"CUDA PatchMatch failed: {exc}"
+    try:
+        return _densify_cpu(dense_dir, images_dir, progress, timings, voxel_m, min_consistent,
+                            fallback)
+    except ArasError as exc:
+        raise ArasError(f"{exc} ({fallback})" if fallback else str(exc)) from exc
+
+
+def _densify_cpu(dense_dir: Path, images_dir: Path, progress: Progress | None, timings: dict,
+                 voxel_m: float, min_consistent: int, fallback: str | None) -> DenseResult:
+    import pycolmap
+
     undist = pycolmap.Reconstruction(dense_dir / "sparse")
     views = _load_views(undist, dense_dir / "images")
     pairs = select_pairs(views, undist)
     if not pairs:
-        raise ArasError("no photo pair has the baseline and overlap dense stereo needs")
+        raise ArasError(f"{images_dir}: no two registered photos have the baseline (7 to 40 % of "
+                        "the distance to the surface, along the photos' rows or columns) and "
+                        "the overlap dense stereo needs")
     t0 = time.perf_counter()
     pts = {pid: p.xyz for pid, p in undist.points3D.items()}
     depths: dict[int, NDArray] = {}
@@ -260,16 +343,21 @@ def densify(recon, images_dir: Path, work_dir: Path, *, progress: Progress | Non
             progress("depth maps", k + 1, len(pairs))
     timings["stereo"] = time.perf_counter() - t0
     if len(depths) < min_consistent + 1:
-        raise ArasError(f"only {len(depths)} depth maps could be computed; too few to fuse")
+        raise ArasError(f"{images_dir}: only {len(depths)} depth maps could be computed; too few "
+                        "to fuse")
     t0 = time.perf_counter()
-    xyz, rgb = fuse(views, depths, min_consistent=min_consistent)
+    xyz, rgb = fuse(views, depths, min_consistent=min_consistent, progress=progress)
+    if progress is not None:
+        progress("fused depth maps", len(depths), len(depths))
     xyz, rgb = voxel_merge(xyz, rgb, voxel_m)
     xyz, rgb = remove_outliers(xyz, rgb)
     timings["fusion"] = time.perf_counter() - t0
     if len(xyz) == 0:
-        raise ArasError("dense fusion kept no points: the depth maps do not agree with each other")
+        raise ArasError(f"{images_dir}: dense fusion kept no points: the depth maps do not agree "
+                        "with each other")
     return DenseResult(xyz, rgb, f"CPU: OpenCV SGBM on rectified pairs + {min_consistent}-view "
-                       f"depth consistency fusion, {voxel_m * 100:.0f} cm merge", len(depths), timings)
+                       f"depth consistency fusion, {voxel_m * 100:.0f} cm merge", len(depths), timings,
+                       cuda_fallback=fallback)
 
 
 def _densify_cuda(dense_dir: Path, progress: Progress | None, timings: dict) -> DenseResult:
@@ -288,7 +376,9 @@ def _densify_cuda(dense_dir: Path, progress: Progress | None, timings: dict) -> 
     if progress is not None:
         progress("depth maps", 1, 1)
     pts = list(fused.points3D.values())
-    xyz = np.array([p.xyz for p in pts])
-    rgb = np.array([p.color for p in pts], dtype=np.uint16) * 257
+    if not pts:  # raised here, the CPU stereo is tried instead
+        raise ArasError("COLMAP's stereo fusion kept no points")
+    xyz = np.array([p.xyz for p in pts]).reshape(-1, 3)
+    rgb = np.array([p.color for p in pts], dtype=np.uint16).reshape(-1, 3) * 257
     n_maps = len(list((dense_dir / "stereo" / "depth_maps").glob("*.geometric.bin")))
     return DenseResult(xyz, rgb, "CUDA: COLMAP PatchMatch stereo + stereo fusion", n_maps, timings)

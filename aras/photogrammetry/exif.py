@@ -37,6 +37,7 @@ class PhotoMeta:
     gimbal_yaw: float | None = None
     relative_altitude: float | None = None
     timestamp: str | None = None
+    gps_unusable: str | None = None  # why a GPS position the photo gives cannot be taken
 
     @property
     def has_gps(self) -> bool:
@@ -46,6 +47,8 @@ class PhotoMeta:
     def gps_problem(self) -> str | None:
         """Why the photo's EXIF GPS cannot place it, or None. A fix-less receiver writes 0, 0:
         taken for a position, it put the survey's UTM zone and origin off by 1,000 km."""
+        if self.gps_unusable is not None:
+            return self.gps_unusable
         if self.lat is None or self.lon is None:
             return "no EXIF GPS position"
         if self.lat == 0 and self.lon == 0:
@@ -168,6 +171,10 @@ def read_photo_meta(path: str | Path) -> PhotoMeta:
         if gps and 2 in gps and 4 in gps:
             meta.lat = _to_deg(gps[2], gps.get(1, "N"))
             meta.lon = _to_deg(gps[4], gps.get(3, "E"))
+            if (1 not in gps or 3 not in gps) and math.isfinite(meta.lat + meta.lon) and (
+                    meta.lat, meta.lon) != (0, 0):  # taken as N / E, a western survey mirrored
+                meta.gps_unusable = ("a GPS position without its hemispheres (no "
+                                     "GPSLatitudeRef / GPSLongitudeRef)")
             if 6 in gps:
                 alt = float(gps[6])
                 meta.alt = -alt if gps.get(5, 0) in (1, b"\x01") else alt

@@ -24,6 +24,14 @@ from aras.photogrammetry.render import up_in_camera
 
 GPS_SIGMA_V_M = 2.0  # a consumer drone's vertical GPS error, for weighting only
 BARO_SIGMA_M = 0.15  # its barometer relative to take-off over one flight
+# Photos this far apart in time belong to different flights (a battery swap, a second
+# take-off), each with its own zero of the barometric relative altitude.
+FLIGHT_GAP_S = 180.0
+# Without gimbal attitude or GCPs the tilt rests on the spread of the GPS positions: beyond
+# this uncertainty the cloud's up is refused as undetermined (a single strip of photos along
+# a line leaves the roll about it free); beyond the warning level it is said in the JSON.
+TILT_REFUSE_DEG = 10.0
+TILT_WARN_DEG = 2.0
 
 
 @dataclass
@@ -65,15 +73,26 @@ class Frame:
 
     def from_projected(self, en: NDArray, crs: str) -> NDArray:
         """GCPs surveyed in a projected CRS (easting, northing, elevation: a UTM zone, a
-        national grid) into this frame; the elevation is kept as it is."""
+        national grid) into this frame. The elevation keeps its datum but comes into metres:
+        a grid in US survey feet gives its elevations in feet too (or in its vertical axis's
+        unit, for a compound CRS)."""
         from pyproj import CRS, Transformer
 
         en = np.atleast_2d(np.asarray(en, dtype=np.float64))
-        if self.name == "utm" and CRS.from_user_input(crs) == CRS.from_epsg(self.epsg):
+        parsed = CRS.from_user_input(crs)
+        if self.name == "utm" and parsed == CRS.from_epsg(self.epsg):
             return en.copy()
         tr = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
         lon, lat = tr.transform(en[:, 0], en[:, 1])
-        return self.from_wgs84(lat, lon, en[:, 2])
+        return self.from_wgs84(lat, lon, en[:, 2] * elevation_unit_m(parsed))
+
+
+def elevation_unit_m(crs) -> float:  # noqa: ANN001 - pyproj.CRS
+    """Metres per unit of a projected CRS's elevations: its vertical axis's unit where it has
+    one, else its grid's (surveyors in a feet grid give elevations in feet)."""
+    axes = crs.axis_info
+    up = [a for a in axes if a.direction == "up"]
+    return float((up or axes)[0].unit_conversion_factor)
 
 
 def utm_epsg(lat: float, lon: float) -> int:
@@ -111,7 +130,7 @@ def choose_frame(photos: list[PhotoMeta], frame: str = "utm") -> Frame:
     epsg = utm_epsg(lat, lon)
     if frame == "utm":
         crs = CRS.from_epsg(epsg)
-        return Frame("utm", crs.to_wkt(), f"{crs.name} (EPSG:{epsg}); heights as in EXIF GPS",
+        return Frame("utm", crs.to_wkt(), f"{crs.name} (EPSG:{epsg})",
                      epsg=epsg)
     if frame == "enu":
         return Frame("enu", None, f"local East-North-Up about lat {lat:.7f}, lon {lon:.7f}, "
@@ -149,12 +168,14 @@ def _rotation_between(a: NDArray, b: NDArray) -> NDArray:
 
 
 def gravity_similarity(src: NDArray, dst: NDArray, up_model: NDArray,
-                       w: NDArray | None = None, axis_w: tuple[float, float, float] = (1, 1, 1)
-                       ) -> Similarity:
+                       w: NDArray | None = None, axis_w: tuple[float, float, float] = (1, 1, 1),
+                       groups: NDArray | None = None) -> Similarity:
     """Similarity whose rotation maps `up_model` to +z; heading, scale, shift from the points.
 
     `axis_w` weighs the axes in the scale estimate (1/sigma^2): a barometric height is far
-    more precise than GPS, so it dominates the scale when it is there.
+    more precise than GPS, so it dominates the scale when it is there. `groups` (a flight
+    per point): heights are precise only within a group, each having its own offset, so
+    the scale takes the height differences within groups alone.
     """
     w = np.ones(len(src)) if w is None else np.asarray(w, dtype=np.float64)
     w = w / w.sum()
@@ -169,20 +190,27 @@ def gravity_similarity(src: NDArray, dst: NDArray, up_model: NDArray,
     rz = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1.0]])
     r = rz @ tilt
     a_r = a @ rz.T
+    if groups is not None:  # heights about each group's own mean
+        a_r, b = a_r.copy(), b.copy()
+        for g in np.unique(groups):
+            on = groups == g
+            a_r[on, 2] -= np.average(a_r[on, 2], weights=w[on])
+            b[on, 2] -= np.average(b[on, 2], weights=w[on])
     aw = np.asarray(axis_w, dtype=np.float64)
     scale = float((w @ (a_r * b * aw).sum(axis=1)) / (w @ (a_r * a_r * aw).sum(axis=1)))
     return Similarity(scale, r, md - scale * r @ (w @ src))
 
 
 def robust_fit(src: NDArray, dst: NDArray, up_model: NDArray | None, *, iterations: int = 5,
-               axis_w: tuple[float, float, float] = (1, 1, 1)
+               axis_w: tuple[float, float, float] = (1, 1, 1), groups: NDArray | None = None
                ) -> tuple[Similarity, NDArray[np.bool_]]:
     """Fit, drop GPS outliers beyond 3 robust sigmas (a bad fix, a multipath jump), refit."""
     keep = np.ones(len(src), dtype=bool)
     sim = None
     for _ in range(iterations):
         sim = umeyama(src[keep], dst[keep]) if up_model is None else \
-            gravity_similarity(src[keep], dst[keep], up_model, axis_w=axis_w)
+            gravity_similarity(src[keep], dst[keep], up_model, axis_w=axis_w,
+                               groups=None if groups is None else groups[keep])
         res = np.linalg.norm(sim.apply(src) - dst, axis=1)
         sigma = 1.4826 * np.median(res[keep]) + 1e-6
         new = res < max(3 * sigma, 0.5)
@@ -204,6 +232,45 @@ def _robust_mean(x: NDArray) -> float:
     med = np.median(x)
     sigma = 1.4826 * np.median(np.abs(x - med)) + 1e-9
     return float(np.mean(x[np.abs(x - med) <= GPS_OUTLIER_SIGMAS * sigma]))
+
+
+def flights(photos: list[PhotoMeta]) -> list[int]:
+    """A flight number per photo: a new flight after a gap of `FLIGHT_GAP_S` in the capture
+    times. Photos without a readable time are all one flight."""
+    from datetime import datetime
+
+    try:
+        times = [datetime.strptime(p.timestamp or "", "%Y:%m:%d %H:%M:%S") for p in photos]
+    except ValueError:
+        return [0] * len(photos)
+    order = sorted(range(len(photos)), key=lambda k: times[k])
+    out, flight = [0] * len(photos), 0
+    for a, b in zip(order, order[1:], strict=False):
+        if (times[b] - times[a]).total_seconds() > FLIGHT_GAP_S:
+            flight += 1
+        out[b] = flight
+    return out
+
+
+def barometric_heights(gps_z: NDArray, baro: NDArray, flight: list[int]) -> NDArray:
+    """Barometric heights on the GPS datum: one offset per flight (each take-off zeroes the
+    barometer), the robust mean of GPS minus barometer over that flight's photos."""
+    flight_arr = np.asarray(flight)
+    heights = np.empty(len(baro))
+    for f in np.unique(flight_arr):
+        on = flight_arr == f
+        heights[on] = baro[on] + _robust_mean(gps_z[on] - baro[on])
+    return heights
+
+
+def tilt_uncertainty_deg(centres_m: NDArray, sigma_m: float) -> float:
+    """How far GPS alone leaves the model free to rotate about its worst-determined axis (1
+    sigma): the GPS error per axis over the root-sum-square distance of the cameras from
+    that axis. Along a strip it is the roll about the strip; up a column, the heading."""
+    c = centres_m - centres_m.mean(axis=0)
+    spread = np.linalg.svd(c, compute_uv=False)  # sqrt of sums of squares along the axes
+    lever = float(np.hypot(spread[1], spread[2]))
+    return float(np.degrees(np.arctan2(sigma_m, lever)))
 
 
 def model_up_from_gimbal(recon, photos_by_name: dict[str, PhotoMeta]) -> tuple[NDArray, float, int] | None:
@@ -256,8 +323,11 @@ def read_gcp_csv(path: Path) -> list[GCP]:
                     raise InputError(path, f"line {k}: more fields than the header's "
                                            f"{len(reader.fieldnames or [])}")
                 row = {(key or "").strip().lower(): (v or "").strip() for key, v in row.items()}
-                xyz = np.array([float(row["easting"]), float(row["northing"]),
-                                float(row["elevation"])])
+                try:
+                    xyz = np.array([float(row["easting"]), float(row["northing"]),
+                                    float(row["elevation"])])
+                except ValueError as exc:
+                    raise InputError(path, f"line {k}: {exc}") from exc
                 g = gcps.setdefault(row["name"], GCP(row["name"], xyz))
                 if np.linalg.norm(g.xyz - xyz) > 1e-3:
                     raise InputError(path, f"line {k}: GCP {row['name']} has two different "
@@ -266,7 +336,13 @@ def read_gcp_csv(path: Path) -> list[GCP]:
                     raise InputError(path, f"line {k}: a GCP needs a name and finite easting, "
                                            "northing and elevation")
                 if row.get("image"):
-                    x, y = float(row["x"]), float(row["y"])
+                    if not {"x", "y"} <= fields:
+                        raise InputError(path, f"line {k}: an image observation needs columns x "
+                                               "and y (the GCP's pixel in that photo)")
+                    try:
+                        x, y = float(row["x"]), float(row["y"])
+                    except ValueError as exc:
+                        raise InputError(path, f"line {k}: {exc}") from exc
                     if not (np.isfinite(x) and np.isfinite(y) and x >= 0 and y >= 0):
                         raise InputError(path, f"line {k}: pixel {x}, {y} of {row['image']} is not "
                                                "in a photo (pixels count from 0 at the top left)")
@@ -305,6 +381,16 @@ class Alignment:
     method: str
     residuals: dict
     inliers: list[str]
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def heights(self) -> str:
+        """Which datum the cloud's heights are in: the GCPs' where they placed it."""
+        if self.residuals.get("gcps_used"):
+            return "heights from the GCPs' elevations (their datum)"
+        if self.residuals.get("barometric_heights"):
+            return "heights from the barometer, offset to the EXIF GPS heights"
+        return "heights as in EXIF GPS"
 
 
 def camera_centres(recon) -> tuple[list[str], NDArray]:
@@ -336,16 +422,22 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
         raise ArasError("fewer than 3 photos registered; cannot fit a georeference")
     up = model_up_from_gimbal(recon, by_name) if use_gimbal else None
     residuals: dict = {}
+    warnings: list[str] = []
     target = gps.copy()
     axis_w = (1.0, 1.0, 1.0)
+    flight = None
     baro = [by_name[n].relative_altitude for n in names]
     if up is not None and all(b is not None for b in baro):
-        # barometric heights are precise relative to take-off; GPS gives their common offset
-        baro = np.asarray(baro, dtype=np.float64)
-        target[:, 2] = baro + _robust_mean(gps[:, 2] - baro)
+        # barometric heights are precise relative to take-off; GPS gives each flight's offset
+        flight = flights([by_name[n] for n in names])
+        target[:, 2] = barometric_heights(gps[:, 2], np.asarray(baro, dtype=np.float64), flight)
         axis_w = (1.0, 1.0, (GPS_SIGMA_V_M / BARO_SIGMA_M) ** 2)
         residuals["barometric_heights"] = True
-    sim, keep = robust_fit(centres, target, None if up is None else up[0], axis_w=axis_w)
+        residuals["flights"] = max(flight) + 1
+    sim, keep = robust_fit(centres, target, None if up is None else up[0], axis_w=axis_w,
+                           groups=None if flight is None or max(flight) == 0 else np.asarray(flight))
+    # the GPS noise about this fit, before GCPs shift it onto their own datum
+    gps_sigma = float(np.sqrt(((sim.apply(centres[keep]) - gps[keep]) ** 2).sum(axis=1).mean() / 3))
     method = "GPS similarity" if up is None else "GPS heading/scale/position + gimbal gravity"
     if residuals.get("barometric_heights"):
         method += " + barometric heights"
@@ -377,6 +469,21 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
             method += f" + shift to {len(used)} GCP(s)"
     d = sim.apply(centres) - gps
     residuals["gps"] = _stats(d[keep]) | {"n": int(keep.sum()), "outliers": int((~keep).sum())}
+    if up is None and residuals.get("gcp") is None:  # the tilt rests on the GPS spread alone
+        tilt = tilt_uncertainty_deg(sim.scale * centres[keep], gps_sigma)
+        residuals["tilt_uncertainty_deg"] = tilt
+        if tilt > TILT_REFUSE_DEG:
+            raise ArasError(
+                f"the camera positions lie too close to one line for GPS alone to fix how the "
+                f"model is turned about it (uncertain by {tilt:.0f} deg, no gimbal attitude in "
+                "the photos): every dip or dip direction would be wrong. Give 3 or more GCPs "
+                "not on one line (`--gcp`, or a gcp.csv in the survey folder), photos with the "
+                "drone's gimbal tags, or fly a second row at another height")
+        if tilt > TILT_WARN_DEG:
+            warnings.append(f"no gimbal attitude in the photos: GPS alone fixes the cloud's up "
+                            f"to about {tilt:.1f} deg, and every dip with it; GCPs or gimbal tags "
+                            "would fix it")
     residuals["gps_per_image_m"] = {n: float(np.linalg.norm(v)) for n, v in zip(names, d, strict=True)}
     residuals["scale"] = sim.scale
-    return Alignment(sim, frame, method, residuals, [n for n, k in zip(names, keep, strict=True) if k])
+    return Alignment(sim, frame, method, residuals, [n for n, k in zip(names, keep, strict=True) if k],
+                     warnings)

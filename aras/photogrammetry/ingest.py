@@ -25,6 +25,9 @@ from aras.photogrammetry.sfm import colmap_still_running, run_sfm
 
 MIN_PHOTOS = 5
 MIN_REGISTERED = 3
+# Raised when a change to the georeference or the dense step changes the clouds made, so
+# that a survey's reconstruction kept for reuse is made again.
+RECONSTRUCTION_VERSION = 2
 
 
 GCP_TOLERANCE_M = 0.5  # a GCP farther than this from where the photos put it is mistyped
@@ -66,7 +69,7 @@ def _check_gcp_crs(crs: str) -> None:
         raise InputError(None, f"--gcp-crs {crs}: not a CRS pyproj knows ({exc})") from exc
     if not parsed.is_projected:
         raise InputError(None, f"--gcp-crs {crs}: {parsed.name} is not projected; GCPs are "
-                               "easting, northing, elevation in metres")
+                               "easting, northing, elevation in its units (metres or feet)")
 
 
 def _check_gcp_fit(gcp: Path, residuals: dict, frame: str) -> None:
@@ -95,10 +98,13 @@ def _check_gcp_fit(gcp: Path, residuals: dict, frame: str) -> None:
 def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                   gcp_crs: str | None = None, allow_unreferenced: bool = False,
                   progress: Callable[[str, int, int], None] | None = None,
-                  seed: int = 0) -> dict:
-    """Reconstruct the photos in `images_dir` into `out_cloud` (LAZ) and its JSON metadata."""
+                  seed: int = 0, frame: str = "utm") -> dict:
+    """Reconstruct the photos in `images_dir` into `out_cloud` (LAZ) and its JSON metadata,
+    in the photos' UTM zone (`frame` "utm") or East-North-Up about their mean ("enu")."""
     images_dir, out_cloud = Path(images_dir), Path(out_cloud)
     check_output_file(out_cloud, (".laz", ".las"))  # before minutes of reconstruction
+    if frame not in ("utm", "enu"):
+        raise InputError(None, f"unknown georeference frame '{frame}' (expected utm or enu)")
     check_replaceable(out_cloud)
     t_start = time.perf_counter()
     paths = list_photos(images_dir)
@@ -141,6 +147,9 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
             if x >= sizes[image][0] or y >= sizes[image][1]:
                 raise InputError(gcp, f"GCP {g.name}: pixel {x:g}, {y:g} lies outside {image} "
                                       f"({sizes[image][0]} x {sizes[image][1]})")
+    if gcps is not None and not any(len({o[0] for o in g.observations}) >= 2 for g in gcps):
+        raise InputError(gcp, "no GCP is observed in 2 or more photos (rows image, x, y), so none "
+                              "can be placed in the model; the georeference would be GPS alone")
 
     with scratch_folder(out_cloud.parent, f".{out_cloud.stem}.ingest.",
                         colmap_still_running) as work:
@@ -162,19 +171,27 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                           "mean_reprojection_error_px": recon.compute_mean_reprojection_error()}
             t0 = time.perf_counter()
             if georeferenced:
-                frame = choose_frame(photos)
-                gps_xyz = frame.from_wgs84([p.lat for p in photos], [p.lon for p in photos],
+                target = choose_frame(photos, frame)
+                gps_xyz = target.from_wgs84([p.lat for p in photos], [p.lon for p in photos],
                                            [p.alt for p in photos])
                 origin = np.floor(gps_xyz.mean(axis=0))
-                alignment = align(recon, photos, frame, origin=origin, gcps=gcps, gcp_crs=gcp_crs)
+                try:
+                    alignment = align(recon, photos, target, origin=origin, gcps=gcps,
+                                      gcp_crs=gcp_crs)
+                except ArasError as exc:
+                    raise ArasError(f"{images_dir}: {exc}") from exc
                 if gcps is not None:
-                    _check_gcp_fit(gcp, alignment.residuals, gcp_crs or frame.description)
+                    _check_gcp_fit(gcp, alignment.residuals, gcp_crs or (
+                        target.description if target.name == "utm"
+                        else f"the photos' UTM zone (EPSG:{target.epsg})"))
                 recon.transform(alignment.similarity.to_pycolmap())
-                meta["crs"] = {"frame": frame.name, "epsg": frame.epsg, "wkt": frame.crs_wkt,
-                               "description": frame.description,
-                               "north": "grid north of the UTM zone" if frame.name == "utm"
+                meta["crs"] = {"frame": target.name, "wkt": target.crs_wkt,
+                               "epsg": target.epsg if target.name == "utm" else None,
+                               "description": f"{target.description}; {alignment.heights}",
+                               "north": "grid north of the UTM zone" if target.name == "utm"
                                else "true north at the ENU origin"}
                 meta["alignment"] = {"method": alignment.method, **alignment.residuals}
+                meta["warnings"] = alignment.warnings
             else:
                 origin = np.zeros(3)
                 meta["crs"] = None
@@ -194,6 +211,7 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
             density = density_pts_per_cm2(dense.xyz, seed=seed) if georeferenced else None
             meta["dense"] = {"method": dense.method, "n_points": int(len(dense.xyz)),
                              "n_depth_maps": dense.n_depth_maps, "density_pts_per_cm2": density,
+                             "cuda_fallback": dense.cuda_fallback,
                              "density_note": "median points within a 5 cm disc, per cm^2" if georeferenced
                              else "unknown: the unreferenced frame has no metric scale"}
             meta["density_pts_per_cm2"] = density
@@ -209,7 +227,8 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
             with atomic_path(meta_path) as tmp_meta:
                 tmp_meta.write_text(json.dumps(meta, indent=1))
                 write_las(out_cloud, dense.xyz + origin, rgb=dense.rgb,
-                          crs_wkt=meta["crs"]["wkt"] if meta["crs"] else None)
+                          crs_wkt=meta["crs"]["wkt"] if meta["crs"] else None,
+                          georeferenced=georeferenced)
             return meta
         except (ArasError, KeyboardInterrupt):
             raise

@@ -372,3 +372,24 @@ def _gcp_observations(mesh: SlopeMesh, cams: list[SurveyCamera], n_gcps: int,
             rows.append((f"GCP{g + 1}", f"{surveyed[0]:.3f}", f"{surveyed[1]:.3f}",
                          f"{surveyed[2]:.3f}", cam.name, f"{x:.2f}", f"{y:.2f}"))
     return rows
+
+
+def turn_photos_portrait(images: Path, out: Path) -> None:
+    """The survey's photos as a camera rolled a quarter turn takes them (pixels turned by
+    `np.rot90`, gimbal roll +90 deg, EXIF kept): neighbours side by side in the flight are
+    then above and below each other in the photos, as in a nadir strip flown forward."""
+    from PIL import Image
+
+    from aras.photogrammetry.exif import read_photo_meta
+
+    out.mkdir(parents=True)
+    for src in sorted(Path(images).iterdir()):
+        meta = read_photo_meta(src)
+        with Image.open(src) as im:
+            exif, pixels = im.info["exif"], np.rot90(np.asarray(im))
+        buf = io.BytesIO()
+        Image.fromarray(np.ascontiguousarray(pixels)).save(buf, format="JPEG", quality=93,
+                                                           exif=exif)
+        (out / src.name).write_bytes(insert_xmp(buf.getvalue(), dji_xmp(
+            pitch=meta.gimbal_pitch, roll=meta.gimbal_roll + 90.0, yaw=meta.gimbal_yaw,
+            relative_altitude=meta.relative_altitude, absolute_altitude=meta.alt)))

@@ -134,9 +134,10 @@ def _run_polling(fn: Callable[[], object], db_path: Path, sql: str | None, stage
 
 
 def camera_params(photo: PhotoMeta) -> str:
-    """SIMPLE_RADIAL f, cx, cy, k from the EXIF 35 mm focal length (1.2 x width when absent)."""
+    """SIMPLE_RADIAL f, cx, cy, k from the EXIF 35 mm focal length (1.2 x the long side when
+    absent). The 35 mm frame's 36 mm side is the photo's long side, portrait or landscape."""
     if photo.focal_35mm:
-        f = photo.focal_35mm / 36.0 * photo.width
+        f = photo.focal_35mm / 36.0 * max(photo.width, photo.height)
     else:
         f = 1.2 * max(photo.width, photo.height)
     return f"{f:.3f},{photo.width / 2:.3f},{photo.height / 2:.3f},0"

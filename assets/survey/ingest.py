@@ -12,7 +12,7 @@ from assets.survey.common import log_progress, survey_partitions, user_errors
 from resources.survey import SurveyRoot, fingerprint, input_files, photo_settings
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="5")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="6")
 def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> PointCloud:
     """The point cloud of one survey, in its own coordinates."""
     started = time.perf_counter()
@@ -36,18 +36,24 @@ def _photos_cloud(context: AssetExecutionContext, folder: Path, images: Path,
                   settings: SurveyRoot) -> Path:
     """The survey's dense cloud from its photos (`.aras/photos_cloud.laz`), reconstructed
     only when the photos, the GCP file or the settings changed since the last one."""
+    import pycolmap
+
     from aras.atomic import atomic_path
-    from aras.photogrammetry.ingest import ingest_images
+    from aras.photogrammetry.ingest import RECONSTRUCTION_VERSION, ingest_images
 
     cloud = folder / ".aras" / "photos_cloud.laz"
     gcp = folder_gcp_file(folder)  # the survey's gcp.csv refines the georeference, as --gcp
     files = [*input_files(images), *([gcp] if gcp is not None else [])]
     made_from = json.dumps({"inputs": fingerprint(folder, [(p, p.stat()) for p in files]),
-                            "settings": photo_settings(settings, with_gcp=gcp is not None)},
+                            "settings": photo_settings(settings, with_gcp=gcp is not None),
+                            "software": {"reconstruction": RECONSTRUCTION_VERSION,
+                                         "pycolmap": pycolmap.__version__}},
                            sort_keys=True)
     record = cloud.with_suffix(".inputs.json")
-    if cloud.exists() and record.exists() and record.read_text() == made_from:
+    if (cloud.exists() and cloud.with_suffix(".json").exists() and record.exists()
+            and record.read_text() == made_from):
         context.log.info(f"photos unchanged since {cloud.name} was made: reusing it")
+        _log_warnings(context, images, json.loads(cloud.with_suffix(".json").read_text()))
         return cloud
     meta = ingest_images(images, cloud, gcp=gcp,  # the CRS of GCPs, where the survey has them
                          gcp_crs=(settings.photo_gcp_crs or None) if gcp is not None else None,
@@ -55,5 +61,14 @@ def _photos_cloud(context: AssetExecutionContext, folder: Path, images: Path,
                          progress=log_progress(context), seed=settings.photo_seed)
     with atomic_path(record) as tmp:
         tmp.write_text(made_from)
+    _log_warnings(context, images, meta)
     context.log.info(f"photos -> cloud: {meta}")
     return cloud
+
+
+def _log_warnings(context: AssetExecutionContext, images: Path, meta: dict) -> None:
+    """The reconstruction's warnings, on every run that uses it, not only the one that made it."""
+    for warning in meta.get("warnings", []):
+        context.log.warning(f"{images}: {warning}")
+    if (meta.get("dense") or {}).get("cuda_fallback"):
+        context.log.warning(f"{images}: dense stereo ran on the CPU: {meta['dense']['cuda_fallback']}")

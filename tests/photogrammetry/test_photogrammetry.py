@@ -21,7 +21,7 @@ from aras.photogrammetry.georef import (
     utm_epsg,
 )
 from aras.photogrammetry.ingest import ingest_images
-from aras.photogrammetry.render import render_survey
+from aras.photogrammetry.render import render_survey, turn_photos_portrait
 
 
 def _jpeg(path: Path, img: np.ndarray, lat: float | None = 38.05, lon: float = -115.72,
@@ -68,6 +68,21 @@ def _in_own_process(images: Path, out: Path, **kwargs) -> tuple[dict, dict[str, 
             return pool.submit(_ingest_seeing, images, out, **kwargs).result()
         except BrokenProcessPool as exc:
             pytest.fail(f"the reconstruction's process died (a COLMAP check?): {exc}")
+
+
+def _ingest_with_cuda_failing(images: Path, out: Path) -> dict:
+    """In a process of its own: pycolmap said to have CUDA, a GPU present, PatchMatch failing."""
+    import pycolmap
+
+    from aras.photogrammetry import dense
+
+    def fail(*_args, **_kwargs):
+        raise RuntimeError("no kernel image is available for execution on the device")
+
+    pycolmap.has_cuda = True
+    dense.gpu_device_present = lambda: True
+    dense._densify_cuda = fail
+    return ingest_images(images, out)
 
 
 @pytest.fixture(scope="module")
@@ -157,9 +172,55 @@ def test_small_survey_end_to_end(survey, ingested):
     assert len(cloud) == meta["dense"]["n_points"] and cloud.crs_wkt is not None
     # the cloud sits on the slope: UTM magnitudes, near the cameras
     assert np.linalg.norm(cloud.xyz.mean(axis=0) - np.mean(list(truth.values()), axis=0)) < 20
-    for stage in ("features", "matched pairs", "registered images", "depth maps"):
+    for stage in ("features", "matched pairs", "registered images", "depth maps",
+                  "fused depth maps"):
         assert seen.get(stage, 0) > 0, stage
     assert _leftovers(out.parent) == ["cloud.json", "cloud.laz"]
+
+
+def test_a_failing_cuda_patchmatch_falls_back_to_the_cpu_and_says_why(survey, tmp_path):
+    """The reason was dropped: a CUDA machine that fell back never said so."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+        meta = pool.submit(_ingest_with_cuda_failing, survey.images_dir,
+                           tmp_path / "cloud.laz").result()
+    assert meta["dense"]["method"].startswith("CPU") and meta["dense"]["n_points"] > 0
+    assert "no kernel image" in meta["dense"]["cuda_fallback"]
+
+
+def test_portrait_photos_reconstruct_as_densely_as_landscape_ones(survey, ingested, tmp_path):
+    """Dense stereo paired only photos side by side in the image: a camera turned portrait
+    (or a nadir strip flown forward) has its neighbours above and below."""
+    _, landscape, _ = ingested
+    turn_photos_portrait(survey.images_dir, tmp_path / "images")
+    meta, _ = _in_own_process(tmp_path / "images", tmp_path / "cloud.laz")
+    assert meta["images_registered"] >= 7
+    assert meta["dense"]["n_points"] > 0.7 * landscape["dense"]["n_points"]
+    truth = {c["name"]: np.array(c["position_real"]) for c in survey.truth["cameras"]}
+    err = [np.linalg.norm(np.array(v) - truth[k]) for k, v in meta["camera_centres"].items()]
+    assert max(err) < 1.5
+
+
+def test_a_local_east_north_up_frame_is_chosen_by_the_cli(survey, tmp_path, capsys):
+    """The ENU frame was written and tested, and nothing could select it."""
+    from aras.cli import main
+    from aras.io import read_cloud
+
+    out = tmp_path / "enu.laz"
+    assert main(["ingest", str(survey.images_dir), "--out", str(out), "--quiet", "--frame",
+                 "enu"]) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["crs"]["frame"] == "enu" and "East-North-Up" in meta["crs"]["description"]
+    assert read_cloud(out).crs_wkt is None and read_cloud(out).georeferenced
+    truth = {c["name"]: np.array(c["position_real"]) for c in survey.truth["cameras"]}
+    names = sorted(meta["camera_centres"])
+    got = np.array([meta["camera_centres"][n] for n in names])
+    want = np.array([truth[n] for n in names])  # UTM: East, North, Up to within 0.1 % here
+    assert np.abs(np.linalg.norm(got[:, None] - got[None], axis=2)
+                  - np.linalg.norm(want[:, None] - want[None], axis=2)).max() < 0.5
+    assert np.abs(got[:, 2] - got[:, 2].mean() - (want[:, 2] - want[:, 2].mean())).max() < 0.5
 
 
 def test_photos_without_gps_refused_then_unreferenced(survey, tmp_path):
@@ -197,6 +258,12 @@ def test_gcp_observations_of_photos_not_given_are_refused_before_the_reconstruct
     gcp.write_text("name,easting,northing,elevation,image,x,y\n"
                    "G1,612001.5,4212002.5,1321.0,DJI_9999.JPG,100,200\n")
     with pytest.raises(InputError, match="gcp.csv: GCP G1: image DJI_9999.JPG is not among"):
+        ingest_images(survey.images_dir, tmp_path / "out" / "c.laz", gcp=gcp)
+    assert not (tmp_path / "out").exists()
+    gcp.write_text("name,easting,northing,elevation,image,x,y\n"  # found out after the SfM
+                   "G1,612001.5,4212002.5,1321.0,IMG_0001.JPG,100,200\n"
+                   "G2,612003.5,4212002.5,1321.0,,,\n")
+    with pytest.raises(InputError, match="gcp.csv: no GCP is observed in 2 or more photos"):
         ingest_images(survey.images_dir, tmp_path / "out" / "c.laz", gcp=gcp)
     assert not (tmp_path / "out").exists()
 
@@ -266,6 +333,15 @@ def test_gcp_csv_read_and_malformed(tmp_path):
                    "G1,612001.5,4212002.5,1321.0,IMG_0001.JPG,-500,99\n")
     with pytest.raises(InputError, match="off.csv: line 2: pixel -500.0, 99.0"):
         read_gcp_csv(off)
+    typo = tmp_path / "typo.csv"  # said which value, not on which line
+    typo.write_text("name,easting,northing,elevation\nG1,612001.5,4212002.5,1321.0\n"
+                    "G2,612001.5,42120O2.5,1321.0\n")
+    with pytest.raises(InputError, match="typo.csv: line 3: could not convert.*42120O2.5"):
+        read_gcp_csv(typo)
+    no_xy = tmp_path / "no_xy.csv"  # was "malformed GCP CSV: 'x'"
+    no_xy.write_text("name,easting,northing,elevation,image\nG1,612001.5,4212002.5,1321.0,A.JPG\n")
+    with pytest.raises(InputError, match="no_xy.csv: line 2: an image observation needs columns x"):
+        read_gcp_csv(no_xy)
 
 
 def test_a_gps_tag_without_a_fix_is_no_gps(tmp_path):
@@ -282,6 +358,25 @@ def test_a_gps_tag_without_a_fix_is_no_gps(tmp_path):
     path = tmp_path / "nofix.jpg"
     Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(path, exif=piexif.dump({"GPS": gps}))
     assert not read_photo_meta(path).has_gps
+
+
+def test_a_gps_fix_without_its_hemispheres_is_no_gps_not_taken_as_north_east(tmp_path):
+    """Read as N / E, a survey in the western hemisphere came out mirrored on the globe; it
+    is a photo without GPS (refused, or reconstructed unreferenced when asked)."""
+    import piexif
+    from PIL import Image
+
+    gps = {piexif.GPSIFD.GPSLatitude: ((38, 1), (3, 1), (0, 1)),
+           piexif.GPSIFD.GPSLongitude: ((115, 1), (43, 1), (0, 1)),
+           piexif.GPSIFD.GPSAltitudeRef: 0, piexif.GPSIFD.GPSAltitude: (1330, 1)}
+    path = tmp_path / "norefs.jpg"
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(path, exif=piexif.dump({"GPS": gps}))
+    meta = read_photo_meta(path)
+    assert not meta.has_gps and "GPSLatitudeRef" in meta.gps_problem
+    for no_fix in (((0, 0), (0, 0), (0, 0)), ((0, 1), (0, 1), (0, 1))):  # still "no fix"
+        gps[piexif.GPSIFD.GPSLatitude] = gps[piexif.GPSIFD.GPSLongitude] = no_fix
+        Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(path, exif=piexif.dump({"GPS": gps}))
+        assert "GPSLatitudeRef" not in (read_photo_meta(path).gps_problem or "")
 
 
 def test_extract_takes_a_folder_of_photos(survey, tmp_path):
@@ -361,8 +456,23 @@ def test_gcps_in_a_national_grid_are_taken_in_it(gcp_survey, tmp_path):
     meta, _ = _in_own_process(gcp_survey.images_dir, tmp_path / "c.laz", gcp=grid,
                               gcp_crs="EPSG:3857")
     assert meta["alignment"]["gcps_used"] == 5 and meta["alignment"]["gcp"]["max_3d_m"] < 0.2
+    assert "heights from the GCPs' elevations" in meta["crs"]["description"]
     with pytest.raises(InputError, match="--gcp-crs EPSG:4326: WGS 84 is not projected"):
         ingest_images(gcp_survey.images_dir, tmp_path / "d.laz", gcp=grid, gcp_crs="EPSG:4326")
+
+
+def test_gcps_in_a_feet_grid_have_their_elevations_in_feet():
+    """A grid in US survey feet: easting and northing were converted, the elevation kept as
+    if in metres, which lifted the cloud by 2.3 times its height."""
+    from pyproj import Transformer
+
+    frame = Frame("utm", None, "", epsg=32611)
+    utm = np.array([[612000.0, 4212000.0, 1330.0]])
+    to_feet = Transformer.from_crs("EPSG:32611", "EPSG:2227", always_xy=True)
+    e, n = to_feet.transform(utm[:, 0], utm[:, 1])
+    feet = np.column_stack([e, n, utm[:, 2] / 0.3048006096012192])
+    np.testing.assert_allclose(frame.from_projected(feet, "EPSG:2227"), utm, atol=1e-3)
+    np.testing.assert_allclose(frame.from_projected(utm, "EPSG:32611"), utm)
 
 
 def test_a_mistyped_gcp_is_refused_by_name_not_fitted(gcp_survey, tmp_path):

@@ -1,0 +1,91 @@
+"""Georeference of flights GPS alone cannot settle: a strip along one line, two take-offs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from pyproj import Transformer
+
+from aras.errors import ArasError
+from aras.photogrammetry.exif import PhotoMeta
+from aras.photogrammetry.georef import Frame, align, flights
+from aras.photogrammetry.render import world_from_camera
+
+ORIGIN = np.array([612000.0, 4212000.0, 1300.0])
+FRAME = Frame("utm", None, "WGS 84 / UTM zone 11N", epsg=32611)
+# the model's own frame: SfM's arbitrary scale, rotation and shift of the world
+MODEL_SCALE, MODEL_SHIFT = 0.37, np.array([4.0, -2.0, 9.0])
+_a = np.radians(33.0)
+MODEL_R = np.array([[np.cos(_a), -np.sin(_a), 0], [np.sin(_a), np.cos(_a), 0], [0, 0, 1.0]]) @ \
+    np.array([[1, 0, 0], [0, np.cos(0.4), -np.sin(0.4)], [0, np.sin(0.4), np.cos(0.4)]])
+
+
+def _survey(positions: np.ndarray, *, gimbal: bool, baro_zero: np.ndarray | None = None,
+            minutes: np.ndarray | None = None, seed: int = 0):
+    """A fake registered model of photos at `positions` (world, metres from ORIGIN) facing
+    north, and their photo tags: GPS with 1 m / 1.5 m noise, optionally gimbal and barometer."""
+    rng = np.random.default_rng(seed)
+    to_wgs = Transformer.from_crs("EPSG:32611", "EPSG:4326", always_xy=True)
+    r_wc = world_from_camera(0.0, 0.0, 0.0)  # camera axes in the world, looking north
+    images, photos = {}, []
+    for k, p in enumerate(positions):
+        gps = ORIGIN + p + rng.normal(0, [1.0, 1.0, 1.5])
+        lon, lat = to_wgs.transform(gps[0], gps[1])
+        stamp = f"2026:06:01 10:{int(minutes[k]) if minutes is not None else 0:02d}:{k % 60:02d}"
+        meta = PhotoMeta(Path(f"IMG_{k:04d}.JPG"), 1600, 1200, lat=lat, lon=lon, alt=gps[2],
+                         timestamp=stamp)
+        if gimbal:
+            meta.gimbal_pitch, meta.gimbal_roll = 0.0, 0.0
+        if baro_zero is not None:
+            meta.relative_altitude = p[2] - baro_zero[k] + rng.normal(0, 0.05)
+        photos.append(meta)
+        centre = MODEL_SCALE * MODEL_R.T @ p + MODEL_SHIFT  # world -> model
+        r_cw = (MODEL_R.T @ r_wc).T  # camera from model
+        pose = SimpleNamespace(rotation=SimpleNamespace(matrix=lambda r=r_cw: r))
+        images[k] = SimpleNamespace(name=meta.path.name, has_pose=True,
+                                    projection_center=lambda c=centre: c,
+                                    cam_from_world=lambda q=pose: q)
+    return SimpleNamespace(images=images), photos
+
+
+def _camera_errors(recon, alignment) -> np.ndarray:
+    model = np.array([im.projection_center() for im in recon.images.values()])
+    world = (model - MODEL_SHIFT) @ MODEL_R.T / MODEL_SCALE
+    return np.linalg.norm(alignment.similarity.apply(model) - world, axis=1)
+
+
+def _facade(rows: tuple[float, ...], cols: int = 12, span_m: float = 24.0) -> np.ndarray:
+    return np.array([[x, 0.0, z] for z in rows for x in np.linspace(0, span_m, cols)])
+
+
+def test_a_single_strip_without_gimbal_is_refused_not_tilted_at_random():
+    strip = _facade((6.0,))
+    strip[:, 1] += np.linspace(0, 0.05, len(strip))  # a flight's wobble off the line
+    recon, photos = _survey(strip, gimbal=False)
+    with pytest.raises(ArasError, match="too close to one line"):
+        align(recon, photos, FRAME, origin=ORIGIN)
+
+
+def test_a_facade_without_gimbal_is_aligned_and_its_tilt_doubt_said():
+    recon, photos = _survey(_facade((3.5, 7.5, 11.5)), gimbal=False)
+    alignment = align(recon, photos, FRAME, origin=ORIGIN)
+    assert 0.5 < alignment.residuals["tilt_uncertainty_deg"] < 10
+    assert any("fixes the cloud's up to about" in w for w in alignment.warnings)
+
+
+def test_two_take_offs_give_the_barometer_two_zeros():
+    """Three rows, the top one flown after a battery swap from a take-off 3 m lower: one
+    offset for all photos shrank the model by 14 % while every photo looked an inlier."""
+    pos = _facade((3.5, 7.5, 11.5))
+    second = pos[:, 2] > 10
+    baro_zero = np.where(second, -3.0, 0.0)
+    minutes = np.where(second, 40, 0)
+    recon, photos = _survey(pos, gimbal=True, baro_zero=baro_zero, minutes=minutes)
+    assert flights(photos) == [int(s) for s in second]
+    alignment = align(recon, photos, FRAME, origin=ORIGIN)
+    assert alignment.residuals["flights"] == 2
+    assert abs(alignment.similarity.scale / (1 / MODEL_SCALE) - 1) < 0.01
+    assert _camera_errors(recon, alignment).max() < 0.6
