@@ -32,6 +32,7 @@ class SurveyRoot(ConfigurableResource):
     photo_gcp_crs: str = ""  # the CRS of the survey's gcp*.csv when not the photos' UTM zone
     photo_allow_unreferenced: bool = False  # photos without GPS: an arbitrary frame, marked so
     photo_seed: int = 0
+    photo_frame: str = "utm"  # the photo clouds' coordinates: utm (grid north) or enu (local)
 
     def survey_dir(self, survey: str) -> Path:
         """The survey's folder; an id that is not one folder name in the root is refused."""
@@ -71,7 +72,7 @@ def photo_settings(survey_root: SurveyRoot, with_gcp: bool = True) -> list:
     """What a photo survey's reconstruction depends on beyond its files (the GCPs' CRS only
     where the survey has GCPs): a change lets a reconstruction, or a failed one, run again."""
     return [survey_root.photo_gcp_crs if with_gcp else "", survey_root.photo_allow_unreferenced,
-            survey_root.photo_seed]
+            survey_root.photo_seed, survey_root.photo_frame]
 
 
 def input_files(folder: Path) -> list[Path]:

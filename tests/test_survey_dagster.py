@@ -142,8 +142,9 @@ def test_a_photo_surveys_gcp_file_and_settings_reach_its_reconstruction(tmp_path
     instance = DagsterInstance.ephemeral()
     instance.add_dynamic_partitions(survey_partitions.name, ["pit__2026-07-01"])
 
-    def run(crs: str, seed: int) -> None:
-        root = SurveyRoot(root=str(tmp_path / "surveys"), photo_gcp_crs=crs, photo_seed=seed)
+    def run(crs: str, seed: int, frame: str = "utm") -> None:
+        root = SurveyRoot(root=str(tmp_path / "surveys"), photo_gcp_crs=crs, photo_seed=seed,
+                          photo_frame=frame)
         result = materialize([survey_cloud], partition_key="pit__2026-07-01", instance=instance,
                              resources={"survey_root": root})
         assert result.success
@@ -160,3 +161,5 @@ def test_a_photo_surveys_gcp_file_and_settings_reach_its_reconstruction(tmp_path
     (folder / "GCP_pit.csv").unlink()  # a survey without GCPs: the CRS of none is not passed
     run("EPSG:2193", 4)
     assert len(calls) == 4 and calls[-1]["gcp"] is None and calls[-1]["gcp_crs"] is None
+    run("EPSG:2193", 4, "enu")  # the CLI's --frame enu, from the resource
+    assert len(calls) == 5 and calls[-1]["frame"] == "enu"

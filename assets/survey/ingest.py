@@ -58,7 +58,8 @@ def _photos_cloud(context: AssetExecutionContext, folder: Path, images: Path,
     meta = ingest_images(images, cloud, gcp=gcp,  # the CRS of GCPs, where the survey has them
                          gcp_crs=(settings.photo_gcp_crs or None) if gcp is not None else None,
                          allow_unreferenced=settings.photo_allow_unreferenced,
-                         progress=log_progress(context), seed=settings.photo_seed)
+                         progress=log_progress(context), seed=settings.photo_seed,
+                         frame=settings.photo_frame)
     with atomic_path(record) as tmp:
         tmp.write_text(made_from)
     _log_warnings(context, images, meta)
