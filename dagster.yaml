@@ -38,6 +38,13 @@ run_coordinator:
   class: QueuedRunCoordinator
   config:
     max_concurrent_runs: 2  # a 2-core machine: more runs only thrash
+    # one run at a time per partition: two runs of one survey (a re-upload while its run is
+    # under way, the characterisation sensor beside a second survey run) share its stored
+    # step outputs and warehouse partition, and their tables would mix
+    tag_concurrency_limits:
+      - key: dagster/partition
+        value: {applyLimitPerUniqueValue: true}
+        limit: 1
 
 concurrency:
   default_op_concurrency_limit: 2

@@ -98,7 +98,9 @@ def terzaghi_spacing(planes: pd.DataFrame, sets: pd.DataFrame, direction: NDArra
         rows.append({
             "set_id": int(s), "scan_azimuth_deg": az, "scan_plunge_deg": plunge,
             "angle_to_planes_deg": float(np.degrees(np.arcsin(min(cos, 1.0)))),
-            "terzaghi_weight": 1.0 / max(cos, 1e-9), "blind_zone": cos < BLIND_ZONE_COS,
+            # capped at the blind zone's edge (20 deg): a set nearly parallel to the line had
+            # weights of 1e9, which any re-weighting of its frequencies would take as they are
+            "terzaghi_weight": 1.0 / max(cos, BLIND_ZONE_COS), "blind_zone": cos < BLIND_ZONE_COS,
             "n_planes": len(g), "n_intersections": int(crossing.sum()),
             "apparent_mean_m": float(apparent.mean()) if len(apparent) else np.nan,
             "corrected_mean_m": float(corrected.mean()) if len(corrected) else np.nan,

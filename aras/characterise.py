@@ -17,7 +17,7 @@ from aras.atomic import atomic_dir, check_output_file
 from aras.blocks import block_size
 from aras.errors import ParameterError, check_range
 from aras.io import PointCloud
-from aras.isrm import IsrmSummary, isrm_summary, write_report
+from aras.isrm import IsrmSummary, block_sentence, isrm_summary, write_report
 from aras.orientation import dip_text
 from aras.outputs import TABLES as EXTRACTION_TABLES
 from aras.outputs import write_parquet
@@ -68,6 +68,19 @@ class CharacteriseParams:
         if self.scan_azimuth_deg is not None:
             check_range(names.get("scan_azimuth_deg", "scan_azimuth_deg"), self.scan_azimuth_deg,
                         -360.0, 360.0)
+        # below these, profiles come out NaN, or the concave outline turns into the convex hull
+        # while still called concave, without a word
+        least_cell = 2 if self.roughness.noise_correction else 1
+        for name, value, low, why in (
+                ("min_cell_points", self.roughness.min_cell_points, least_cell,
+                 "a cell's noise estimate needs 2 points" if least_cell == 2 else "a cell needs a point"),
+                ("min_profile_cells", self.roughness.min_profile_cells, 3,
+                 "a detrended profile needs 3 cells"),
+                ("edge_spacings", self.persistence.edge_spacings, 1.0,
+                 "below the median triangle's edge the concave outline loses most of its triangles")):
+            if not value >= low:
+                raise ParameterError(f"{names.get(name, name)} must be at least {low:g} ({why}), "
+                                     f"not {value!r}")
 
 
 @dataclass
@@ -170,9 +183,7 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
 def format_summary(char: Characterisation) -> str:
     """The ISRM summary a person reads in a terminal or the Dagster UI (markdown)."""
     sv = char.summary.survey.iloc[0]
-    block = (f"block {sv.block_volume_m3:.3g} m3 ({sv.block_size_class}, {sv.block_shape}, sets "
-             f"{sv.block_sets})" if sv.block_sets else "no block volume: fewer than three sets")
-    lines = [f"{int(sv.n_sets)} sets ({sv.number_of_sets}); {block}", "",
+    lines = [f"{int(sv.n_sets)} sets ({sv.number_of_sets}); {block_sentence(sv)}", "",
              "| set | dip/dip dir | spacing FP m | Terzaghi m | class | trace m | persistence | JRC |",
              "|---|---|---|---|---|---|---|---|"]
     for r in char.summary.sets.itertuples():

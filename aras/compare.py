@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
+from aras.errors import InputError
 from aras.orientation import axial_angle_deg
 
 DEFAULT_SITE = "default"
@@ -41,7 +42,10 @@ def site_of(survey: str, folder: str | Path | None = None) -> str:
     if folder is not None:
         marker = Path(folder) / SITE_FILE
         if marker.is_file():
-            lines = marker.read_text(encoding="utf-8").strip().splitlines()
+            try:
+                lines = marker.read_text(encoding="utf-8").strip().splitlines()
+            except UnicodeDecodeError as exc:  # a cp1252 "Été" stopped the survey sensor
+                raise InputError(marker, "is not UTF-8 text: save the site name as UTF-8") from exc
             if lines and lines[0].strip():
                 return _safe(lines[0].strip())
     if SITE_SEPARATOR in survey:

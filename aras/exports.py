@@ -239,7 +239,8 @@ def duckdb_views(db_path: str | Path, root: str | Path,
     statements = {}
     folders = [] if files is not None else root.iterdir()
     for table in sorted(p for p in folders if p.is_dir() and not p.name.startswith(".")):
-        parts = [d for d in table.iterdir() if d.is_dir() and "=" in d.name and any(d.glob("*.parquet"))]
+        parts = [d for d in table.iterdir() if d.is_dir() and "=" in d.name  # not a staging .survey=
+                 and not d.name.startswith(".") and any(d.glob("*.parquet"))]
         if parts:
             key = parts[0].name.split("=", 1)[0]
             statements[table.name] = (

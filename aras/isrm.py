@@ -49,6 +49,18 @@ def classify(value: float, classes: list[tuple[float, str]]) -> str:
     return next(name for bound, name in classes if value < bound)
 
 
+def block_sentence(survey_row) -> str:  # noqa: ANN001 - a row of the isrm_survey table
+    """The survey's block volume in words, for the report and the terminal."""
+    sv = survey_row
+    if not sv.block_sets:
+        return "No block volume: fewer than three sets with a spacing"
+    if not np.isfinite(sv.block_volume_m3):
+        return (f"No block volume: sets {sv.block_sets} do not close a block (two of them are "
+                "nearly parallel)")
+    return (f"Block volume {sv.block_volume_m3:.3g} m³ ({sv.block_size_class}, {sv.block_shape}, "
+            f"sets {sv.block_sets})")
+
+
 def number_of_sets_term(n_sets: int, n_joints: int, unassigned: int) -> str:
     """ISRM (1978) rock mass classes I to VIII by the number of sets (IX, crushed, needs eyes)."""
     random = n_joints > 0 and unassigned / n_joints > RANDOM_FRACTION
@@ -223,9 +235,7 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
         f"<h1>{html.escape(title)}</h1>",
         f"<p>{int(sv.n_sets)} sets ({html.escape(str(sv.number_of_sets))}), {int(sv.n_joints)} joints "
         f"({int(sv.unassigned_joints)} in no set). "
-        + (f"Block volume {sv.block_volume_m3:.3g} m&sup3; ({html.escape(str(sv.block_size_class))}, "
-           f"{html.escape(str(sv.block_shape))}, sets {html.escape(str(sv.block_sets))}). "
-           if sv.block_sets else "No block volume: fewer than three sets. ")
+        + html.escape(block_sentence(sv)) + ". "
         + f"Roughness sampled every {sv.roughness_sample_m:g} m.</p>",
     ]
     north = has_north(joints)

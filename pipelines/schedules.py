@@ -75,6 +75,12 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
                      and (latest[k].asset_materialization.tags or {}).get(CODE_VERSION_TAG) != v)
     if changed:
         reasons.append("code: " + ", ".join(changed))
+    head = latest.get(AssetKey("survey_cloud"))
+    if head is not None:  # a run that made the cloud and died before the tables (killed, OOM)
+        behind = sorted(k.to_user_string() for k, rec in latest.items()
+                        if rec.timestamp < head.timestamp)
+        if behind:
+            reasons.append("incomplete: " + ", ".join(behind))
     if upstream_time is not None:
         older = sorted(k.to_user_string() for k, rec in latest.items() if rec.timestamp < upstream_time)
         if older:

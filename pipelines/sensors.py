@@ -113,9 +113,13 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
         if registered and latest is not None and latest[1] == state.fingerprint:
             seen[survey] = state.fingerprint
             continue
+        try:
+            site = site_of(survey, survey_root.survey_dir(survey))
+        except InputError as exc:  # its site.txt: this survey waits, the others run
+            waiting.append(f"{survey} ({exc})")
+            continue
         if survey not in known:
             new_surveys.append(survey)
-        site = site_of(survey, survey_root.survey_dir(survey))
         if site not in known_sites and site not in new_sites:
             new_sites.append(site)
         seen[survey] = state.fingerprint
@@ -173,7 +177,10 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
     survey = survey_of_run(context)
     if not survey:
         return SkipReason("the run has no survey partition")
-    site = site_of(survey, survey_root.survey_dir(survey))
+    try:
+        site = site_of(survey, survey_root.survey_dir(survey))
+    except InputError as exc:
+        return SkipReason(str(exc))
     # a survey moved to another site (its site.txt) leaves its old site's comparison too
     sites = list(dict.fromkeys([site, *sites_comparing(warehouse, survey)]))
     ensure_sites(context.instance, sites)

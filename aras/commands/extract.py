@@ -12,6 +12,7 @@ from aras.atomic import refuse_overwriting
 from aras.commands.options import (
     add_extract_options,
     add_labeller_options,
+    add_photo_frame_options,
     extract_params,
     labeller_from_args,
     warn_if_unreferenced,
@@ -39,6 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "only; as `aras ingest --gcp`)")
     p.add_argument("--gcp-crs", default=None, metavar="CRS",
                    help="the CRS of the GCP coordinates (as `aras ingest --gcp-crs`)")
+    add_photo_frame_options(p)
+    p.add_argument("--photo-seed", type=int, default=0,
+                   help="photos only: the reconstruction's seed (as `aras ingest --seed`)")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")
     add_labeller_options(p)
     p.add_argument("--no-labelled-cloud", action="store_true", help="skip labelled.laz")
@@ -58,6 +62,12 @@ def run(args: argparse.Namespace) -> int:
     if args.gcp is not None and not args.cloud.is_dir():
         raise InputError(args.gcp, f"--gcp is for a folder of photos; {args.cloud} is a point "
                                    "cloud, whose georeference is its own (nothing would use it)")
+    photo_only = [flag for flag, given in (("--frame", args.frame != "utm"),
+                                           ("--allow-unreferenced", args.allow_unreferenced),
+                                           ("--photo-seed", args.photo_seed != 0)) if given]
+    if photo_only and not args.cloud.is_dir():
+        raise InputError(args.cloud, f"{', '.join(photo_only)} are for a folder of photos; this "
+                                     "is a point cloud, which keeps its own frame")
     if args.cloud.is_dir():
         from aras.atomic import scratch_folder
         from aras.photogrammetry.ingest import check_replaceable
@@ -65,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
 
         check_replaceable(args.out / PHOTO_CLOUD_FILES[0])
         with scratch_folder(args.out.parent, ".aras-photos-", colmap_still_running) as tmp:
-            cloud = _cloud_from_photos(args.cloud, tmp, args.gcp, args.gcp_crs, quiet=args.quiet)
+            cloud = _cloud_from_photos(args, tmp)
             dense = {name: tmp / name for name in PHOTO_CLOUD_FILES
                      if (tmp / name).exists()}  # the dense cloud joins the results
             try:
@@ -116,16 +126,17 @@ def _extract_and_write(args: argparse.Namespace, params: ExtractParams, labeller
     return 0
 
 
-def _cloud_from_photos(images: Path, out: Path, gcp: Path | None, gcp_crs: str | None,
-                       quiet: bool):
+def _cloud_from_photos(args: argparse.Namespace, out: Path) -> PointCloud:
     """Photos -> dense cloud (cloud.laz + cloud.json in `out`), read back and marked
     georeferenced or not."""
     from aras.photogrammetry.ingest import ingest_images
 
     quiet_colmap()
     target = out / "cloud.laz"
-    with progress_bar(quiet, PHOTO_UNITS) as bar:
-        meta = ingest_images(images, target, gcp=gcp, gcp_crs=gcp_crs, progress=bar)
+    with progress_bar(args.quiet, PHOTO_UNITS) as bar:
+        meta = ingest_images(args.cloud, target, gcp=args.gcp, gcp_crs=args.gcp_crs,
+                             allow_unreferenced=args.allow_unreferenced, progress=bar,
+                             seed=args.photo_seed, frame=args.frame)
     for warning in meta.get("warnings", []):
         print(f"warning: {warning}", file=sys.stderr)
     return read_cloud(target)  # not georeferenced when the JSON beside it says so

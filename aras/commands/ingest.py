@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from aras.commands.options import add_photo_frame_options
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 
 HELP = "reconstruct a folder of geotagged drone photos into a dense point cloud (LAZ + JSON)"
@@ -26,13 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gcp-crs", default=None, metavar="CRS",
                    help="the CRS of the GCP coordinates when not that UTM zone, e.g. "
                         "EPSG:2193 (any projected CRS pyproj reads)")
-    p.add_argument("--frame", choices=("utm", "enu"), default="utm",
-                   help="the cloud's coordinates: the photos' UTM zone (grid north; default) or "
-                        "local East-North-Up about their mean position (true north; the LAZ then "
-                        "holds no CRS, the JSON says where the origin is)")
-    p.add_argument("--allow-unreferenced", action="store_true",
-                   help="reconstruct photos without GPS in an arbitrary frame (marked not "
-                        "georeferenced)")
+    add_photo_frame_options(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--colmap-log", action="store_true", help="show COLMAP's own log lines")

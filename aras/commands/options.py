@@ -83,3 +83,15 @@ def warn_if_unreferenced(cloud) -> None:  # noqa: ANN001 - aras.io.PointCloud
               "dip directions are left blank; a reconstruction from photos without GPS has no "
               "scale or up either, so its spacings, areas and dips are in the model's own units "
               "and axes", file=sys.stderr)
+
+
+def add_photo_frame_options(p: argparse.ArgumentParser) -> None:
+    """The frame of a cloud made from photos, for `aras ingest` and `aras extract PHOTOS`
+    alike (the survey_root resource's photo_frame and photo_allow_unreferenced)."""
+    p.add_argument("--frame", choices=("utm", "enu"), default="utm",
+                   help="photos only: the cloud's coordinates, the photos' UTM zone (grid north; "
+                        "default) or local East-North-Up about their mean position (true north; "
+                        "the LAZ then holds no CRS, the JSON says where the origin is)")
+    p.add_argument("--allow-unreferenced", action="store_true",
+                   help="photos only: reconstruct photos without GPS in an arbitrary frame "
+                        "(marked not georeferenced)")

@@ -111,6 +111,15 @@ def floor_for(plan: ImagingPlan, settings: MissionSettings) -> float:
     return settings.agl_floor if settings.agl_floor is not None else max(5.0, plan.height_m / 2)
 
 
+def check_floor(plan: ImagingPlan, settings: MissionSettings) -> None:
+    """A height floor over the imaging height would lift every photo to it: another GSD than
+    asked for. Checked where the floor is given: with the lines, or with the sorties."""
+    if settings.agl_floor is not None and settings.agl_floor > plan.height_m:
+        raise PlanningError(f"the height floor above ground ({settings.agl_floor:g} m) is over "
+                            f"the {plan.height_m:.1f} m that GSD {settings.gsd * 100:.2f} cm/px "
+                            "needs; lower the floor or ask for a coarser GSD")
+
+
 def build_lines(site: Site, settings: MissionSettings) -> tuple[ImagingPlan, list[FlightLine]]:
     """Imaging geometry for the GSD and the photo lines of the chosen mode."""
     settings.validate()
@@ -118,11 +127,7 @@ def build_lines(site: Site, settings: MissionSettings) -> tuple[ImagingPlan, lis
     plan = imaging_plan(drone.camera, settings.gsd, settings.forward_overlap,
                         settings.side_overlap, height_cap_m=settings.height_cap,
                         max_speed_mps=drone.max_speed_mps)
-    if settings.agl_floor is not None and settings.agl_floor > plan.height_m:
-        # the clearance step would lift every photo to the floor: another GSD than asked for
-        raise PlanningError(f"the height floor above ground ({settings.agl_floor:g} m) is over "
-                            f"the {plan.height_m:.1f} m that GSD {settings.gsd * 100:.2f} cm/px "
-                            "needs; lower the floor or ask for a coarser GSD")
+    check_floor(plan, settings)
     lines: list[FlightLine] = []
     if settings.mode == "area":
         lines = area_grid(site.dem, site.area, plan, settings.grid_angle)

@@ -25,6 +25,7 @@ from aras.missions.plan import (
     build_lines,
     build_problem,
     build_report,
+    check_floor,
     floor_for,
     load_site,
     optimise,
@@ -137,6 +138,7 @@ def stage_sorties(dem: Path, area: Path | None, work: Path, power_log: Path | No
     _, plan, lines = _load_lines(work)
     tdoc = _read_stage(work, "tour.json")
     settings = _settings(tdoc["settings"], **overrides)
+    check_floor(plan, settings)  # the floor is first given here in the Dagster stages
     site = load_site(dem, area, settings.vertical_datum)
     problem = build_problem(site, plan, lines, settings, _power(power_log))
     tour = TourResult.from_dict(tdoc["tours"][settings.solver])

@@ -8,6 +8,7 @@ from dagster import AssetExecutionContext, MaterializeResult, MetadataValue, ass
 from aras import isrm
 from aras.blocks import block_size as measure_block_size
 from aras.characterise import Characterisation, format_summary, write_exports
+from aras.errors import ArasError
 from aras.exports import duckdb_views
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary, write_report
@@ -19,6 +20,15 @@ from resources.settings import CharacterisationSettings
 from resources.survey import Warehouse
 
 GROUP = "characterisation"
+
+
+def _same_cloud(survey: str, cloud: PointCloud, planes: JointPlanes) -> None:
+    """The planes must be of this very cloud: a re-uploaded survey whose extraction then
+    failed has a new cloud and its old planes, whose point ids index other points."""
+    if len(planes.point_joint) != len(cloud):
+        raise ArasError(f"survey {survey}: its cloud ({cloud.source}) has {len(cloud):,} points "
+                        f"but its joint planes were found on {len(planes.point_joint):,}: the "
+                        "survey changed since its last complete run; run survey_job for it first")
 
 
 def _table_meta(path, df) -> dict:
@@ -53,6 +63,7 @@ def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
                       characterisation: CharacterisationSettings) -> Persistence:
     """`persistence` (one row per plane, coplanar exposures merged: extents along strike and
     dip, convex and concave area) and `persistence_sets` tables."""
+    _same_cloud(context.partition_key, survey_cloud, joint_planes)
     params = characterisation.params().persistence
     pers = measure_persistence(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                                survey_cloud.origin, params)
@@ -68,6 +79,7 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
                     characterisation: CharacterisationSettings) -> Roughness:
     """`roughness` (Z2, JRC along dip and strike, asperity amplitude per joint) and
     `roughness_sets` tables; sampling interval in the metadata."""
+    _same_cloud(context.partition_key, survey_cloud, joint_planes)
     params = characterisation.params().roughness
     rough = measure_roughness(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                               survey_cloud.origin, params)
@@ -76,7 +88,7 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
     return rough
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="4")
 @user_errors()
 def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                joint_sets: JointSets, joint_persistence: Persistence, warehouse: Warehouse,
@@ -84,6 +96,7 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_p
     """`spacing_terzaghi` (apparent and corrected spacing along the scanline: the face's
     strike unless the resource names one) and `blocks` (Cai et al. volume and shape for each
     combination of three sets)."""
+    _same_cloud(context.partition_key, survey_cloud, joint_planes)
     params = characterisation.params()
     terz, blocks = measure_block_size(joint_persistence.planes, joint_sets.sets, joint_sets.spacing,
                                       survey_cloud.xyz, survey_cloud.origin,
@@ -109,7 +122,7 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_p
     return {"terzaghi": terz, "blocks": blocks}
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="2")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
 @user_errors()
 def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
                  joint_persistence: Persistence, joint_roughness: Roughness, block_size: dict,
@@ -142,6 +155,7 @@ def survey_exports(context: AssetExecutionContext, survey_cloud: PointCloud,
                    ) -> MaterializeResult:
     """dips_planes.csv, dips_sets.csv, cloudcompare.las, joint_outlines.gpkg in the survey's
     files, and `aras.duckdb` (views over every warehouse table) at the warehouse root."""
+    _same_cloud(context.partition_key, survey_cloud, joint_planes)
     out = warehouse.files_dir(context.partition_key)
     char = Characterisation(joint_persistence, joint_roughness, block_size["terzaghi"],
                             block_size["blocks"], isrm_summary, characterisation.params().to_dict())

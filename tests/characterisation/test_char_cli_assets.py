@@ -89,3 +89,38 @@ def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
     assert n_sets == survey["n_sets"].iloc[0] >= 2
     assert survey["roughness_sample_m"].iloc[0] == 0.05  # the resource's setting, not the default
     assert n_planes == len(pd.read_parquet(wh / "persistence" / "survey=2026-03-01"))
+
+
+@pytest.mark.parametrize("setting, value", [("min_cell_points", 1), ("min_profile_cells", 2),
+                                            ("edge_spacings", 0.0)])
+def test_settings_that_would_give_nan_or_a_hull_called_concave_are_refused(setting, value):
+    """min_cell_points 1 gave NaN roughness, edge_spacings 0 the convex hull as the concave
+    outline, each without a word (both are Dagster resource fields)."""
+    from aras.characterise import CharacteriseParams
+    from aras.errors import ParameterError
+    from aras.persistence import PersistenceParams
+    from aras.roughness import RoughnessParams
+
+    rough = {"min_cell_points": 2, "min_profile_cells": 5}
+    pers = {"edge_spacings": 2.0}
+    (rough if setting in rough else pers)[setting] = value
+    params = CharacteriseParams(PersistenceParams(**pers), RoughnessParams(**rough))
+    with pytest.raises(ParameterError, match=setting):
+        params.validate()
+    assert CharacteriseParams(roughness=RoughnessParams(min_cell_points=1,
+                                                        noise_correction=False)).validate() is None
+
+
+def test_a_new_cloud_beside_old_planes_fails_the_step_with_why():
+    """A re-uploaded survey whose extraction failed: its old planes' point ids indexed the
+    new cloud (an IndexError, or wrong tables where the counts matched)."""
+    import numpy as np
+
+    from aras.errors import ArasError
+    from aras.io import PointCloud
+    from assets.survey.characterisation import _same_cloud
+
+    planes = type("Planes", (), {"point_joint": np.zeros(120, dtype=np.int32)})()
+    with pytest.raises(ArasError, match="survey s1: its cloud .* has 150 points but its joint "
+                                        "planes were found on 120"):
+        _same_cloud("s1", PointCloud(np.zeros((150, 3))), planes)

@@ -45,6 +45,19 @@ def test_rectangle_extents_and_area():
     assert abs(m.area_m2 - 2.0) < 0.1 and abs(m.area_convex_m2 - 2.0) < 0.1
 
 
+def test_strike_and_dip_extents_are_along_the_map_axes_the_plane_has():
+    """A plane dipping 60 deg to the east strikes north: a patch 3 m along north and 1 m down
+    the dip, written here by hand, not with the basis under test (swapping strike and dip
+    passed every test)."""
+    n = normal_from_dip(60, 90)
+    rng = np.random.default_rng(0)
+    along, down = rng.uniform(0, 3.0, 4000), rng.uniform(0, 1.0, 4000)
+    dip_vector = np.array([np.cos(np.radians(60)), 0.0, -np.sin(np.radians(60))])  # to the east
+    pts = along[:, None] * np.array([0.0, 1.0, 0.0]) + down[:, None] * dip_vector
+    m = measure_outline(pts + [700000.0, 4350000.0, 1500.0], n, PersistenceParams())
+    assert abs(m.strike_extent_m - 3.0) < 0.05 and abs(m.dip_extent_m - 1.0) < 0.05
+
+
 def test_l_shaped_joint_concave_area_is_smaller_than_its_hull():
     n = normal_from_dip(45, 30)
     pts = np.vstack([_patch(n, 0.0, 0, 3.0, 0, 1.0), _patch(n, 0.0, 0, 1.0, 1.0, 3.0, seed=1)])

@@ -160,3 +160,17 @@ def test_a_sites_flight_log_sets_the_drones_power_in_dagster(pit_tif, tmp_path):
         tour = (root / site / "work" / "tour.json").read_text()
         energy[site] = next(iter(json.loads(tour)["tours"].values()))["energy_j"]
     assert energy["logged"] / energy["plain"] == pytest.approx(1.7, rel=0.05)
+
+
+def test_a_height_floor_over_the_imaging_height_fails_the_sorties_step(pit, tmp_path):
+    """`aras mission --agl-floor` over the imaging height is refused; in Dagster the floor is
+    first given to the sorties, where it lifted every photo to it: another GSD than asked."""
+    root, instance = _site(pit, tmp_path)
+    run_config = {"ops": {"mission_tour": {"config": {"compare": False}},
+                          "mission_sorties": {"config": {"agl_floor": 119.0}}}}
+    result = dg.materialize(mission_assets, partition_key="pit", instance=instance,
+                            resources={"mission_store": MissionStore(root=str(root))},
+                            run_config=run_config, raise_on_error=False)
+    failure = next(e for e in result.all_events if e.event_type_value == "STEP_FAILURE")
+    assert failure.step_key == "mission_sorties"
+    assert "the height floor above ground (119 m) is over" in failure.event_specific_data.error.message

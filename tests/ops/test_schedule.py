@@ -77,6 +77,26 @@ def test_a_materialisation_reported_by_hand_counts_as_unknown_code():
     assert reasons == ["code: joint_sets"]
 
 
+def test_a_run_that_died_after_the_cloud_is_run_again():
+    """The cloud made on new inputs, then the run killed: every asset had a materialisation
+    and the cloud's run the new inputs, so the survey counted as up to date for good."""
+    import time
+
+    from dagster import AssetMaterialization, DagsterInstance
+
+    from pipelines.schedules import reprocess_reasons
+
+    with DagsterInstance.ephemeral() as instance:
+        for key in ("joint_sets", "survey_cloud"):  # the old tables, then the new cloud
+            instance.report_runless_asset_event(AssetMaterialization(asset_key=key, partition="s1"))
+            time.sleep(0.01)
+        code = {AssetKey("survey_cloud"): None, AssetKey("joint_sets"): None}
+        assert reprocess_reasons(instance, "s1", "fp", code, None, 0.0) == ["incomplete: joint_sets"]
+        instance.report_runless_asset_event(AssetMaterialization(asset_key="joint_sets",
+                                                                 partition="s1"))
+        assert reprocess_reasons(instance, "s1", "fp", code, None, 0.0) == []
+
+
 def test_a_survey_whose_run_is_in_flight_is_left_to_it(tmp_path, small_scene_dir):
     """A survey the sensor launched at 01:59 is not requested again by the 02:00 tick."""
     import shutil

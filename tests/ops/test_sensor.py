@@ -148,3 +148,13 @@ def test_a_cloud_put_back_as_it_was_runs_again(root, small_scene_dir, tmp_path):
     assert request.tags[INPUTS_TAG] == fp_a
     # the daemon skips a run key it has seen: A's first request was "s1:<fp A>"
     assert request.run_key != f"s1:{fp_a}" and request.run_key.startswith(f"s1:{fp_a}:after-")
+
+
+def test_a_site_txt_that_is_not_utf8_holds_back_its_survey_only(root, small_scene_dir):
+    """A site.txt saved as cp1252 ("Été") raised on every tick: no survey anywhere ran."""
+    bad = _upload(root, "pit__2026-03-01", small_scene_dir / "cloud.laz")
+    (bad / "site.txt").write_bytes("Été".encode("cp1252"))
+    _upload(root, "road__2026-03-02", small_scene_dir / "cloud.laz")
+    result = _tick(DagsterInstance.ephemeral(), root)
+    assert [r.partition_key for r in result.run_requests] == ["road__2026-03-02"]
+    assert "pit__2026-03-01" not in json.loads(result.cursor)

@@ -388,14 +388,25 @@ def test_extract_takes_a_folder_of_photos(survey, tmp_path):
 
     out = tmp_path / "result"
     proc = subprocess.run([sys.executable, "-m", "aras.cli", "extract", str(survey.images_dir),
-                           "--out", str(out), "--quiet", "--labeller", "geometric"],
-                          capture_output=True, text=True)
+                           "--out", str(out), "--quiet", "--labeller", "geometric",
+                           "--frame", "enu"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert {"cloud.laz", "cloud.json", "sets.parquet", "joints.parquet", "spacing.parquet",
             "labelled.laz"} <= set(_leftovers(out))
-    assert json.loads((out / "cloud.json").read_text())["georeferenced"] is True
+    meta = json.loads((out / "cloud.json").read_text())
+    assert meta["georeferenced"] is True and meta["crs"]["frame"] == "enu"  # as aras ingest
     assert len(pd.read_parquet(out / "joints.parquet")) > 0
     assert not [p for p in _leftovers(tmp_path) if p.startswith(".aras-photos-")]
+
+
+def test_photo_options_given_with_a_cloud_are_refused(tmp_path, small_scene_dir, capsys):
+    """--frame enu with a point cloud did nothing, without a word."""
+    from aras.cli import main
+
+    code = main(["extract", str(small_scene_dir / "cloud.laz"), "--out", str(tmp_path / "o"),
+                 "--frame", "enu"])
+    assert code == 2 and "--frame are for a folder of photos" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_an_up_looking_row_flies_low_and_looks_up():
@@ -558,7 +569,7 @@ def test_a_reconstruction_is_kept_when_the_joints_then_fail(tmp_path, monkeypatc
     from aras.io import read_cloud
     from aras.lasout import write_las
 
-    def fake_photos(images, out, gcp, gcp_crs, quiet):  # a dense cloud of pure noise
+    def fake_photos(args, out):  # a dense cloud of pure noise
         write_las(out / "cloud.laz", np.random.default_rng(0).uniform(0, 3, (3000, 3)))
         (out / "cloud.json").write_text(json.dumps({"images_registered": 5, "cloud": "cloud.laz"}))
         return read_cloud(out / "cloud.laz")
@@ -590,9 +601,9 @@ def test_a_photo_survey_folder_is_read_with_its_gcps(tmp_path, monkeypatch, caps
 
     given = {}
 
-    def fake_photos(images, out, gcp, gcp_crs, quiet):
-        given.update(images=images, gcp=gcp)
-        raise InputError(images, "stop here")
+    def fake_photos(args, out):
+        given.update(images=args.cloud, gcp=args.gcp)
+        raise InputError(args.cloud, "stop here")
 
     monkeypatch.setattr(extract_cmd, "_cloud_from_photos", fake_photos)
     survey = tmp_path / "pit__2026-07-01"
