@@ -20,6 +20,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from dagster import (
     AddDynamicPartitionsRequest,
@@ -75,7 +76,11 @@ def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
         survey_root.cloud_path(survey)
     except InputError as exc:
         return SurveyState(survey, False, "", f"not a survey yet: {exc}")
-    stats = [(p, p.stat()) for p in input_files(folder)]  # one stat per file per tick
+    try:
+        stats = [(p, p.stat()) for p in input_files(folder)]  # one stat per file per tick
+    except FileNotFoundError as exc:  # an uploader renamed its temporary file meanwhile
+        return SurveyState(survey, False, "", f"being written ({Path(exc.filename).name} went "
+                                              "while it was read)")
     fp = fingerprint(folder, stats)
     newest = max((st.st_mtime for _, st in stats), default=0.0)
     marker = folder / MARKER

@@ -158,3 +158,20 @@ def test_a_site_txt_that_is_not_utf8_holds_back_its_survey_only(root, small_scen
     result = _tick(DagsterInstance.ephemeral(), root)
     assert [r.partition_key for r in result.run_requests] == ["road__2026-03-02"]
     assert "pit__2026-03-01" not in json.loads(result.cursor)
+
+
+def test_a_file_renamed_while_the_tick_reads_the_folder_waits_for_the_next_tick(
+        root, small_scene_dir, monkeypatch):
+    """An uploader's temporary file renamed between the listing and its stat failed the tick."""
+    import resources.survey as survey_mod
+    from pipelines import sensors
+
+    folder = _upload(root, "s1", small_scene_dir / "cloud.laz")
+    real = survey_mod.input_files
+
+    def listing_with_a_file_gone(path):
+        return [*real(path), folder / "cloud.laz.part"]  # listed, then renamed away
+
+    monkeypatch.setattr(sensors, "input_files", listing_with_a_file_gone)
+    result = _tick(DagsterInstance.ephemeral(), root)
+    assert isinstance(result, SkipReason) and "being written (cloud.laz.part" in result.skip_message
