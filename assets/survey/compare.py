@@ -25,6 +25,7 @@ from dagster import (
 
 from aras.atomic import atomic_path
 from aras.compare import comparable, compare_site, drift_png, site_of, sites_holding, survey_order
+from aras.errors import InputError
 from aras.outputs import write_parquet
 from assets.survey.common import survey_partitions, user_errors
 from resources.survey import SurveyRoot, Warehouse
@@ -49,12 +50,21 @@ def sites_comparing(warehouse: Warehouse, survey: str) -> list[str]:
 
 
 def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,
-                    warehouse: Warehouse) -> list[str]:
-    """The site's surveys whose `sets` and `spacing` partitions are in the warehouse."""
+                    warehouse: Warehouse) -> tuple[list[str], list[str]]:
+    """The site's surveys whose `sets` and `spacing` partitions are in the warehouse, and
+    the surveys whose site cannot be told (an id no longer accepted, a site.txt that cannot
+    be read), with why: one such survey failed every site's comparison."""
     root = Path(warehouse.root)
     have = [s for s in surveys
             if (root / "sets" / f"survey={s}").is_dir() and (root / "spacing" / f"survey={s}").is_dir()]
-    return survey_order([s for s in have if site_of(s, survey_root.survey_dir(s)) == site])
+    ours, unknown = [], []
+    for s in have:
+        try:
+            if site_of(s, survey_root.survey_dir(s)) == site:
+                ours.append(s)
+        except InputError as exc:
+            unknown.append(str(exc))
+    return survey_order(ours), unknown
 
 
 @asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="2",
@@ -66,7 +76,9 @@ def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
     """Set drift between consecutive surveys of one site: matched, appeared, vanished sets."""
     site = context.partition_key
     known = context.instance.get_dynamic_partitions(survey_partitions.name)
-    surveys = surveys_of_site(site, known, survey_root, warehouse)
+    surveys, unknown = surveys_of_site(site, known, survey_root, warehouse)
+    for why in unknown:
+        context.log.warning(f"site {site}: a survey left out, its site unknown: {why}")
     tables = {s: (warehouse.read("sets", s), warehouse.read("spacing", s)) for s in surveys}
     tables, unreferenced = comparable(tables)
     if unreferenced:

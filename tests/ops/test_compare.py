@@ -128,3 +128,20 @@ def test_sites_holding_a_survey_skip_tables_that_are_not_drift_tables(tmp_path):
     (tmp_path / "site=c").mkdir()
     (tmp_path / "site=c" / "part-0.parquet").write_bytes(b"not parquet")
     assert sites_holding(tmp_path, "s1") == ["a"] and sites_holding(tmp_path, "s9") == []
+
+
+def test_a_survey_whose_site_cannot_be_read_is_left_out_not_every_comparison_failed(processed):
+    marker = processed.root / B / "site.txt"
+    try:
+        marker.write_bytes("Été".encode("cp1252"))
+        result = materialize([survey_comparison], partition_key="siteX",
+                             instance=processed.instance,
+                             resources={k: processed.defs.resources[k]
+                                        for k in ("survey_root", "warehouse")})
+        assert result.success
+        meta = result.get_asset_materialization_events()[0].materialization.metadata
+        assert meta["surveys"].value == [A]
+    finally:  # the shared fixture's comparison as it was, for the tests after this one
+        marker.unlink(missing_ok=True)
+        materialize([survey_comparison], partition_key="siteX", instance=processed.instance,
+                    resources={k: processed.defs.resources[k] for k in ("survey_root", "warehouse")})
