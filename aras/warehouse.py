@@ -18,6 +18,9 @@ from aras.atomic import DIR_MODE
 from aras.outputs import write_parquet
 
 PARTITION_KEY = "survey"
+# A hidden staging or set-aside folder of a partition older than this was left by a process
+# killed mid-write (a partition is written in seconds); the next write of it removes it.
+STALE_STAGING_S = 3600.0
 
 
 def partition_dir(root: str | Path, table: str, survey: str) -> Path:
@@ -29,6 +32,7 @@ def write_partition(root: str | Path, table: str, survey: str, df: pd.DataFrame,
     """Replace the partition of `survey` in `table` atomically; returns its folder."""
     target = partition_dir(root, table, survey)
     target.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_staging(target)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     os.chmod(staging, DIR_MODE)  # it becomes the partition folder
     try:
@@ -47,6 +51,20 @@ def write_partition(root: str | Path, table: str, survey: str, df: pd.DataFrame,
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return target
+
+
+def _remove_stale_staging(target: Path) -> None:
+    """The hidden folders a killed writer left beside this partition (staging, set aside),
+    which held a survey's rows that no reader sees and no one removed."""
+    import time
+
+    now = time.time()
+    for left in target.parent.glob(f".{target.name}.*"):
+        try:
+            if left.is_dir() and now - left.stat().st_mtime > STALE_STAGING_S:
+                shutil.rmtree(left, ignore_errors=True)
+        except FileNotFoundError:  # another writer's, just renamed
+            continue
 
 
 def remove_partitions(root: str | Path, survey: str) -> list[str]:

@@ -45,6 +45,11 @@ def test_partitioned_materialisation_writes_hive_parquet(tmp_path, small_scene_d
                    "hive_partitioning=true)").fetchall()[0][0]
     assert n == 2
     assert (wh / "files" / "survey=2026-01-05" / "labelled.laz").exists()
+    import pyarrow.parquet as pq  # provenance, as `aras extract` writes it
+
+    meta = pq.read_schema(next((wh / "joints" / "survey=2026-01-05").glob("*.parquet"))).metadata
+    assert meta[b"aras.source"] == str(root / "2026-01-05" / "cloud.laz").encode()
+    assert meta[b"aras.labeller"].startswith(b"geometric")
 
 
 def _bad_clouds(folder: Path) -> dict[str, str]:

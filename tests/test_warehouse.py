@@ -55,3 +55,23 @@ def test_a_partition_is_swapped_in_whole(tmp_path):
     write_partition(tmp_path, "sets", "001", pd.DataFrame({"set_id": [8, 9]}))
     assert read_table(tmp_path, "sets")["set_id"].tolist() == [8, 9]
     assert sorted(os.listdir(tmp_path / "sets")) == ["survey=001"]
+
+
+def test_what_a_killed_writer_left_is_removed_by_the_next_write(tmp_path):
+    """A hidden staging folder of a writer killed mid-write stayed for good."""
+    import os
+    import time
+
+    from aras.warehouse import partition_dir, write_partition
+
+    df = pd.DataFrame({"set_id": [0, 1]})
+    target = partition_dir(tmp_path, "sets", "s1")
+    stale, fresh = target.parent / f".{target.name}.k1ll3d", target.parent / f".{target.name}.n0w"
+    for left in (stale, fresh):
+        left.mkdir(parents=True)
+        df.to_parquet(left / "part-0.parquet")
+    old = time.time() - 2 * 3600
+    os.utime(stale, (old, old))
+    write_partition(tmp_path, "sets", "s1", df)
+    assert not stale.exists() and fresh.exists()  # another writer's, under way, is left alone
+    assert pd.read_parquet(target)["set_id"].tolist() == [0, 1]

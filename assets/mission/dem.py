@@ -15,7 +15,7 @@ class DemConfig(dg.Config):
     vertical_datum: str | None = None  # "egm96" or "ellipsoid" when the DEM does not say
 
 
-@dg.asset(partitions_def=site_partitions, group_name=GROUP)
+@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="1")
 def mission_dem(context: dg.AssetExecutionContext, config: DemConfig,
                 mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key

@@ -17,7 +17,7 @@ class SortieConfig(dg.Config):
     agl_floor: float | None = None
 
 
-@dg.asset(partitions_def=site_partitions, group_name=GROUP, deps=[mission_tour])
+@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="1", deps=[mission_tour])
 def mission_sorties(context: dg.AssetExecutionContext, config: SortieConfig,
                     mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key

@@ -11,14 +11,16 @@ from aras.labelling import LabelResult
 from aras.outputs import LABELLED_CLOUD, format_set_table, stereonet_for, write_labelled_cloud
 from aras.pipeline import JointPlanes, JointSets
 from assets.survey.common import survey_partitions, user_errors
-from resources.survey import Warehouse
+from resources.survey import SurveyRoot, Warehouse
 
 
 def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js: JointSets,
-           labels: LabelResult | None = None) -> MaterializeResult:
+           labels: LabelResult, survey_root: SurveyRoot) -> MaterializeResult:
     started = time.perf_counter()
     df = getattr(js, table)
-    meta = {"aras.labeller": labels.labeller} if labels is not None else None
+    # the Parquet key-value metadata `aras extract` writes too: labeller and source
+    meta = {"aras.labeller": labels.labeller,
+            "aras.source": str(survey_root.cloud_path(context.partition_key))}
     path = warehouse.write(table, context.partition_key, df, meta)
     return MaterializeResult(metadata={
         "duration_s": round(time.perf_counter() - started, 3),
@@ -30,10 +32,10 @@ def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js:
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
 @user_errors()
 def sets(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
-         warehouse: Warehouse) -> MaterializeResult:
+         warehouse: Warehouse, survey_root: SurveyRoot) -> MaterializeResult:
     """`sets` table: set_id, dip_deg, dip_direction_deg, normal_*, n_joints, n_points, fisher_k,
     alpha95_deg."""
-    result = _write(context, warehouse, "sets", joint_sets, point_labels)
+    result = _write(context, warehouse, "sets", joint_sets, point_labels, survey_root)
     result.metadata["set_table"] = MetadataValue.md(
         format_set_table(joint_sets.sets, joint_sets.spacing))
     return result
@@ -42,17 +44,17 @@ def sets(context: AssetExecutionContext, joint_sets: JointSets, point_labels: La
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
 @user_errors()
 def joints(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
-           warehouse: Warehouse) -> MaterializeResult:
+           warehouse: Warehouse, survey_root: SurveyRoot) -> MaterializeResult:
     """`joints` table: one row per joint plane, in the input's coordinates."""
-    return _write(context, warehouse, "joints", joint_sets, point_labels)
+    return _write(context, warehouse, "joints", joint_sets, point_labels, survey_root)
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
 @user_errors()
 def spacing(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
-            warehouse: Warehouse) -> MaterializeResult:
+            warehouse: Warehouse, survey_root: SurveyRoot) -> MaterializeResult:
     """`spacing` table: FP and NP spacing statistics per set."""
-    return _write(context, warehouse, "spacing", joint_sets, point_labels)
+    return _write(context, warehouse, "spacing", joint_sets, point_labels, survey_root)
 
 
 @asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
