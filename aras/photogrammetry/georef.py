@@ -263,14 +263,14 @@ def barometric_heights(gps_z: NDArray, baro: NDArray, flight: list[int]) -> NDAr
     return heights
 
 
-def tilt_uncertainty_deg(centres_m: NDArray, sigma_m: float) -> float:
+def tilt_uncertainty_deg(centres_m: NDArray, sigma_m: float) -> tuple[float, NDArray]:
     """How far GPS alone leaves the model free to rotate about its worst-determined axis (1
-    sigma): the GPS error per axis over the root-sum-square distance of the cameras from
-    that axis. Along a strip it is the roll about the strip; up a column, the heading."""
+    sigma), and that axis: the GPS error per axis over the root-sum-square distance of the
+    cameras from it. Along a strip it is the roll about the strip; up a column, the heading."""
     c = centres_m - centres_m.mean(axis=0)
-    spread = np.linalg.svd(c, compute_uv=False)  # sqrt of sums of squares along the axes
+    _, spread, axes = np.linalg.svd(c, full_matrices=False)  # sqrt of sums of squares
     lever = float(np.hypot(spread[1], spread[2]))
-    return float(np.degrees(np.arctan2(sigma_m, lever)))
+    return float(np.degrees(np.arctan2(sigma_m, lever))), axes[0]
 
 
 def model_up_from_gimbal(recon, photos_by_name: dict[str, PhotoMeta]) -> tuple[NDArray, float, int] | None:
@@ -470,15 +470,17 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
     d = sim.apply(centres) - gps
     residuals["gps"] = _stats(d[keep]) | {"n": int(keep.sum()), "outliers": int((~keep).sum())}
     if up is None and residuals.get("gcp") is None:  # the tilt rests on the GPS spread alone
-        tilt = tilt_uncertainty_deg(sim.scale * centres[keep], gps_sigma)
+        tilt, axis = tilt_uncertainty_deg(sim.scale * centres[keep], gps_sigma)
         residuals["tilt_uncertainty_deg"] = tilt
         if tilt > TILT_REFUSE_DEG:
+            upright = abs(float((sim.R @ axis)[2])) > np.cos(np.radians(30))  # in the world
+            what = ("its heading, and every dip direction with it" if upright else
+                    "its tilt about that line, and every dip with it")
             raise ArasError(
-                f"the camera positions lie too close to one line for GPS alone to fix how the "
-                f"model is turned about it (uncertain by {tilt:.0f} deg, no gimbal attitude in "
-                "the photos): every dip or dip direction would be wrong. Give 3 or more GCPs "
-                "not on one line (`--gcp`, or a gcp.csv in the survey folder), photos with the "
-                "drone's gimbal tags, or fly a second row at another height")
+                f"the camera positions lie too close to one line for GPS alone to fix {what} "
+                f"(uncertain by {tilt:.0f} deg, no gimbal attitude in the photos). Give 3 or "
+                "more GCPs not on one line (`--gcp`, or a gcp.csv in the survey folder), photos "
+                "with the drone's gimbal tags, or fly a second line beside this one")
         if tilt > TILT_WARN_DEG:
             warnings.append(f"no gimbal attitude in the photos: GPS alone fixes the cloud's up "
                             f"to about {tilt:.1f} deg, and every dip with it; GCPs or gimbal tags "

@@ -65,7 +65,16 @@ def test_a_single_strip_without_gimbal_is_refused_not_tilted_at_random():
     strip = _facade((6.0,))
     strip[:, 1] += np.linspace(0, 0.05, len(strip))  # a flight's wobble off the line
     recon, photos = _survey(strip, gimbal=False)
-    with pytest.raises(ArasError, match="too close to one line"):
+    with pytest.raises(ArasError, match="too close to one line .* its tilt about that line"):
+        align(recon, photos, FRAME, origin=ORIGIN)
+
+
+def test_a_column_up_a_cliff_without_gimbal_is_refused_for_its_heading():
+    """Photos taken climbing straight up: GPS fixes the tilt but not the heading."""
+    column = np.array([[0.0, 0.0, z] for z in np.linspace(2, 40, 20)])
+    column[:, 0] += np.linspace(0, 0.05, len(column))
+    recon, photos = _survey(column, gimbal=False)
+    with pytest.raises(ArasError, match="too close to one line .* its heading"):
         align(recon, photos, FRAME, origin=ORIGIN)
 
 
