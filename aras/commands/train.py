@@ -40,8 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fine-tune on this labelled cloud instead of training from scratch")
     p.add_argument("--from", dest="from_weights", type=Path, default=None, metavar="WEIGHTS",
                    help="weights to fine-tune (default: the shipped model)")
-    p.add_argument("--mix-scenes", type=int, default=4,
-                   help="generated scenes mixed into fine-tuning so the model keeps what it knew")
+    p.add_argument("--mix-scenes", type=int, default=None,
+                   help="generated scenes mixed into fine-tuning so the model keeps what it knew "
+                        "(default 4)")
     p.add_argument("--width", choices=["slim", "wide"], default=None,
                    help="network width (default slim; a fine-tune keeps its model's)")
     p.add_argument("--overwrite", action="store_true",
@@ -130,8 +131,15 @@ def run(args: argparse.Namespace) -> int:
         "epochs", "lr", "batch_size", "threads", "tilt_deg", "time_budget_min")},
         label=lambda name: "--" + name.replace("_", "-"))
     finetune = args.finetune is not None
+    if not finetune:  # read only by a fine-tune: given without one, a fresh model was trained
+        given = [flag for flag, value in (("--from", args.from_weights),
+                                          ("--mix-scenes", args.mix_scenes)) if value is not None]
+        if given:
+            raise InputError(None, f"{', '.join(given)} are for a fine-tune (--finetune CLOUD); "
+                                   "without it a model is trained from scratch")
+    mix_scenes = 4 if args.mix_scenes is None else args.mix_scenes
     try:
-        train_seeds = training_seeds(args.seed, args.mix_scenes if finetune else args.scenes)
+        train_seeds = training_seeds(args.seed, mix_scenes if finetune else args.scenes)
         val_seeds = validation_seeds(args.val_scenes)
     except ValueError as exc:
         raise InputError(None, f"--seed, --scenes, --mix-scenes, --val-scenes: {exc}") from exc
@@ -150,9 +158,17 @@ def run(args: argparse.Namespace) -> int:
         users.insert(0, user_cloud(args.finetune, args.label_source, class_map))
     if args.training_set is not None and args.training_set.exists() and not finetune:
         ts = load_training_set(args.training_set)
-        ts.train.extend(users)
-        ts.meta["user_clouds"] = [*ts.meta.get("user_clouds", []), *(c.name for c in users)]
-        log(f"training set from {args.training_set}")
+        if (ts.meta.get("train_seeds"), ts.meta.get("val_seeds")) != (train_seeds, val_seeds):
+            raise InputError(args.training_set, "was built from other generated scenes than "
+                                                "--seed, --scenes and --val-scenes name; give "
+                                                "the same ones, or another --training-set")
+        held = set(ts.meta.get("user_clouds", []))
+        new = [c for c in users if c.name not in held]  # a rerun added them a second time
+        ts.train.extend(new)
+        ts.meta["user_clouds"] = [*ts.meta.get("user_clouds", []), *(c.name for c in new)]
+        log(f"training set from {args.training_set}"
+            + (f" ({len(users) - len(new)} labelled cloud(s) already in it)" if len(new) < len(users)
+               else ""))
     else:
         ts = build_training_set(train_seeds, val_seeds, users, progress=log)
         if args.training_set is not None and not finetune:

@@ -180,12 +180,22 @@ def user_cloud(path: str | Path, label_source: str = "classification",
                                    f"{have})")
         codes = cloud.extra[label_source]
     mapping = IDENTITY_MAP if class_map is None else class_map
-    lut = np.full(256, IGNORE, dtype=np.int64)
-    for src, dst in mapping.items():
-        if 0 <= src < 256:
-            lut[src] = dst
-    codes = np.asarray(codes).astype(np.int64)
-    point_cls = np.where((codes >= 0) & (codes < 256), lut[np.clip(codes, 0, 255)], IGNORE)
+    raw = np.asarray(codes)
+    if raw.dtype.kind == "f" and not np.all(np.isnan(raw) | (raw == np.round(raw))):
+        raise InputError(path, f"its '{label_source}' holds values that are not whole class "
+                               "codes (a float field?); name a field of class codes")
+    codes = np.where(np.isnan(raw), -1, raw).astype(np.int64) if raw.dtype.kind == "f" \
+        else raw.astype(np.int64)
+    lookup = np.unique(codes)  # any integer codes (a uint16 field's 1000 was dropped)
+    beyond = sorted(set(lookup.tolist()) - set(IDENTITY_MAP))
+    if class_map is None and beyond:
+        # a survey LAS in ASPRS codes (1 unclassified, 2 ground, ...) read as ARAS's own 0-4
+        # made every unclassified point a joint
+        raise InputError(path, f"its '{label_source}' holds codes {beyond[:8]} beyond ARAS's own "
+                               "classes 0-4 (0 other rock, 1 joint, 2 vegetation, 3 debris, "
+                               "4 road): give --class-map (a JSON object, code to class)")
+    to_cls = np.array([mapping.get(int(c), IGNORE) for c in lookup], dtype=np.int64)
+    point_cls = to_cls[np.searchsorted(lookup, codes)]
     if not (point_cls >= 0).any():
         named = np.isin(codes, [src for src in mapping])
         if named.any():

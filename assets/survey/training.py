@@ -88,7 +88,7 @@ def _model_metadata(name: str, path: Path, metrics: dict, png: Path) -> dict:
             "training_curve": _curve_markdown(png)}
 
 
-@asset(group_name="training", code_version="2")
+@asset(group_name="training", code_version="3")
 @user_errors()
 def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> TrainingSet:
     """Voxel clouds of generated slopes and users' labelled clouds, with held-out scenes."""
@@ -123,7 +123,7 @@ def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, tra
     return {"name": name, "path": str(path), "val": bundle.metrics.get("val", {})}
 
 
-@asset(group_name="training", code_version="4")
+@asset(group_name="training", code_version="5")
 @user_errors()
 def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, model_store: ModelStore,
                        compute_device: ComputeDevice) -> dict:

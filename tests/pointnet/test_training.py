@@ -47,16 +47,30 @@ def test_pointnet_in_the_pipeline_labels_every_input_point():
 
 
 def test_voxel_labels_are_the_same_whichever_way_tiles_fall(tiny_trained):
-    """Shifting the cloud moves every tile boundary; labels must barely change (no seams)."""
+    """Tile boundaries moved across the cloud; labels must barely change (no seams). The grid
+    starts at the cloud's minimum, so shifting the whole cloud (as this test once did) cuts
+    the very same tiles: one voxel 1.37 m beyond the corner moves the grid instead."""
+    from dataclasses import fields
+
+    from aras.features import Features
     from aras.pointnet.dataset import training_spec
+    from aras.pointnet.infer import cut_tiles
 
     bundle, _ = tiny_trained
     scene = generate_slope(training_spec(7, **SMALL))
     local = scene.xyz - scene.xyz.min(axis=0)
     grid, feats = analyse_geometry(local, ExtractParams())
+    centres = np.vstack([grid.centres, grid.centres.min(axis=0) - 1.37])
+    more = Features(**{f.name: None if getattr(feats, f.name) is None else
+                       np.concatenate([getattr(feats, f.name), getattr(feats, f.name)[:1]])
+                       for f in fields(Features)})
+    core = float(bundle.inputs["core_m"])
+    first = {tuple(t.support) for t in cut_tiles(grid.centres, core, 0.5)}
+    moved = {tuple(t.support[t.support < len(grid.centres)]) for t in cut_tiles(centres, core, 0.5)}
+    assert len(first & moved) < 0.2 * len(first)  # other tiles, not the same ones again
     labeller = PointNetLabeller(bundle)
     a = labeller(grid.centres, feats).cls
-    b = labeller(grid.centres + 1.37, feats).cls
+    b = labeller(centres, more).cls[:-1]
     assert np.mean(a == b) > 0.9
 
 

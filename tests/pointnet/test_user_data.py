@@ -218,3 +218,44 @@ def test_a_finetune_keeps_its_models_width_and_refuses_a_cloud_too_small(labelle
     assert rc == 2 and "labelled cloud 'small' gives no training tile" in \
         capsys.readouterr().err
     assert not (tmp_path / "s.pt").exists()
+
+
+def test_codes_beyond_aras_classes_need_a_map_and_any_code_can_be_mapped(labelled_las, tmp_path):
+    """A survey LAS in ASPRS codes read with the default map made every unclassified point a
+    joint; a code of 300 in a uint16 field was dropped without a word."""
+    path, ours, scene = labelled_las
+    with pytest.raises(InputError, match=r"labelled.laz: its 'classification' holds codes "
+                                         r"\[5, 8, 20\] beyond ARAS's own classes"):
+        user_cloud(path)  # codes 1, 20, 5, 8, 2
+    wide = tmp_path / "wide.laz"
+    write_las(wide, scene.xyz, extra={"code": (np.array([100, 300, 200, 400, 500])[scene.cls]
+                                               .astype(np.uint16))})
+    mapped = user_cloud(wide, "code", parse_class_map('{"100": 0, "300": 1, "200": 2, "400": 3, '
+                                                      '"500": 4}'))
+    np.testing.assert_array_equal(mapped.labels, user_cloud(ours).labels)
+
+
+def test_finetune_flags_without_a_finetune_are_refused(tmp_path, capsys):
+    """`aras train --from W.pt` trained a fresh model from scratch."""
+    rc = main(["train", "--from", str(tmp_path / "w.pt"), "--mix-scenes", "2",
+               "--out", str(tmp_path / "x.pt")])
+    assert rc == 2 and "--from, --mix-scenes are for a fine-tune" in capsys.readouterr().err
+
+
+def test_a_saved_training_set_takes_a_labelled_cloud_once_and_its_own_scenes(labelled_las,
+                                                                            tmp_path, capsys):
+    """A rerun of the same command added the user's cloud to the saved set a second time,
+    and a changed --scenes was ignored without a word."""
+    _, ours, _ = labelled_las
+    ts = tmp_path / "ts.npz"
+    base = ["train", "--labelled", str(ours), "--training-set", str(ts), "--scenes", "0",
+            "--val-scenes", "0", "--epochs", "1"]
+    for k in range(2):
+        assert main([*base, "--out", str(tmp_path / f"m{k}.pt")]) == 0
+    assert "1 labelled cloud(s) already in it" in capsys.readouterr().err
+    for k in range(2):  # the rerun trained on the cloud once, as the first run did
+        used = json.loads((tmp_path / f"m{k}.json").read_text())["training_set"]
+        assert used["n_train_clouds"] == 1 and used["user_clouds"] == ["ours"]
+    rc = main(["train", "--labelled", str(ours), "--training-set", str(ts), "--scenes", "2",
+               "--val-scenes", "0", "--out", str(tmp_path / "m2.pt")])
+    assert rc == 2 and "was built from other generated scenes" in capsys.readouterr().err
