@@ -18,7 +18,12 @@ def resolve_device(requested: str = "cpu") -> torch.device:
     if requested == "cpu":
         return torch.device("cpu")
     if cuda_usable():
-        return torch.device("cuda" if requested == "auto" else requested)
+        index = int(requested.split(":", 1)[1]) if requested.startswith("cuda:") else 0
+        if index < torch.cuda.device_count():
+            return torch.device("cuda" if requested == "auto" else requested)
+        log.warning("device '%s' asked for but this machine has %d GPU(s); using the CPU",
+                    requested, torch.cuda.device_count())
+        return torch.device("cpu")
     if requested != "auto":
         log.warning("device '%s' asked for but CUDA is not available; using the CPU", requested)
     return torch.device("cpu")

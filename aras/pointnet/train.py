@@ -249,12 +249,13 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
             raise InputError(None, "the training set gave no batch to train on: no tile holds "
                                    "enough labelled voxels (a labelled cloud too small or too "
                                    "sparse, or no generated scenes); nothing was written")
+        lr = opt.param_groups[0]["lr"]  # the rate this epoch trained at, before the step
         sched.step()
         train_s = time.perf_counter() - t0
         val = evaluate(model, ts.val, inputs, device)
         row = {"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else math.nan,
                "train_accuracy": correct / max(seen, 1), "n_batches": len(losses),
-               "epoch_s": round(train_s, 1), "lr": opt.param_groups[0]["lr"],
+               "epoch_s": round(train_s, 1), "lr": lr,
                **{f"val_{k}": v for k, v in val.items() if k in
                   ("accuracy", "joint_iou", "floor_as_joint", "vegetation_as_joint")}}
         history.add(**row)

@@ -19,6 +19,17 @@ def test_cpu_by_default_and_cuda_falls_back_cleanly(monkeypatch):
         resolve_device("tpu")
 
 
+def test_a_gpu_index_the_machine_lacks_falls_back_to_the_cpu(monkeypatch):
+    """cuda:1 on a one-GPU machine passed the check (only device 0 was tried) and then
+    failed inside torch."""
+    from aras.pointnet import device as dev
+
+    monkeypatch.setattr(dev, "cuda_usable", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    assert resolve_device("cuda:1") == torch.device("cpu")
+    assert resolve_device("cuda:0") == torch.device("cuda:0")
+
+
 def test_device_resource_decides_in_setup(monkeypatch):
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     res = ComputeDevice(device="cuda")
