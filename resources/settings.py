@@ -85,4 +85,3 @@ class CharacterisationSettings(_CharacterisationBase):  # type: ignore[misc, val
                                     scan_band_m=self.scan_band_m)
         params.validate()  # as ExtractionSettings.params: a bad value fails the step naming it
         return params
-

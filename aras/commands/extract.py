@@ -129,7 +129,7 @@ def _extract_and_write(args: argparse.Namespace, params: ExtractParams, labeller
 def _cloud_from_photos(args: argparse.Namespace, out: Path) -> PointCloud:
     """Photos -> dense cloud (cloud.laz + cloud.json in `out`), read back and marked
     georeferenced or not."""
-    from aras.photogrammetry.ingest import ingest_images
+    from aras.photogrammetry.ingest import ingest_images, reconstruction_notes
 
     quiet_colmap()
     target = out / "cloud.laz"
@@ -137,6 +137,6 @@ def _cloud_from_photos(args: argparse.Namespace, out: Path) -> PointCloud:
         meta = ingest_images(args.cloud, target, gcp=args.gcp, gcp_crs=args.gcp_crs,
                              allow_unreferenced=args.allow_unreferenced, progress=bar,
                              seed=args.photo_seed, frame=args.frame)
-    for warning in meta.get("warnings", []):
-        print(f"warning: {warning}", file=sys.stderr)
+    for note in reconstruction_notes(meta):  # the CUDA fallback too, as `aras ingest` says
+        print(f"warning: {note}", file=sys.stderr)
     return read_cloud(target)  # not georeferenced when the JSON beside it says so

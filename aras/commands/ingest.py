@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from aras.photogrammetry.ingest import ingest_images
+    from aras.photogrammetry.ingest import ingest_images, reconstruction_notes
 
     if not args.colmap_log:
         quiet_colmap()
@@ -56,10 +56,8 @@ def run(args: argparse.Namespace) -> int:
                   f"({meta['alignment']['gcps_used']} GCPs)")
     else:
         print("NOT georeferenced: arbitrary frame; dip directions from this cloud mean nothing")
-    for warning in meta.get("warnings", []):
-        print(f"warning: {warning}", file=sys.stderr)
-    if meta["dense"].get("cuda_fallback"):
-        print(f"dense stereo ran on the CPU: {meta['dense']['cuda_fallback']}", file=sys.stderr)
+    for note in reconstruction_notes(meta):
+        print(f"warning: {note}", file=sys.stderr)
     print("stage times (s): " + json.dumps({k: round(v, 1) for k, v in meta["timings_s"].items()}))
     print(f"wrote {args.out} and {args.out.with_suffix('.json')}", file=sys.stderr)
     return 0

@@ -436,8 +436,10 @@ def align(recon, photos: list[PhotoMeta], frame: Frame, *, origin: NDArray,
         residuals["flights"] = max(flight) + 1
     sim, keep = robust_fit(centres, target, None if up is None else up[0], axis_w=axis_w,
                            groups=None if flight is None or max(flight) == 0 else np.asarray(flight))
-    # the GPS noise about this fit, before GCPs shift it onto their own datum
-    gps_sigma = float(np.sqrt(((sim.apply(centres[keep]) - gps[keep]) ** 2).sum(axis=1).mean() / 3))
+    # without gimbal gravity, the GPS noise about this fit (before GCPs shift it onto their
+    # datum) is what the tilt check below weighs the cameras' spread against
+    gps_sigma = (float(np.sqrt(((sim.apply(centres[keep]) - gps[keep]) ** 2).sum(axis=1).mean()
+                               / 3)) if up is None else None)
     method = "GPS similarity" if up is None else "GPS heading/scale/position + gimbal gravity"
     if residuals.get("barometric_heights"):
         method += " + barometric heights"

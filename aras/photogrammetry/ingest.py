@@ -34,6 +34,17 @@ GCP_TOLERANCE_M = 0.5  # a GCP farther than this from where the photos put it is
 GPS_AFTER_GCP_TOLERANCE_M = 25.0  # drone GPS is metres off horizontally, not tens of metres
 
 
+def reconstruction_notes(meta: dict) -> list[str]:
+    """What the user of a reconstruction must be told, from its metadata: the georeference's
+    warnings and why the dense stereo ran on the CPU where CUDA was there. The CLI prints
+    them, Dagster logs them on every run that uses the cloud."""
+    notes = list(meta.get("warnings", []))
+    fallback = (meta.get("dense") or {}).get("cuda_fallback")
+    if fallback:
+        notes.append(f"dense stereo ran on the CPU: {fallback}")
+    return notes
+
+
 def _earlier_ingest_meta(path: Path) -> dict | None:
     """The metadata an earlier ingest wrote at `path`, or None where the file is not that."""
     try:

@@ -69,7 +69,7 @@ def _photos_cloud(context: AssetExecutionContext, folder: Path, images: Path,
 
 def _log_warnings(context: AssetExecutionContext, images: Path, meta: dict) -> None:
     """The reconstruction's warnings, on every run that uses it, not only the one that made it."""
-    for warning in meta.get("warnings", []):
-        context.log.warning(f"{images}: {warning}")
-    if (meta.get("dense") or {}).get("cuda_fallback"):
-        context.log.warning(f"{images}: dense stereo ran on the CPU: {meta['dense']['cuda_fallback']}")
+    from aras.photogrammetry.ingest import reconstruction_notes
+
+    for note in reconstruction_notes(meta):
+        context.log.warning(f"{images}: {note}")
