@@ -686,17 +686,21 @@ ROUGH_NORMAL_RATIO = 1.5  # of a typical joint's normal deviation: rough, not ju
 
 
 def normal_deviation(grid: VoxelGrid, feats: Features, planes: pd.DataFrame,
-                     point_joint: NDArray[np.int32]) -> NDArray[np.float64]:
+                     point_joint: NDArray[np.int32]
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per plane, the median angle (deg) between its voxels' neighbourhood normals and its
-    own normal. Noise scatters points about a plane but averages out in a neighbourhood's
-    fit; the undulations of broken rock tilt the neighbourhoods themselves. So on a cloud
-    whose noise differs from surface to surface (a photogrammetric one: range, obliquity) a
-    noisy joint scatters like rock but keeps its normals, and rock does not."""
-    out = np.zeros(len(planes))
+    own normal, and its points per voxel. Noise scatters points about a plane but averages
+    out in a neighbourhood's fit; the undulations of broken rock tilt the neighbourhoods
+    themselves. So on a cloud whose noise differs from surface to surface (a
+    photogrammetric one: range, obliquity) a noisy joint scatters like rock but keeps its
+    normals, and rock does not. The points per voxel say how much of the angle is sampling
+    (`too_rough`)."""
+    dev, per_voxel = np.zeros(len(planes)), np.zeros(len(planes))
     for k, g in enumerate(members_of(point_joint, len(planes))):
         vox = np.unique(grid.inverse[g])
-        out[k] = np.median(axial_angle_deg(feats.normals[vox], planes["normal"].iloc[k]))
-    return out
+        dev[k] = np.median(axial_angle_deg(feats.normals[vox], planes["normal"].iloc[k]))
+        per_voxel[k] = len(g) / max(len(vox), 1)
+    return dev, per_voxel
 
 
 def _typical(values: NDArray, planes: pd.DataFrame, params: ExtractParams) -> float:
@@ -722,10 +726,19 @@ def too_rough(planes: pd.DataFrame, max_rmse: float, params: ExtractParams) -> N
     typical joint's. The references are a typical joint's, dominated by the large joints; a
     plane fit's rmse is tight (a few % for hundreds of points), so a broken-rock patch that
     is only roughly planar stands out. A joint that scatters only because its noise is
-    high (seen obliquely in a photogrammetric cloud) keeps its normals."""
+    high (seen obliquely in a photogrammetric cloud) keeps its normals.
+
+    A sparse surface's voxel centres average fewer points, so noise alone tilts its
+    neighbourhood normals more, by the square root of the points per voxel: its angle is
+    judged as at a typical joint's sampling (gen_1002: a joint of 839 points at 2.0 per
+    voxel, its normals 1.6 times a typical joint's angle off where the joints hold 2.6, was
+    dropped as rock; BENCHMARKS.md section 1)."""
     rough = scatters_too_much(planes, max_rmse)
     if "normal_dev_deg" in planes:
         dev = planes["normal_dev_deg"].to_numpy()
+        if "points_per_voxel" in planes:
+            per_voxel = planes["points_per_voxel"].to_numpy()
+            dev = dev * np.sqrt(np.minimum(1.0, per_voxel / _typical(per_voxel, planes, params)))
         rough &= dev > ROUGH_NORMAL_RATIO * _typical(dev, planes, params)
     return rough
 
@@ -842,7 +855,8 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     joint_rmse = joint_residual(planes, params) if not planes.empty else band
     max_rmse = rough_limit(joint_rmse, params)
     if not planes.empty:
-        planes["normal_dev_deg"] = normal_deviation(grid, feats, planes, point_joint)
+        planes["normal_dev_deg"], planes["points_per_voxel"] = normal_deviation(
+            grid, feats, planes, point_joint)
     planes, point_joint = drop_rough(planes, point_joint, params, max_rmse)
     point_joint = grow_joints(local, grid, point_joint, planes, band,
                               params.large_radius_voxels * grid.size / 2,

@@ -239,8 +239,32 @@ def test_a_noisy_joint_stays_and_broken_rock_goes_however_much_each_scatters():
     grid, feats = analyse_geometry(local, params)
     planes, point_joint = fit_segments(local, point_seg, 0.004, params)
     assert len(planes) == 6 and abs(planes["rmse_m"][4] / planes["rmse_m"][5] - 1) < 0.15
-    planes["normal_dev_deg"] = normal_deviation(grid, feats, planes, point_joint)
+    planes["normal_dev_deg"], planes["points_per_voxel"] = normal_deviation(
+        grid, feats, planes, point_joint)
     limit = rough_limit(joint_residual(planes, params), params)
     assert planes["rmse_m"][4] > limit and planes["rmse_m"][5] > limit  # both too rough by rmse
     kept, _ = drop_rough(planes, point_joint, params, limit)
+    assert sorted(kept["segment"]) == [0, 1, 2, 3, 4]
+
+
+def test_a_sparse_joint_is_judged_by_its_normals_at_a_typical_sampling():
+    """A joint seen at a grazing angle holds fewer points per analysis voxel, so its voxel
+    centres average fewer points and noise alone tilts its neighbourhood normals more than a
+    densely sampled joint's. Of two patches that both scatter beyond the limit, with normals
+    off the plane by about the same angle, the sparse joint stays; the dense rock goes."""
+    import pandas as pd
+
+    from aras.pipeline import ExtractParams, drop_rough
+
+    params = ExtractParams()
+    n = [6000, 6000, 6000, 6000, 1500, 6000]  # four joints, a sparse joint, rock
+    planes = pd.DataFrame({
+        "segment": range(6), "normal": [np.array([0.0, 1.0, 0.0])] * 6, "d": 0.0,
+        "centroid": [np.zeros(3)] * 6, "n_points": n,
+        "rmse_m": [0.004, 0.004, 0.004, 0.004, 0.006, 0.006],  # both beyond 1.15 x typical
+        "normal_dev_deg": [2.0, 2.0, 2.0, 2.0, 3.6, 3.6],  # both beyond 1.5 x typical
+        "points_per_voxel": [4.0, 4.0, 4.0, 4.0, 1.0, 4.0],  # noise alone: x 2 sparse
+    })
+    point_joint = np.repeat(np.arange(6, dtype=np.int32), n)
+    kept, _ = drop_rough(planes, point_joint, params, max_rmse=1.15 * 0.004)
     assert sorted(kept["segment"]) == [0, 1, 2, 3, 4]
