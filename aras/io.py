@@ -157,6 +157,10 @@ def _read_las(path: Path) -> PointCloud:
     with laspy.open(path) as reader:
         _check_laz_backend(path, reader.header)
         las = reader.read()
+        declared = reader.header.point_count
+    if len(las.points) < declared:  # cut at a record's end: laspy reads the records there are
+        raise InputError(path, f"is truncated: its header declares {declared} points, the file "
+                               f"holds {len(las.points)}")
     xyz = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
     names = set(las.point_format.dimension_names)
     rgb = None
@@ -282,6 +286,8 @@ def _read_open3d(path: Path) -> PointCloud:
         _check_ply_complete(path, *header)
     else:
         _check_pcd_complete(path)
+    if header is None:
+        return _read_pcd(path)
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         pcd = o3d.io.read_point_cloud(str(path))  # our own error says what its warnings would
     xyz = np.asarray(pcd.points, dtype=np.float64)
@@ -300,6 +306,57 @@ def _read_open3d(path: Path) -> PointCloud:
         else:  # 16 bits, or wider integers used for 8- or 16-bit values
             full = _full_scale(stored)
         rgb = _to_16bit(stored, full)
+    return PointCloud(xyz, rgb, _ply_classification(path, header[0], len(xyz)))
+
+
+# the names a PLY property or a text column holding a classification goes by
+# (CloudCompare writes its scalar fields as `scalar_<name>`)
+CLASSIFICATION_NAMES = ("classification", "scalar_classification", "class")
+
+
+def _ply_classification(path: Path, lines: list[list[str]], n: int) -> NDArray[np.uint8] | None:
+    """A PLY's classification property, where it has one (the legacy reader drops every
+    property but points, colours and normals)."""
+    name = next((w[-1] for w in lines if w[:1] == ["property"] and len(w) == 3
+                 and w[2].lower() in CLASSIFICATION_NAMES), None)
+    if name is None:
+        return None
+    import open3d as o3d
+
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        values = o3d.t.io.read_point_cloud(str(path)).point[name].numpy().ravel()
+    return _classification(path, values, n)
+
+
+def _classification(path: Path, values: NDArray, n: int) -> NDArray[np.uint8] | None:
+    """Class codes as LAS keeps them (0..255 whole numbers); other values are no
+    classification, and a warning says so rather than inventing classes."""
+    values = np.asarray(values, dtype=np.float64)
+    if len(values) != n or not np.all(np.isfinite(values)) or np.any(values % 1) \
+            or values.min() < 0 or values.max() > 255:
+        warnings.warn(f"{path}: its classification is not whole numbers 0 to 255; read "
+                      "without it", stacklevel=4)
+        return None
+    return values.astype(np.uint8)
+
+
+def _read_pcd(path: Path) -> PointCloud:
+    """A PCD through Open3D's tensor reader: the legacy one reads the doubles a binary PCD
+    keeps UTM coordinates in as zeros, without a word (the cloud then had "no planar
+    surface"); the tensor reader keeps their type."""
+    import open3d as o3d
+
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        pcd = o3d.t.io.read_point_cloud(str(path))
+    if "positions" not in pcd.point or len(pcd.point.positions) == 0:
+        raise InputError(path, "holds no points (not a point cloud, or truncated)")
+    xyz = pcd.point.positions.numpy().astype(np.float64)
+    rgb = None
+    if "colors" in pcd.point:
+        stored = pcd.point.colors.numpy()
+        full = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(
+            stored.dtype, 1.0 if np.issubdtype(stored.dtype, np.floating) else None)
+        rgb = _to_16bit(stored, full if full is not None else _full_scale(stored))
     return PointCloud(xyz, rgb)
 
 
@@ -328,18 +385,38 @@ def _read_e57(path: Path) -> PointCloud:
     parts: list[NDArray] = []
     colours: list[NDArray | None] = []
     for i in range(e57.scan_count):
-        scan = e57.read_scan(i, ignore_missing_fields=True, colors=True, transform=True)
+        scan = e57.read_scan(i, ignore_missing_fields=True, transform=True)
         parts.append(np.column_stack([scan["cartesianX"], scan["cartesianY"],
                                       scan["cartesianZ"]]))
-        colour = None  # a scan without colour fields
-        if "colorRed" in scan:
-            c = np.column_stack([scan["colorRed"], scan["colorGreen"], scan["colorBlue"]])
-            top = _e57_colour_max(e57, i, c)
-            colour = _to_16bit(c, top)
-        colours.append(colour)
+        c = _e57_scan_colours(e57, i)  # None: a scan without colour fields
+        colours.append(None if c is None else _to_16bit(c, _e57_colour_max(e57, i, c)))
     if not parts:
         raise InputError(path, "E57 file holds no scans")
     return PointCloud(np.vstack(parts).astype(np.float64), _e57_colours(path, e57, parts, colours))
+
+
+E57_COLOURS = ("colorRed", "colorGreen", "colorBlue")
+
+
+def _e57_scan_colours(e57, index: int) -> NDArray[np.float64] | None:  # noqa: ANN001 - pye57.E57
+    """A scan's colours as stored, of any range (E57 allows 16-bit and float colours;
+    pye57 reads them into bytes, and a 16-bit scan failed as "corrupt"), for the points
+    `read_scan` keeps (those not marked invalid)."""
+    from pye57 import libe57
+
+    header = e57.get_header(index)
+    if not all(f in header.point_fields for f in E57_COLOURS):
+        return None
+    n = header.point_count
+    state = next((f for f in ("cartesianInvalidState", "sphericalInvalidState")
+                  if f in header.point_fields), None)
+    arrays = {f: np.empty(n, np.float64) for f in (*E57_COLOURS, *([state] if state else []))}
+    buffers = libe57.VectorSourceDestBuffer()
+    for name, array in arrays.items():
+        buffers.append(libe57.SourceDestBuffer(e57.image_file, name, array, n, True, True))
+    header.points.reader(buffers).read()
+    colours = np.column_stack([arrays[f] for f in E57_COLOURS])
+    return colours[arrays[state] == 0] if state else colours
 
 
 def _e57_colours(path: Path, e57, parts: list[NDArray],  # noqa: ANN001 - pye57.E57
@@ -395,7 +472,11 @@ def _e57_colour_max(e57, index: int, colours: NDArray) -> float:  # noqa: ANN001
 # the names a header may give its columns, each axis triple taken whole, in this order
 AXIS_NAMES = (("x", "y", "z"), ("x (m)", "y (m)", "z (m)"), ("easting", "northing", "elevation"),
               ("easting", "northing", "height"), ("easting", "northing", "z"),
-              ("east", "north", "height"), ("e", "n", "h"), ("e", "n", "z"))
+              ("easting", "northing", "rl"), ("easting", "northing", "elev"),
+              ("east", "north", "height"), ("east", "north", "elevation"), ("e", "n", "h"),
+              ("e", "n", "z"), ("e", "n", "rl"), ("x", "y", "elevation"), ("x", "y", "elev"),
+              ("x", "y", "height"), ("x", "y", "rl"))
+GEOGRAPHIC_NAMES = {"lat", "lon", "long", "latitude", "longitude"}
 COLOUR_NAMES = (("r", "g", "b"), ("red", "green", "blue"))
 
 
@@ -446,13 +527,17 @@ def _read_text(path: Path) -> PointCloud:
         raise InputError(path, "holds no points (a header or blank lines, no rows)")
     if data.shape[1] < 3:
         raise InputError(path, f"needs at least 3 columns (x y z), found {data.shape[1]}")
-    xyz_cols, colour_cols = _text_columns(names, data.shape[1], path.suffix.lower() == ".pts")
+    xyz_cols, colour_cols = _text_columns(path, names, data.shape[1],
+                                          path.suffix.lower() == ".pts")
     rgb = None
     if colour_cols is not None:
         c = data[:, colour_cols]
         if c.min() >= 0 and c.max() <= 65535:
             rgb = _to_16bit(c, 1.0 if c.max() <= 1.0 else _full_scale(c))
-    return PointCloud(data[:, xyz_cols].astype(np.float64), rgb)
+    column = next((names.index(n) for n in CLASSIFICATION_NAMES
+                   if names is not None and len(names) == data.shape[1] and n in names), None)
+    cls = None if column is None else _classification(path, data[:, column], len(data))
+    return PointCloud(data[:, xyz_cols].astype(np.float64), rgb, cls)
 
 
 def _is_number(word: str) -> bool:
@@ -463,14 +548,22 @@ def _is_number(word: str) -> bool:
     return True
 
 
-def _text_columns(names: list[str] | None, n_cols: int, pts: bool
+def _text_columns(path: Path, names: list[str] | None, n_cols: int, pts: bool
                   ) -> tuple[list[int], list[int] | None]:
     """Which columns hold x, y, z and the colour: by the header's names where it has them,
-    else by the layouts that say it (x y z r g b; PTS's x y z i r g b)."""
+    else by the layouts that say it (x y z r g b; PTS's x y z i r g b). A header whose names
+    say no axes is refused rather than read as its first three columns: PointID, Easting,
+    Northing, RL took the point numbers for x."""
     if names is not None and len(names) == n_cols:
         where = {n: i for i, n in enumerate(names)}
         axes = next(([where[n] for n in triple] for triple in AXIS_NAMES
-                     if all(n in where for n in triple)), [0, 1, 2])
+                     if all(n in where for n in triple)), None)
+        if axes is None:
+            if GEOGRAPHIC_NAMES & set(names):
+                raise InputError(path, "holds latitude and longitude (degrees): project the "
+                                       "points to a metric grid (UTM) first")
+            raise InputError(path, f"its header ({', '.join(names)}) names no x, y, z columns; "
+                                   "name them x, y, z (or easting, northing, elevation / rl)")
         colour = next(([where[n] for n in triple] for triple in COLOUR_NAMES
                        if all(n in where for n in triple)), None)
         return axes, colour

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -49,10 +50,15 @@ def stereonet_for(joints: pd.DataFrame, sets: pd.DataFrame, path: str | Path,
 
 def write_labelled_cloud(path: str | Path, cloud: PointCloud, point_class: NDArray,
                          point_joint: NDArray, point_set: NDArray) -> Path:
-    """The input's points in the input's order, with class and joint / set ids."""
-    return write_las(path, cloud.xyz, rgb=cloud.rgb, classification=point_class,
-                     extra={"joint_id": np.asarray(point_joint, dtype=np.int32),
-                            "set_id": np.asarray(point_set, dtype=np.int32)},
+    """The input's points in the input's order, with class and joint / set ids. The input's
+    own classification is kept as `input_classification`: a LAS's by its own records
+    (`aras.lasout.write_las`), another format's (a PLY or text column) as a field here."""
+    extra = {"joint_id": np.asarray(point_joint, dtype=np.int32),
+             "set_id": np.asarray(point_set, dtype=np.int32)}
+    from_las = cloud.source is not None and Path(cloud.source).suffix.lower() in (".las", ".laz")
+    if cloud.classification is not None and not from_las and np.any(cloud.classification):
+        extra["input_classification"] = np.asarray(cloud.classification, dtype=np.uint8)
+    return write_las(path, cloud.xyz, rgb=cloud.rgb, classification=point_class, extra=extra,
                      crs_wkt=cloud.crs_wkt, like=cloud.source,
                      georeferenced=cloud.georeferenced)
 
@@ -61,12 +67,14 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
                      *, labelled_cloud: bool = True,
                      also: dict[str, Path] | None = None) -> dict[str, Path]:
     """Write every output into `out_dir` through a temporary folder, then move them in;
-    `also` names further files (the dense cloud made from photos) moved in with them."""
+    `also` names further files (the dense cloud made from photos) that join them. Those are
+    linked (or copied) in, not moved: where the outputs fail, the temporary folder goes and
+    the originals stay for the caller to keep (minutes of reconstruction)."""
     out_dir = Path(out_dir)
     meta = {"aras.labeller": result.labeller, "aras.source": str(cloud.source or "")}
     with atomic_dir(out_dir, keep=[cloud.source], replaces=EXTRACTION_FILES) as tmp:
         for name, path in (also or {}).items():
-            shutil.move(path, tmp / name)
+            _link_or_copy(Path(path), tmp / name)
         for name in TABLES:
             write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
         if labelled_cloud:
@@ -77,6 +85,14 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
                       f"{len(result.joints)} joints, {len(result.sets)} sets")
         names = sorted(p.name for p in tmp.iterdir())
     return {n: out_dir / n for n in names}
+
+
+def _link_or_copy(src: Path, dest: Path) -> None:
+    """A second name for `src` (a copy where the two lie on different file systems)."""
+    try:
+        os.link(src, dest)
+    except OSError:
+        shutil.copy2(src, dest)
 
 
 def format_set_table(sets: pd.DataFrame, spacing: pd.DataFrame) -> str:
