@@ -44,7 +44,8 @@ def dip_and_direction(normals: ArrayLike) -> tuple[FloatArray, FloatArray]:
     n = upward(normals)
     dip = np.degrees(np.arccos(np.clip(n[..., 2], -1.0, 1.0)))
     direction = np.degrees(np.arctan2(n[..., 0], n[..., 1])) % 360.0
-    return dip, direction
+    # a tiny negative angle is 360.0 after the modulo in floating point: north is 0
+    return dip, np.where(direction >= 360.0, 0.0, direction)
 
 
 def dip_text(dip_deg: float, dip_direction_deg: float) -> str:

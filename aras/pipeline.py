@@ -1042,8 +1042,8 @@ def _set_tables(planes, normals, weights, set_of_joint, groups):
     set_rows, spacing_rows, values = [], [], {}
     for s in range(int(set_of_joint.max()) + 1 if len(set_of_joint) else 0):
         m = set_of_joint == s
-        _, kappa, a95 = fisher_statistics(normals[m])
         mean = axial_mean(normals[m], weights[m])
+        kappa, a95 = _plane_fisher(normals[m], weights[m], groups[m])
         set_rows.append({"set_id": s, "normal": mean, "n_joints": int(m.sum()),
                          "n_points": int(weights[m].sum()), "fisher_k": kappa,
                          "alpha95_deg": a95})
@@ -1056,6 +1056,19 @@ def _set_tables(planes, normals, weights, set_of_joint, groups):
         {"set_id": np.int32, "kind": str, "mean_m": float, "std_m": float, "min_m": float,
          "max_m": float, "mode_m": float, "n": np.int64})
     return pd.DataFrame(set_rows), spacing, values
+
+
+def _plane_fisher(normals: NDArray, weights: NDArray, groups: NDArray) -> tuple[float, float]:
+    """Fisher K and the 95 % cone of a set, one normal per plane (its exposures' weighted
+    axial mean): the planes are the independent samples. Counted by exposure, one plane seen
+    in twelve pieces made the cone look three times tighter than its three planes allow.
+    Unweighted, as Fisher's statistics are, so the cone is about the planes' plain mean; the
+    set's reported orientation is point-weighted (`_set_tables`)."""
+    _, g = np.unique(groups, return_inverse=True)
+    plane_normals = np.array([axial_mean(normals[g == k], weights[g == k])
+                              for k in range(int(g.max()) + 1)])
+    _, kappa, a95 = fisher_statistics(plane_normals)
+    return kappa, a95
 
 
 def _to_input_frame_sets(sets: pd.DataFrame) -> pd.DataFrame:

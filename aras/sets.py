@@ -17,8 +17,11 @@ from scipy.special import hyp1f1
 
 from aras.orientation import unit
 
-KAPPA_MAX = 200.0  # about 4 deg: tighter sets gain nothing, and duplicates of one plane
-# cannot then pull a set apart
+# The tightest a set may be, about 8 deg rms: a component tighter than a joint set's own
+# scatter (its planes' waviness, their fits) finds a second set among the planes a few
+# degrees off, or leaves them to the background. 200 (4 deg) gave held-out scenes two
+# spurious sets more than 50 (BENCHMARKS.md section 1, fourteenth session)
+KAPPA_MAX = 50.0
 
 
 def _log_norm(kappa: NDArray) -> NDArray:
@@ -35,10 +38,8 @@ def _kappa_mle(r: float) -> float:
     if r <= 1 / 3 + 1e-6:
         return 1e-3
 
-    def mean_sq(k: float) -> float:
-        if k > 50:
-            return 1 - 1 / (2 * k) - 1 / (4 * k * k)
-        return hyp1f1(1.5, 2.5, k) / (3 * hyp1f1(0.5, 1.5, k))
+    def mean_sq(k: float) -> float:  # exact to KAPPA_MAX: the series there was 1 - 1/(2k) for
+        return hyp1f1(1.5, 2.5, k) / (3 * hyp1f1(0.5, 1.5, k))  # 1 - 1/k, halving kappa
 
     if mean_sq(KAPPA_MAX) < r:
         return KAPPA_MAX

@@ -1,8 +1,13 @@
 """Spacing per joint set: full-persistent (FP) and non-persistent (NP), as in DOMAIN.md.
 
-Each plane's position along the set's mean normal is where it crosses the line through a
-common reference point along that normal, so planes that are not exactly parallel are still
-compared at one place. Exposures of one plane (aras.planes.coplanar_groups) count once.
+FP takes each plane's position along the set's mean normal where it crosses the line through
+a common reference point along that normal, so planes that are not exactly parallel are
+compared at one place, as full persistence assumes (and as the evaluation truth measures
+it). NP compares each plane with its nearest neighbour, so it takes their positions where
+they are, DOMAIN.md's d = -(a, b, c) . centroid: extended to a reference metres away, a
+plane a few degrees off the mean moved by metres (NP error against the exposed truth, 14
+scenes: 59 % -> 40 %, BENCHMARKS.md section 1). Exposures of one plane
+(aras.planes.coplanar_groups) count once.
 """
 
 from __future__ import annotations
@@ -29,19 +34,35 @@ class SpacingStats:
 
 
 def kde_curve(values: NDArray, n: int = 200) -> tuple[NDArray, NDArray]:
-    """A Gaussian kernel density of spacings (Scott's bandwidth), on a grid from 0."""
+    """A Gaussian kernel density of spacings (Scott's bandwidth), on a grid from 0. Values
+    that (nearly) coincide get a bandwidth of a tenth of their mean: Scott's, far under the
+    grid's step, gave a density of zero everywhere (and a mode of 0)."""
     from scipy.stats import gaussian_kde
 
     grid = np.linspace(0, max(values.max() * 1.3, 1e-3), n)
-    if len(values) < 2 or np.ptp(values) == 0:
+    if _too_narrow(values, grid[1] - grid[0]):
         dens = np.exp(-0.5 * ((grid - values.mean()) / max(values.mean() * 0.1, 1e-3)) ** 2)
         return grid, dens / np.trapezoid(dens, grid)
     return grid, gaussian_kde(values)(grid)
 
 
+def _too_narrow(values: NDArray, step: float) -> bool:
+    """Fewer than two values, or Scott's bandwidth (std x n^-1/5) under the grid's step."""
+    return len(values) < 2 or float(np.std(values)) * len(values) ** -0.2 < step
+
+
 def kde_mode(values: NDArray) -> float:
+    """The density's peak, refined between the grid's neighbours of the coarse peak (the grid
+    spans up to the largest value, so one long gap made its step coarser than the spacings);
+    the mean where the values (nearly) coincide."""
+    from scipy.stats import gaussian_kde
+
     grid, dens = kde_curve(values)
-    return float(grid[np.argmax(dens)])
+    if _too_narrow(values, grid[1] - grid[0]):
+        return float(np.mean(values))
+    k = int(np.argmax(dens))
+    fine = np.linspace(grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)], 201)
+    return float(fine[np.argmax(gaussian_kde(values)(fine))])
 
 
 def plane_positions(normals: NDArray, d: NDArray, mean: NDArray, reference: NDArray) -> NDArray:
@@ -80,4 +101,5 @@ def set_spacing(
     tg = np.bincount(groups, weights=weights * t, minlength=n_groups) / w
     cg = np.column_stack([np.bincount(groups, weights=weights * centroids[:, k],
                                       minlength=n_groups) / w for k in range(3)])
-    return SpacingStats("FP", full_persistent(tg)), SpacingStats("NP", non_persistent(tg, cg)), tg
+    return (SpacingStats("FP", full_persistent(tg)), SpacingStats("NP", non_persistent(cg @ mean, cg)),
+            tg)

@@ -88,3 +88,9 @@ def test_axial_mean_of_a_steep_set_straddling_the_horizontal():
     assert axial_angle_deg(mean, normal_from_dip(90, 90)) < 2.5
     _, kappa, a95 = fisher_statistics(normals)
     assert kappa > 100 and a95 < 10
+
+
+def test_a_dip_direction_a_hair_west_of_north_is_0_not_360():
+    """A tiny negative azimuth is 360.0 after the modulo in floating point."""
+    dip, direction = dip_and_direction(np.array([-1e-17, 1.0, 1.0]))
+    assert dip == pytest.approx(45.0) and direction == 0.0

@@ -105,3 +105,16 @@ def test_a_rough_set_along_the_excavated_face_is_its_broken_rock():
     elsewhere = normal_from_dip(45.0, 300.0)  # no set within 15 deg of this face
     assert not face_rock_planes(planes, elsewhere, params).any()
     assert not face_rock_planes(planes, None, params).any()  # no face seen: nothing dropped
+
+
+def test_planes_a_few_degrees_off_a_tight_set_stay_in_it():
+    """25 planes within 3 deg of their mean and 8 more 10 deg off it, a waviness or a fit
+    apart: one set, as a joint set scatters by that much. With the concentration allowed up
+    to 4 deg rms the tight core left the 8 as a set of their own."""
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        core = _fisher_sample(normal_from_dip(60.0, 120.0), 400.0, 25, rng)
+        off = _fisher_sample(normal_from_dip(70.0, 124.0), 400.0, 8, rng)
+        other = _fisher_sample(normal_from_dip(80.0, 250.0), 100.0, 20, rng)
+        labels = watson_mixture(np.vstack([core, off, other]))
+        assert labels.max() + 1 == 2 and len(set(labels[:33])) == 1

@@ -3,6 +3,7 @@ small exposure tilted by the joint's waviness is still an exposure of its plane.
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from aras.orientation import normal_from_dip
 from aras.pipeline import ExtractParams, JointPlanes, group_sets
@@ -129,3 +130,64 @@ def test_a_small_exposure_crossing_a_plane_steeply_is_not_an_exposure_of_it():
     joined = attach_to_larger_planes(np.arange(2), normals, d, centroids, np.array([20.0, 0.02]),
                                      max_gap_m=0.1)
     assert joined[0] != joined[1]
+
+
+def test_a_set_s_fisher_statistics_count_its_planes_not_their_exposures():
+    """Three joints, each seen in four pieces along strike: K and the 95 % cone are those of
+    three planes. Counted by exposure the cone came out three times tighter than three
+    planes allow."""
+    from aras.orientation import fisher_statistics
+
+    rng = np.random.default_rng(3)
+    base = normal_from_dip(60.0, 120.0)
+    along = np.cross([0.0, 0.0, 1.0], base)
+    along /= np.linalg.norm(along)
+    tilts = [_tilted(base, a) for a in (0.0, 6.0, -5.0)]  # the three joints' own normals
+    exposures, sizes = [], []
+    for k, n in enumerate(tilts):
+        for piece in range(4):
+            exposures.append(_exposure(n, 1.5 * k, piece * 3.0 * along))
+            sizes.append(int(rng.integers(3000, 6000)))
+    planes = pd.DataFrame({"normal": [e[0] for e in exposures], "d": [e[1] for e in exposures],
+                           "centroid": [e[2] for e in exposures], "n_points": sizes,
+                           "rmse_m": [0.005] * 12, "area_m2": [3.0] * 12})
+    jp = JointPlanes(planes, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.uint8))
+    sets = group_sets(jp, np.zeros(3), ExtractParams()).sets
+    _, kappa, a95 = fisher_statistics(np.array(tilts))
+    assert len(sets) == 1 and sets["n_joints"].iloc[0] == 12
+    assert sets["fisher_k"].iloc[0] == pytest.approx(kappa, rel=1e-6)
+    assert sets["alpha95_deg"].iloc[0] == pytest.approx(a95, rel=1e-6)
+
+
+def test_the_spacing_mode_is_where_the_spacings_are():
+    """Spacings that (nearly) coincide had a density of zero everywhere and a mode of 0;
+    one long gap made the grid too coarse to place the mode of the rest."""
+    from aras.spacing import kde_mode
+
+    assert kde_mode(np.array([0.5, 0.5, 0.5, 0.500001])) == pytest.approx(0.5, abs=1e-3)
+    rest = np.random.default_rng(0).normal(0.1, 0.01, 30)
+    assert kde_mode(np.r_[rest, 20.0]) == pytest.approx(0.1, abs=0.01)
+
+
+def test_non_persistent_spacing_is_measured_where_the_joints_are():
+    """Two joints 1 m apart, 20 m along strike from the rest of the set, each 4 deg off the
+    mean about the dip axis: extended to the set's reference they crossed it metres apart,
+    and their NP gap came out as that. Measured at their centroids it is their 1 m."""
+    n = normal_from_dip(60.0, 120.0)
+    strike = np.cross([0.0, 0.0, 1.0], n)
+    strike /= np.linalg.norm(strike)
+    far = 20.0 * strike
+    dip_axis = np.cross(n, strike)  # in the plane, down or up its dip
+
+    def turned(degrees):  # about the dip axis: the strike swings
+        a = np.radians(degrees)
+        return n * np.cos(a) + np.cross(dip_axis, n) * np.sin(a)
+
+    exposures = [_exposure(n, 0.0, [0, 0, 0]), _exposure(n, 3.0, [0, 0, 0]),
+                 _piece(turned(4.0), far + 6.0 * n), _piece(turned(-4.0), far + 7.0 * n)]
+    normals, d, centroids = _set_of_planes(exposures)
+    assert abs(np.degrees(np.arccos(normals[2] @ n)) - 4.0) < 1e-6
+    groups = np.arange(4)
+    _, np_, _ = set_spacing(normals, d, centroids, np.full(4, 1000.0), n,
+                            centroids[:2].mean(axis=0), groups)
+    assert np.any(np.abs(np_.values - 1.0) < 0.05)

@@ -12,7 +12,7 @@ from assets.survey.common import survey_partitions, user_errors
 from resources.settings import ExtractionSettings
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="4")
 @user_errors()
 def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                extraction: ExtractionSettings) -> JointSets:
