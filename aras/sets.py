@@ -19,8 +19,9 @@ from aras.orientation import unit
 
 # The tightest a set may be, about 8 deg rms: a component tighter than a joint set's own
 # scatter (its planes' waviness, their fits) finds a second set among the planes a few
-# degrees off, or leaves them to the background. 200 (4 deg) gave held-out scenes two
-# spurious sets more than 50 (BENCHMARKS.md section 1, fourteenth session)
+# degrees off, or leaves them to the background. With the estimate exact, a cap of 200
+# (4 deg) gave the 12 held-out scenes 5 spurious sets, 50 gave 2 (BENCHMARKS.md section 1,
+# fourteenth session)
 KAPPA_MAX = 50.0
 
 
@@ -38,8 +39,8 @@ def _kappa_mle(r: float) -> float:
     if r <= 1 / 3 + 1e-6:
         return 1e-3
 
-    def mean_sq(k: float) -> float:  # exact to KAPPA_MAX: the series there was 1 - 1/(2k) for
-        return hyp1f1(1.5, 2.5, k) / (3 * hyp1f1(0.5, 1.5, k))  # 1 - 1/k, halving kappa
+    def mean_sq(k: float) -> float:  # exact: the series once used above 50 halved kappa
+        return hyp1f1(1.5, 2.5, k) / (3 * hyp1f1(0.5, 1.5, k))
 
     if mean_sq(KAPPA_MAX) < r:
         return KAPPA_MAX
