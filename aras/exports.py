@@ -75,7 +75,7 @@ def write_dips_sets_csv(path: str | Path, sets: pd.DataFrame) -> Path:
 
 
 def _cell(value: float, spec: str) -> str:
-    """A number, or an empty cell where there is none (a set of one joint has no Fisher K):
+    """A number, or an empty cell where there is none (a set of one plane has no Fisher K):
     an importer reads "inf" or "nan" as text."""
     return format(value, spec) if np.isfinite(value) else ""
 

@@ -7,6 +7,7 @@ so float32 work loses no precision at UTM magnitudes.
 from __future__ import annotations
 
 import itertools
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -389,6 +390,8 @@ def _read_e57(path: Path) -> PointCloud:
         parts.append(np.column_stack([scan["cartesianX"], scan["cartesianY"],
                                       scan["cartesianZ"]]))
         c = _e57_scan_colours(e57, i)  # None: a scan without colour fields
+        if c is not None and len(c) != len(parts[-1]):  # colours that match no point: none
+            c = None
         colours.append(None if c is None else _to_16bit(c, _e57_colour_max(e57, i, c)))
     if not parts:
         raise InputError(path, "E57 file holds no scans")
@@ -403,13 +406,15 @@ def _e57_scan_colours(e57, index: int) -> NDArray[np.float64] | None:  # noqa: A
     pye57 reads them into bytes, and a 16-bit scan failed as "corrupt"), for the points
     `read_scan` keeps (those not marked invalid)."""
     from pye57 import libe57
+    from pye57.e57 import COORDINATE_SYSTEMS
 
     header = e57.get_header(index)
     if not all(f in header.point_fields for f in E57_COLOURS):
         return None
     n = header.point_count
-    state = next((f for f in ("cartesianInvalidState", "sphericalInvalidState")
-                  if f in header.point_fields), None)
+    state = ("cartesianInvalidState" if header.get_coordinate_system(COORDINATE_SYSTEMS)
+             is COORDINATE_SYSTEMS.CARTESIAN else "sphericalInvalidState")  # as read_scan does
+    state = state if state in header.point_fields else None
     arrays = {f: np.empty(n, np.float64) for f in (*E57_COLOURS, *([state] if state else []))}
     buffers = libe57.VectorSourceDestBuffer()
     for name, array in arrays.items():
@@ -466,16 +471,16 @@ def _e57_colour_max(e57, index: int, colours: NDArray) -> float:  # noqa: ANN001
             return top
     except Exception:  # noqa: BLE001 - colorLimits is optional in E57
         pass
+    if colours.max() <= 1.0 and np.any(colours % 1):  # float colours of 0..1
+        return 1.0
     return _full_scale(colours)
 
 
 # the names a header may give its columns, each axis triple taken whole, in this order
-AXIS_NAMES = (("x", "y", "z"), ("x (m)", "y (m)", "z (m)"), ("easting", "northing", "elevation"),
-              ("easting", "northing", "height"), ("easting", "northing", "z"),
-              ("easting", "northing", "rl"), ("easting", "northing", "elev"),
-              ("east", "north", "height"), ("east", "north", "elevation"), ("e", "n", "h"),
-              ("e", "n", "z"), ("e", "n", "rl"), ("x", "y", "elevation"), ("x", "y", "elev"),
-              ("x", "y", "height"), ("x", "y", "rl"))
+# (as `_column_name` writes them: lower case, without units)
+AXIS_NAMES = tuple((x, y, z) for x, y in (("x", "y"), ("easting", "northing"), ("east", "north"),
+                                          ("e", "n"))
+                   for z in ("z", "elevation", "elev", "height", "h", "rl"))
 GEOGRAPHIC_NAMES = {"lat", "lon", "long", "latitude", "longitude"}
 COLOUR_NAMES = (("r", "g", "b"), ("red", "green", "blue"))
 
@@ -501,8 +506,9 @@ def _read_text(path: Path) -> PointCloud:
     except ValueError:  # a header: its names, then the first row of numbers is the sample
         skip = head.index(sample) + 1
         hdelim = next((d for d in [",", ";", "\t"] if d in sample), None)
-        names = [w.strip().strip("\"'").lstrip("/").strip().lower()
-                 for w in (sample.split(hdelim) if hdelim else sample.split())]
+        names = [_column_name(w) for w in (sample.split(hdelim) if hdelim else sample.split())]
+        while names and not names[-1]:  # a trailing delimiter (spreadsheets write one)
+            names.pop()
         sample = next((ln for ln in head[skip:] if ln.strip()
                        and not ln.lstrip().startswith("#")), "")
     delim = next((d for d in [",", ";", "\t"] if d in sample), None)
@@ -535,9 +541,17 @@ def _read_text(path: Path) -> PointCloud:
         if c.min() >= 0 and c.max() <= 65535:
             rgb = _to_16bit(c, 1.0 if c.max() <= 1.0 else _full_scale(c))
     column = next((names.index(n) for n in CLASSIFICATION_NAMES
-                   if names is not None and len(names) == data.shape[1] and n in names), None)
+                   if names is not None and n in names[:data.shape[1]]), None)
     cls = None if column is None else _classification(path, data[:, column], len(data))
     return PointCloud(data[:, xyz_cols].astype(np.float64), rgb, cls)
+
+
+def _column_name(word: str) -> str:
+    """A header's name as `AXIS_NAMES` spells it: lower case, without quotes, CloudCompare's
+    leading //, or units (X[m], x (m), x_m)."""
+    name = word.strip().strip("\"'").lstrip("/").strip().lower()
+    name = re.sub(r"\s*[\[(][^\])]*[\])]\s*$", "", name)
+    return re.sub(r"_m$", "", name).strip()
 
 
 def _is_number(word: str) -> bool:
@@ -554,8 +568,8 @@ def _text_columns(path: Path, names: list[str] | None, n_cols: int, pts: bool
     else by the layouts that say it (x y z r g b; PTS's x y z i r g b). A header whose names
     say no axes is refused rather than read as its first three columns: PointID, Easting,
     Northing, RL took the point numbers for x."""
-    if names is not None and len(names) == n_cols:
-        where = {n: i for i, n in enumerate(names)}
+    if names is not None:
+        where = {n: i for i, n in enumerate(names) if i < n_cols}
         axes = next(([where[n] for n in triple] for triple in AXIS_NAMES
                      if all(n in where for n in triple)), None)
         if axes is None:
@@ -563,7 +577,10 @@ def _text_columns(path: Path, names: list[str] | None, n_cols: int, pts: bool
                 raise InputError(path, "holds latitude and longitude (degrees): project the "
                                        "points to a metric grid (UTM) first")
             raise InputError(path, f"its header ({', '.join(names)}) names no x, y, z columns; "
-                                   "name them x, y, z (or easting, northing, elevation / rl)")
+                                   "name them x, y, z (or easting, northing, elevation / rl)"
+                                   + ("" if len(names) == n_cols else
+                                      f" (and it names {len(names)} columns for rows of "
+                                      f"{n_cols})"))
         colour = next(([where[n] for n in triple] for triple in COLOUR_NAMES
                        if all(n in where for n in triple)), None)
         return axes, colour

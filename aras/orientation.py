@@ -45,7 +45,7 @@ def dip_and_direction(normals: ArrayLike) -> tuple[FloatArray, FloatArray]:
     dip = np.degrees(np.arccos(np.clip(n[..., 2], -1.0, 1.0)))
     direction = np.degrees(np.arctan2(n[..., 0], n[..., 1])) % 360.0
     # a tiny negative angle is 360.0 after the modulo in floating point: north is 0
-    return dip, np.where(direction >= 360.0, 0.0, direction)
+    return dip, direction - 360.0 * (direction >= 360.0)
 
 
 def dip_text(dip_deg: float, dip_direction_deg: float) -> str:
@@ -80,6 +80,17 @@ def axial_mean(normals: ArrayLike, weights: ArrayLike | None = None) -> FloatArr
     scatter = (n * w[:, None]).T @ n
     _, vecs = np.linalg.eigh(scatter)
     return upward(vecs[:, -1])
+
+
+def axial_means(normals: ArrayLike, weights: ArrayLike, groups: ArrayLike) -> FloatArray:
+    """`axial_mean` of each group at once (groups numbered 0..G-1): one normal per plane of
+    several exposures."""
+    n = unit(normals).reshape(-1, 3)
+    g = np.asarray(groups, dtype=np.int64)
+    scatter = np.zeros((int(g.max()) + 1 if len(g) else 0, 3, 3))
+    np.add.at(scatter, g, np.asarray(weights, dtype=np.float64)[:, None, None]
+              * n[:, :, None] * n[:, None, :])
+    return upward(np.linalg.eigh(scatter)[1][:, :, -1])
 
 
 def align_to(normals: ArrayLike, axis: ArrayLike) -> FloatArray:

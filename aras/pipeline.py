@@ -23,6 +23,7 @@ from aras.labelling import TINT_EXCESS, GeometricLabeller, Labeller, LabelResult
 from aras.orientation import (
     axial_angle_deg,
     axial_mean,
+    axial_means,
     dip_and_direction,
     fisher_statistics,
     plane_uv,
@@ -732,7 +733,7 @@ def too_rough(planes: pd.DataFrame, max_rmse: float, params: ExtractParams) -> N
     neighbourhood normals more, by the square root of the points per voxel: its angle is
     judged as at a typical joint's sampling (gen_1002: a joint of 839 points at 2.0 per
     voxel, its normals 1.6 times a typical joint's angle off where the joints hold 2.6, was
-    dropped as rock; BENCHMARKS.md section 1)."""
+    dropped as rock; BENCHMARKS.md section 1, fourteenth session)."""
     rough = scatters_too_much(planes, max_rmse)
     if "normal_dev_deg" in planes:
         dev = planes["normal_dev_deg"].to_numpy()
@@ -798,9 +799,7 @@ def cluster_sets(normals: NDArray, weights: NDArray, groups: NDArray, areas: NDA
     mixture finds how many sets there are; each voter then goes to the nearest set
     (`aras.sets.reassign_to_nearest_set`)."""
     n_groups = int(groups.max()) + 1
-    scatter = np.zeros((n_groups, 3, 3))
-    np.add.at(scatter, groups, weights[:, None, None] * normals[:, :, None] * normals[:, None, :])
-    plane_normals = np.linalg.eigh(scatter)[1][:, :, -1]
+    plane_normals = axial_means(normals, weights, groups)
     plane_area = np.bincount(groups, weights=areas, minlength=n_groups)
     voters = plane_area >= params.min_set_plane_area_m2
     if voters.sum() < 2:
@@ -1060,14 +1059,12 @@ def _set_tables(planes, normals, weights, set_of_joint, groups):
 
 def _plane_fisher(normals: NDArray, weights: NDArray, groups: NDArray) -> tuple[float, float]:
     """Fisher K and the 95 % cone of a set, one normal per plane (its exposures' weighted
-    axial mean): the planes are the independent samples. Counted by exposure, one plane seen
-    in twelve pieces made the cone look three times tighter than its three planes allow.
+    axial mean): the planes are the independent samples. Counted by exposure, three planes
+    seen in twelve pieces made the cone look three times tighter than three planes allow.
     Unweighted, as Fisher's statistics are, so the cone is about the planes' plain mean; the
     set's reported orientation is point-weighted (`_set_tables`)."""
     _, g = np.unique(groups, return_inverse=True)
-    plane_normals = np.array([axial_mean(normals[g == k], weights[g == k])
-                              for k in range(int(g.max()) + 1)])
-    _, kappa, a95 = fisher_statistics(plane_normals)
+    _, kappa, a95 = fisher_statistics(axial_means(normals, weights, g))
     return kappa, a95
 
 

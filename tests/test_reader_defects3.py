@@ -77,24 +77,66 @@ def test_an_e57_with_16_bit_colours_reads_them_at_their_range(tmp_path, monkeypa
     assert (cloud.rgb == rgb).all()
 
 
+def test_an_e57_with_float_colours_and_no_limit_reads_them_as_0_to_1(tmp_path, monkeypatch):
+    """Colours stored as floats of 0..1 with no usable colorLimits came out as 0..257 of
+    65535: nearly black."""
+    import pye57
+    import pye57.e57 as e57_module
+
+    real = e57_module.libe57
+
+    class FloatColours:  # a writer of float colours whose colorLimits maximum is 0
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        @staticmethod
+        def IntegerNode(image, *args):  # noqa: N802 - libe57's name
+            if args == (0, 0, 255):
+                return real.FloatNode(image, 0.0, real.E57_SINGLE, 0.0, 1.0)
+            if args == (255,):
+                return real.FloatNode(image, 0.0)
+            return real.IntegerNode(image, *args)
+
+    rng = np.random.default_rng(0)
+    xyz, colour = rng.uniform(0, 20, (1000, 3)), rng.uniform(0, 1, (1000, 3))
+    path = tmp_path / "scan.e57"
+    with monkeypatch.context() as m:
+        m.setattr(e57_module, "libe57", FloatColours())
+        for f in ("colorRed", "colorGreen", "colorBlue"):
+            m.setitem(e57_module.SUPPORTED_POINT_FIELDS, f, "d")
+        w = pye57.E57(str(path), mode="w")
+        w.write_scan_raw({"cartesianX": xyz[:, 0], "cartesianY": xyz[:, 1],
+                          "cartesianZ": xyz[:, 2], "colorRed": colour[:, 0],
+                          "colorGreen": colour[:, 1], "colorBlue": colour[:, 2]})
+        w.close()
+    cloud = read_cloud(path)
+    assert np.abs(cloud.rgb / 65535.0 - colour).max() < 1e-3
+
+
 def _table(path, header, cols):
     path.write_text(header + "\n" + "\n".join(",".join(f"{v:.3f}" for v in row)
                                               for row in cols) + "\n")
     return path
 
 
-def test_a_mining_header_reads_its_axes_and_skips_the_point_ids(tmp_path):
+@pytest.mark.parametrize("header", ["PointID,Easting,Northing,RL",
+                                    "PointID,Easting,Northing,RL,",  # a spreadsheet's comma
+                                    "id,X[m],Y[m],Z[m]", "n,x (m),y (m),elevation_m"])
+def test_a_header_places_the_axes_by_their_names(tmp_path, header):
     """PointID, Easting, Northing, RL (RL: reduced level, the mines' elevation) took the
-    point numbers for x, easting for y and northing for z, without a word."""
+    point numbers for x, easting for y and northing for z, without a word; with a trailing
+    comma, or names with units, as well."""
     xyz = _xyz()
     rows = np.column_stack([np.arange(len(xyz)), xyz])
-    cloud = read_cloud(_table(tmp_path / "pickup.csv", "PointID,Easting,Northing,RL", rows))
+    cloud = read_cloud(_table(tmp_path / "pickup.csv", header, rows))
     assert np.abs(cloud.xyz - xyz).max() < 1e-3
 
 
 @pytest.mark.parametrize("header, cause", [
     ("a,b,c,d", r"its header \(a, b, c, d\) names no x, y, z columns"),
     ("lat,lon,alt,id", r"holds latitude and longitude \(degrees\)"),
+    ("a,b,c", r"its header \(a, b, c\) names no x, y, z columns.*names 3 columns for rows "
+              r"of 4"),
 ])
 def test_a_header_that_names_no_axes_is_refused(tmp_path, header, cause):
     rows = np.column_stack([_xyz(), np.zeros(500)])
