@@ -95,6 +95,11 @@ def _link_or_copy(src: Path, dest: Path) -> None:
         shutil.copy2(src, dest)
 
 
+def _number(value: float, spec: str) -> str:
+    """A figure, or "-" where there is none (a set of one plane has no Fisher K or cone)."""
+    return format(value, spec) if np.isfinite(value) else "-"
+
+
 def format_set_table(sets: pd.DataFrame, spacing: pd.DataFrame) -> str:
     """The set table a person reads in a terminal or in the Dagster UI (markdown)."""
     fp = spacing[spacing["kind"] == "FP"].set_index("set_id")["mean_m"] if len(spacing) else {}
@@ -105,5 +110,6 @@ def format_set_table(sets: pd.DataFrame, spacing: pd.DataFrame) -> str:
         fpv = fp.get(r.set_id, np.nan) if len(spacing) else np.nan
         npv = np_.get(r.set_id, np.nan) if len(spacing) else np.nan
         lines.append(f"| {r.set_id} | {dip_text(r.dip_deg, r.dip_direction_deg)} | {r.n_joints} | "
-                     f"{r.n_points} | {r.fisher_k:.0f} | {r.alpha95_deg:.1f} | {fpv:.2f} | {npv:.2f} |")
+                     f"{r.n_points} | {_number(r.fisher_k, '.0f')} | "
+                     f"{_number(r.alpha95_deg, '.1f')} | {fpv:.2f} | {npv:.2f} |")
     return "\n".join(lines)
