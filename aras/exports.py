@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from aras.atomic import atomic_path
 from aras.lasout import write_las
+from aras.tables import figure
 
 GPKG_APPLICATION_ID = 0x47504B47  # "GPKG"
 GPKG_USER_VERSION = 10400  # 1.4.0
@@ -70,14 +71,8 @@ def write_dips_sets_csv(path: str | Path, sets: pd.DataFrame) -> Path:
         w.writerow(["Set", "Dip", "Dip Direction", "Fisher K", "Alpha95", "Joints"])
         for r in sets.itertuples():
             w.writerow([_set_label(r.set_id), f"{r.dip_deg:.1f}", f"{r.dip_direction_deg:.1f}",
-                        _cell(r.fisher_k, ".1f"), _cell(r.alpha95_deg, ".2f"), int(r.n_joints)])
+                        figure(r.fisher_k, ".1f"), figure(r.alpha95_deg, ".2f"), int(r.n_joints)])
     return Path(path)
-
-
-def _cell(value: float, spec: str) -> str:
-    """A number, or an empty cell where there is none (a set of one plane has no Fisher K):
-    an importer reads "inf" or "nan" as text."""
-    return format(value, spec) if np.isfinite(value) else ""
 
 
 def write_cloudcompare_las(path: str | Path, xyz: NDArray, point_class: NDArray,

@@ -77,10 +77,13 @@ def write_las(
     scale: float = 0.001,
     like: str | Path | None = None,
     georeferenced: bool = True,
+    input_classification: NDArray | None = None,
 ) -> Path:
     """Write points atomically; `extra` arrays become extra dimensions (scalar fields).
     `like`: the LAS/LAZ these very points were read from, in its order. `georeferenced`
-    False marks the file itself as in an arbitrary frame."""
+    False marks the file itself as in an arbitrary frame. `input_classification`: the
+    input's own classes (a PLY's or a text column's), kept as a field of that name where the
+    file is not written on the input's LAS records, which carry their own."""
     import laspy
 
     path = Path(path)
@@ -90,6 +93,10 @@ def write_las(
             _mark_unreferenced(las.header)
         _write(las, path)
         return path
+    if input_classification is not None and np.any(input_classification) \
+            and "input_classification" not in (extra or {}):
+        extra = {**(extra or {}),
+                 "input_classification": np.asarray(input_classification, dtype=np.uint8)}
     header = laspy.LasHeader(point_format=7, version="1.4")
     # LAS 1.4 says point formats 6-10 hold their CRS as WKT and set this bit, CRS or none:
     # PDAL (and QGIS through it) refuses a file without ("Global encoding WKT flag not set")

@@ -18,6 +18,7 @@ from aras.lasout import write_las
 from aras.orientation import dip_text
 from aras.pipeline import ExtractionResult, has_north
 from aras.stereonet import save_stereonet
+from aras.tables import figure
 
 TABLES = ("sets", "joints", "spacing")
 LABELLED_CLOUD = "labelled.laz"
@@ -50,17 +51,14 @@ def stereonet_for(joints: pd.DataFrame, sets: pd.DataFrame, path: str | Path,
 
 def write_labelled_cloud(path: str | Path, cloud: PointCloud, point_class: NDArray,
                          point_joint: NDArray, point_set: NDArray) -> Path:
-    """The input's points in the input's order, with class and joint / set ids. The input's
-    own classification is kept as `input_classification`: a LAS's by its own records
-    (`aras.lasout.write_las`), another format's (a PLY or text column) as a field here."""
-    extra = {"joint_id": np.asarray(point_joint, dtype=np.int32),
-             "set_id": np.asarray(point_set, dtype=np.int32)}
-    from_las = cloud.source is not None and Path(cloud.source).suffix.lower() in (".las", ".laz")
-    if cloud.classification is not None and not from_las and np.any(cloud.classification):
-        extra["input_classification"] = np.asarray(cloud.classification, dtype=np.uint8)
-    return write_las(path, cloud.xyz, rgb=cloud.rgb, classification=point_class, extra=extra,
+    """The input's points in the input's order, with class and joint / set ids; the input's
+    own classification, of any format, as `input_classification` (`aras.lasout.write_las`)."""
+    return write_las(path, cloud.xyz, rgb=cloud.rgb, classification=point_class,
+                     extra={"joint_id": np.asarray(point_joint, dtype=np.int32),
+                            "set_id": np.asarray(point_set, dtype=np.int32)},
                      crs_wkt=cloud.crs_wkt, like=cloud.source,
-                     georeferenced=cloud.georeferenced)
+                     georeferenced=cloud.georeferenced,
+                     input_classification=cloud.classification)
 
 
 def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str | Path,
@@ -95,11 +93,6 @@ def _link_or_copy(src: Path, dest: Path) -> None:
         shutil.copy2(src, dest)
 
 
-def _number(value: float, spec: str) -> str:
-    """A figure, or "-" where there is none (a set of one plane has no Fisher K or cone)."""
-    return format(value, spec) if np.isfinite(value) else "-"
-
-
 def format_set_table(sets: pd.DataFrame, spacing: pd.DataFrame) -> str:
     """The set table a person reads in a terminal or in the Dagster UI (markdown)."""
     fp = spacing[spacing["kind"] == "FP"].set_index("set_id")["mean_m"] if len(spacing) else {}
@@ -110,6 +103,6 @@ def format_set_table(sets: pd.DataFrame, spacing: pd.DataFrame) -> str:
         fpv = fp.get(r.set_id, np.nan) if len(spacing) else np.nan
         npv = np_.get(r.set_id, np.nan) if len(spacing) else np.nan
         lines.append(f"| {r.set_id} | {dip_text(r.dip_deg, r.dip_direction_deg)} | {r.n_joints} | "
-                     f"{r.n_points} | {_number(r.fisher_k, '.0f')} | "
-                     f"{_number(r.alpha95_deg, '.1f')} | {fpv:.2f} | {npv:.2f} |")
+                     f"{r.n_points} | {figure(r.fisher_k, '.0f', '-')} | "
+                     f"{figure(r.alpha95_deg, '.1f', '-')} | {fpv:.2f} | {npv:.2f} |")
     return "\n".join(lines)

@@ -7,7 +7,14 @@ sets (no block) with one that has a block.
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
+
+
+def figure(value: float, spec: str, missing: str = "") -> str:
+    """A number as `spec` formats it, or `missing` where there is none (a set of one plane
+    has no Fisher K): "inf" or "nan" in a table reads as text."""
+    return format(value, spec) if np.isfinite(value) else missing
 
 
 def typed_frame(rows: list[dict], columns: list[str], types: dict[str, str]) -> pd.DataFrame:

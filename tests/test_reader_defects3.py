@@ -41,37 +41,46 @@ def test_a_binary_pcd_of_doubles_keeps_its_utm_coordinates(tmp_path):
     assert cloud.rgb is not None and np.abs(cloud.rgb / 257.0 - rgb).max() < 0.51
 
 
-def test_an_e57_with_16_bit_colours_reads_them_at_their_range(tmp_path, monkeypatch):
-    """E57 allows colours of 0..65535 (colorLimits says which); pye57 reads colour into
-    bytes, so such a scan failed as 'truncated or corrupt'."""
+def _e57_written_as(path, xyz, colour, integer_node, dtype, monkeypatch):
+    """A one-scan E57 written by pye57 with its libe57 `IntegerNode` replaced (pye57 writes
+    colour as 0..255 integers only) and its colour buffers of `dtype`; pye57 is as it was
+    before the file is read."""
     import pye57
     import pye57.e57 as e57_module
 
     real = e57_module.libe57
 
-    class SixteenBitLimits:  # pye57 writes colour as 0..255: a writer of 16-bit colour
+    class Writer:
         def __getattr__(self, name):
             return getattr(real, name)
 
         @staticmethod
         def IntegerNode(image, *args):  # noqa: N802 - libe57's name
-            args = [65535 if (a == 255 and i == len(args) - 1) else a
-                    for i, a in enumerate(args)]
-            return real.IntegerNode(image, *args)
+            return integer_node(real, image, *args)
+
+    with monkeypatch.context() as m:
+        m.setattr(e57_module, "libe57", Writer())
+        for f in ("colorRed", "colorGreen", "colorBlue"):
+            m.setitem(e57_module.SUPPORTED_POINT_FIELDS, f, dtype)
+        w = pye57.E57(str(path), mode="w")
+        w.write_scan_raw({"cartesianX": xyz[:, 0], "cartesianY": xyz[:, 1],
+                          "cartesianZ": xyz[:, 2], "colorRed": colour[:, 0],
+                          "colorGreen": colour[:, 1], "colorBlue": colour[:, 2]}, name="scan")
+        w.close()
+    return path
+
+
+def test_an_e57_with_16_bit_colours_reads_them_at_their_range(tmp_path, monkeypatch):
+    """E57 allows colours of 0..65535 (colorLimits says which); pye57 reads colour into
+    bytes, so such a scan failed as 'truncated or corrupt'."""
+    def sixteen_bit_limits(real, image, *args):  # the prototype's and the limits' 255 -> 65535
+        args = [65535 if (a == 255 and i == len(args) - 1) else a for i, a in enumerate(args)]
+        return real.IntegerNode(image, *args)
 
     rng = np.random.default_rng(0)
     xyz = rng.uniform(0, 20, (1000, 3))
     rgb = rng.integers(0, 65536, (1000, 3)).astype(np.uint16)
-    path = tmp_path / "scan.e57"
-    with monkeypatch.context() as m:
-        m.setattr(e57_module, "libe57", SixteenBitLimits())
-        for f in ("colorRed", "colorGreen", "colorBlue"):
-            m.setitem(e57_module.SUPPORTED_POINT_FIELDS, f, "H")
-        w = pye57.E57(str(path), mode="w")
-        w.write_scan_raw({"cartesianX": xyz[:, 0], "cartesianY": xyz[:, 1],
-                          "cartesianZ": xyz[:, 2], "colorRed": rgb[:, 0],
-                          "colorGreen": rgb[:, 1], "colorBlue": rgb[:, 2]}, name="s16")
-        w.close()
+    path = _e57_written_as(tmp_path / "scan.e57", xyz, rgb, sixteen_bit_limits, "H", monkeypatch)
     cloud = read_cloud(path)
     assert np.abs(cloud.xyz - xyz).max() < 1e-6
     assert (cloud.rgb == rgb).all()
@@ -80,35 +89,16 @@ def test_an_e57_with_16_bit_colours_reads_them_at_their_range(tmp_path, monkeypa
 def test_an_e57_with_float_colours_and_no_limit_reads_them_as_0_to_1(tmp_path, monkeypatch):
     """Colours stored as floats of 0..1 with no usable colorLimits came out as 0..257 of
     65535: nearly black."""
-    import pye57
-    import pye57.e57 as e57_module
-
-    real = e57_module.libe57
-
-    class FloatColours:  # a writer of float colours whose colorLimits maximum is 0
-        def __getattr__(self, name):
-            return getattr(real, name)
-
-        @staticmethod
-        def IntegerNode(image, *args):  # noqa: N802 - libe57's name
-            if args == (0, 0, 255):
-                return real.FloatNode(image, 0.0, real.E57_SINGLE, 0.0, 1.0)
-            if args == (255,):
-                return real.FloatNode(image, 0.0)
-            return real.IntegerNode(image, *args)
+    def float_colours(real, image, *args):  # float colour, a colorLimits maximum of 0
+        if args == (0, 0, 255):
+            return real.FloatNode(image, 0.0, real.E57_SINGLE, 0.0, 1.0)
+        if args == (255,):
+            return real.FloatNode(image, 0.0)
+        return real.IntegerNode(image, *args)
 
     rng = np.random.default_rng(0)
     xyz, colour = rng.uniform(0, 20, (1000, 3)), rng.uniform(0, 1, (1000, 3))
-    path = tmp_path / "scan.e57"
-    with monkeypatch.context() as m:
-        m.setattr(e57_module, "libe57", FloatColours())
-        for f in ("colorRed", "colorGreen", "colorBlue"):
-            m.setitem(e57_module.SUPPORTED_POINT_FIELDS, f, "d")
-        w = pye57.E57(str(path), mode="w")
-        w.write_scan_raw({"cartesianX": xyz[:, 0], "cartesianY": xyz[:, 1],
-                          "cartesianZ": xyz[:, 2], "colorRed": colour[:, 0],
-                          "colorGreen": colour[:, 1], "colorBlue": colour[:, 2]})
-        w.close()
+    path = _e57_written_as(tmp_path / "scan.e57", xyz, colour, float_colours, "d", monkeypatch)
     cloud = read_cloud(path)
     assert np.abs(cloud.rgb / 65535.0 - colour).max() < 1e-3
 

@@ -18,6 +18,7 @@ from aras.atomic import check_output_file
 from aras.commands.options import add_device_option
 
 HELP = "train the PointNet joint labeller (or fine-tune it on your own labelled cloud)"
+MIX_SCENES = 4  # generated scenes a fine-tune mixes in, so the model keeps what it knew
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="weights to fine-tune (default: the shipped model)")
     p.add_argument("--mix-scenes", type=int, default=None,
                    help="generated scenes mixed into fine-tuning so the model keeps what it knew "
-                        "(default 4)")
+                        f"(default {MIX_SCENES})")
     p.add_argument("--width", choices=["slim", "wide"], default=None,
                    help="network width (default slim; a fine-tune keeps its model's)")
     p.add_argument("--overwrite", action="store_true",
@@ -137,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         if given:
             raise InputError(None, f"{', '.join(given)} are for a fine-tune (--finetune CLOUD); "
                                    "without it a model is trained from scratch")
-    mix_scenes = 4 if args.mix_scenes is None else args.mix_scenes
+    mix_scenes = MIX_SCENES if args.mix_scenes is None else args.mix_scenes
     try:
         train_seeds = training_seeds(args.seed, mix_scenes if finetune else args.scenes)
         val_seeds = validation_seeds(args.val_scenes)

@@ -240,6 +240,8 @@ def fuse(views: dict[int, _View], depths: dict[int, NDArray], *, min_consistent:
         scale = ratio_sum[keep] / (1 + count[keep])
         xyz_parts.append(vi.centre + (world[keep] - vi.centre) * scale[:, None])
         rgb_parts.append(vi.rgb[vv[keep], uu[keep]])
+    if progress is not None:
+        progress("fused depth maps", len(depths), len(depths))
     if not xyz_parts:
         return np.empty((0, 3)), np.empty((0, 3), dtype=np.uint16)
     return np.vstack(xyz_parts), (np.vstack(rgb_parts).astype(np.uint16) * 257)
@@ -347,8 +349,6 @@ def _densify_cpu(dense_dir: Path, images_dir: Path, progress: Progress | None, t
                         "to fuse")
     t0 = time.perf_counter()
     xyz, rgb = fuse(views, depths, min_consistent=min_consistent, progress=progress)
-    if progress is not None:
-        progress("fused depth maps", len(depths), len(depths))
     xyz, rgb = voxel_merge(xyz, rgb, voxel_m)
     xyz, rgb = remove_outliers(xyz, rgb)
     timings["fusion"] = time.perf_counter() - t0
