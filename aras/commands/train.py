@@ -16,6 +16,7 @@ from pathlib import Path
 
 from aras.atomic import check_output_file
 from aras.commands.options import add_device_option
+from aras.pointnet import HOLDOUT
 
 HELP = "train the PointNet joint labeller (or fine-tune it on your own labelled cloud)"
 MIX_SCENES = 4  # generated scenes a fine-tune mixes in, so the model keeps what it knew
@@ -44,6 +45,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mix-scenes", type=int, default=None,
                    help="generated scenes mixed into fine-tuning so the model keeps what it knew "
                         f"(default {MIX_SCENES})")
+    p.add_argument("--holdout", type=float, default=None,
+                   help="share of the fine-tune's cloud set aside, as a strip across its longest "
+                        "extent, to judge the fine-tune and pick its best epoch on (default "
+                        f"{HOLDOUT:g}; 0 trains on all of it and reports the fit to it)")
     p.add_argument("--width", choices=["slim", "wide"], default=None,
                    help="network width (default slim; a fine-tune keeps its model's)")
     p.add_argument("--overwrite", action="store_true",
@@ -114,7 +119,13 @@ def run(args: argparse.Namespace) -> int:
     from aras.pointnet.device import resolve_device
     from aras.pointnet.labeller import SHIPPED_WEIGHTS
     from aras.pointnet.model import load_bundle, save_bundle
-    from aras.pointnet.train import TrainConfig, check_train_settings, plot_history, train_model
+    from aras.pointnet.train import (
+        TrainConfig,
+        check_train_settings,
+        finetune_model,
+        plot_history,
+        train_model,
+    )
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
@@ -129,12 +140,13 @@ def run(args: argparse.Namespace) -> int:
                                             "fine-tune builds its own from --finetune and "
                                             "--mix-scenes (drop one of the two)")
     check_train_settings({name: getattr(args, name) for name in (
-        "epochs", "lr", "batch_size", "threads", "tilt_deg", "time_budget_min")},
+        "epochs", "lr", "batch_size", "threads", "tilt_deg", "time_budget_min", "holdout")},
         label=lambda name: "--" + name.replace("_", "-"))
     finetune = args.finetune is not None
     if not finetune:  # read only by a fine-tune: given without one, a fresh model was trained
         given = [flag for flag, value in (("--from", args.from_weights),
-                                          ("--mix-scenes", args.mix_scenes)) if value is not None]
+                                          ("--mix-scenes", args.mix_scenes),
+                                          ("--holdout", args.holdout)) if value is not None]
         if given:
             raise InputError(None, f"{', '.join(given)} are for a fine-tune (--finetune CLOUD); "
                                    "without it a model is trained from scratch")
@@ -155,8 +167,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(None, f"--width {width}: a fine-tune keeps the width of the model it "
                                f"starts from ({init.name} is {init.model.config.width})")
     users = [user_cloud(p, args.label_source, class_map) for p in args.labelled]
-    if finetune:
-        users.insert(0, user_cloud(args.finetune, args.label_source, class_map))
+    own = user_cloud(args.finetune, args.label_source, class_map) if finetune else None
     if args.training_set is not None and args.training_set.exists() and not finetune:
         ts = load_training_set(args.training_set)
         if (ts.meta.get("train_seeds"), ts.meta.get("val_seeds")) != (train_seeds, val_seeds):
@@ -180,16 +191,12 @@ def run(args: argparse.Namespace) -> int:
                       batch_size=args.batch_size,
                       tilt_deg=args.tilt_deg, time_budget_s=args.time_budget_min * 60,
                       seed=args.seed, threads=args.threads, name=args.out.stem)
-    if finetune:  # the fit to the user's cloud itself, not to a mixed scene, before and after
-        from aras.pointnet.train import evaluate
-
-        before = evaluate(init.model, users[:1], init.inputs, device)
-    bundle, history = train_model(ts, cfg, device, init=init, log=log)
-    if finetune:
-        bundle.metrics.update({"finetune_cloud": str(args.finetune),
-                               "finetune_cloud_fit_before": before,
-                               "finetune_cloud_fit": evaluate(bundle.model, users[:1],
-                                                              bundle.inputs, device)})
+    if own is not None:
+        bundle, history = finetune_model(init, own, ts, cfg, device,
+                                         HOLDOUT if args.holdout is None else args.holdout, log)
+        bundle.metrics["finetune_cloud"] = str(args.finetune)
+    else:
+        bundle, history = train_model(ts, cfg, device, log=log)
     metrics_path, curve_path = _paths(args.out)
     save_bundle(bundle, args.out)
     from aras.atomic import atomic_path

@@ -111,6 +111,26 @@ def labelled_from_points(name: str, xyz: NDArray[np.float64], point_cls: NDArray
                          labels)
 
 
+def hold_out_strip(cloud: LabelledCloud, fraction: float
+                   ) -> tuple[LabelledCloud, LabelledCloud | None]:
+    """`cloud` cut across its longest horizontal extent: the last `fraction` of its voxels
+    along it are held out to judge a fine-tune on (None for 0). A strip rather than voxels
+    drawn at random: a drawn voxel sits beside voxels the network trained on, so it reports
+    the fit, not how the model labels ground it never saw."""
+    if fraction <= 0:
+        return cloud, None
+    xy = cloud.xyz[:, :2].astype(np.float64)
+    xy = xy - xy.mean(axis=0)
+    axis = np.linalg.eigh(xy.T @ xy)[1][:, -1]  # the horizontal direction of widest spread
+    along = xy @ axis
+    held = along > np.quantile(along, 1.0 - fraction)
+
+    def part(mask: NDArray[np.bool_], name: str) -> LabelledCloud:
+        return LabelledCloud(name, cloud.xyz[mask], cloud.feats[mask], cloud.labels[mask])
+
+    return part(~held, cloud.name), part(held, f"{cloud.name} (held-out strip)")
+
+
 def training_spec(seed: int, **overrides):
     """A generated scene with wider randomisation than the default: noise, clutter, density."""
     rng = np.random.default_rng(10_000 + seed)

@@ -9,6 +9,7 @@ apart.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable
@@ -22,6 +23,7 @@ from torch import nn
 
 from aras.errors import check_range
 from aras.orientation import upward
+from aras.pointnet import HOLDOUT
 from aras.pointnet.dataset import (
     IGNORE,
     N_CLASSES,
@@ -29,6 +31,7 @@ from aras.pointnet.dataset import (
     POINTS_PER_SAMPLE,
     LabelledCloud,
     TrainingSet,
+    hold_out_strip,
     normalise_xyz,
     tile_geometry,
 )
@@ -41,7 +44,7 @@ from aras.synthetic.slope import CLASS_NAMES, DEBRIS, FLOOR, JOINT, VEGETATION
 TRAIN_SETTING_RANGES = {"epochs": (1, 10_000, False), "lr": (0.0, 1.0, True),
                         "batch_size": (2, 4096, False), "threads": (1, 1024, False),
                         "tilt_deg": (0.0, 90.0, False), "time_budget_min": (0.0, 1e6, False),
-                        "mix_scenes": (0, 999, False)}
+                        "mix_scenes": (0, 999, False), "holdout": (0.0, 0.9, False)}
 
 
 def check_train_settings(values: dict[str, float | None],
@@ -70,6 +73,7 @@ class TrainConfig:
     min_tile_points: int = POINTS_PER_SAMPLE
     samples_per_tile: int = 1
     time_budget_s: float = 0.0  # 0: no limit; otherwise stop after the epoch that passes it
+    keep_best: bool = True  # end on the epoch that labelled the judged clouds best, not the last
     seed: int = 0
     threads: int = 2
     name: str = "pointnet-slim-v1"
@@ -189,11 +193,15 @@ def _refuse_clouds_without_a_tile(ts: TrainingSet, cfg: TrainConfig, core: float
             continue
         tiles = cut_tiles(c.xyz.astype(np.float64), core, halo, cfg.min_tile_points)
         if not any((c.labels[t.support] >= 0).sum() >= cfg.min_tile_points // 4 for t in tiles):
+            held = ts.meta.get("holdout", 0)
             raise InputError(None, f"labelled cloud '{c.name}' gives no training tile: "
-                                   f"{len(c)} analysis voxels, and a "
-                                   f"{core + 2 * halo:g} m tile must hold "
+                                   f"{len(c)} analysis voxels"
+                                   + (f" once its held-out strip ({held:.0%}) is set aside"
+                                      if held else "")
+                                   + f", and a {core + 2 * halo:g} m tile must hold "
                                    f"{cfg.min_tile_points} (a larger or denser cloud is "
-                                   "needed); nothing was written")
+                                   "needed" + ("; a smaller holdout trains on more of it"
+                                               if held else "") + "); nothing was written")
 
 
 def _config_record(cfg: TrainConfig, model: PointNetSeg) -> dict:
@@ -207,8 +215,12 @@ def _config_record(cfg: TrainConfig, model: PointNetSeg) -> dict:
 
 def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = "cpu",
                 init: ModelBundle | None = None,
-                log: Callable[[str], None] | None = None) -> tuple[ModelBundle, History]:
-    """Train (or fine-tune `init`) and return the bundle with its history and metrics."""
+                log: Callable[[str], None] | None = None,
+                judge: list[LabelledCloud] | None = None) -> tuple[ModelBundle, History]:
+    """Train (or fine-tune `init`) and return the bundle with its history and metrics. With
+    `cfg.keep_best`, the weights are those of the epoch that labelled the judged clouds
+    (`judge`, else the validation clouds) best, by joint IoU: the validation curve of the
+    shipped recipe falls and rises by 0.06 between epochs (BENCHMARKS.md section 4)."""
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -226,6 +238,8 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
     sched = torch.optim.lr_scheduler.StepLR(opt, max(cfg.lr_decay_epochs, 1), cfg.lr_decay_rate)
     loss_fn = nn.CrossEntropyLoss(ignore_index=IGNORE)
     history = History()
+    judged_clouds = ts.val if judge is None else judge
+    best: tuple[float, int, dict] | None = None  # (score, epoch, weights)
     start = time.perf_counter()
     for epoch in range(cfg.epochs):
         model.train()
@@ -258,6 +272,12 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
                "epoch_s": round(train_s, 1), "lr": lr,
                **{f"val_{k}": v for k, v in val.items() if k in
                   ("accuracy", "joint_iou", "floor_as_joint", "vegetation_as_joint")}}
+        judged = val if judge is None else evaluate(model, judge, inputs, device)
+        if judge is not None:
+            row.update({f"holdout_{k}": judged[k] for k in ("accuracy", "joint_iou") if k in judged})
+        score = _selection_score(judged, judged_clouds)
+        if cfg.keep_best and score is not None and (best is None or score > best[0]):
+            best = (score, epoch + 1, copy.deepcopy(model.state_dict()))
         history.add(**row)
         if log:
             log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
@@ -265,14 +285,63 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
         if cfg.time_budget_s and time.perf_counter() - start > cfg.time_budget_s:
             break
     elapsed = time.perf_counter() - start
+    kept = len(history.epochs)
+    if best is not None and best[1] != kept:
+        model.load_state_dict(best[2])
+        kept = best[1]
+        if log:
+            log(f"kept the weights of epoch {kept}, which labelled the "
+                f"{'held-out' if judge is not None else 'validation'} clouds best")
     model.eval()
     metrics = {"train_time_s": round(elapsed, 1), "epochs_run": len(history.epochs),
+               "epoch_kept": kept,
                "parameters": n_parameters(model), "device": str(device), "threads": cfg.threads,
                "config": _config_record(cfg, model), "training_set": ts.summary(),
                "val": evaluate(model, ts.val, inputs, device), "history": history.epochs}
     if init is not None:
         metrics["finetuned_from"] = init.name
     return ModelBundle(model, cfg.name, inputs, metrics), history
+
+
+def _selection_score(metrics: dict, clouds: list[LabelledCloud]) -> float | None:
+    """Joint IoU on the judged clouds; their accuracy where they hold no joint to score."""
+    if not metrics:
+        return None
+    has_joint = any((c.labels == JOINT).any() for c in clouds)
+    return metrics["joint_iou"] if has_joint else metrics["accuracy"]
+
+
+def finetune_model(init: ModelBundle, cloud: LabelledCloud, mix: TrainingSet, cfg: TrainConfig,
+                   device: torch.device | str = "cpu", holdout: float = HOLDOUT,
+                   log: Callable[[str], None] | None = None) -> tuple[ModelBundle, History]:
+    """Fine-tune `init` on a user's labelled `cloud` together with `mix` (generated scenes that
+    keep what it knew, and their validation scenes). A strip of `holdout` of the cloud
+    (`hold_out_strip`) is not trained on: the fit before and after
+    (`finetune_cloud_fit_before`, `finetune_cloud_fit`) and the epoch kept are judged on it.
+    Judged on the cloud it trained on, a fine-tune reported its own fit as if the model
+    labelled the site that well."""
+    from aras.errors import InputError
+
+    check_train_settings({"holdout": holdout})
+    part, held = hold_out_strip(cloud, holdout)
+    if held is not None and not (held.labels >= 0).any():
+        raise InputError(None, f"labelled cloud '{cloud.name}': its held-out strip "
+                               f"({holdout:.0%} of it) holds no labelled voxel to judge the "
+                               "fine-tune on; label that end of it, or give a holdout of 0")
+    judge = [held] if held is not None else [cloud]
+    before = evaluate(init.model, judge, init.inputs, device)
+    users = [*mix.meta.get("user_clouds", []), part.name]
+    ts = TrainingSet([*mix.train, part], mix.val,
+                     {**mix.meta, "user_clouds": users, "holdout": holdout})
+    bundle, history = train_model(ts, cfg, device, init=init, log=log,
+                                  judge=judge if held is not None else None)
+    bundle.metrics.update({
+        "finetune_holdout": holdout,
+        "finetune_judged_on": judge[0].name if held is not None else
+        f"{cloud.name} (the cloud trained on: no strip held out)",
+        "finetune_cloud_fit_before": before,
+        "finetune_cloud_fit": evaluate(bundle.model, judge, bundle.inputs, device)})
+    return bundle, history
 
 
 def plot_history(history: History, path: str | Path) -> Path:

@@ -12,6 +12,7 @@ from pathlib import Path
 from dagster import AssetExecutionContext, Config, MetadataValue, asset
 
 from aras.errors import InputError, ParameterError
+from aras.pointnet import HOLDOUT
 from aras.pointnet.dataset import (
     TrainingSet,
     build_training_set,
@@ -21,7 +22,13 @@ from aras.pointnet.dataset import (
     validation_seeds,
 )
 from aras.pointnet.model import WIDTHS, load_bundle
-from aras.pointnet.train import TrainConfig, check_train_settings, evaluate, plot_history, train_model
+from aras.pointnet.train import (
+    TrainConfig,
+    check_train_settings,
+    finetune_model,
+    plot_history,
+    train_model,
+)
 from assets.survey.common import user_errors
 from resources.model import ComputeDevice, ModelStore
 
@@ -58,6 +65,7 @@ class FinetuneConfig(Config):
     lr: float = 5e-4
     mix_scenes: int = 4
     val_scenes: int = 2  # held-out generated scenes, as `aras train --val-scenes`
+    holdout: float = HOLDOUT  # of the cloud, a strip to judge the fine-tune on (`--holdout`)
     seed: int = 0
 
 
@@ -84,6 +92,9 @@ def _model_metadata(name: str, path: Path, metrics: dict, png: Path) -> dict:
             "val_accuracy": float(val.get("accuracy", float("nan"))),
             "val_joint_iou": float(val.get("joint_iou", float("nan"))),
             "train_time_s": float(metrics["train_time_s"]),
+            "epoch_kept": int(metrics["epoch_kept"]),
+            **({"finetune_cloud_joint_iou": float(metrics["finetune_cloud_fit"].get("joint_iou", float("nan")))}
+               if "finetune_cloud_fit" in metrics else {}),
             "metrics": MetadataValue.json(json.loads(json.dumps(metrics, default=str))),
             "training_curve": _curve_markdown(png)}
 
@@ -101,7 +112,7 @@ def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> T
     return ts
 
 
-@asset(group_name="training", code_version="2")
+@asset(group_name="training", code_version="3")
 @user_errors()
 def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, training_set: TrainingSet,
                    model_store: ModelStore, compute_device: ComputeDevice) -> dict:
@@ -123,12 +134,13 @@ def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, tra
     return {"name": name, "path": str(path), "val": bundle.metrics.get("val", {})}
 
 
-@asset(group_name="training", code_version="5")
+@asset(group_name="training", code_version="6")
 @user_errors()
 def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, model_store: ModelStore,
                        compute_device: ComputeDevice) -> dict:
     """Fine-tune a stored model on a user's labelled cloud; publish `<family>-ft-vN`."""
-    check_train_settings({name: getattr(config, name) for name in ("epochs", "lr", "mix_scenes")})
+    check_train_settings({name: getattr(config, name)
+                          for name in ("epochs", "lr", "mix_scenes", "holdout")})
     device = compute_device.torch_device()
     src = model_store.path(config.from_model) if config.from_model else model_store.newest()
     if src is None:
@@ -138,14 +150,12 @@ def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, m
     mapping, seeds, val = _scene_config("pointnet_finetuned", config.class_map, config.seed,
                                         config.mix_scenes, config.val_scenes)
     cloud = user_cloud(config.cloud, config.label_source, mapping)
-    before = evaluate(init.model, [cloud], init.inputs, device)
-    ts = build_training_set(seeds, val, [cloud])
+    mix = build_training_set(seeds, val)
     cfg = TrainConfig(epochs=config.epochs, lr=config.lr, seed=config.seed,
                       threads=compute_device.threads)
-    bundle, history = train_model(ts, cfg, device, init=init, log=context.log.info)
-    bundle.metrics.update({"finetune_cloud": config.cloud, "finetune_cloud_fit_before": before,
-                           "finetune_cloud_fit": evaluate(bundle.model, [cloud], bundle.inputs,
-                                                          device)})  # as `aras train` writes them
+    bundle, history = finetune_model(init, cloud, mix, cfg, device, config.holdout,
+                                     context.log.info)
+    bundle.metrics["finetune_cloud"] = config.cloud
     family = src.stem.rsplit("-v", 1)[0]
     family = family if family.endswith("-ft") else family + "-ft"
     with tempfile.TemporaryDirectory() as tmp:

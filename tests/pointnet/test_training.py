@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from aras.io import PointCloud
 from aras.pipeline import ExtractParams, analyse_geometry, extract_joints
@@ -89,3 +90,49 @@ def test_each_epoch_cuts_the_training_clouds_elsewhere(tiny_set):
         assert np.array_equal(np.sort(in_core), np.arange(len(xyz)))
         for t in tiles:
             assert np.abs(xyz[t.support[t.in_core]] - t.centre).max() <= 1.5 + 1e-9
+
+
+
+def test_training_ends_on_its_best_validation_epoch(tiny_set):
+    """The shipped recipe's validation joint IoU rises and falls by 0.06 between epochs; the
+    last epoch's weights were kept whatever they scored."""
+    from aras.pointnet.train import TrainConfig, evaluate, train_model
+
+    bundle, history = train_model(tiny_set, TrainConfig(epochs=4, batch_size=4, lr=3e-2, seed=3))
+    ious = [row["val_joint_iou"] for row in history.epochs]
+    best = int(np.argmax(ious))
+    assert best != len(ious) - 1, f"this run's best epoch is its last ({ious}): pick another"
+    assert bundle.metrics["epoch_kept"] == best + 1
+    delivered = evaluate(bundle.model, tiny_set.val, bundle.inputs)["joint_iou"]
+    assert delivered == pytest.approx(ious[best], abs=1e-9)
+    assert bundle.metrics["val"]["joint_iou"] == pytest.approx(ious[best], abs=1e-9)
+
+
+def test_a_fine_tune_is_judged_on_a_strip_it_did_not_train_on(tiny_trained, tiny_set):
+    """A fine-tune reported its fit to the very cloud it trained on as its quality."""
+    from aras.pointnet.dataset import TrainingSet, hold_out_strip
+    from aras.pointnet.train import TrainConfig, evaluate, finetune_model
+
+    own = tiny_set.val[0]  # a scene the tiny model never saw, as a user's labelled cloud
+    part, held = hold_out_strip(own, 0.3)
+    assert len(held) == pytest.approx(0.3 * len(own), rel=0.02)
+    assert len(part) + len(held) == len(own)
+    # a strip across the widest extent: every held-out voxel lies beyond the trained ones
+    xy = own.xyz[:, :2].astype(np.float64)
+    centre = xy.mean(axis=0)
+    axis = np.linalg.eigh((xy - centre).T @ (xy - centre))[1][:, -1]
+    along = lambda c: (c.xyz[:, :2] - centre) @ axis  # noqa: E731
+    assert along(held).min() >= along(part).max() or along(held).max() <= along(part).min()
+
+    mix = TrainingSet(tiny_set.train[:1], [], {})
+    bundle, _ = finetune_model(tiny_trained[0], own, mix,
+                               TrainConfig(epochs=2, batch_size=4, lr=1e-3, seed=0), holdout=0.3)
+    def same(a: dict, b: dict) -> bool:
+        return all(a[k] == b[k] for k in ("n", "accuracy", "joint_iou"))
+
+    fit = bundle.metrics["finetune_cloud_fit"]
+    assert same(fit, evaluate(bundle.model, [held], bundle.inputs))
+    assert fit["n"] == int((held.labels >= 0).sum())
+    assert bundle.metrics["finetune_judged_on"].endswith("(held-out strip)")
+    assert same(bundle.metrics["finetune_cloud_fit_before"],
+                evaluate(tiny_trained[0].model, [held], tiny_trained[0].inputs))

@@ -136,7 +136,9 @@ def test_cli_reports_unusable_weights(labelled_las, tmp_path, capsys):
     (["--epochs", "0"], "--epochs must be in"), (["--lr", "-1"], "--lr must be in"),
     (["--threads", "0"], "--threads must be in"),
     (["--seed", "-1"], "training seed must be 0 or more"),
-    (["--scenes", "1000"], "generated scenes must lie in 0..999")])
+    (["--scenes", "1000"], "generated scenes must lie in 0..999"),
+    (["--holdout", "0.3"], "are for a fine-tune"),
+    (["--finetune", "mine.laz", "--holdout", "1"], "--holdout must be in")])
 def test_training_that_cannot_train_writes_nothing(tmp_path, capsys, args, said):
     """With no tile to train on, `aras train` saved the random initial weights as a model and
     exited 0; --epochs 0 ran 4 epochs (`or` took 0 for unset); --lr -1 was a traceback."""
