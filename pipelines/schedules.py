@@ -112,29 +112,38 @@ def code_key(code_versions: dict[AssetKey, str | None], labeller: str | None,
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
+RETRIES = 3  # runs in a row that failed with nothing changed, after which ticks stop asking
+
+
 def failed_as_is(instance: DagsterInstance, job_name: str, survey: str, code: str,
                  fingerprint: str | None, upstream_time: float | None) -> bool:
-    """The job's latest run for the survey failed on its data (every failed step raised the
-    one-line `Failure` of `assets.survey.common.user_errors`: a bad cloud, no planes) under the
+    """Running the job for the survey again would fail again: its latest run failed under the
     same code, model and settings, on the same inputs (and after the latest upstream
-    materialisation): running it again would fail again. A fixed input, new code, a new model
-    or new settings lets it run; so does a failure of any other kind (out of memory, a killed
-    worker), which may not happen twice."""
+    materialisation), and either every failed step raised the one-line `Failure` of
+    `assets.survey.common.user_errors` (a bad cloud, no planes), or the last `RETRIES` runs
+    all failed so. A failure of another kind (out of memory, a killed worker) may not happen
+    twice, so it is retried, up to `RETRIES` runs in a row (a survey too large for its
+    worker's memory had been retried every night, for good). A fixed input, new code, a new
+    model or new settings lets it run."""
     from dagster import DagsterEventType
 
     records = instance.get_run_records(RunsFilter(job_name=job_name, tags={PARTITION_TAG: survey}),
-                                       limit=1)
-    if not records or records[0].dagster_run.status != DagsterRunStatus.FAILURE:
+                                       limit=RETRIES)
+    unchanged = 0
+    for record in records:
+        run = record.dagster_run
+        if (run.status != DagsterRunStatus.FAILURE or run.tags.get(CODE_TAG) != code
+                or (fingerprint is not None and run.tags.get(INPUTS_TAG) != fingerprint)
+                or (upstream_time is not None
+                    and record.create_timestamp.timestamp() <= upstream_time)):
+            break
+        unchanged += 1
+    if unchanged == 0:
         return False
-    run = records[0].dagster_run
-    if run.tags.get(CODE_TAG) != code:
-        return False
-    if fingerprint is not None and run.tags.get(INPUTS_TAG) != fingerprint:
-        return False
-    if upstream_time is not None and records[0].create_timestamp.timestamp() <= upstream_time:
-        return False
+    if unchanged >= RETRIES:
+        return True
     failures = [e.dagster_event.step_failure_data for e in instance.all_logs(
-        run.run_id, of_type=DagsterEventType.STEP_FAILURE)]
+        records[0].dagster_run.run_id, of_type=DagsterEventType.STEP_FAILURE)]
     return bool(failures) and all(f.error is not None and f.error.cls_name == "Failure"
                                   for f in failures)
 
@@ -148,8 +157,8 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     survey whose `survey_job` run is queued or running is left to it. With `requires`, only
     surveys for which that asset has been materialised, and also those whose assets are older
     than its latest materialisation (a re-processed survey whose follow-up run failed). A
-    survey whose last run failed with nothing changed since (`failed_as_is`) is not retried
-    every night."""
+    survey whose last run failed on its data, or whose last `RETRIES` runs failed, with
+    nothing changed since (`failed_as_is`) is not retried every night."""
     requests = []
     in_flight = _surveys_in_flight(instance)
     code = code_key(code_versions, labeller, settings)

@@ -93,7 +93,8 @@ def _model_metadata(name: str, path: Path, metrics: dict, png: Path) -> dict:
             "val_joint_iou": float(val.get("joint_iou", float("nan"))),
             "train_time_s": float(metrics["train_time_s"]),
             "epoch_kept": int(metrics["epoch_kept"]),
-            **({"finetune_cloud_joint_iou": float(metrics["finetune_cloud_fit"].get("joint_iou", float("nan")))}
+            **({"finetune_cloud_joint_iou":
+                float(metrics["finetune_cloud_fit"].get("joint_iou", float("nan")))}
                if "finetune_cloud_fit" in metrics else {}),
             "metrics": MetadataValue.json(json.loads(json.dumps(metrics, default=str))),
             "training_curve": _curve_markdown(png)}

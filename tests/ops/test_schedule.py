@@ -160,3 +160,37 @@ def test_a_survey_that_failed_on_its_data_is_not_retried_every_night(tmp_path,
         (tmp_path / "s" / "s1" / MARKER).touch()
         assert [r.partition_key for r in plan_reprocessing(instance, root, code, None, "t")] \
             == ["s1"]
+
+
+def test_a_survey_that_keeps_failing_for_other_reasons_stops_being_retried(tmp_path,
+                                                                          small_scene_dir):
+    """A survey too large for its worker's memory was requested, and failed, every night for
+    good; now three failed runs in a row with nothing changed end that, and new code ends
+    the pause."""
+    from dagster import DagsterInstance, DagsterRunStatus
+    from dagster._core.storage.dagster_run import DagsterRun
+    from ops_support import make_resources
+
+    from assets.survey.common import survey_partitions
+    from pipelines.schedules import CODE_TAG, RETRIES, code_key
+    from pipelines.sensors import INPUTS_TAG, MARKER, survey_state
+
+    (tmp_path / "s" / "s1").mkdir(parents=True)
+    (tmp_path / "s" / "s1" / "cloud.laz").write_bytes((small_scene_dir / "cloud.laz").read_bytes())
+    (tmp_path / "s" / "s1" / MARKER).touch()
+    root = make_resources(tmp_path / "s", tmp_path / "wh")["survey_root"]
+    code = {AssetKey("sets"): "1"}
+    fp = survey_state(root, "s1", quiet_s=0).fingerprint
+    tags = {"dagster/partition": "s1", INPUTS_TAG: fp, CODE_TAG: code_key(code, None)}
+    requested = []
+    with DagsterInstance.ephemeral() as instance:
+        instance.add_dynamic_partitions(survey_partitions.name, ["s1"])
+        for _ in range(RETRIES + 1):  # each night: requested, then killed (no step failed)
+            requested.append(bool(plan_reprocessing(instance, root, code, None, "t")))
+            if requested[-1]:
+                instance.add_run(DagsterRun(job_name="survey_job", tags=tags,
+                                            status=DagsterRunStatus.FAILURE))
+        assert requested == [True] * RETRIES + [False]
+        bumped = {AssetKey("sets"): "2"}  # a fix shipped: tried again
+        assert [r.partition_key for r in plan_reprocessing(instance, root, bumped, None, "t")] \
+            == ["s1"]
