@@ -7,6 +7,7 @@ import os
 import re
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import torch
@@ -37,9 +38,11 @@ class ModelStore(ConfigurableResource):
         return sorted(int(m.group(2)) for m in found if m and m.group(1) == family)
 
     def newest(self) -> Path | None:
-        """The weights published last, of any family (`<family>-v<N>.pt`); where times tie,
-        the higher version."""
-        found = [(p.stat().st_mtime_ns, int(m.group(2)), p) for p in self._root().glob("*-v*.pt")
+        """The weights published last, of any family (`<family>-v<N>.pt`), by the time the
+        metrics JSON records (`published_ns`); where times tie, the higher version. A file's
+        own time is only the fallback: a store copied (`cp -r`, a restored backup) has every
+        file's time of the copy, and "latest" became whichever was copied last."""
+        found = [(_published_ns(p), int(m.group(2)), p) for p in self._root().glob("*-v*.pt")
                  if (m := _VERSIONED.fullmatch(p.name))]
         return max(found, key=lambda f: f[:2])[2] if found else None
 
@@ -75,7 +78,8 @@ class ModelStore(ConfigurableResource):
         weights (and metrics), so a survey's recorded model no longer named its weights."""
         name, dest = self._claim(bundle, family)
         with atomic_path(dest.with_suffix(".json")) as tmp:
-            tmp.write_text(json.dumps({"name": name, **bundle.metrics}, indent=2, default=str))
+            tmp.write_text(json.dumps({"name": name, "published_ns": time.time_ns(),
+                                       **bundle.metrics}, indent=2, default=str))
         if curve_png is not None:
             with atomic_path(self._root() / f"{name}-curve.png") as tmp:
                 shutil.copyfile(curve_png, tmp)
@@ -96,6 +100,16 @@ class ModelStore(ConfigurableResource):
                     continue  # another run published this version first: take the next
             return name, dest
         raise RuntimeError(f"{self._root()}: no free version of {family} after 1000 tries")
+
+
+def _published_ns(weights: Path) -> int:
+    """When `weights` was published: its metrics JSON's `published_ns`, else the file's time
+    (weights published before the JSON recorded it, or without a JSON)."""
+    try:
+        recorded = json.loads(weights.with_suffix(".json").read_text(encoding="utf-8"))
+        return int(recorded["published_ns"])
+    except (OSError, ValueError, TypeError, KeyError):
+        return weights.stat().st_mtime_ns
 
 
 def _place_new(staged: Path, dest: Path) -> None:

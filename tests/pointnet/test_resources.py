@@ -48,6 +48,21 @@ def test_store_publishes_new_versions_named_inside(tiny_trained, tmp_path):
     assert p1.with_suffix(".json").exists()
 
 
+def test_latest_is_the_model_published_last_even_in_a_copied_store(tiny_trained, tmp_path):
+    """"latest" went by file time: in a store copied file by file, whatever was copied last."""
+    import os
+    import shutil
+
+    store = ModelStore(root=str(tmp_path / "store"))
+    store.publish(tiny_trained[0], "pointnet-site")
+    _, last = store.publish(tiny_trained[0], "pointnet-slim")
+    copy = ModelStore(root=str(tmp_path / "copy"))
+    shutil.copytree(store.root, copy.root)  # copied: every file's time is the copy's
+    later = last.stat().st_mtime + 60
+    os.utime(tmp_path / "copy" / "pointnet-site-v1.pt", (later, later))
+    assert copy.weights("latest").name == last.name
+
+
 def test_pointnet_asked_for_cuda_without_one_labels_on_the_cpu(monkeypatch, small_scene_dir):
     import numpy as np
 
