@@ -32,8 +32,10 @@ TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets", "spa
 # Every file `write_characterisation` may write (checked in its tests): `aras characterise`
 # refuses an input of one of these names in the output folder before any work, and an
 # earlier run's that this run does not write (Dips files of a cloud now without north) go.
-OUTPUT_FILES = (*(f"{t}.parquet" for t in (*TABLES, *EXTRACTION_TABLES)), "report.html",
-                "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD, "joint_outlines.gpkg",
+# the files of one survey's characterisation beside its tables (the warehouse's survey files)
+SURVEY_FILES = ("report.html", "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD,
+                "joint_outlines.gpkg")
+OUTPUT_FILES = (*(f"{t}.parquet" for t in (*TABLES, *EXTRACTION_TABLES)), *SURVEY_FILES,
                 DUCKDB_FILE)
 
 

@@ -10,6 +10,7 @@ import os
 import shutil
 import tempfile
 import uuid
+from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
@@ -67,12 +68,16 @@ def _remove_stale_staging(target: Path) -> None:
             continue
 
 
-def remove_partitions(root: str | Path, survey: str) -> list[str]:
-    """Every table's partition of one survey, each moved aside under a hidden name, then
-    deleted: a reader sees a survey's partition whole or not at all. Returns the tables."""
+def remove_partitions(root: str | Path, survey: str,
+                      tables: Iterable[str] | None = None) -> list[str]:
+    """Every table's partition of one survey (or those of `tables`), each moved aside under a
+    hidden name, then deleted: a reader sees a survey's partition whole or not at all.
+    Returns the tables."""
     removed = []
-    for table in sorted(p for p in Path(root).iterdir() if p.is_dir()) if Path(root).exists() \
-            else []:
+    found = sorted(p for p in Path(root).iterdir() if p.is_dir()) if Path(root).exists() else []
+    for table in found:
+        if tables is not None and table.name not in tables:
+            continue
         target = partition_dir(root, table.name, survey)
         if target.is_dir():
             aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.gone.", dir=table))

@@ -11,7 +11,7 @@ from dagster import ConfigurableResource
 
 from aras.errors import InputError
 from aras.io import folder_cloud
-from aras.warehouse import partition_dir, read_table, write_partition
+from aras.warehouse import partition_dir, read_table, remove_partitions, write_partition
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -103,6 +103,21 @@ class Warehouse(ConfigurableResource):
 
     def read(self, table: str, survey: str | None = None) -> pd.DataFrame:
         return read_table(self.root, table, survey)
+
+    def forget_characterisation(self, survey: str) -> list[str]:
+        """Remove the survey's characterisation (tables, report, exports): its joints are
+        about to be replaced, and a characterisation that then failed left persistence and
+        roughness of the old joints beside the new ones, joined by joint ids that no longer
+        name the same planes. Returns what went."""
+        from aras.characterise import SURVEY_FILES, TABLES
+
+        gone = remove_partitions(self.root, survey, TABLES)
+        files = partition_dir(self.root, "files", survey)
+        for name in SURVEY_FILES:
+            if (files / name).is_file():
+                (files / name).unlink()
+                gone.append(name)
+        return gone
 
     def files_dir(self, survey: str) -> Path:
         """Per-survey files that are not tables: labelled.laz, stereonet.png."""

@@ -100,3 +100,26 @@ def test_a_run_without_a_survey_partition_requests_nothing(processed):
             sensor_name="characterisation_sensor", dagster_event=event.dagster_event,
             dagster_instance=processed.instance, dagster_run=unpartitioned) as context:
         assert isinstance(characterisation_sensor(context), SkipReason)
+
+
+def test_new_joints_take_the_old_characterisation_with_them(processed):
+    """A re-processed survey whose characterisation then failed kept the persistence,
+    roughness and report of its old joints beside the new joints table, under joint ids that
+    no longer name the same planes."""
+    part = f"survey={B}"
+    job = processed.defs.resolve_job_def("characterisation_job")
+    assert job.execute_in_process(partition_key=B, instance=processed.instance).success
+    assert (processed.warehouse / "persistence" / part).is_dir()
+    assert (processed.warehouse / "files" / part / "report.html").exists()
+
+    survey_job = processed.defs.resolve_job_def("survey_job")
+    assert survey_job.execute_in_process(partition_key=B, instance=processed.instance,
+                                         asset_selection=[AssetKey("joints")]).success
+    assert (processed.warehouse / "joints" / part).is_dir()
+    for table in ("persistence", "persistence_sets", "roughness", "blocks", "isrm_survey"):
+        assert not (processed.warehouse / table / part).exists(), table
+    files = processed.warehouse / "files" / part
+    assert not (files / "report.html").exists() and not (files / "dips_planes.csv").exists()
+    assert (files / "labelled.laz").exists()  # the extraction's own files stay
+    assert job.execute_in_process(partition_key=B, instance=processed.instance).success
+    assert (processed.warehouse / "persistence" / part).is_dir()  # made again for these joints
