@@ -88,7 +88,8 @@ def plan_and_print(args: argparse.Namespace, dem: Path | None) -> int:
         reserve=args.reserve, home=args.home, vertical_datum=args.vertical_datum,
         firmware=args.firmware)
     power = fit_power_model(args.power_log) if args.power_log else None
-    rep = plan_mission(dem, args.out, settings, area_path=args.area, power=power)
+    rep = plan_mission(dem, args.out, settings, area_path=args.area, power=power,
+                       power_log=args.power_log)
     im = rep["imaging"]
     print(f"{rep['drone']}: {im['height_m']:.1f} m above ground for {im['gsd_m'] * 100:.2f} "
           f"cm/px, {rep['lines']['waypoints']} photo waypoints on {rep['lines']['count']} "
@@ -97,6 +98,8 @@ def plan_and_print(args: argparse.Namespace, dem: Path | None) -> int:
     for name, t in rep["tours"].items():
         print(f"  {name:9s} {t['energy_j'] / 1000:9.1f} kJ {t['time_s'] / 60:7.1f} min "
               f"(solved in {t['solve_time_s']:.2f} s)")
+    for name, why in rep.get("tours_skipped", {}).items():
+        print(f"  {name:9s} not run: {why}")
     if "saving_vs_parallel_grid" in rep:
         s = rep["saving_vs_parallel_grid"]
         print(f"  vs a parallel grid over the same benches: {s['energy'] * 100:.0f}% less "

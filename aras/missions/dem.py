@@ -1,8 +1,10 @@
 """The DEM a mission is planned over: read, validated, sampled, and tied to WGS84 heights.
 
 A mission flies metres above rock, so every failure here must be loud: a DEM without a CRS,
-nodata inside the area (never read as zero), an area off the raster, or a vertical datum that
-pyproj could only convert with a "ballpark" no-op.
+a CRS whose metres are not ground metres (Web Mercator), heights in a unit not known, nodata
+inside the area (never read as zero) or an undeclared 0 fill, an area off the raster, or a
+vertical datum that pyproj could only convert with a "ballpark" no-op. Heights in feet or
+stored with a scale and offset are converted to metres.
 """
 
 from __future__ import annotations
@@ -117,13 +119,73 @@ class Dem:
 
 MIN_HEIGHT_M, MAX_HEIGHT_M = -1000.0, 9000.0  # the Dead Sea shore to above Everest, ellipsoid or geoid
 
+# Metres per unit of the band's declared height unit (GDAL's unit type), by its spelling once
+# lower-cased with "_", "-" and brackets read as spaces. No unit ("") is read as metres, as
+# every DEM that states none; a unit not listed is refused rather than guessed.
+_FOOT_M, _US_FOOT_M = 0.3048, 1200 / 3937
+_HEIGHT_UNITS = {
+    **dict.fromkeys(("", "m", "metre", "meter", "metres", "meters"), 1.0),
+    **dict.fromkeys(("ft", "foot", "feet", "international foot", "international feet",
+                     "intl foot", "intl feet"), _FOOT_M),
+    **dict.fromkeys(("us survey foot", "us survey feet", "us survey ft", "survey foot",
+                     "survey feet", "us foot", "us feet", "us ft", "ftus", "ft us", "foot us",
+                     "feet us"), _US_FOOT_M),
+}
+
+# The most a CRS may stretch or shrink distances at the DEM's centre. UTM's point scale is
+# 0.9996 to 1.0010 across its zone (a state plane's is closer still), which no plan notices; a 1 %
+# error in distance is already 1 % in photo spacing and leg energy, and Web Mercator's 1/cos(lat)
+# (1.30 at 40 N) or a UTM zone used far from its own are far beyond it.
+MAX_SCALE_ERROR = 0.01
+
+# Exact zeros this far from every other height in the area are no ground but a fill value.
+FILL_GAP_M = 100.0
+
+
+def _height_unit_m(path: Path, unit: str | None) -> float:
+    """Metres per unit of the band's declared height unit, or a clear refusal: feet read as
+    metres make the pit's relief 3.3 times too deep, and photos fly into the faces."""
+    key = " ".join((unit or "").lower().replace("_", " ").replace("-", " ")
+                   .replace("(", " ").replace(")", " ").split()).rstrip(".")
+    if key not in _HEIGHT_UNITS:
+        raise InputError(path, f"the DEM's heights are in {unit!r}, a unit ARAS does not know; "
+                               "give them in metres (or feet, international or US survey)")
+    return _HEIGHT_UNITS[key]
+
+
+def _check_scale(path: Path, crs: CRS, transform: Affine, shape: tuple[int, int]) -> None:
+    """Refuse a CRS whose metres are not ground metres at the DEM (Web Mercator at 40 N stretches
+    every distance by 30 %: GSD, photo spacing and energy would all be off by as much)."""
+    rows, cols = shape
+    t = transform
+    x, y = t.c + t.a * cols / 2 + t.b * rows / 2, t.f + t.d * cols / 2 + t.e * rows / 2
+    try:
+        proj = pyproj.Proj(crs)
+        lon, lat = proj(x, y, inverse=True, errcheck=True)
+        f = proj.get_factors(lon, lat, errcheck=True)
+        k = max((f.meridional_scale, f.parallel_scale), key=lambda v: abs(v - 1.0))
+    except (ProjError, pyproj.exceptions.CRSError) as exc:
+        raise InputError(path, f"cannot tell the scale of the DEM's CRS ({crs.name}) at its "
+                               f"centre: {first_line(exc)}; reproject it to the local UTM "
+                               "zone") from exc
+    if not (abs(k - 1.0) <= MAX_SCALE_ERROR):  # NaN too
+        code = crs.to_epsg()
+        utm = (32600 if lat >= 0 else 32700) + int((lon + 180) // 6) % 60 + 1
+        raise InputError(path, f"the DEM's CRS ({crs.name}{f', EPSG:{code}' if code else ''}) "
+                               f"has a scale factor of {k:.4f} at the DEM's centre (lat "
+                               f"{lat:.2f}, lon {lon:.2f}): its metres are "
+                               f"{abs(k - 1) * 100:.1f} % off ground metres, and so would be "
+                               "every distance, flying height and energy; reproject it to the "
+                               f"local UTM zone (gdalwarp -t_srs EPSG:{utm})")
+
 
 def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
     """Read a single-band GeoTIFF in a projected CRS; state or pass the vertical datum.
 
     The datum comes from a compound CRS (EPSG:5773 is EGM96 height) or the ARAS_VERTICAL_DATUM
     tag; `vertical_datum` overrides both. With neither, heights are ambiguous by tens of metres
-    (the geoid undulation), so that is an error rather than a guess.
+    (the geoid undulation), so that is an error rather than a guess. The band's scale, offset
+    and unit (metres, feet or US survey feet) are applied: heights come back in metres.
     """
     path = Path(path)
     if not path.exists():
@@ -138,6 +200,7 @@ def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
                 band = src.read(1, masked=True).astype(np.float64)
             transform = src.transform
             tags = src.tags()
+            unit, scale, offset = src.units[0], src.scales[0], src.offsets[0]
     except rasterio.errors.RasterioIOError as exc:
         raise InputError(path, f"cannot read as a raster: {first_line(exc)}") from exc
     horizontal = crs.sub_crs_list[0] if crs.is_compound else crs
@@ -150,6 +213,7 @@ def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
         raise InputError(path, f"the DEM's CRS ({crs.name}) is in {', '.join(not_metres)}, not "
                                "metres: every distance and height would be read as metres; "
                                "reproject it to a metric CRS (UTM) with its heights in metres")
+    _check_scale(path, horizontal, transform, band.shape)
     if abs(transform.b) > 1e-12 or abs(transform.d) > 1e-12 or transform.e >= 0:
         raise InputError(path, "the DEM must be north-up (no rotation); warp it first")
     if abs(abs(transform.a) - abs(transform.e)) > 1e-6 * abs(transform.a):
@@ -169,7 +233,13 @@ def read_dem(path: str | Path, vertical_datum: str | None = None) -> Dem:
                                "--vertical-datum egm96 or --vertical-datum ellipsoid")
     if datum not in VERTICAL_DATUMS:
         raise InputError(path, f"vertical datum must be one of {VERTICAL_DATUMS}, not {datum!r}")
-    z = band.filled(np.nan)
+    scale = 1.0 if scale is None else float(scale)
+    offset = 0.0 if offset is None else float(offset)
+    if not (np.isfinite(scale) and np.isfinite(offset)) or scale == 0:
+        raise InputError(path, f"the DEM's band scale {scale} and offset {offset} give no heights")
+    to_m = _height_unit_m(path, unit)
+    with np.errstate(invalid="ignore", over="ignore"):  # GDAL: value = raw * scale + offset
+        z = (band.filled(np.nan) * scale + offset) * to_m
     z[~np.isfinite(z)] = np.nan
     heights = z[np.isfinite(z)]
     if len(heights) and (heights.min() < MIN_HEIGHT_M or heights.max() > MAX_HEIGHT_M):
@@ -250,7 +320,26 @@ def check_area(dem: Dem, area: Polygon, where: str | Path | None = None) -> np.n
         raise InputError(where, f"{int(holes.sum())} nodata cells inside the area (first at "
                                 f"E {xs[c]:.1f}, N {ys[r]:.1f}); fill or exclude them, a "
                                 "mission cannot be planned over unknown ground")
+    _check_zero_fill(dem, mask, where)  # after the holes: NaN cells are no zeros
     return mask
+
+
+def _check_zero_fill(dem: Dem, mask: np.ndarray, where: str | Path | None) -> None:
+    """Refuse cells of exactly 0 far below (or above) every other height in the area: a fill
+    value the file does not declare as nodata, which otherwise passes as a 1500 m cliff and
+    surfaces later as a wrong cause (a waypoint out of a battery's reach)."""
+    z = np.where(mask, dem.z, np.nan)
+    zeros = z == 0
+    others = z[np.isfinite(z) & ~zeros]
+    if not zeros.any() or not len(others) or np.abs(others).min() <= FILL_GAP_M:
+        return
+    r, c = np.argwhere(zeros)[0]
+    xs, ys = dem.cell_centres()
+    raise InputError(dem.path or where,
+                     f"{int(zeros.sum())} cells of exactly 0 (first at E {xs[c]:.1f}, "
+                     f"N {ys[r]:.1f}) in a DEM whose other heights there are "
+                     f"{others.min():.0f} to {others.max():.0f} m: an undeclared nodata fill? "
+                     "Declare it (gdal_edit.py -a_nodata 0) and fill or exclude those cells")
 
 
 def _geoid_transformer() -> Transformer:

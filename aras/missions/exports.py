@@ -58,6 +58,7 @@ FloatArray = np.ndarray
 WPML_NS = "http://www.dji.com/wpmz/1.0.2"
 KML_NS = "http://www.opengis.net/kml/2.2"
 LITCHI_MAX_WAYPOINTS = 99
+LITCHI_ALTITUDE_M = (-200.0, 500.0)  # Mission Hub's altitude range, above the take-off point
 LITCHI_CURVE_FRACTION = 0.4  # of the shorter leg beside a waypoint: two radii stay under a leg
 LITCHI_MIN_CURVE_M = 0.2  # DJI's smallest corner radius; a shorter leg is flown to a stop
 LITCHI_COLUMNS = (
@@ -454,25 +455,41 @@ def wpml_skip_reason(drone: Drone) -> str | None:
             "FlightHub 2 aircraft only); fly the Litchi CSV")
 
 
+def litchi_skip_reason(geos: list[GeoRoute]) -> str | None:
+    """Why no Litchi CSV is written, or None: a point above or below the take-off point
+    beyond the altitudes Litchi takes (a deep pit flown from its rim)."""
+    low, high = LITCHI_ALTITUDE_M
+    for g in geos:
+        air = [i for i, role in enumerate(g.route.role) if role not in ("takeoff", "land")]
+        alt = g.rel_home[air]
+        if alt.size and (alt.min() < low or alt.max() > high):
+            return (f"not written: sortie {g.route.sortie} flies from {alt.min():.1f} to "
+                    f"{alt.max():.1f} m relative to take-off, beyond Litchi's {low:g} to "
+                    f"{high:g} m; take off nearer the work's height (--home)")
+    return None
+
+
 def write_all(routes: list[Route], dem: Dem, drone: Drone, out: Path,
               firmware: str = "px4") -> dict[str, list[str]]:
     """Every export this drone can fly, for every sortie, into `out`; returns the file names
     by format, and under "skipped" each format left out and why."""
     geo = Geodesy(dem.crs, dem.vertical_datum)
     geos = [georeference(r, dem, geo) for r in routes]
-    no_kmz = wpml_skip_reason(drone)
+    skipped = {"kmz": wpml_skip_reason(drone), "litchi": litchi_skip_reason(geos)}
     files: dict[str, list[str]] = {"plan": [], "waypoints": [], "kmz": [], "litchi": []}
     for g in geos:
         stem = f"sortie_{g.route.sortie:02d}"
         files["plan"].append(write_qgc_plan(g, out / f"{stem}.plan", drone, firmware).name)
         files["waypoints"].append(write_wpl(g, out / f"{stem}.waypoints").name)
-        if no_kmz is None:
+        if skipped["kmz"] is None:
             files["kmz"].append(write_wpml_kmz(g, out / f"{stem}.kmz", drone).name)
-        files["litchi"] += [p.name for p in write_litchi(g, out / f"{stem}_litchi.csv", dem,
-                                                         geo)]
+        if skipped["litchi"] is None:
+            files["litchi"] += [p.name for p in write_litchi(g, out / f"{stem}_litchi.csv", dem,
+                                                             geo)]
     files["geojson"] = [write_geojson(geos, out / "mission.geojson").name]
     files["kml"] = [write_kml(geos, out / "mission.kml").name]
-    if no_kmz is not None:
-        del files["kmz"]
-        files["skipped"] = [f"kmz: {no_kmz}"]
+    for name, why in skipped.items():
+        if why is not None:
+            del files[name]
+            files.setdefault("skipped", []).append(f"{name}: {why}")
     return files

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import LineString, Polygon
 from shapely.ops import unary_union
 
 from aras.atomic import atomic_dir
@@ -22,12 +22,12 @@ from aras.missions.benches import bench_lines
 from aras.missions.camera import ImagingPlan, PlanningError, imaging_plan
 from aras.missions.dem import Dem, check_area, read_area, read_dem
 from aras.missions.energy import EnergyModel, PowerModel
-from aras.missions.exports import write_all
+from aras.missions.exports import LITCHI_MAX_WAYPOINTS, write_all
 from aras.missions.faces import face_lines
 from aras.missions.grid import area_grid
 from aras.missions.model import FlightLine, Route
 from aras.missions.profiles import Drone, get_drone
-from aras.missions.sorties import split_sorties
+from aras.missions.sorties import route_pieces, split_sorties
 from aras.missions.tour import TourProblem, TourResult, solve
 
 MODES = ("area", "benches", "faces", "benches+faces")
@@ -87,8 +87,12 @@ class MissionSettings:
 
 
 # Files of an earlier mission in the same --out that this one does not write are removed: a
-# pilot must never find another site's sortie_02.plan beside this one's sortie_01.
-STALE_OUTPUTS = ("sortie_*",)
+# pilot must never find another site's sortie_02.plan beside this one's sortie_01. Only the
+# names `exports.write_all` gives (`sortie_NN.plan`, `sortie_NN_litchi_partK.csv`, ...):
+# "sortie_*" also took the user's own files, the DEM `sortie_area_dem.tif` among them.
+STALE_OUTPUTS = tuple(f"sortie_{digits}{end}" for digits in ("[0-9]" * 2, "[0-9]" * 3)
+                      for end in (".plan", ".waypoints", ".kmz", "_litchi.csv",
+                                  "_litchi_part[0-9]*.csv"))
 
 
 @dataclass
@@ -169,11 +173,13 @@ def energy_model(drone: Drone, settings: MissionSettings, power: PowerModel | No
 def build_problem(site: Site, plan: ImagingPlan, lines: list[FlightLine],
                   settings: MissionSettings, power: PowerModel | None = None) -> TourProblem:
     drone = get_drone(settings.drone)
-    if settings.home is not None:
+    if settings.home is not None:  # anywhere on the DEM: a pilot launches off the pit, not in it
         hx, hy = settings.home
-        if not site.area.buffer(site.dem.pixel).contains(Point(hx, hy)):
-            raise InputError(None, f"home E {hx:.1f}, N {hy:.1f} is outside the area")
-        home = np.array([hx, hy, float(site.dem.sample(np.array([hx]), np.array([hy]))[0])])
+        ground = float(site.dem.sample(np.array([hx]), np.array([hy]))[0])
+        if not np.isfinite(ground):
+            raise InputError(site.dem.path, f"home E {hx:.1f}, N {hy:.1f} has no ground height: "
+                                            "it lies off the DEM or on its nodata cells")
+        home = np.array([hx, hy, ground])
     else:
         home = default_home(site)
     transit = settings.transit_speed or min(10.0, drone.max_speed_mps)
@@ -181,12 +187,35 @@ def build_problem(site: Site, plan: ImagingPlan, lines: list[FlightLine],
                        energy_model(drone, settings, power), transit)
 
 
+# The GA runs over single waypoints with (n + 1)^2 leg tables and their temporaries: 1,000
+# waypoints took 126 s for 10,000 iterations (BENCHMARKS.md section 6); an area mission of
+# 4,895 needed 9.6 GB for the tables alone, and ran out of memory after all the other work.
+GA_COMPARE_MAX_WAYPOINTS = 1000  # above this the comparison leaves the GA out
+GA_MAX_WAYPOINTS = 2500  # above this the GA is refused as the chosen solver
+
+
+def ga_skipped(problem: TourProblem, settings: MissionSettings) -> str | None:
+    """Why the comparison leaves the reference GA out, or None where it runs."""
+    n = len(problem.waypoints)
+    if not settings.compare or settings.solver == "ga" or n <= GA_COMPARE_MAX_WAYPOINTS:
+        return None
+    return (f"{n} waypoints, over the {GA_COMPARE_MAX_WAYPOINTS} the genetic solver's "
+            "waypoint-by-waypoint tables allow in a comparison")
+
+
 def optimise(problem: TourProblem, settings: MissionSettings) -> dict[str, TourResult]:
-    """The chosen solver's tour, plus the others when `compare` (GA reference, given order)."""
+    """The chosen solver's tour, plus the others when `compare` (GA reference, given order;
+    the GA only up to GA_COMPARE_MAX_WAYPOINTS)."""
+    n = len(problem.waypoints)
+    if settings.solver == "ga" and n > GA_MAX_WAYPOINTS:
+        raise PlanningError(f"the genetic solver orders single waypoints over (n + 1)^2 tables "
+                            f"and cannot take this mission's {n} (at most {GA_MAX_WAYPOINTS}); "
+                            "use --solver fast-tsp, which orders whole lines")
     kw = {"ga": {"iterations": settings.ga_iterations, "seed": settings.seed}}
     names = [settings.solver]
     if settings.compare:
-        names += [s for s in ("fast-tsp", "ga", "parallel") if s != settings.solver]
+        names += [s for s in ("fast-tsp", "ga", "parallel") if s != settings.solver
+                  and not (s == "ga" and ga_skipped(problem, settings))]
     return {n: solve(problem, n, **kw.get(n, {})) for n in names}
 
 
@@ -227,11 +256,14 @@ def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: I
 
 
 def plan_mission(dem_path: str | Path, out_dir: str | Path, settings: MissionSettings,
-                 area_path: str | Path | None = None, power: PowerModel | None = None) -> dict:
+                 area_path: str | Path | None = None, power: PowerModel | None = None,
+                 power_log: str | Path | None = None) -> dict:
     """Run every stage and write exports, figures and report.json / report.md into out_dir.
 
     Inputs are validated and the mission fully computed before anything is written; the files
     are then written in a temporary folder and moved in, so a failure leaves no partial output.
+    The inputs (the DEM, the area and the `power_log` the power model came from) are never
+    replaced or removed, whatever their names.
     """
     settings.validate()
     site = load_site(dem_path, area_path, settings.vertical_datum)
@@ -248,10 +280,42 @@ def plan_mission(dem_path: str | Path, out_dir: str | Path, settings: MissionSet
     report = build_report(site, settings, drone, plan, lines, problem, tours, routes, baseline,
                           floor)
     out = Path(out_dir)
-    with atomic_dir(out, replaces=STALE_OUTPUTS) as tmp:
+    with atomic_dir(out, keep=(dem_path, area_path, power_log), replaces=STALE_OUTPUTS) as tmp:
         write_outputs(tmp, site, drone, routes, report, settings, floor)
     report["out_dir"] = str(out)
     return report
+
+
+def litchi_flights(routes: list[Route], dem: Dem, problem: TourProblem, battery_j: float,
+                   reserve: float) -> dict:
+    """The flights the Litchi CSVs hold, costed: a sortie over Litchi's 99 waypoints flies as
+    parts, each from home and back (`sorties.route_pieces`, as `exports.write_litchi` cuts
+    them), whose transits the sorties' battery split never paid for (an 8-bench pit: 2
+    batteries and 39 min planned, 12 Litchi flights and 54 min to fly). Consecutive flights
+    share a battery while the reserve holds."""
+    budget = (1.0 - reserve) * battery_j
+    flights, costs = [], []
+    for route in routes:
+        for part, piece in enumerate(route_pieces(route, dem, LITCHI_MAX_WAYPOINTS), start=1):
+            cost = problem.model.route(piece.xyz, piece.speed)
+            if cost["energy_j"] > budget:
+                raise PlanningError(f"sortie {route.sortie}'s Litchi flight {part} needs "
+                                    f"{cost['energy_j'] / battery_j:.0%} of a battery, over the "
+                                    f"{1 - reserve:.0%} allowed: its transits from home are too "
+                                    "long; take off nearer the work")
+            costs.append(cost)
+            flights.append({"sortie": route.sortie, "part": part,
+                            "energy_j": round(cost["energy_j"], 1),
+                            "time_s": round(cost["time_s"], 1),
+                            "battery_used": round(cost["energy_j"] / battery_j, 4)})
+    batteries, charge = 0, 0.0
+    for cost in costs:
+        if batteries == 0 or charge + cost["energy_j"] > budget:
+            batteries, charge = batteries + 1, 0.0
+        charge += cost["energy_j"]
+    return {"flights": len(flights), "batteries_needed": batteries,
+            "energy_j": float(sum(c["energy_j"] for c in costs)),
+            "time_s": float(sum(c["time_s"] for c in costs)), "per_flight": flights}
 
 
 def build_report(site: Site, settings: MissionSettings, drone: Drone, plan: ImagingPlan,
@@ -271,11 +335,14 @@ def build_report(site: Site, settings: MissionSettings, drone: Drone, plan: Imag
         "home": [round(float(v), 3) for v in problem.home_ground],
         "tours": {n: {k: v for k, v in t.to_dict().items() if k not in ("order", "history")}
                   for n, t in tours.items()},
+        **({"tours_skipped": {"ga": skipped}}
+           if (skipped := ga_skipped(problem, settings)) else {}),
         "solver": settings.solver,
         "sorties": sorties,
         "batteries_needed": len(routes),
         "total_energy_j": float(sum(r.stats["energy_j"] for r in routes)),
         "total_time_s": float(sum(r.stats["time_s"] for r in routes)),
+        "litchi": litchi_flights(routes, site.dem, problem, drone.battery_j, settings.reserve),
         "checks": report_checks(site, routes, problem, plan, floor, settings.height_cap),
     }
     if baseline:
@@ -298,12 +365,15 @@ def report_markdown(rep: dict) -> str:
              f"- {rep['lines']['count']} lines, {rep['lines']['waypoints']} photo waypoints "
              f"({rep['lines']['by_kind']})",
              f"- batteries needed: {rep['batteries_needed']}; total "
-             f"{rep['total_energy_j'] / 1000:.1f} kJ, {rep['total_time_s'] / 60:.1f} min", "",
+             f"{rep['total_energy_j'] / 1000:.1f} kJ, {rep['total_time_s'] / 60:.1f} min",
+             *_litchi_line(rep), "",
              "## Tours", "", "| solver | energy (kJ) | time (min) | distance (m) | solve (s) |",
              "|---|---|---|---|---|"]
     for n, t in rep["tours"].items():
         lines.append(f"| {n} | {t['energy_j'] / 1000:.1f} | {t['time_s'] / 60:.1f} | "
                      f"{t['distance_m']:.0f} | {t['solve_time_s']:.2f} |")
+    for n, why in rep.get("tours_skipped", {}).items():
+        lines.append(f"| {n} | not run: {why} | | | |")
     if "parallel_grid_baseline" in rep:
         b = rep["parallel_grid_baseline"]
         s = rep["saving_vs_parallel_grid"]
@@ -326,11 +396,23 @@ def report_markdown(rep: dict) -> str:
     return "\n".join(lines)
 
 
+def _litchi_line(rep: dict) -> list[str]:
+    """The Litchi CSVs' own count where they fly more flights than the sorties."""
+    lit = rep.get("litchi")
+    if not lit or lit["flights"] == len(rep["sorties"]):
+        return []
+    return [f"- as Litchi CSVs (at most 99 waypoints a flight): {lit['flights']} flights, "
+            f"{lit['batteries_needed']} batteries, {lit['energy_j'] / 1000:.1f} kJ, "
+            f"{lit['time_s'] / 60:.1f} min"]
+
+
 def write_outputs(out: Path, site: Site, drone: Drone, routes: list[Route], report: dict,
                   settings: MissionSettings, floor: float) -> dict[str, list[str]]:
     """Exports, figures, routes.json and the report into `out`."""
     out.mkdir(parents=True, exist_ok=True)
     files = write_all(routes, site.dem, drone, out, settings.firmware)
+    if "litchi" not in files:  # not written (see files["skipped"]): no flights to cost
+        report.pop("litchi", None)
     (out / "map.png").write_bytes(plots.map_png(site.dem, routes, site.area))
     (out / "profile.png").write_bytes(plots.profile_png(site.dem, routes, floor,
                                                         settings.height_cap))

@@ -39,7 +39,10 @@ from aras.missions.tour import TourResult
 
 def _stamp(path: Path) -> list:
     """Which file this is: path, size and modification time."""
-    st = Path(path).stat()
+    try:
+        st = Path(path).stat()
+    except FileNotFoundError:
+        raise InputError(path, "no such DEM file") from None
     return [str(Path(path).resolve()), st.st_size, st.st_mtime_ns]
 
 
@@ -54,16 +57,29 @@ _MADE_BY = {"lines.json": "waypoints (mission_waypoints)", "tour.json": "tour (m
             "routes.json": "sorties (mission_sorties)"}
 
 
-def _read_stage(work: Path, name: str) -> dict:
-    """An earlier stage's output, or a clear error saying which stage to run first."""
+def _write_stage(work: Path, name: str, doc: dict, dem_stamp: list) -> None:
+    """A stage's output, stamped with the DEM it was made from: the DEM is replaced after each
+    blast, and old photo lines over new ground fly into the muck pile."""
+    _write_json(work / name, {**doc, "dem": dem_stamp})
+
+
+def _read_stage(work: Path, name: str, dem_stamp: list) -> dict:
+    """An earlier stage's output, made from this very DEM, or a clear error saying which stage
+    to run (again)."""
     path = work / name
     try:
-        return json.loads(path.read_text())
+        doc = json.loads(path.read_text())
     except FileNotFoundError:
         raise InputError(path, f"not made yet: run the {_MADE_BY[name]} stage first") from None
     except ValueError as exc:
         raise InputError(path, f"unreadable ({exc}): run the {_MADE_BY[name]} stage again") \
             from exc
+    if doc.get("dem") != dem_stamp:
+        why = (f"the DEM {dem_stamp[0]} changed since" if "dem" in doc else
+               "it does not say which DEM it was made from (made by an older ARAS) by")
+        raise InputError(path, f"{why} the {_MADE_BY[name]} stage; re-run it and the stages "
+                               "after it")
+    return doc
 
 
 def _settings(doc: dict, **overrides) -> MissionSettings:
@@ -80,10 +96,11 @@ def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None,
               work: Path | None = None) -> dict:
     """Validate DEM and area; return what the DEM is, with a hillshade PNG. The datum asked
     for here is kept in `work` for the later stages (`stage_waypoints`), so it is said once."""
+    stamp = _stamp(dem)
     site = load_site(dem, area, vertical_datum)
     d = site.dem
     if work is not None:
-        _write_json(work / "dem.json", {"vertical_datum": vertical_datum, "dem": _stamp(dem)})
+        _write_stage(work, "dem.json", {"vertical_datum": vertical_datum}, stamp)
     return {"crs": d.crs.name, "vertical_datum": d.vertical_datum, "pixel_m": d.pixel,
             "shape": list(d.z.shape), "area_m2": float(site.area.area),
             "height_range_m": [float(np.nanmin(d.z[site.mask])), float(np.nanmax(d.z[site.mask]))],
@@ -92,15 +109,16 @@ def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None,
 
 def stage_waypoints(dem: Path, area: Path | None, work: Path, settings: MissionSettings
                     ) -> dict:
+    stamp = _stamp(dem)
     staged = work / "dem.json"
     if settings.vertical_datum is None and staged.exists():
         doc = json.loads(staged.read_text())
-        if doc.get("dem") == _stamp(dem):  # staged from this very DEM, not one replaced since
+        if doc.get("dem") == stamp:  # staged from this very DEM, not one replaced since
             settings = replace(settings, vertical_datum=doc["vertical_datum"])
     site = load_site(dem, area, settings.vertical_datum)
     plan, lines = build_lines(site, settings)
-    _write_json(work / "lines.json", {"settings": asdict(settings), "imaging": asdict(plan),
-                                      "lines": [ln.to_dict() for ln in lines]})
+    _write_stage(work, "lines.json", {"settings": asdict(settings), "imaging": asdict(plan),
+                                      "lines": [ln.to_dict() for ln in lines]}, stamp)
     return {"lines": len(lines), "waypoints": int(sum(len(ln) for ln in lines)),
             "height_m": plan.height_m, "spacing_along_m": plan.spacing_along_m,
             "spacing_across_m": plan.spacing_across_m, "speed_mps": plan.speed_mps}
@@ -112,22 +130,23 @@ def _power(power_log: Path | None) -> PowerModel | None:
     return fit_power_model(power_log) if power_log is not None else None
 
 
-def _load_lines(work: Path) -> tuple[dict, ImagingPlan, list[FlightLine]]:
-    doc = _read_stage(work, "lines.json")
+def _load_lines(work: Path, dem_stamp: list) -> tuple[dict, ImagingPlan, list[FlightLine]]:
+    doc = _read_stage(work, "lines.json", dem_stamp)
     return doc, ImagingPlan(**doc["imaging"]), [FlightLine.from_dict(d) for d in doc["lines"]]
 
 
 def stage_tour(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
                **overrides) -> dict:
-    doc, plan, lines = _load_lines(work)
+    stamp = _stamp(dem)
+    doc, plan, lines = _load_lines(work, stamp)
     settings = _settings(doc["settings"], **overrides)
     site = load_site(dem, area, settings.vertical_datum)
     problem = build_problem(site, plan, lines, settings, _power(power_log))
     tours = optimise(problem, settings)
     baseline = (parallel_grid_baseline(site, plan, lines, problem)
                 if settings.compare and settings.mode != "area" else None)
-    _write_json(work / "tour.json", {"settings": asdict(settings), "baseline": baseline,
-                                     "tours": {k: t.to_dict() for k, t in tours.items()}})
+    _write_stage(work, "tour.json", {"settings": asdict(settings), "baseline": baseline,
+                                     "tours": {k: t.to_dict() for k, t in tours.items()}}, stamp)
     return {"tours": {k: {"energy_kj": t.energy_j / 1000, "time_min": t.time_s / 60,
                           "solve_s": t.solve_time_s} for k, t in tours.items()},
             "baseline": baseline}
@@ -135,8 +154,9 @@ def stage_tour(dem: Path, area: Path | None, work: Path, power_log: Path | None 
 
 def stage_sorties(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
                   **overrides) -> dict:
-    _, plan, lines = _load_lines(work)
-    tdoc = _read_stage(work, "tour.json")
+    stamp = _stamp(dem)
+    _, plan, lines = _load_lines(work, stamp)
+    tdoc = _read_stage(work, "tour.json", stamp)
     settings = _settings(tdoc["settings"], **overrides)
     check_floor(plan, settings)  # the floor is first given here in the Dagster stages
     site = load_site(dem, area, settings.vertical_datum)
@@ -145,8 +165,8 @@ def stage_sorties(dem: Path, area: Path | None, work: Path, power_log: Path | No
     floor = floor_for(plan, settings)
     routes = split_sorties(problem, tour.order, site.dem, get_drone(settings.drone).battery_j,
                            reserve=settings.reserve, floor_agl=floor, cap_agl=settings.height_cap)
-    _write_json(work / "routes.json", {"settings": asdict(settings),
-                                       "routes": [r.to_dict() for r in routes]})
+    _write_stage(work, "routes.json", {"settings": asdict(settings),
+                                       "routes": [r.to_dict() for r in routes]}, stamp)
     return {"sorties": [r.stats for r in routes],
             "map_png": plots.map_png(site.dem, routes, site.area),
             "profile_png": plots.profile_png(site.dem, routes, floor, settings.height_cap)}
@@ -154,9 +174,10 @@ def stage_sorties(dem: Path, area: Path | None, work: Path, power_log: Path | No
 
 def stage_exports(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
                   **overrides) -> dict:
-    _, plan, lines = _load_lines(work)
-    tdoc = _read_stage(work, "tour.json")
-    rdoc = _read_stage(work, "routes.json")
+    stamp = _stamp(dem)
+    _, plan, lines = _load_lines(work, stamp)
+    tdoc = _read_stage(work, "tour.json", stamp)
+    rdoc = _read_stage(work, "routes.json", stamp)
     settings = _settings(rdoc["settings"], **overrides)
     site = load_site(dem, area, settings.vertical_datum)
     problem = build_problem(site, plan, lines, settings, _power(power_log))
