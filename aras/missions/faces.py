@@ -4,6 +4,11 @@ A nadir photo resolves a slope of dip s at GSD / cos(s); a face needs its own pa
 exceeds the target by more than `gsd_tolerance` (0.5 -> faces steeper than about 48 deg). The
 camera then stands off the face by the same range h along the face's outward normal and looks
 square onto it (gimbal pitch -(90 - s), heading towards the face).
+
+With no roll the image's long side (Lx) then lies level along the face and its short side (Ly)
+runs up it: against a nadir line (camera.py) the two sides swap roles, so passes are stacked
+Ly (1 - side overlap) apart up the face and photos taken Lx (1 - forward overlap) apart along a
+pass (`face_spacing`).
 """
 
 from __future__ import annotations
@@ -33,6 +38,13 @@ class FaceParams:
     @property
     def min_dip_deg(self) -> float:
         return float(np.degrees(np.arccos(1.0 / (1.0 + self.gsd_tolerance))))
+
+
+def face_spacing(plan: ImagingPlan) -> tuple[float, float]:
+    """(between passes up the face, between photos along a pass): the short side Ly times
+    (1 - side overlap), the long side Lx times (1 - forward overlap)."""
+    return (plan.footprint_along_m * (1 - plan.side_overlap),
+            plan.footprint_across_m * (1 - plan.forward_overlap))
 
 
 def face_lines(dem: Dem, mask: np.ndarray, plan: ImagingPlan, params: FaceParams = FaceParams(),
@@ -67,8 +79,10 @@ def face_lines(dem: Dem, mask: np.ndarray, plan: ImagingPlan, params: FaceParams
 
 def _passes(dem: Dem, xy: FloatArray, mid_z: float, rise: float, dip: float, gx: FloatArray,
             gy: FloatArray, plan: ImagingPlan) -> list[FlightLine]:
-    """Camera positions standing off the face midline by the GSD range, square to the face."""
-    pts = resample(xy, plan.spacing_along_m)
+    """Camera positions standing off the face midline by the GSD range, square to the face:
+    enough passes that their images, Ly tall on the face, cover its whole slant."""
+    up_step, along_step = face_spacing(plan)
+    pts = resample(xy, along_step)
     row, col = dem.rowcol(pts[:, 0], pts[:, 1])
     r = np.clip(np.rint(row).astype(int), 0, dem.z.shape[0] - 1)
     c = np.clip(np.rint(col).astype(int), 0, dem.z.shape[1] - 1)
@@ -80,22 +94,36 @@ def _passes(dem: Dem, xy: FloatArray, mid_z: float, rise: float, dip: float, gx:
     normal = np.column_stack([np.sin(dip) * down, np.full(len(pts), np.cos(dip))])
     updip = np.column_stack([-np.cos(dip) * down, np.full(len(pts), np.sin(dip))])
     slant = rise / np.sin(dip)
-    step = plan.footprint_across_m * (1 - plan.side_overlap)
-    n_pass = 1 if slant <= plan.footprint_across_m else int(
-        np.ceil((slant - plan.footprint_across_m) / step)) + 1
-    offsets = (np.arange(n_pass) - (n_pass - 1) / 2) * min(step, slant / max(n_pass, 1))
+    n_pass = max(int(np.ceil((slant - plan.footprint_along_m) / up_step - 1e-9)) + 1, 1)
+    offsets = (np.arange(n_pass) - (n_pass - 1) / 2) * min(up_step, slant / n_pass)
     heading = np.degrees(np.arctan2(-down[:, 0], -down[:, 1])) % 360
     pitch = np.full(len(pts), -(90.0 - np.degrees(dip)))
     base = np.column_stack([pts, np.full(len(pts), mid_z)])
     out = []
+    toe = mid_z - rise / 2
     for i, off in enumerate(offsets):
         cam = base + updip * off + normal * plan.height_m
-        keep = _spread(cam[:, :2])
+        keep = _over_open_ground(dem, cam, toe)
+        keep = keep[_spread(cam[keep, :2])]
+        if not len(keep):
+            continue
         order = slice(None) if i % 2 == 0 else slice(None, None, -1)
         cam, head, tilt = cam[keep][order], heading[keep][order], pitch[keep][order]
         out.append(FlightLine(cam, "face", plan.speed_for(cam[:, :2]), head.copy(), tilt.copy(),
                               target_agl=plan.height_m))
     return out
+
+
+def _over_open_ground(dem: Dem, cam: FloatArray, toe: float) -> np.ndarray:
+    """Camera positions whose height above the ground is at least half their height above the
+    face's toe. Where the face ends at the haul ramp, standing off carries a pass's end over the
+    ramp, which rises towards (or above: 2 m under ground on 80 deg faces at 0.4 cm) the camera;
+    that photo cannot be flown where planned and its face end is in its neighbour's image. Low
+    over the bench floor itself (the lowest pass of a steep face) is kept: the sorties then
+    accept or refuse that height (clearance.py)."""
+    over = cam[:, 2] - toe
+    ground = dem.sample(cam[:, 0], cam[:, 1])
+    return np.flatnonzero(~(cam[:, 2] - ground < over / 2))
 
 
 def _spread(cam_xy: FloatArray, share: float = 0.5) -> FloatArray:

@@ -20,6 +20,7 @@ from aras.errors import InputError
 from aras.missions import plots
 from aras.missions.benches import bench_lines
 from aras.missions.camera import ImagingPlan, PlanningError, imaging_plan
+from aras.missions.clearance import near_photo_floor, photo_offsets
 from aras.missions.dem import Dem, check_area, read_area, read_dem
 from aras.missions.energy import EnergyModel, PowerModel
 from aras.missions.exports import LITCHI_MAX_WAYPOINTS, write_all
@@ -240,18 +241,24 @@ def parallel_grid_baseline(site: Site, plan: ImagingPlan, lines: list[FlightLine
 
 def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: ImagingPlan,
                   floor: float, cap: float) -> dict[str, float]:
-    """What a reviewer checks: photo heights against target, clearance along every segment."""
+    """What a reviewer checks: photo heights against target, every photo where it was planned
+    (a face photo lifted with its gimbal kept misses the face), clearance along every
+    segment."""
     nadir_err = []
     for r in routes:
         ph = r.photo & (r.pitch <= -89.9)
         agl = r.xyz[ph, 2] - site.dem.sample(r.xyz[ph, 0], r.xyz[ph, 1])
         nadir_err.append(np.abs(agl - plan.height_m))
     err = np.concatenate(nadir_err) if nadir_err else np.zeros(0)
+    moved = photo_offsets(routes, problem.lines)  # every photo, nadir and face
     return {
         "photo_agl_max_error_m": float(err.max()) if err.size else 0.0,
+        "photo_position_max_error_m": float(moved.max()) if moved.size else 0.0,
+        "photos_off_plan": int((moved > 0.01).sum()),
         "segment_min_agl_m": float(min(r.stats["min_agl_m"] for r in routes)),
         "segment_max_agl_m": float(max(r.stats["max_agl_m"] for r in routes)),
-        "agl_floor_m": floor, "height_cap_m": cap,
+        "agl_floor_m": floor, "near_face_photo_floor_m": near_photo_floor(floor),
+        "height_cap_m": cap,
     }
 
 
@@ -388,8 +395,11 @@ def report_markdown(rep: dict) -> str:
     c = rep["checks"]
     lines += ["", "## Checks", "",
               f"- nadir photo height error (max): {c['photo_agl_max_error_m']:.2f} m",
+              f"- photos off their planned position: {c['photos_off_plan']} (max "
+              f"{c['photo_position_max_error_m']:.2f} m)",
               f"- lowest point of any segment: {c['segment_min_agl_m']:.1f} m above ground "
-              f"(floor {c['agl_floor_m']:.1f} m)",
+              f"(floor {c['agl_floor_m']:.1f} m; {c['near_face_photo_floor_m']:.1f} m beside "
+              "face photos taken under it)",
               f"- highest: {c['segment_max_agl_m']:.1f} m (cap {c['height_cap_m']:.0f} m)", "",
               "Altitudes: .plan / .waypoints frame 3 (relative to the planned home: take off "
               "there); WPML EGM96 / WGS84 ellipsoidal heights; Litchi above take-off.", ""]

@@ -72,7 +72,9 @@ def test_litchi_flies_through_the_photo_lines_and_still_takes_every_photo(missio
     out, rep = mission
     dem = read_dem(pit_tif)
     geo = Geodesy(dem.crs, dem.vertical_datum)
-    spacing = rep["imaging"]["spacing_along_m"]
+    im = rep["imaging"]
+    # a face pass takes its photos the image's long side (1 - p) apart (faces.face_spacing)
+    spacing = max(im["spacing_along_m"], im["footprint_across_m"] * (1 - im["forward_overlap"]))
     through = []
     for r in json.loads((out / "routes.json").read_text()):
         route = Route.from_dict(r)

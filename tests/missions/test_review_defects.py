@@ -13,7 +13,7 @@ from aras.cli import main
 from aras.errors import InputError
 from aras.missions.camera import imaging_plan
 from aras.missions.dem import read_area, read_dem
-from aras.missions.faces import face_lines
+from aras.missions.faces import face_lines, face_spacing
 from aras.missions.grid import area_grid
 from aras.missions.plan import MissionSettings
 from aras.missions.profiles import DRONES
@@ -40,8 +40,8 @@ def test_photos_closer_than_b_are_flown_slowly_enough_for_the_trigger(pit_tif):
 def test_a_face_pass_round_a_tight_bend_keeps_its_speed(pit_tif):
     """Standing off the pit's inner faces by the range pinched the camera track at a cusp:
     two photos 8 cm apart slowed that whole face line to 0.04 m/s (3 m/s planned), an hour
-    over 100 m. Photos stay close to b apart all the same (the track's bends take some
-    further: 1.18 b at most here, before and after)."""
+    over 100 m. Photos stay close to a face pass's spacing apart all the same (the track's
+    bends take some further: 1.06 of it at most here)."""
     dem = read_dem(pit_tif)
     plan = imaging_plan(MAVIC.camera, 0.01)
     faces = face_lines(dem, dem.area_mask(dem.valid_area()), plan)
@@ -49,7 +49,7 @@ def test_a_face_pass_round_a_tight_bend_keeps_its_speed(pit_tif):
     for ln in faces:
         step = np.hypot(*np.diff(ln.xyz[:, :2], axis=0).T)
         assert ln.speed >= 0.2 * plan.speed_mps, (ln.speed, step.min())
-        assert step.max() <= 1.25 * plan.spacing_along_m
+        assert step.max() <= 1.25 * face_spacing(plan)[1]
 
 
 def test_an_exact_width_gets_no_extra_line(pit_tif):

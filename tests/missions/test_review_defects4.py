@@ -105,3 +105,12 @@ def test_litchi_files_beyond_its_altitudes_are_not_written_and_said(pit_tif, tmp
     (note,) = [n for n in rep["files"]["skipped"] if n.startswith("litchi")]
     assert "beyond Litchi's -200 to 5 m" in note and "litchi" not in rep
     assert rep["files"]["plan"]  # the other formats are still written
+
+
+def test_the_report_says_every_photo_is_where_it_was_planned(mission):
+    """A face photo lifted 14 to 20 m with its gimbal kept missed the face, and the report's
+    check looked at nadir photos only."""
+    out, rep = mission
+    checks = rep["checks"]
+    assert checks["photos_off_plan"] == 0 and checks["photo_position_max_error_m"] < 0.01
+    assert "photos off their planned position: 0" in (out / "report.md").read_text()
