@@ -205,8 +205,15 @@ def run(args: argparse.Namespace) -> int:
         tmp.write_text(json.dumps(bundle.metrics, indent=2))
     plot_history(history, curve_path)
     val = bundle.metrics.get("val", {})
-    print(f"{args.out}: {bundle.metrics['epochs_run']} epochs in {bundle.metrics['train_time_s']} s; "
-          f"held-out accuracy {val.get('accuracy', float('nan')):.4f}, joint IoU "
+    print(f"{args.out}: {bundle.metrics['epochs_run']} epochs in {bundle.metrics['train_time_s']} s "
+          f"(kept epoch {bundle.metrics['epoch_kept']}); held-out scenes: accuracy "
+          f"{val.get('accuracy', float('nan')):.4f}, joint IoU "
           f"{val.get('joint_iou', float('nan')):.4f}")
+    if own is not None:
+        before, after = (bundle.metrics[k] for k in ("finetune_cloud_fit_before",
+                                                     "finetune_cloud_fit"))
+        print(f"{bundle.metrics['finetune_judged_on']}: accuracy {before['accuracy']:.4f} -> "
+              f"{after['accuracy']:.4f}, joint IoU {before['joint_iou']:.4f} -> "
+              f"{after['joint_iou']:.4f} (before -> after the fine-tune)")
     print(f"wrote {args.out}, {metrics_path}, {curve_path}", file=sys.stderr)
     return 0

@@ -335,12 +335,19 @@ def finetune_model(init: ModelBundle, cloud: LabelledCloud, mix: TrainingSet, cf
                      {**mix.meta, "user_clouds": users, "holdout": holdout})
     bundle, history = train_model(ts, cfg, device, init=init, log=log,
                                   judge=judge if held is not None else None)
+    after = evaluate(bundle.model, judge, bundle.inputs, device)
     bundle.metrics.update({
         "finetune_holdout": holdout,
         "finetune_judged_on": judge[0].name if held is not None else
         f"{cloud.name} (the cloud trained on: no strip held out)",
         "finetune_cloud_fit_before": before,
-        "finetune_cloud_fit": evaluate(bundle.model, judge, bundle.inputs, device)})
+        "finetune_cloud_fit": after})
+    score_before, score_after = (_selection_score(m, judge) for m in (before, after))
+    if log and score_before is not None and score_after is not None \
+            and score_after < score_before:
+        log(f"the fine-tuned model labels {bundle.metrics['finetune_judged_on']} worse than "
+            f"{init.name} did ({score_before:.4f} -> {score_after:.4f}): keep {init.name}, or "
+            "label more of the site")
     return bundle, history
 
 
