@@ -28,7 +28,8 @@ from aras.orientation import axial_angle_deg
 DEFAULT_SITE = "default"
 SITE_SEPARATOR = "__"
 SITE_FILE = "site.txt"
-_DATE = re.compile(r"(\d{4}-\d{2}-\d{2})")
+# a flight date in an id, with or without its dashes (2026-01-15, 20260115)
+_DATE = re.compile(r"(?<!\d)(\d{4})(-?)(0[1-9]|1[0-2])\2(0[1-9]|[12]\d|3[01])(?!\d)")
 _SAFE = re.compile(r"[^\w.\-]+")  # letters of any script: 北矿 and 南矿 are two sites
 
 DRIFT_COLUMNS = ["survey_from", "survey_to", "track", "status", "set_from", "set_to",
@@ -43,7 +44,9 @@ def site_of(survey: str, folder: str | Path | None = None) -> str:
         marker = Path(folder) / SITE_FILE
         if marker.is_file():
             try:
-                lines = marker.read_text(encoding="utf-8").strip().splitlines()
+                # -sig: Notepad's UTF-8 starts with a byte-order mark, which made the site
+                # '-quarry-north', another site than the id's 'quarry-north'
+                lines = marker.read_text(encoding="utf-8-sig").strip().splitlines()
             except UnicodeDecodeError as exc:  # a cp1252 "Été" stopped the survey sensor
                 raise InputError(marker, "is not UTF-8 text: save the site name as UTF-8") from exc
             if lines and lines[0].strip():
@@ -66,8 +69,8 @@ def _safe(name: str) -> str:
 def survey_order(surveys: list[str]) -> list[str]:
     """Surveys in flight order: by the date in the id, then by id (undated ones first)."""
     def key(s: str) -> tuple[str, str]:
-        m = _DATE.search(s)
-        return (m.group(1) if m else "", s)
+        m = _DATE.search(s)  # pit__20260115 sorted after pit__2026-02-01 by its text
+        return (f"{m.group(1)}-{m.group(3)}-{m.group(4)}" if m else "", s)
 
     return sorted(surveys, key=key)
 

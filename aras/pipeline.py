@@ -1086,8 +1086,13 @@ GEOREFERENCED = "georeferenced"  # the column a table without north carries, Fal
 
 
 def has_north(table: pd.DataFrame) -> bool:
-    """Whether the table's dip directions are measured from north (see mark_not_georeferenced)."""
-    return GEOREFERENCED not in table or bool(table[GEOREFERENCED].all())
+    """Whether the table's dip directions are measured from north (see mark_not_georeferenced).
+    The column is written only for a cloud without north, so an empty table that carries it
+    has none (`all()` of nothing is True: a survey without north and without sets was
+    compared, and broke every track of its site)."""
+    if GEOREFERENCED not in table:
+        return True
+    return len(table) > 0 and bool(table[GEOREFERENCED].all())
 
 
 AZIMUTH_COLUMNS = ("dip_direction_deg", "scan_azimuth_deg")  # measured from north

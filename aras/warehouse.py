@@ -112,12 +112,58 @@ def read_table(root: str | Path, table: str, survey: str | None = None) -> pd.Da
     hive = ds.HivePartitioning(pa.schema([(PARTITION_KEY, pa.string())]),
                                segment_encoding="none")
     part = hive if survey is None else None
-    dataset = ds.dataset(path, format="parquet", partitioning=part, exclude_invalid_files=True)
-    # one schema for every survey's file: a dataset takes its first file's, and a survey
-    # without north carries a column (`georeferenced`) that the others do not
-    schemas = [f.physical_schema for f in dataset.get_fragments()]
-    if len({s.remove_metadata() for s in schemas}) > 1:
-        unified = pa.unify_schemas([dataset.schema, *schemas], promote_options="permissive")
-        dataset = ds.dataset(path, format="parquet", partitioning=part, schema=unified,
-                             exclude_invalid_files=True)
-    return dataset.to_table().to_pandas()
+    # every partition's file, each read or refused: an unreadable one was left out without a
+    # word (`exclude_invalid_files`), so a survey went missing from the table, or its sets read
+    # as none and every one of them "vanished" in the site's comparison
+    files = _partition_files(path)
+
+    def dataset_of(schema: pa.Schema | None = None) -> ds.Dataset:
+        return ds.dataset([str(f) for f in files], format="parquet", partitioning=part,
+                          schema=schema, partition_base_dir=str(path))
+
+    try:
+        dataset = dataset_of()
+        # one schema for every survey's file: a dataset takes its first file's, and a survey
+        # without north carries a column (`georeferenced`) that the others do not
+        schemas = [f.physical_schema for f in dataset.get_fragments()]
+        if len({s.remove_metadata() for s in schemas}) > 1:
+            dataset = dataset_of(pa.unify_schemas([dataset.schema, *schemas],
+                                                  promote_options="permissive"))
+        return dataset.to_table().to_pandas()
+    except (pa.ArrowException, OSError):
+        for file in files:  # which file: Arrow's message names it only sometimes
+            _check_readable(file)
+        raise
+
+
+def partition_metadata(root: str | Path, table: str, survey: str) -> dict[str, str]:
+    """The key-value metadata of one survey's partition of `table` (`aras.run_id`,
+    `aras.source`, ...), read from its file's footer alone."""
+    import pyarrow.parquet as pq
+
+    files = _partition_files(partition_dir(root, table, survey))
+    if not files:
+        return {}
+    _check_readable(files[0])
+    meta = pq.read_schema(files[0]).metadata or {}
+    return {k.decode(): v.decode() for k, v in meta.items() if not k.startswith(b"pandas")}
+
+
+def _partition_files(path: Path) -> list[Path]:
+    """The Parquet files of a table or a partition, outside the hidden staging and set-aside
+    folders (`.survey=...`) a writer works in."""
+    return sorted(f for f in path.rglob("*.parquet")
+                  if not any(part.startswith((".", "_")) for part in f.relative_to(path).parts))
+
+
+def _check_readable(file: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from aras.errors import InputError
+
+    try:
+        pq.read_schema(file)
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(file, f"is not a readable Parquet file ({str(exc).splitlines()[0]}); "
+                               "re-run the job that writes this table for that survey") from exc

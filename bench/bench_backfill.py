@@ -4,7 +4,7 @@
 
 1. Generates N slopes (`random_spec(seed)`, 14 m wide, 400 pts/m^2 so one survey takes seconds)
    as surveys `bench__2026-01-DD` in a fresh survey root, each with its completeness marker.
-2. Runs `aras survey backfill --all --name bench` in a subprocess with its own DAGSTER_HOME
+2. Runs `aras survey backfill --all --name bench --survey-job-only` in a subprocess with its own DAGSTER_HOME
    (SQLite, as `dagster.yaml`), sends it SIGINT once `--interrupt-after` partitions are done,
    then runs the same command again to continue. Wall times of both passes are measured.
 3. Runs every survey once more on its own (`materialize`, fresh instance and warehouse) and
@@ -50,7 +50,8 @@ def generate(root: Path, n: int) -> list[str]:
 
 def backfill(env: dict, interrupt_after: int | None) -> tuple[float, int, list[str]]:
     """One `aras survey backfill` pass; SIGINT after that many partitions finished."""
-    cmd = [str(REPO / ".venv" / "bin" / "aras"), "survey", "backfill", "--all", "--name", "bench"]
+    cmd = [str(REPO / ".venv" / "bin" / "aras"), "survey", "backfill", "--all", "--name", "bench",
+           "--survey-job-only"]  # survey_job alone, as measured before its follow-ups existed
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True)

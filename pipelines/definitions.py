@@ -53,12 +53,18 @@ def build_resources() -> dict:
     }
 
 
-defs = Definitions(
-    assets=[*survey_assets, *characterisation_assets, survey_comparison, *mission_assets,
-            training_set, pointnet_model, pointnet_finetuned],
-    asset_checks=survey_checks,
-    jobs=[survey_job, characterisation_job, comparison_job, *mission_jobs],
-    schedules=survey_schedules,
-    sensors=survey_sensors,
-    resources=build_resources(),
-)
+def build_definitions() -> Definitions:
+    """The code location, its resources read from the environment now (a command run in a
+    process that imported this module earlier, a test, takes the environment it runs in)."""
+    return Definitions(
+        assets=[*survey_assets, *characterisation_assets, survey_comparison, *mission_assets,
+                training_set, pointnet_model, pointnet_finetuned],
+        asset_checks=survey_checks,
+        jobs=[survey_job, characterisation_job, comparison_job, *mission_jobs],
+        schedules=survey_schedules,
+        sensors=survey_sensors,
+        resources=build_resources(),
+    )
+
+
+defs = build_definitions()

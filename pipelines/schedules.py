@@ -23,6 +23,7 @@ after. Neither schedule requests a survey whose `survey_job` run is queued or ru
 """
 
 
+from collections.abc import Callable
 from datetime import UTC, datetime
 
 from dagster import (
@@ -38,13 +39,15 @@ from dagster import (
     schedule,
 )
 
+from aras.characterise import TABLES as CHARACTERISATION_TABLES
 from aras.errors import InputError
+from aras.outputs import TABLES as EXTRACTION_TABLES
 from assets.survey.common import survey_partitions
 from pipelines.jobs import characterisation_job, survey_job
 from pipelines.sensors import IN_FLIGHT, INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
 from resources.model import ModelStore, labeller_for
 from resources.settings import CharacterisationSettings, ExtractionSettings
-from resources.survey import SurveyRoot, photo_settings
+from resources.survey import SurveyRoot, Warehouse, photo_settings
 
 CODE_VERSION_TAG = "dagster/code_version"
 CODE_TAG = "aras/code"  # code_key() of the code versions and labeller a run was requested under
@@ -152,13 +155,16 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
                       code_versions: dict[AssetKey, str | None], labeller: str | None,
                       tick: str, requires: AssetKey | None = None,
                       job_name: str = survey_job.name,
-                      settings: dict | None = None) -> list[RunRequest]:
+                      settings: dict | None = None,
+                      missing: Callable[[str], list[str]] | None = None) -> list[RunRequest]:
     """The run requests of one nightly tick, one per survey that needs re-processing. A
     survey whose `survey_job` run is queued or running is left to it. With `requires`, only
     surveys for which that asset has been materialised, and also those whose assets are older
     than its latest materialisation (a re-processed survey whose follow-up run failed). A
     survey whose last run failed on its data, or whose last `RETRIES` runs failed, with
-    nothing changed since (`failed_as_is`) is not retried every night."""
+    nothing changed since (`failed_as_is`) is not retried every night. With `missing` (the
+    job's warehouse tables that hold no partition for a survey), also `missing`: a survey
+    retired and put back as it was, whose runs Dagster still records."""
     requests = []
     in_flight = _surveys_in_flight(instance)
     code = code_key(code_versions, labeller, settings)
@@ -177,6 +183,9 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
             continue
         reasons = reprocess_reasons(instance, survey, state.fingerprint, code_versions, labeller,
                                     state.newest_input_mtime, upstream_time)
+        gone = missing(survey) if missing is not None and "not processed" not in reasons else []
+        if gone:
+            reasons.append("missing: " + ", ".join(gone))
         if reasons and not failed_as_is(instance, job_name, survey, code,
                                         state.fingerprint if requires is None else None,
                                         upstream_time):  # run records only for candidates
@@ -219,13 +228,15 @@ def job_code_versions(context: ScheduleEvaluationContext,
           default_status=DefaultScheduleStatus.RUNNING,
           description="02:00 UTC: re-process surveys whose inputs, code version or model changed.")
 def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoot,
-                      extraction: ExtractionSettings, model_store: ModelStore):
+                      extraction: ExtractionSettings, model_store: ModelStore,
+                      warehouse: Warehouse):
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
     labeller = current_labeller_name(extraction.labeller, model_store, extraction.model)
     requests = plan_reprocessing(context.instance, survey_root, job_code_versions(context),
                                  labeller, tick, settings={  # a fixed setting lets it run
                                      **extraction.model_dump(),
-                                     "photos": photo_settings(survey_root)})
+                                     "photos": photo_settings(survey_root)},
+                                 missing=lambda s: warehouse.missing(s, EXTRACTION_TABLES))
     return requests or SkipReason("every survey is up to date")
 
 
@@ -234,13 +245,14 @@ def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoo
           description="04:00 UTC: characterise processed surveys not yet characterised with "
                       "the current code.")
 def nightly_recharacterise(context: ScheduleEvaluationContext, survey_root: SurveyRoot,
-                           characterisation: CharacterisationSettings):
+                           characterisation: CharacterisationSettings, warehouse: Warehouse):
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
     requests = plan_reprocessing(context.instance, survey_root,
                                  job_code_versions(context, characterisation_job.name), None, tick,
                                  requires=AssetKey("joint_sets"),
                                  job_name=characterisation_job.name,
-                                 settings=characterisation.model_dump())  # a fix lets it run
+                                 settings=characterisation.model_dump(),  # a fix lets it run
+                                 missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES))
     return requests or SkipReason("every processed survey is characterised")
 
 

@@ -104,6 +104,11 @@ class Warehouse(ConfigurableResource):
     def read(self, table: str, survey: str | None = None) -> pd.DataFrame:
         return read_table(self.root, table, survey)
 
+    def missing(self, survey: str, tables: tuple[str, ...]) -> list[str]:
+        """Which of `tables` hold no partition for the survey: Dagster's records of a run
+        outlive the tables (a survey retired, then put back; a new, empty warehouse)."""
+        return [t for t in tables if not partition_dir(self.root, t, survey).is_dir()]
+
     def forget_characterisation(self, survey: str) -> list[str]:
         """Remove the survey's characterisation (tables, report, exports): its joints are
         about to be replaced, and a characterisation that then failed left persistence and

@@ -5,9 +5,12 @@ Both work on the Dagster instance of `$DAGSTER_HOME` (the repository root when u
 location uses (`ARAS_SURVEY_ROOT`, `ARAS_WAREHOUSE`).
 
 `aras survey backfill` runs `survey_job` (with its asset checks) in this process, one survey
-partition after the other, each run tagged `aras/backfill=<name>`. Run the same command again
-to continue an interrupted backfill: partitions with a successful run of that backfill are
-skipped, the rest run whole. Each warehouse table partition is swapped in whole by rename, so
+partition after the other, each run tagged `aras/backfill=<name>`; then, as the code location's
+sensors do after each run they see (a run of this process is not one of them), each survey's
+`characterisation_job` and the comparison of each site it touched (`--survey-job-only` leaves
+those out). Run the same command again to continue an interrupted backfill: partitions with a
+successful run of that backfill, whose tables are still in the warehouse, are skipped, the
+rest run whole. Each warehouse table partition is swapped in whole by rename, so
 an interrupted partition keeps its earlier tables or gets new ones, never half a file, and the
 continued run replaces them all; rows are never appended, so nothing is duplicated. A backfill
 over many surveys through the run queue (two at a time, `dagster.yaml`) is the UI's
@@ -53,6 +56,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     which.add_argument("--all", action="store_true",
                        help="every survey folder in the survey root (registered as needed)")
     which.add_argument("ids", nargs="*", default=[], help="survey ids", metavar="ID")
+    b.add_argument("--survey-job-only", action="store_true",
+                   help="run survey_job only, not each survey's characterisation and its site's "
+                        "comparison after it (which the sensors do for runs they see)")
     b.add_argument("--name", default="", help="backfill name (default: 'cli-all' with --all, else "
                                               "from the survey ids, so the same command continues "
                                               "the same backfill; a survey whose inputs changed "
@@ -67,9 +73,9 @@ def _instance():  # noqa: ANN202 - a DagsterInstance, imported late to keep `ara
 
 
 def _definitions():  # noqa: ANN202 - the code location's Definitions
-    from pipelines.definitions import defs
+    from pipelines.definitions import build_definitions
 
-    return defs
+    return build_definitions()  # the survey root and warehouse of the environment now
 
 
 def _survey_root():  # noqa: ANN202 - a SurveyRoot, as the code location builds it from the env
@@ -100,8 +106,12 @@ def default_name(surveys: list[str]) -> str:
 def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 - dagster types
                  tags_for: Callable[[str], dict[str, str]] | None = None,
                  echo: Callable[[str], None] = print,
-                 run_config: dict | None = None) -> dict[str, str]:
+                 run_config: dict | None = None,
+                 missing: Callable[[str], list[str]] | None = None) -> dict[str, str]:
     """Run `job` for each survey not yet done in backfill `name`: {survey: done|ok|failed}.
+    A survey is done only while its tables are in the warehouse (`missing`, the job's tables
+    that hold no partition for it): one retired and put back as it was kept its runs' records,
+    and was skipped as done with no tables at all.
 
     A failed survey does not stop the others; Ctrl-C does (KeyboardInterrupt, after the
     interrupted run is recorded as failed). Runs of this backfill left STARTED by a killed
@@ -125,9 +135,13 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
             job_name=job.name, tags={PARTITION_TAG: survey}, statuses=[DagsterRunStatus.SUCCESS]),
             limit=1)
         if latest and all(latest[0].tags.get(k) == v for k, v in tags.items()):
-            status[survey] = "done"
-            echo(f"[{k}/{len(surveys)}] {survey}: already done in backfill {name}")
-            continue
+            gone = missing(survey) if missing is not None else []
+            if not gone:
+                status[survey] = "done"
+                echo(f"[{k}/{len(surveys)}] {survey}: already done in backfill {name}")
+                continue
+            echo(f"[{k}/{len(surveys)}] {survey}: done in backfill {name}, but its "
+                 f"{', '.join(gone)} are not in the warehouse: run again")
         result = job.execute_in_process(partition_key=survey, instance=instance, tags=tags,
                                         raise_on_error=False, run_config=run_config)
         if _interrupted(result):
@@ -219,19 +233,31 @@ def run_retire(args: argparse.Namespace) -> int:
         instance.delete_dynamic_partition(survey_partitions.name, survey)
         print(f"survey {survey}: retired (partition and {len(tables)} warehouse tables: "
               f"{', '.join(tables) or 'none'})")
+    ensure_sites(instance, sites)  # compared again without it
+    return 1 if compare_sites(instance, survey_root, warehouse, sites) else 0
+
+
+def compare_sites(instance, survey_root, warehouse, sites: list[str],  # noqa: ANN001
+                  echo: Callable[[str], None] = print) -> list[str]:
+    """Each site's comparison, run here with the resources this command reads (a run of this
+    process is no run of the code location, which its sensors do not see); returns the
+    sites whose comparison failed, each said with its cause."""
     from dagster import materialize
 
     from assets.survey.compare import survey_comparison
     from pipelines.definitions import QUIET_CONSOLE
 
-    ensure_sites(instance, sites)
-    for site in sites:  # compared again without it, with the resources this command reads
+    failed = []
+    for site in sites:
         result = materialize([survey_comparison], partition_key=site, instance=instance,
                              resources={"survey_root": survey_root, "warehouse": warehouse},
                              raise_on_error=False, run_config=QUIET_CONSOLE)
-        print(f"site {site}: comparison {'refreshed' if result.success else 'failed'} "
-              f"(run {result.run_id[:8]})")
-    return 0
+        echo(f"site {site}: comparison {'refreshed' if result.success else 'failed'} "
+             f"(run {result.run_id[:8]})")
+        if not result.success:
+            echo(f"    cause: {failure_cause(result)}")
+            failed.append(site)
+    return failed
 
 
 def run_backfill_command(args: argparse.Namespace) -> int:
@@ -255,23 +281,49 @@ def run_backfill_command(args: argparse.Namespace) -> int:
             if not state.ready:
                 print(f"{survey}: warning: {state.reason}; processed as asked (--all would "
                       "skip it)", file=sys.stderr)
+    unusable, sites = [], {}
+    for survey in surveys:  # with --all, one survey's unreadable site.txt stopped every other
+        try:
+            sites[survey] = register_survey(instance, survey_root, survey)[1]
+        except InputError as exc:
+            if not args.all:  # a survey asked for by name: the one error, before any run
+                raise
+            print(f"{survey}: skipped, {exc}", file=sys.stderr)
+            unusable.append(survey)
+    surveys = [s for s in surveys if s not in unusable]
     if not surveys:
         print("no survey to backfill", file=sys.stderr)
         return 1
-    for survey in surveys:
-        register_survey(instance, survey_root, survey)
     name = args.name or ("cli-all" if args.all else default_name(surveys))
     print(f"backfill {name}: {len(surveys)} surveys")
 
     def tags_for(survey: str) -> dict[str, str]:
         return {INPUTS_TAG: survey_state(survey_root, survey).fingerprint, TRIGGER_TAG: "backfill"}
 
-    from pipelines.definitions import QUIET_CONSOLE
+    from aras.characterise import TABLES as CHARACTERISATION_TABLES
+    from aras.outputs import TABLES as EXTRACTION_TABLES
+    from pipelines.definitions import QUIET_CONSOLE, build_resources
 
+    warehouse = build_resources()["warehouse"]
     status = run_backfill(instance, defs.resolve_job_def("survey_job"), surveys, name, tags_for,
-                          run_config=QUIET_CONSOLE)
+                          run_config=QUIET_CONSOLE,
+                          missing=lambda s: warehouse.missing(s, EXTRACTION_TABLES))
     failed = sorted(s for s, v in status.items() if v == "failed")
-    print(f"backfill {name}: {sum(v != 'failed' for v in status.values())} of {len(status)} "
-          "complete" + (f"; failed: {', '.join(failed)} (run the same command to retry)" if failed
-                        else ""))
+    processed = [s for s in surveys if status[s] != "failed"]
+    if processed and not args.survey_job_only:
+        # what the code location's sensors do after each survey_job run, which they do not
+        # see for a run of this process: characterise the survey, compare its site
+        print(f"backfill {name}: characterisation of {len(processed)} surveys")
+        char = run_backfill(instance, defs.resolve_job_def("characterisation_job"), processed,
+                            name, tags_for, run_config=QUIET_CONSOLE,
+                            missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES))
+        failed += sorted(f"{s} (characterisation)" for s, v in char.items() if v == "failed")
+        touched = sorted({sites[s] for s in processed if status[s] == "ok"
+                          or char[s] == "ok"})
+        failed += [f"site {site} (comparison)" for site in
+                   compare_sites(instance, survey_root, warehouse, touched)]
+    failed += [f"{s} (not run)" for s in unusable]
+    print(f"backfill {name}: {len(processed)} of {len(status) + len(unusable)} surveys "
+          "processed" + (f"; failed: {', '.join(failed)} (run the same command to retry)"
+                         if failed else ""))
     return 1 if failed else 0

@@ -67,7 +67,23 @@ def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,
     return survey_order(ours), unknown
 
 
-@asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="2",
+def _survey_tables(warehouse: Warehouse, survey: str):  # noqa: ANN202 - (sets, spacing)
+    """A survey's sets and spacing, made by one run. Each table is swapped in on its own, so
+    a re-run that failed between them left new sets beside old spacing, and set ids
+    renumbered by the re-run took another set's spacing; such a survey, or an unreadable
+    file, is refused (InputError) and left out of its site's comparison."""
+    from aras.warehouse import partition_metadata
+    from assets.survey.tables import RUN_KEY
+
+    runs = {t: partition_metadata(warehouse.root, t, survey).get(RUN_KEY) for t in ("sets", "spacing")}
+    if runs["sets"] != runs["spacing"]:
+        raise InputError(None, f"its sets (run {str(runs['sets'])[:8]}) and spacing (run "
+                               f"{str(runs['spacing'])[:8]}) come from different runs, a re-run "
+                               "that failed between them: run survey_job for it again")
+    return warehouse.read("sets", survey), warehouse.read("spacing", survey)
+
+
+@asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="3",
        deps=[AssetDep("sets", partition_mapping=AllPartitionMapping()),
              AssetDep("spacing", partition_mapping=AllPartitionMapping())])
 @user_errors()
@@ -79,7 +95,12 @@ def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
     surveys, unknown = surveys_of_site(site, known, survey_root, warehouse)
     for why in unknown:
         context.log.warning(f"site {site}: a survey left out, its site unknown: {why}")
-    tables = {s: (warehouse.read("sets", s), warehouse.read("spacing", s)) for s in surveys}
+    tables = {}
+    for s in surveys:
+        try:
+            tables[s] = _survey_tables(warehouse, s)
+        except InputError as exc:
+            context.log.warning(f"site {site}: survey {s} left out: {exc}")
     tables, unreferenced = comparable(tables)
     if unreferenced:
         context.log.warning(f"site {site}: left out, not georeferenced: {unreferenced}")

@@ -13,14 +13,29 @@ from aras.pipeline import JointPlanes, JointSets
 from assets.survey.common import survey_partitions, user_errors
 from resources.survey import SurveyRoot, Warehouse
 
+RUN_KEY = "aras.joint_sets_run"  # the run whose joint sets a survey's tables were written from
+
+
+def _joint_sets_run(context: AssetExecutionContext) -> str:
+    """The run of the latest `joint_sets` materialisation of this survey (this run's, in a
+    survey_job run; an earlier one when only a table is materialised again)."""
+    from dagster import AssetKey, AssetRecordsFilter
+
+    records = context.instance.fetch_materializations(AssetRecordsFilter(
+        asset_key=AssetKey("joint_sets"), asset_partitions=[context.partition_key]), limit=1).records
+    return records[0].run_id if records else context.run_id
+
 
 def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js: JointSets,
            labels: LabelResult, survey_root: SurveyRoot) -> MaterializeResult:
     started = time.perf_counter()
     df = getattr(js, table)
-    # the Parquet key-value metadata `aras extract` writes too: labeller and source
+    # the Parquet key-value metadata `aras extract` writes too: labeller and source; and the
+    # run that made the joint sets these rows come from, so that a reader tells tables of one
+    # extraction from a mix a failed re-run left
     meta = {"aras.labeller": labels.labeller,
-            "aras.source": str(survey_root.cloud_path(context.partition_key))}
+            "aras.source": str(survey_root.cloud_path(context.partition_key)),
+            RUN_KEY: _joint_sets_run(context)}
     path = warehouse.write(table, context.partition_key, df, meta)
     return MaterializeResult(metadata={
         "duration_s": round(time.perf_counter() - started, 3),

@@ -28,7 +28,7 @@ def _schedule_context(processed):
     return build_schedule_context(
         instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 4, tzinfo=UTC),
         resources={name: processed.defs.resources[name]
-                   for name in ("survey_root", "characterisation")},
+                   for name in ("survey_root", "characterisation", "warehouse")},
         repository_def=processed.defs.get_repository_def())
 
 

@@ -201,3 +201,49 @@ def test_a_partition_under_an_id_no_longer_accepted_can_be_retired(tmp_path, mon
     assert main(["survey", "retire", long_id]) == 0, capsys.readouterr().err
     with DagsterInstance.from_config(str(home)) as instance:
         assert instance.get_dynamic_partitions("survey") == []
+
+
+def test_a_cli_backfill_characterises_compares_and_brings_back_a_restored_survey(
+        tmp_path, monkeypatch, small_scene_dir, capsys):
+    """Three defects of `aras survey backfill`: its runs were no runs the sensors see, so no
+    survey was characterised nor its site compared; a survey retired and put back as it was
+    was skipped as "already done", with no tables; one survey's unreadable site.txt stopped
+    every other."""
+    import pandas as pd
+
+    from aras.warehouse import partition_dir
+
+    home, root, wh = tmp_path / "home", tmp_path / "surveys", tmp_path / "warehouse"
+    home.mkdir()
+    first, second, odd = "pit__2026-01-01", "pit__2026-02-01", "odd__2026-01-01"
+    for survey in (first, second, odd):
+        (root / survey).mkdir(parents=True)
+        shutil.copy(small_scene_dir / "cloud.laz", root / survey / "cloud.laz")
+    (root / odd / "site.txt").write_bytes("Été".encode("cp1252"))
+    for survey in (first, second, odd):
+        (root / survey / "_SURVEY_COMPLETE").touch()  # uploads complete
+    for name, value in (("DAGSTER_HOME", home), ("ARAS_SURVEY_ROOT", root),
+                        ("ARAS_WAREHOUSE", wh)):
+        monkeypatch.setenv(name, str(value))
+
+    assert main(["survey", "backfill", "--all"]) == 1  # the odd one could not run
+    out, err = capsys.readouterr()
+    assert f"{odd}: skipped" in err and "is not UTF-8" in err
+    for survey in (first, second):
+        for table in ("sets", "persistence", "blocks", "isrm_survey"):
+            assert partition_dir(wh, table, survey).is_dir(), (survey, table)
+    assert "site pit: comparison refreshed" in out
+    drift = pd.read_parquet(wh / "set_drift" / "site=pit")
+    assert set(drift["survey_from"]) == {first} and set(drift["survey_to"]) == {second}
+
+    shutil.rmtree(root / odd)
+    aside = tmp_path / "aside"
+    shutil.move(root / second, aside)
+    assert main(["survey", "retire", second]) == 0
+    shutil.move(aside, root / second)  # put back as it was
+    assert main(["survey", "backfill", "--all"]) == 0
+    out, _ = capsys.readouterr()
+    assert f"{first}: already done" in out and "are not in the warehouse: run again" in out
+    for table in ("sets", "joints", "spacing", "persistence"):
+        assert partition_dir(wh, table, second).is_dir(), table
+    assert set(pd.read_parquet(wh / "set_drift" / "site=pit")["survey_to"]) == {second}

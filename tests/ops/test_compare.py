@@ -145,3 +145,70 @@ def test_a_survey_whose_site_cannot_be_read_is_left_out_not_every_comparison_fai
         marker.unlink(missing_ok=True)
         materialize([survey_comparison], partition_key="siteX", instance=processed.instance,
                     resources={k: processed.defs.resources[k] for k in ("survey_root", "warehouse")})
+
+
+def test_a_site_file_saved_by_notepad_names_the_same_site(tmp_path):
+    """Notepad's UTF-8 starts with a byte-order mark: the survey went to site '-quarry-north'."""
+    (tmp_path / "site.txt").write_bytes(b"\xef\xbb\xbfquarry-north\r\n")
+    assert site_of("2026-03-01", tmp_path) == site_of("quarry-north__2026-02-01")
+
+
+def test_compact_dates_order_flights_as_dashed_ones_do():
+    assert survey_order(["pit__20260301", "pit__2026-02-01", "pit__20260115"]) == [
+        "pit__20260115", "pit__2026-02-01", "pit__20260301"]
+
+
+def test_a_survey_without_north_and_without_sets_is_left_out():
+    """An empty sets table with the `georeferenced` column counted as having north (all() of
+    nothing), and broke every track through it."""
+    from aras.compare import comparable
+
+    empty = _tables({})
+    empty[0]["georeferenced"] = pd.Series(dtype=bool)
+    kept, left_out = comparable({"s__2026-01-01": _tables({0: (60, 210, 1.2)}),
+                                 "s__2026-02-01": empty,
+                                 "s__2026-03-01": _tables({0: (60, 210, 1.2)})})
+    assert left_out == ["s__2026-02-01"]
+    d = compare_site(kept)
+    assert list(d["status"]) == ["matched"] and set(d["track"]) == {"T1"}
+
+
+def _compare_site_x(processed):
+    return materialize([survey_comparison], partition_key="siteX", instance=processed.instance,
+                       resources={k: processed.defs.resources[k] for k in ("survey_root", "warehouse")})
+
+
+def test_a_survey_whose_sets_and_spacing_are_of_two_runs_or_unreadable_is_left_out(processed):
+    """A re-run that failed between `sets` and `spacing` left new sets beside old spacing, and
+    the comparison gave each set another set's spacing; an unreadable partition read as no
+    sets, and every set 'vanished'."""
+    from aras.warehouse import partition_dir, read_table, write_partition
+    from assets.survey.tables import RUN_KEY
+
+    wh = processed.warehouse
+    spacing_file = partition_dir(wh, "spacing", B) / "part-0.parquet"
+    sets_file = partition_dir(wh, "sets", A) / "part-0.parquet"
+    spacing_bytes, sets_bytes = spacing_file.read_bytes(), sets_file.read_bytes()
+    try:
+        write_partition(wh, "spacing", B, read_table(wh, "spacing", B), {RUN_KEY: "an-older-run"})
+        result = _compare_site_x(processed)
+        assert result.success
+        meta = result.get_asset_materialization_events()[0].materialization.metadata
+        assert meta["surveys"].value == [A]
+        warned = [e.user_message for e in processed.instance.all_logs(result.run_id)
+                  if "left out" in e.user_message]
+        assert any(B in w and "different runs" in w for w in warned)
+
+        spacing_file.write_bytes(spacing_bytes)
+        sets_file.write_bytes(sets_bytes[:300])
+        result = _compare_site_x(processed)
+        assert result.success
+        meta = result.get_asset_materialization_events()[0].materialization.metadata
+        assert meta["surveys"].value == [B] and meta["vanished"].value == 0
+        warned = [e.user_message for e in processed.instance.all_logs(result.run_id)
+                  if "left out" in e.user_message]
+        assert any(A in w and "not a readable Parquet file" in w for w in warned)
+    finally:
+        spacing_file.write_bytes(spacing_bytes)
+        sets_file.write_bytes(sets_bytes)
+        assert _compare_site_x(processed).success

@@ -35,7 +35,7 @@ def test_nothing_changed_nothing_requested(processed):
     with build_schedule_context(
             instance=processed.instance, scheduled_execution_time=datetime(2026, 12, 13, 2, tzinfo=UTC),
             resources={k: processed.defs.resources[k]
-                       for k in ("survey_root", "extraction", "model_store")},
+                       for k in ("survey_root", "extraction", "model_store", "warehouse")},
             repository_def=processed.defs.get_repository_def()) as context:
         assert isinstance(nightly_reprocess(context), SkipReason)
 
@@ -194,3 +194,12 @@ def test_a_survey_that_keeps_failing_for_other_reasons_stops_being_retried(tmp_p
         bumped = {AssetKey("sets"): "2"}  # a fix shipped: tried again
         assert [r.partition_key for r in plan_reprocessing(instance, root, bumped, None, "t")] \
             == ["s1"]
+
+
+def test_a_survey_whose_tables_are_gone_is_requested(processed):
+    """Dagster's records outlive the tables: a survey retired and put back as it was, or a
+    new, empty warehouse, was up to date for the schedule, with no tables."""
+    reqs = plan_reprocessing(processed.instance, SurveyRoot(root=str(processed.root)),
+                             _code(processed), LABELLER, "2026-12-13",
+                             missing=lambda s: ["sets", "joints"] if s == A else [])
+    assert {r.partition_key: r.tags["aras/reasons"] for r in reqs} == {A: "missing: sets, joints"}
