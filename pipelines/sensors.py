@@ -24,6 +24,7 @@ from pathlib import Path
 
 from dagster import (
     AddDynamicPartitionsRequest,
+    AssetKey,
     DagsterRunStatus,
     DefaultSensorStatus,
     RunRequest,
@@ -170,18 +171,25 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
 
 
 def survey_of_run(context: RunStatusSensorContext) -> str | None:
-    """The survey partition the finished run processed (None for an unpartitioned run)."""
-    return context.dagster_run.tags.get(PARTITION_TAG)
+    """The survey whose tables the finished run wrote: a `survey_job` run, or a run from the
+    UI's asset graph that materialised `joints` (the table the characterisation and the
+    comparison read). None for any other run: the sensors below watch every job of the code
+    location, as only `survey_job` they missed every survey materialised from the asset
+    graph (`__ASSET_JOB`)."""
+    run = context.dagster_run
+    if run.job_name != survey_job.name and AssetKey("joints") not in (run.asset_selection or ()):
+        return None
+    return run.tags.get(PARTITION_TAG)
 
 
-@run_status_sensor(run_status=DagsterRunStatus.SUCCESS, monitored_jobs=[survey_job],
+@run_status_sensor(run_status=DagsterRunStatus.SUCCESS,
                    request_job=comparison_job, default_status=DefaultSensorStatus.RUNNING,
                    description="After a survey is processed, refresh its site's comparison.")
 def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyRoot,
                            warehouse: Warehouse):
     survey = survey_of_run(context)
     if not survey:
-        return SkipReason("the run has no survey partition")
+        return SkipReason("the run wrote no survey's tables")
     try:
         site = site_of(survey, survey_root.survey_dir(survey))
     except InputError as exc:
@@ -193,14 +201,14 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
             for s in sites]
 
 
-@run_status_sensor(run_status=DagsterRunStatus.SUCCESS, monitored_jobs=[survey_job],
+@run_status_sensor(run_status=DagsterRunStatus.SUCCESS,
                    request_job=characterisation_job, default_status=DefaultSensorStatus.RUNNING,
                    description="After a survey is processed, characterise it: persistence, "
                                "roughness, blocks, the ISRM report and the exports.")
 def characterisation_sensor(context: RunStatusSensorContext):
     survey = survey_of_run(context)
     if not survey:
-        return SkipReason("the run has no survey partition")
+        return SkipReason("the run wrote no survey's tables")
     return RunRequest(run_key=f"{context.dagster_run.run_id}:characterisation",
                       partition_key=survey)
 

@@ -107,7 +107,8 @@ def test_comparison_asset_for_a_site(processed):
 
 def test_a_processed_survey_requests_its_site_comparison(processed):
     run = processed.instance.get_runs(filters=RunsFilter(
-        tags={"dagster/partition": B}, statuses=[DagsterRunStatus.SUCCESS]), limit=1)[0]
+        job_name="survey_job", tags={"dagster/partition": B},
+        statuses=[DagsterRunStatus.SUCCESS]), limit=1)[0]
     event = processed.instance.all_logs(run.run_id, of_type=DagsterEventType.RUN_SUCCESS)[0]
     with build_run_status_sensor_context(
             sensor_name="site_comparison_sensor", dagster_event=event.dagster_event,
@@ -212,3 +213,38 @@ def test_a_survey_whose_sets_and_spacing_are_of_two_runs_or_unreadable_is_left_o
         spacing_file.write_bytes(spacing_bytes)
         sets_file.write_bytes(sets_bytes)
         assert _compare_site_x(processed).success
+
+
+def test_a_survey_materialised_from_the_asset_graph_is_compared_and_characterised(processed):
+    """The sensors watched `survey_job` only: a survey materialised from the UI's asset graph
+    (`__ASSET_JOB`) was never characterised nor compared. A run that wrote no survey tables
+    (a comparison's own) still requests nothing."""
+    from dagster import AssetKey
+    from dagster._core.storage.dagster_run import DagsterRun
+
+    from pipelines.sensors import characterisation_sensor
+
+    done = processed.instance.get_runs(filters=RunsFilter(
+        job_name="survey_job", tags={"dagster/partition": B},
+        statuses=[DagsterRunStatus.SUCCESS]), limit=1)[0]
+    event = processed.instance.all_logs(done.run_id, of_type=DagsterEventType.RUN_SUCCESS)[0]
+    resources = {k: processed.defs.resources[k] for k in ("survey_root", "warehouse")}
+
+    def requested(run: DagsterRun) -> list[str]:
+        out = []
+        for sensor, res in ((site_comparison_sensor, resources), (characterisation_sensor, {})):
+            with build_run_status_sensor_context(
+                    sensor_name=sensor.name, dagster_event=event.dagster_event,
+                    dagster_instance=processed.instance, dagster_run=run, resources=res
+            ) as context:
+                got = sensor(context)
+            got = got if isinstance(got, list) else [got]
+            out += [f"{sensor.name}:{r.partition_key}" for r in got if hasattr(r, "partition_key")]
+        return out
+
+    graph_run = DagsterRun(job_name="__ASSET_JOB", run_id="graph-run", tags={"dagster/partition": B},
+                           asset_selection=frozenset({AssetKey("joints"), AssetKey("sets")}))
+    assert requested(graph_run) == ["site_comparison_sensor:siteX", f"characterisation_sensor:{B}"]
+    other = DagsterRun(job_name="__ASSET_JOB", run_id="other-run", tags={"dagster/partition": B},
+                       asset_selection=frozenset({AssetKey("joint_persistence")}))
+    assert requested(other) == []
