@@ -37,13 +37,18 @@ from aras.missions.sorties import split_sorties
 from aras.missions.tour import TourResult
 
 
-def _stamp(path: Path) -> list:
+def _stamp(path: Path, what: str = "DEM") -> list:
     """Which file this is: path, size and modification time."""
     try:
         st = Path(path).stat()
     except FileNotFoundError:
-        raise InputError(path, "no such DEM file") from None
+        raise InputError(path, f"no such {what} file") from None
     return [str(Path(path).resolve()), st.st_size, st.st_mtime_ns]
+
+
+def _inputs(dem: Path, area: Path | None) -> dict:
+    """The stamps of the files a stage plans over: the DEM and the area."""
+    return {"dem": _stamp(dem), "area": _stamp(area, "area") if area is not None else None}
 
 
 def _write_json(path: Path, doc: dict) -> None:
@@ -57,15 +62,16 @@ _MADE_BY = {"lines.json": "waypoints (mission_waypoints)", "tour.json": "tour (m
             "routes.json": "sorties (mission_sorties)"}
 
 
-def _write_stage(work: Path, name: str, doc: dict, dem_stamp: list) -> None:
-    """A stage's output, stamped with the DEM it was made from: the DEM is replaced after each
-    blast, and old photo lines over new ground fly into the muck pile."""
-    _write_json(work / name, {**doc, "dem": dem_stamp})
+def _write_stage(work: Path, name: str, doc: dict, inputs: dict) -> None:
+    """A stage's output, stamped with the DEM and area it was made from (`_inputs`): the DEM
+    is replaced after each blast, and old photo lines over new ground fly into the muck pile;
+    lines of an old area fly where the new one says not to."""
+    _write_json(work / name, {**doc, **inputs})
 
 
-def _read_stage(work: Path, name: str, dem_stamp: list) -> dict:
-    """An earlier stage's output, made from this very DEM, or a clear error saying which stage
-    to run (again)."""
+def _read_stage(work: Path, name: str, inputs: dict) -> dict:
+    """An earlier stage's output, made from this very DEM and area, or a clear error saying
+    which stage to run (again)."""
     path = work / name
     try:
         doc = json.loads(path.read_text())
@@ -74,9 +80,15 @@ def _read_stage(work: Path, name: str, dem_stamp: list) -> dict:
     except ValueError as exc:
         raise InputError(path, f"unreadable ({exc}): run the {_MADE_BY[name]} stage again") \
             from exc
-    if doc.get("dem") != dem_stamp:
-        why = (f"the DEM {dem_stamp[0]} changed since" if "dem" in doc else
-               "it does not say which DEM it was made from (made by an older ARAS) by")
+    for key, what in (("dem", "DEM"), ("area", "area")):
+        if key not in doc:
+            why = f"it does not say which {what} it was made from (made by an older ARAS) by"
+        elif doc[key] != inputs[key]:
+            now, then = inputs[key], doc[key]
+            why = (f"the {what} {now[0]} changed since" if now and then else
+                   f"the {what} given ({now[0] if now else 'none'}) is not the one of")
+        else:
+            continue
         raise InputError(path, f"{why} the {_MADE_BY[name]} stage; re-run it and the stages "
                                "after it")
     return doc
@@ -99,8 +111,8 @@ def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None,
     stamp = _stamp(dem)
     site = load_site(dem, area, vertical_datum)
     d = site.dem
-    if work is not None:
-        _write_stage(work, "dem.json", {"vertical_datum": vertical_datum}, stamp)
+    if work is not None:  # the datum is the DEM's alone: an area changed later keeps it
+        _write_json(work / "dem.json", {"vertical_datum": vertical_datum, "dem": stamp})
     return {"crs": d.crs.name, "vertical_datum": d.vertical_datum, "pixel_m": d.pixel,
             "shape": list(d.z.shape), "area_m2": float(site.area.area),
             "height_range_m": [float(np.nanmin(d.z[site.mask])), float(np.nanmax(d.z[site.mask]))],
@@ -109,11 +121,11 @@ def stage_dem(dem: Path, area: Path | None, vertical_datum: str | None,
 
 def stage_waypoints(dem: Path, area: Path | None, work: Path, settings: MissionSettings
                     ) -> dict:
-    stamp = _stamp(dem)
+    stamp = _inputs(dem, area)
     staged = work / "dem.json"
     if settings.vertical_datum is None and staged.exists():
         doc = json.loads(staged.read_text())
-        if doc.get("dem") == stamp:  # staged from this very DEM, not one replaced since
+        if doc.get("dem") == stamp["dem"]:  # staged from this very DEM, not one replaced since
             settings = replace(settings, vertical_datum=doc["vertical_datum"])
     site = load_site(dem, area, settings.vertical_datum)
     plan, lines = build_lines(site, settings)
@@ -130,14 +142,14 @@ def _power(power_log: Path | None) -> PowerModel | None:
     return fit_power_model(power_log) if power_log is not None else None
 
 
-def _load_lines(work: Path, dem_stamp: list) -> tuple[dict, ImagingPlan, list[FlightLine]]:
-    doc = _read_stage(work, "lines.json", dem_stamp)
+def _load_lines(work: Path, inputs: dict) -> tuple[dict, ImagingPlan, list[FlightLine]]:
+    doc = _read_stage(work, "lines.json", inputs)
     return doc, ImagingPlan(**doc["imaging"]), [FlightLine.from_dict(d) for d in doc["lines"]]
 
 
 def stage_tour(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
                **overrides) -> dict:
-    stamp = _stamp(dem)
+    stamp = _inputs(dem, area)
     doc, plan, lines = _load_lines(work, stamp)
     settings = _settings(doc["settings"], **overrides)
     site = load_site(dem, area, settings.vertical_datum)
@@ -154,7 +166,7 @@ def stage_tour(dem: Path, area: Path | None, work: Path, power_log: Path | None 
 
 def stage_sorties(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
                   **overrides) -> dict:
-    stamp = _stamp(dem)
+    stamp = _inputs(dem, area)
     _, plan, lines = _load_lines(work, stamp)
     tdoc = _read_stage(work, "tour.json", stamp)
     settings = _settings(tdoc["settings"], **overrides)
@@ -174,7 +186,7 @@ def stage_sorties(dem: Path, area: Path | None, work: Path, power_log: Path | No
 
 def stage_exports(dem: Path, area: Path | None, work: Path, power_log: Path | None = None,
                   **overrides) -> dict:
-    stamp = _stamp(dem)
+    stamp = _inputs(dem, area)
     _, plan, lines = _load_lines(work, stamp)
     tdoc = _read_stage(work, "tour.json", stamp)
     rdoc = _read_stage(work, "routes.json", stamp)

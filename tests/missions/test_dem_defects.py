@@ -142,3 +142,32 @@ def test_an_undeclared_fill_of_zeros_is_refused_as_such(pit, tmp_path):
             as err:
         load_site(dem)
     assert err.value.path == dem
+
+
+def test_an_area_changed_after_the_waypoints_stage_stops_the_later_stages(pit, tmp_path):
+    """Only the DEM was stamped: lines planned over an old area were flown where the new one
+    says not to go (a blast exclusion zone added, say)."""
+    import json
+
+    from aras.missions.dem import read_dem
+
+    dem = _write(tmp_path / "dem.tif", pit.z.astype(np.float32), pit)
+    area = tmp_path / "area.geojson"
+
+    def write_area(shrink_m: float) -> None:
+        ring = read_dem(dem).valid_area().buffer(-shrink_m).exterior.coords
+        area.write_text(json.dumps({"type": "Polygon", "coordinates": [[list(c) for c in ring]],
+                                    "crs": {"type": "name", "properties": {"name": "EPSG:32611"}}}))
+
+    write_area(20.0)
+    work = tmp_path / "work"
+    settings = MissionSettings(gsd=0.02, mode="benches", compare=False)
+    stage_dem(dem, area, None, work)
+    stage_waypoints(dem, area, work, settings)
+    write_area(80.0)  # the area shrunk after the waypoints were made
+    with pytest.raises(InputError, match="the area .* changed since the waypoints .*re-run"):
+        stage_tour(dem, area, work)
+    with pytest.raises(InputError, match="the area given \\(none\\) is not the one of"):
+        stage_tour(dem, None, work)
+    stage_waypoints(dem, area, work, settings)
+    stage_tour(dem, area, work)  # planned over the area as it is now
