@@ -33,12 +33,14 @@ from dagster import (
     SensorEvaluationContext,
     SensorResult,
     SkipReason,
+    load_assets_from_modules,
     run_status_sensor,
     sensor,
 )
 
 from aras.compare import site_of
 from aras.errors import InputError
+from assets.survey import characterisation
 from assets.survey.common import survey_partitions
 from assets.survey.compare import comparison_job, ensure_sites, site_partitions, sites_comparing
 from pipelines.jobs import characterisation_job, survey_job
@@ -170,14 +172,23 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
     return scan(survey_root, cursor, known, sites, latest_run=latest_run)
 
 
-def survey_of_run(context: RunStatusSensorContext) -> str | None:
-    """The survey whose tables the finished run wrote: a `survey_job` run, or a run from the
-    UI's asset graph that materialised `joints` (the table the characterisation and the
-    comparison read). None for any other run: the sensors below watch every job of the code
-    location, as only `survey_job` they missed every survey materialised from the asset
-    graph (`__ASSET_JOB`)."""
+COMPARED = frozenset({AssetKey("sets"), AssetKey("spacing")})  # what a site's comparison reads
+# what makes a survey's characterisation go (`joint_sets`, see assets/survey/sets.py), and the
+# characterisation's own assets
+CHARACTERISED_FROM = frozenset({AssetKey("joint_sets")})
+CHARACTERISATION = frozenset(key for a in load_assets_from_modules([characterisation])
+                             for key in a.keys)
+
+
+def survey_of_run(context: RunStatusSensorContext, made: frozenset[AssetKey],
+                  unless: frozenset[AssetKey] = frozenset()) -> str | None:
+    """The survey of a finished `survey_job` run, or of a run from the UI's asset graph
+    (`__ASSET_JOB`) that materialised any of `made` and none of `unless`; None for any other
+    run. The sensors below watch every job of the code location: watching `survey_job` only,
+    they missed every survey materialised from the asset graph."""
     run = context.dagster_run
-    if run.job_name != survey_job.name and AssetKey("joints") not in (run.asset_selection or ()):
+    selected = frozenset(run.asset_selection or ())
+    if run.job_name != survey_job.name and (not made & selected or unless & selected):
         return None
     return run.tags.get(PARTITION_TAG)
 
@@ -187,9 +198,9 @@ def survey_of_run(context: RunStatusSensorContext) -> str | None:
                    description="After a survey is processed, refresh its site's comparison.")
 def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyRoot,
                            warehouse: Warehouse):
-    survey = survey_of_run(context)
+    survey = survey_of_run(context, COMPARED)
     if not survey:
-        return SkipReason("the run wrote no survey's tables")
+        return SkipReason("the run wrote no survey's sets or spacing")
     try:
         site = site_of(survey, survey_root.survey_dir(survey))
     except InputError as exc:
@@ -206,9 +217,9 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
                    description="After a survey is processed, characterise it: persistence, "
                                "roughness, blocks, the ISRM report and the exports.")
 def characterisation_sensor(context: RunStatusSensorContext):
-    survey = survey_of_run(context)
+    survey = survey_of_run(context, CHARACTERISED_FROM, unless=CHARACTERISATION)
     if not survey:
-        return SkipReason("the run wrote no survey's tables")
+        return SkipReason("the run made no survey's joint sets, or characterised it too")
     return RunRequest(run_key=f"{context.dagster_run.run_id}:characterisation",
                       partition_key=survey)
 

@@ -39,12 +39,14 @@ class ModelStore(ConfigurableResource):
 
     def newest(self) -> Path | None:
         """The weights published last, of any family (`<family>-v<N>.pt`), by the time the
-        metrics JSON records (`published_ns`); where times tie, the higher version. A file's
-        own time is only the fallback: a store copied (`cp -r`, a restored backup) has every
-        file's time of the copy, and "latest" became whichever was copied last."""
-        found = [(_published_ns(p), int(m.group(2)), p) for p in self._root().glob("*-v*.pt")
+        metrics JSON records (`published_ns`); where times tie, the higher version. A store
+        copied (`cp -r`, a restored backup) has every file's time of the copy, and "latest"
+        became whichever was copied last; so weights that record no time (published before
+        it was recorded, or the shipped model) rank below every one that does, by file time
+        among themselves."""
+        found = [(*_published(p), int(m.group(2)), p) for p in self._root().glob("*-v*.pt")
                  if (m := _VERSIONED.fullmatch(p.name))]
-        return max(found, key=lambda f: f[:2])[2] if found else None
+        return max(found, key=lambda f: f[:3])[3] if found else None
 
     def path(self, name: str) -> Path:
         p = self._root() / f"{name}.pt"
@@ -102,14 +104,15 @@ class ModelStore(ConfigurableResource):
         raise RuntimeError(f"{self._root()}: no free version of {family} after 1000 tries")
 
 
-def _published_ns(weights: Path) -> int:
-    """When `weights` was published: its metrics JSON's `published_ns`, else the file's time
-    (weights published before the JSON recorded it, or without a JSON)."""
+def _published(weights: Path) -> tuple[bool, int]:
+    """(whether the time is recorded, when `weights` was published): its metrics JSON's
+    `published_ns`, else the file's time (weights published before the JSON recorded it, or
+    without a JSON)."""
     try:
         recorded = json.loads(weights.with_suffix(".json").read_text(encoding="utf-8"))
-        return int(recorded["published_ns"])
+        return True, int(recorded["published_ns"])
     except (OSError, ValueError, TypeError, KeyError):
-        return weights.stat().st_mtime_ns
+        return False, weights.stat().st_mtime_ns
 
 
 def _place_new(staged: Path, dest: Path) -> None:

@@ -318,8 +318,14 @@ def run_backfill_command(args: argparse.Namespace) -> int:
                             name, tags_for, run_config=QUIET_CONSOLE,
                             missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES))
         failed += sorted(f"{s} (characterisation)" for s, v in char.items() if v == "failed")
-        touched = sorted({sites[s] for s in processed if status[s] == "ok"
-                          or char[s] == "ok"})
+        # every site of these surveys, and any other whose comparison still holds one (a
+        # survey moved to another site): a comparison that failed before runs again, where
+        # only the sites of surveys run in this pass left it failed for good
+        from assets.survey.compare import ensure_sites, sites_comparing
+
+        touched = sorted({sites[s] for s in processed}
+                         | {site for s in processed for site in sites_comparing(warehouse, s)})
+        ensure_sites(instance, touched)
         failed += [f"site {site} (comparison)" for site in
                    compare_sites(instance, survey_root, warehouse, touched)]
     failed += [f"{s} (not run)" for s in unusable]

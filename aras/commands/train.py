@@ -46,9 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="generated scenes mixed into fine-tuning so the model keeps what it knew "
                         f"(default {MIX_SCENES})")
     p.add_argument("--holdout", type=float, default=None,
-                   help="share of the fine-tune's cloud set aside, as a strip across its longest "
-                        "extent, to judge the fine-tune and pick its best epoch on (default "
-                        f"{HOLDOUT:g}; 0 trains on all of it and reports the fit to it)")
+                   help="share of the fine-tune's cloud set aside at one end of its longest "
+                        "extent, as two strips: the nearer picks the epoch kept, the far one "
+                        f"reports the fit before and after (default {HOLDOUT:g}; 0 trains on all "
+                        "of it and reports the fit to it)")
     p.add_argument("--width", choices=["slim", "wide"], default=None,
                    help="network width (default slim; a fine-tune keeps its model's)")
     p.add_argument("--overwrite", action="store_true",

@@ -320,11 +320,11 @@ def check_area(dem: Dem, area: Polygon, where: str | Path | None = None) -> np.n
         raise InputError(where, f"{int(holes.sum())} nodata cells inside the area (first at "
                                 f"E {xs[c]:.1f}, N {ys[r]:.1f}); fill or exclude them, a "
                                 "mission cannot be planned over unknown ground")
-    _check_zero_fill(dem, mask, where)  # after the holes: NaN cells are no zeros
+    check_zero_fill(dem, mask, where)  # after the holes: NaN cells are no zeros
     return mask
 
 
-def _check_zero_fill(dem: Dem, mask: np.ndarray, where: str | Path | None) -> None:
+def check_zero_fill(dem: Dem, mask: np.ndarray, where: str | Path | None) -> None:
     """Refuse cells of exactly 0 far below (or above) every other height in the area: a fill
     value the file does not declare as nodata, which otherwise passes as a 1500 m cliff and
     surfaces later as a wrong cause (a waypoint out of a battery's reach)."""

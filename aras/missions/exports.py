@@ -469,23 +469,35 @@ def litchi_skip_reason(geos: list[GeoRoute]) -> str | None:
     return None
 
 
+# each sortie's files: `sortie_NN` and these endings (a Litchi CSV in parts: `_litchi_partK.csv`)
+SORTIE_FILES = {"plan": ".plan", "waypoints": ".waypoints", "kmz": ".kmz", "litchi": "_litchi.csv"}
+
+
+def sortie_file_globs() -> tuple[str, ...]:
+    """Globs of every file `write_all` names after a sortie (2- and 3-digit numbers), and no
+    other: an earlier mission's are removed by them, never a user's `sortie_notes.txt`."""
+    ends = [*SORTIE_FILES.values(), "_litchi_part[0-9]*.csv"]
+    return tuple(f"sortie_{digits}{end}" for digits in ("[0-9]" * 2, "[0-9]" * 3) for end in ends)
+
+
 def write_all(routes: list[Route], dem: Dem, drone: Drone, out: Path,
-              firmware: str = "px4") -> dict[str, list[str]]:
+              firmware: str = "px4", litchi_refused: str | None = None) -> dict[str, list[str]]:
     """Every export this drone can fly, for every sortie, into `out`; returns the file names
-    by format, and under "skipped" each format left out and why."""
+    by format, and under "skipped" each format left out and why (`litchi_refused`: why the
+    Litchi flights cannot be flown, from their costing)."""
     geo = Geodesy(dem.crs, dem.vertical_datum)
     geos = [georeference(r, dem, geo) for r in routes]
-    skipped = {"kmz": wpml_skip_reason(drone), "litchi": litchi_skip_reason(geos)}
+    skipped = {"kmz": wpml_skip_reason(drone),
+               "litchi": litchi_skip_reason(geos) or litchi_refused}
     files: dict[str, list[str]] = {"plan": [], "waypoints": [], "kmz": [], "litchi": []}
     for g in geos:
-        stem = f"sortie_{g.route.sortie:02d}"
-        files["plan"].append(write_qgc_plan(g, out / f"{stem}.plan", drone, firmware).name)
-        files["waypoints"].append(write_wpl(g, out / f"{stem}.waypoints").name)
+        name = {kind: f"sortie_{g.route.sortie:02d}{end}" for kind, end in SORTIE_FILES.items()}
+        files["plan"].append(write_qgc_plan(g, out / name["plan"], drone, firmware).name)
+        files["waypoints"].append(write_wpl(g, out / name["waypoints"]).name)
         if skipped["kmz"] is None:
-            files["kmz"].append(write_wpml_kmz(g, out / f"{stem}.kmz", drone).name)
+            files["kmz"].append(write_wpml_kmz(g, out / name["kmz"], drone).name)
         if skipped["litchi"] is None:
-            files["litchi"] += [p.name for p in write_litchi(g, out / f"{stem}_litchi.csv", dem,
-                                                             geo)]
+            files["litchi"] += [p.name for p in write_litchi(g, out / name["litchi"], dem, geo)]
     files["geojson"] = [write_geojson(geos, out / "mission.geojson").name]
     files["kml"] = [write_kml(geos, out / "mission.kml").name]
     for name, why in skipped.items():

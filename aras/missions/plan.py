@@ -21,9 +21,9 @@ from aras.missions import plots
 from aras.missions.benches import bench_lines
 from aras.missions.camera import ImagingPlan, PlanningError, imaging_plan
 from aras.missions.clearance import near_photo_floor, photo_offsets
-from aras.missions.dem import Dem, check_area, read_area, read_dem
+from aras.missions.dem import Dem, check_area, check_zero_fill, read_area, read_dem
 from aras.missions.energy import EnergyModel, PowerModel
-from aras.missions.exports import LITCHI_MAX_WAYPOINTS, write_all
+from aras.missions.exports import LITCHI_MAX_WAYPOINTS, sortie_file_globs, write_all
 from aras.missions.faces import face_lines
 from aras.missions.grid import area_grid
 from aras.missions.model import FlightLine, Route
@@ -89,11 +89,9 @@ class MissionSettings:
 
 # Files of an earlier mission in the same --out that this one does not write are removed: a
 # pilot must never find another site's sortie_02.plan beside this one's sortie_01. Only the
-# names `exports.write_all` gives (`sortie_NN.plan`, `sortie_NN_litchi_partK.csv`, ...):
-# "sortie_*" also took the user's own files, the DEM `sortie_area_dem.tif` among them.
-STALE_OUTPUTS = tuple(f"sortie_{digits}{end}" for digits in ("[0-9]" * 2, "[0-9]" * 3)
-                      for end in (".plan", ".waypoints", ".kmz", "_litchi.csv",
-                                  "_litchi_part[0-9]*.csv"))
+# names `exports.write_all` gives: "sortie_*" also took the user's own files, the DEM
+# `sortie_area_dem.tif` among them.
+STALE_OUTPUTS = sortie_file_globs()
 
 
 @dataclass
@@ -165,6 +163,17 @@ def default_home(site: Site) -> np.ndarray:
     return np.array([xs[cc[k]], ys[rr[k]], site.dem.z[rr[k], cc[k]]])
 
 
+def _cells_around(dem: Dem, x: float, y: float) -> np.ndarray:
+    """The cells a bilinear height at (x, y) is made of, as a mask: a home outside the area
+    is checked for an undeclared 0 fill as the area's own cells are."""
+    row, col = dem.rowcol(np.array([x]), np.array([y]))
+    rows, cols = dem.z.shape
+    mask = np.zeros(dem.z.shape, bool)
+    r0, c0 = int(np.floor(row[0])), int(np.floor(col[0]))
+    mask[max(r0, 0):min(r0 + 2, rows), max(c0, 0):min(c0 + 2, cols)] = True
+    return mask
+
+
 def energy_model(drone: Drone, settings: MissionSettings, power: PowerModel | None = None
                  ) -> EnergyModel:
     return EnergyModel.for_drone(drone, (settings.wind_e, settings.wind_n), power,
@@ -180,6 +189,7 @@ def build_problem(site: Site, plan: ImagingPlan, lines: list[FlightLine],
         if not np.isfinite(ground):
             raise InputError(site.dem.path, f"home E {hx:.1f}, N {hy:.1f} has no ground height: "
                                             "it lies off the DEM or on its nodata cells")
+        check_zero_fill(site.dem, site.mask | _cells_around(site.dem, hx, hy), site.dem.path)
         home = np.array([hx, hy, ground])
     else:
         home = default_home(site)
@@ -299,17 +309,19 @@ def litchi_flights(routes: list[Route], dem: Dem, problem: TourProblem, battery_
     parts, each from home and back (`sorties.route_pieces`, as `exports.write_litchi` cuts
     them), whose transits the sorties' battery split never paid for (an 8-bench pit: 2
     batteries and 39 min planned, 12 Litchi flights and 54 min to fly). Consecutive flights
-    share a battery while the reserve holds."""
+    share a battery while the reserve holds. A flight over the allowed share of a battery
+    is named under `refused`, and no Litchi CSV is written (the other formats fly the
+    sorties whole)."""
     budget = (1.0 - reserve) * battery_j
-    flights, costs = [], []
+    flights, costs, refused = [], [], None
     for route in routes:
         for part, piece in enumerate(route_pieces(route, dem, LITCHI_MAX_WAYPOINTS), start=1):
             cost = problem.model.route(piece.xyz, piece.speed)
-            if cost["energy_j"] > budget:
-                raise PlanningError(f"sortie {route.sortie}'s Litchi flight {part} needs "
-                                    f"{cost['energy_j'] / battery_j:.0%} of a battery, over the "
-                                    f"{1 - reserve:.0%} allowed: its transits from home are too "
-                                    "long; take off nearer the work")
+            if cost["energy_j"] > budget and refused is None:
+                refused = (f"not written: sortie {route.sortie}'s Litchi flight {part} needs "
+                           f"{cost['energy_j'] / battery_j:.0%} of a battery, over the "
+                           f"{1 - reserve:.0%} allowed (its transits from home); take off "
+                           "nearer the work")
             costs.append(cost)
             flights.append({"sortie": route.sortie, "part": part,
                             "energy_j": round(cost["energy_j"], 1),
@@ -322,7 +334,8 @@ def litchi_flights(routes: list[Route], dem: Dem, problem: TourProblem, battery_
         charge += cost["energy_j"]
     return {"flights": len(flights), "batteries_needed": batteries,
             "energy_j": float(sum(c["energy_j"] for c in costs)),
-            "time_s": float(sum(c["time_s"] for c in costs)), "per_flight": flights}
+            "time_s": float(sum(c["time_s"] for c in costs)), "per_flight": flights,
+            "refused": refused}
 
 
 def build_report(site: Site, settings: MissionSettings, drone: Drone, plan: ImagingPlan,
@@ -420,7 +433,8 @@ def write_outputs(out: Path, site: Site, drone: Drone, routes: list[Route], repo
                   settings: MissionSettings, floor: float) -> dict[str, list[str]]:
     """Exports, figures, routes.json and the report into `out`."""
     out.mkdir(parents=True, exist_ok=True)
-    files = write_all(routes, site.dem, drone, out, settings.firmware)
+    files = write_all(routes, site.dem, drone, out, settings.firmware,
+                      litchi_refused=report.get("litchi", {}).get("refused"))
     if "litchi" not in files:  # not written (see files["skipped"]): no flights to cost
         report.pop("litchi", None)
     (out / "map.png").write_bytes(plots.map_png(site.dem, routes, site.area))

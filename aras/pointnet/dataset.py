@@ -112,23 +112,27 @@ def labelled_from_points(name: str, xyz: NDArray[np.float64], point_cls: NDArray
 
 
 def hold_out_strip(cloud: LabelledCloud, fraction: float
-                   ) -> tuple[LabelledCloud, LabelledCloud | None]:
+                   ) -> tuple[LabelledCloud, LabelledCloud | None, LabelledCloud | None]:
     """`cloud` cut across its longest horizontal extent: the last `fraction` of its voxels
-    along it are held out to judge a fine-tune on (None for 0). A strip rather than voxels
-    drawn at random: a drawn voxel sits beside voxels the network trained on, so it reports
-    the fit, not how the model labels ground it never saw."""
+    along it are held out, as two strips of half that each (None for 0): the first, next to
+    what is trained on, to pick a fine-tune's epoch by, the far one to report how it labels
+    ground it never saw. Strips rather than voxels drawn at random: a drawn voxel sits beside
+    voxels the network trained on, so it reports the fit; and a figure from the strip that
+    picked the epoch is the best of several tries, not one measurement."""
     if fraction <= 0:
-        return cloud, None
+        return cloud, None, None
     xy = cloud.xyz[:, :2].astype(np.float64)
     xy = xy - xy.mean(axis=0)
     axis = np.linalg.eigh(xy.T @ xy)[1][:, -1]  # the horizontal direction of widest spread
     along = xy @ axis
-    held = along > np.quantile(along, 1.0 - fraction)
+    start, middle = np.quantile(along, [1.0 - fraction, 1.0 - fraction / 2])
 
     def part(mask: NDArray[np.bool_], name: str) -> LabelledCloud:
         return LabelledCloud(name, cloud.xyz[mask], cloud.feats[mask], cloud.labels[mask])
 
-    return part(~held, cloud.name), part(held, f"{cloud.name} (held-out strip)")
+    return (part(along <= start, cloud.name),
+            part((along > start) & (along <= middle), f"{cloud.name} (selection strip)"),
+            part(along > middle, f"{cloud.name} (held-out strip)"))
 
 
 def training_spec(seed: int, **overrides):

@@ -274,7 +274,8 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
                   ("accuracy", "joint_iou", "floor_as_joint", "vegetation_as_joint")}}
         judged = val if judge is None else evaluate(model, judge, inputs, device)
         if judge is not None:
-            row.update({f"holdout_{k}": judged[k] for k in ("accuracy", "joint_iou") if k in judged})
+            row.update({f"selection_{k}": judged[k] for k in ("accuracy", "joint_iou")
+                        if k in judged})
         score = _selection_score(judged, judged_clouds)
         if cfg.keep_best and score is not None and (best is None or score > best[0]):
             best = (score, epoch + 1, copy.deepcopy(model.state_dict()))
@@ -291,7 +292,7 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
         kept = best[1]
         if log:
             log(f"kept the weights of epoch {kept}, which labelled the "
-                f"{'held-out' if judge is not None else 'validation'} clouds best")
+                f"{'selection' if judge is not None else 'validation'} clouds best")
     model.eval()
     metrics = {"train_time_s": round(elapsed, 1), "epochs_run": len(history.epochs),
                "epoch_kept": kept,
@@ -315,30 +316,34 @@ def finetune_model(init: ModelBundle, cloud: LabelledCloud, mix: TrainingSet, cf
                    device: torch.device | str = "cpu", holdout: float = HOLDOUT,
                    log: Callable[[str], None] | None = None) -> tuple[ModelBundle, History]:
     """Fine-tune `init` on a user's labelled `cloud` together with `mix` (generated scenes that
-    keep what it knew, and their validation scenes). A strip of `holdout` of the cloud
-    (`hold_out_strip`) is not trained on: the fit before and after
-    (`finetune_cloud_fit_before`, `finetune_cloud_fit`) and the epoch kept are judged on it.
-    Judged on the cloud it trained on, a fine-tune reported its own fit as if the model
-    labelled the site that well."""
+    keep what it knew, and their validation scenes). `holdout` of the cloud is not trained on
+    (`hold_out_strip`): half of it picks the epoch kept, the other half, far from what is
+    trained on, gives the fit before and after (`finetune_cloud_fit_before`,
+    `finetune_cloud_fit`). Judged on the cloud it trained on, a fine-tune reported its own fit
+    as if the model labelled the site that well."""
     from aras.errors import InputError
 
     check_train_settings({"holdout": holdout})
-    part, held = hold_out_strip(cloud, holdout)
-    if held is not None and not (held.labels >= 0).any():
-        raise InputError(None, f"labelled cloud '{cloud.name}': its held-out strip "
-                               f"({holdout:.0%} of it) holds no labelled voxel to judge the "
-                               "fine-tune on; label that end of it, or give a holdout of 0")
-    judge = [held] if held is not None else [cloud]
+    part, select, report = hold_out_strip(cloud, holdout)
+    for what, strip in (("selection strip", select), ("held-out strip", report)):
+        if strip is not None and not (strip.labels >= 0).any():
+            raise InputError(None, f"labelled cloud '{cloud.name}': its {what} ({holdout / 2:.0%} "
+                                   "of it, at one end) holds no labelled voxel to judge the "
+                                   "fine-tune on; label that end of it, or give a holdout of 0")
+    judge = [report] if report is not None else [cloud]
+    if log and not any((c.labels == JOINT).any() for c in judge):
+        log(f"{judge[0].name} holds no joint voxel: the fine-tune is judged by its accuracy "
+            "alone")
     before = evaluate(init.model, judge, init.inputs, device)
     users = [*mix.meta.get("user_clouds", []), part.name]
     ts = TrainingSet([*mix.train, part], mix.val,
                      {**mix.meta, "user_clouds": users, "holdout": holdout})
     bundle, history = train_model(ts, cfg, device, init=init, log=log,
-                                  judge=judge if held is not None else None)
+                                  judge=[select] if select is not None else None)
     after = evaluate(bundle.model, judge, bundle.inputs, device)
     bundle.metrics.update({
         "finetune_holdout": holdout,
-        "finetune_judged_on": judge[0].name if held is not None else
+        "finetune_judged_on": judge[0].name if report is not None else
         f"{cloud.name} (the cloud trained on: no strip held out)",
         "finetune_cloud_fit_before": before,
         "finetune_cloud_fit": after})

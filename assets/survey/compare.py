@@ -76,7 +76,8 @@ def _survey_tables(warehouse: Warehouse, survey: str):  # noqa: ANN202 - (sets, 
     from assets.survey.tables import RUN_KEY
 
     runs = {t: partition_metadata(warehouse.root, t, survey).get(RUN_KEY) for t in ("sets", "spacing")}
-    if runs["sets"] != runs["spacing"]:
+    # a table written before the key existed says nothing either way: not refused on that
+    if None not in runs.values() and runs["sets"] != runs["spacing"]:
         raise InputError(None, f"its sets (run {str(runs['sets'])[:8]}) and spacing (run "
                                f"{str(runs['spacing'])[:8]}) come from different runs, a re-run "
                                "that failed between them: run survey_job for it again")

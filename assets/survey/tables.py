@@ -60,12 +60,7 @@ def sets(context: AssetExecutionContext, joint_sets: JointSets, point_labels: La
 @user_errors()
 def joints(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
            warehouse: Warehouse, survey_root: SurveyRoot) -> MaterializeResult:
-    """`joints` table: one row per joint plane, in the input's coordinates. The survey's
-    characterisation, of the joints replaced, goes first (`Warehouse.forget_characterisation`):
-    `characterisation_job` makes it again for these."""
-    gone = warehouse.forget_characterisation(context.partition_key)
-    if gone:
-        context.log.info(f"removed the characterisation of the joints replaced: {', '.join(gone)}")
+    """`joints` table: one row per joint plane, in the input's coordinates."""
     return _write(context, warehouse, "joints", joint_sets, point_labels, survey_root)
 
 

@@ -114,3 +114,31 @@ def test_the_report_says_every_photo_is_where_it_was_planned(mission):
     checks = rep["checks"]
     assert checks["photos_off_plan"] == 0 and checks["photo_position_max_error_m"] < 0.01
     assert "photos off their planned position: 0" in (out / "report.md").read_text()
+
+
+def test_a_take_off_point_on_an_undeclared_zero_fill_is_refused_as_such(pit, tmp_path):
+    """Home may now lie outside the area, where the area's 0-fill check did not look: the plan
+    then failed blaming the battery ("a single waypoint is out of one battery's reach")."""
+    import numpy as np
+    import rasterio
+
+    z = pit.z.astype(np.float32).copy()
+    z[:, -15:] = 0.0  # the DEM's edge filled with 0; its nodata says -9999
+    dem = tmp_path / "dem.tif"
+    with rasterio.open(dem, "w", driver="GTiff", width=z.shape[1], height=z.shape[0], count=1,
+                       dtype="float32", nodata=-9999.0,
+                       crs=rasterio.crs.CRS.from_wkt(pit.crs.to_wkt()),
+                       transform=pit.transform) as out:
+        out.write(z[None])
+        out.update_tags(ARAS_VERTICAL_DATUM="egm96")
+    t = pit.transform
+    home = (t.c + (z.shape[1] - 5) * t.a, t.f + z.shape[0] / 2 * t.e)
+    area = read_dem(dem).valid_area().buffer(-80.0)  # well inside, clear of the fill
+    area_file = tmp_path / "area.geojson"
+    area_file.write_text(json.dumps({"type": "Polygon", "coordinates": [
+        [list(c) for c in area.exterior.coords]], "crs": {
+            "type": "name", "properties": {"name": "EPSG:32611"}}}))
+    with pytest.raises(Exception, match="exactly 0 .*an undeclared nodata fill"):
+        plan_mission(dem, tmp_path / "out", MissionSettings(
+            gsd=0.02, mode="benches", compare=False, home=home), area_path=area_file)
+    assert not (tmp_path / "out").exists()

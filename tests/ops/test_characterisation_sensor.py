@@ -114,7 +114,8 @@ def test_new_joints_take_the_old_characterisation_with_them(processed):
 
     survey_job = processed.defs.resolve_job_def("survey_job")
     assert survey_job.execute_in_process(partition_key=B, instance=processed.instance,
-                                         asset_selection=[AssetKey("joints")]).success
+                                         asset_selection=[AssetKey("joint_sets"),
+                                                          AssetKey("joints")]).success
     assert (processed.warehouse / "joints" / part).is_dir()
     for table in ("persistence", "persistence_sets", "roughness", "blocks", "isrm_survey"):
         assert not (processed.warehouse / table / part).exists(), table
@@ -123,3 +124,20 @@ def test_new_joints_take_the_old_characterisation_with_them(processed):
     assert (files / "labelled.laz").exists()  # the extraction's own files stay
     assert job.execute_in_process(partition_key=B, instance=processed.instance).success
     assert (processed.warehouse / "persistence" / part).is_dir()  # made again for these joints
+
+
+def test_one_run_of_the_tables_and_the_characterisation_keeps_both(processed):
+    """The UI's "Materialize all" ran `joints` after `joint_persistence` in one run, and the
+    joints' clean-up removed the persistence and roughness that run had just written."""
+    from dagster import materialize
+
+    from pipelines.definitions import characterisation_assets, survey_assets
+
+    result = materialize([*survey_assets, *characterisation_assets], partition_key=B,
+                         instance=processed.instance,
+                         resources=dict(processed.defs.resources))
+    assert result.success
+    part = f"survey={B}"
+    for table in ("joints", "sets", "persistence", "roughness", "blocks", "isrm_survey"):
+        assert (processed.warehouse / table / part).is_dir(), table
+    assert (processed.warehouse / "files" / part / "report.html").exists()

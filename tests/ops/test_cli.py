@@ -247,3 +247,10 @@ def test_a_cli_backfill_characterises_compares_and_brings_back_a_restored_survey
     for table in ("sets", "joints", "spacing", "persistence"):
         assert partition_dir(wh, table, second).is_dir(), table
     assert set(pd.read_parquet(wh / "set_drift" / "site=pit")["survey_to"]) == {second}
+    (root / second / "site.txt").write_text("other\n")  # moved to another site
+    (root / second / "_SURVEY_COMPLETE").touch()
+    assert main(["survey", "backfill", "--all"]) == 0
+    out, _ = capsys.readouterr()
+    assert "site other: comparison refreshed" in out and "site pit: comparison refreshed" in out
+    drift = pd.read_parquet(wh / "set_drift" / "site=pit")
+    assert second not in set(drift["survey_from"]) | set(drift["survey_to"])

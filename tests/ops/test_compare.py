@@ -199,6 +199,12 @@ def test_a_survey_whose_sets_and_spacing_are_of_two_runs_or_unreadable_is_left_o
         warned = [e.user_message for e in processed.instance.all_logs(result.run_id)
                   if "left out" in e.user_message]
         assert any(B in w and "different runs" in w for w in warned)
+        # a partition from before the key existed says nothing: kept (it left consistent
+        # surveys out of their site's comparison for good)
+        write_partition(wh, "spacing", B, read_table(wh, "spacing", B))
+        result = _compare_site_x(processed)
+        assert result.get_asset_materialization_events()[0].materialization.metadata[
+            "surveys"].value == [A, B]
 
         spacing_file.write_bytes(spacing_bytes)
         sets_file.write_bytes(sets_bytes[:300])
@@ -242,9 +248,15 @@ def test_a_survey_materialised_from_the_asset_graph_is_compared_and_characterise
             out += [f"{sensor.name}:{r.partition_key}" for r in got if hasattr(r, "partition_key")]
         return out
 
-    graph_run = DagsterRun(job_name="__ASSET_JOB", run_id="graph-run", tags={"dagster/partition": B},
-                           asset_selection=frozenset({AssetKey("joints"), AssetKey("sets")}))
-    assert requested(graph_run) == ["site_comparison_sensor:siteX", f"characterisation_sensor:{B}"]
-    other = DagsterRun(job_name="__ASSET_JOB", run_id="other-run", tags={"dagster/partition": B},
-                       asset_selection=frozenset({AssetKey("joint_persistence")}))
-    assert requested(other) == []
+    def graph_run(*assets: str) -> DagsterRun:
+        return DagsterRun(job_name="__ASSET_JOB", run_id="graph-run",
+                          tags={"dagster/partition": B},
+                          asset_selection=frozenset(AssetKey(a) for a in assets))
+
+    both = ["site_comparison_sensor:siteX", f"characterisation_sensor:{B}"]
+    assert requested(graph_run("joint_sets", "joints", "sets", "spacing")) == both
+    assert requested(graph_run("sets", "spacing")) == ["site_comparison_sensor:siteX"]
+    # characterised in the same run: not again
+    assert requested(graph_run("joint_sets", "sets", "joint_persistence", "survey_exports")) \
+        == ["site_comparison_sensor:siteX"]
+    assert requested(graph_run("joint_persistence")) == []

@@ -144,3 +144,20 @@ def test_a_store_without_hard_links_still_publishes(tiny_trained, tmp_path, monk
     names = [store.publish(tiny_trained[0])[0] for _ in range(2)]
     assert names == ["pointnet-slim-v1", "pointnet-slim-v2"]
     assert load_bundle(tmp_path / "pointnet-slim-v2.pt").name == "pointnet-slim-v2"
+
+
+def test_latest_ranks_a_model_that_records_its_time_above_one_that_does_not(tiny_trained,
+                                                                          tmp_path):
+    """In a copied store, an old-style model (no published_ns) copied last read as latest."""
+    import json
+    import os
+
+    store = ModelStore(root=str(tmp_path))
+    _, old = store.publish(tiny_trained[0], "pointnet-site")
+    meta = json.loads(old.with_suffix(".json").read_text())
+    del meta["published_ns"]  # as published before the time was recorded
+    old.with_suffix(".json").write_text(json.dumps(meta))
+    _, new = store.publish(tiny_trained[0], "pointnet-slim")
+    later = new.stat().st_mtime + 60
+    os.utime(old, (later, later))  # copied after the new one
+    assert store.weights("latest") == new

@@ -108,31 +108,39 @@ def test_training_ends_on_its_best_validation_epoch(tiny_set):
     assert bundle.metrics["val"]["joint_iou"] == pytest.approx(ious[best], abs=1e-9)
 
 
-def test_a_fine_tune_is_judged_on_a_strip_it_did_not_train_on(tiny_trained, tiny_set):
-    """A fine-tune reported its fit to the very cloud it trained on as its quality."""
+def test_a_fine_tune_is_judged_on_a_strip_it_did_not_train_on_nor_chose_by(tiny_trained,
+                                                                            tiny_set):
+    """A fine-tune reported its fit to the very cloud it trained on as its quality; and a fit
+    on the strip that picked the epoch is the best of several tries, not one measurement."""
     from aras.pointnet.dataset import TrainingSet, hold_out_strip
     from aras.pointnet.train import TrainConfig, evaluate, finetune_model
 
     own = tiny_set.val[0]  # a scene the tiny model never saw, as a user's labelled cloud
-    part, held = hold_out_strip(own, 0.3)
-    assert len(held) == pytest.approx(0.3 * len(own), rel=0.02)
-    assert len(part) + len(held) == len(own)
-    # a strip across the widest extent: every held-out voxel lies beyond the trained ones
+    part, select, report = hold_out_strip(own, 0.3)
+    assert len(select) + len(report) == pytest.approx(0.3 * len(own), rel=0.02)
+    assert len(part) + len(select) + len(report) == len(own)
+    # strips across the widest extent, in order: trained on, selection, held out
     xy = own.xyz[:, :2].astype(np.float64)
     centre = xy.mean(axis=0)
     axis = np.linalg.eigh((xy - centre).T @ (xy - centre))[1][:, -1]
-    along = lambda c: (c.xyz[:, :2] - centre) @ axis  # noqa: E731
-    assert along(held).min() >= along(part).max() or along(held).max() <= along(part).min()
+    along = [(c.xyz[:, :2] - centre) @ axis for c in (part, select, report)]
+    assert along[0].max() <= along[1].min() and along[1].max() <= along[2].min()
 
     mix = TrainingSet(tiny_set.train[:1], [], {})
-    bundle, _ = finetune_model(tiny_trained[0], own, mix,
-                               TrainConfig(epochs=2, batch_size=4, lr=1e-3, seed=0), holdout=0.3)
+    bundle, history = finetune_model(tiny_trained[0], own, mix,
+                                     TrainConfig(epochs=3, batch_size=4, lr=1e-3, seed=0),
+                                     holdout=0.3)
+
     def same(a: dict, b: dict) -> bool:
         return all(a[k] == b[k] for k in ("n", "accuracy", "joint_iou"))
 
     fit = bundle.metrics["finetune_cloud_fit"]
-    assert same(fit, evaluate(bundle.model, [held], bundle.inputs))
-    assert fit["n"] == int((held.labels >= 0).sum())
+    assert same(fit, evaluate(bundle.model, [report], bundle.inputs))
+    assert fit["n"] == int((report.labels >= 0).sum())
     assert bundle.metrics["finetune_judged_on"].endswith("(held-out strip)")
     assert same(bundle.metrics["finetune_cloud_fit_before"],
-                evaluate(tiny_trained[0].model, [held], tiny_trained[0].inputs))
+                evaluate(tiny_trained[0].model, [report], tiny_trained[0].inputs))
+    picked = [row["selection_joint_iou"] for row in history.epochs]  # the epoch by the other
+    assert bundle.metrics["epoch_kept"] == int(np.argmax(picked)) + 1
+    assert evaluate(bundle.model, [select], bundle.inputs)["joint_iou"] == pytest.approx(
+        max(picked), abs=1e-9)
