@@ -50,8 +50,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("ids", nargs="+", metavar="ID", help="survey ids")
     t.set_defaults(func=run_retire)
     b = cmds.add_parser("backfill", help="run survey_job over surveys, continuing an interrupted run",
-                        description="Run survey_job for each survey in turn. The same command "
-                                    "again continues: partitions already done are skipped.")
+                        description="Run survey_job for each survey in turn, then each "
+                                    "survey's characterisation_job and its site's comparison. "
+                                    "The same command again continues: partitions already done, "
+                                    "whose tables are in the warehouse, are skipped.")
     which = b.add_mutually_exclusive_group(required=True)
     which.add_argument("--all", action="store_true",
                        help="every survey folder in the survey root (registered as needed)")
