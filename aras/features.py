@@ -43,7 +43,19 @@ class Features:
         ]).astype(np.float32)
 
 
+EIGEN_CHUNK = 20_000  # query points per pass: (chunk, k, 3) float64 arrays, ~30 MB each at k 64
+
+
 def _eigen(xyz: NDArray, tree: cKDTree, query: NDArray, radius: float, k: int):
+    """Normal, curvature, planarity and out-of-plane rms of each query's neighbourhood, in
+    passes of EIGEN_CHUNK queries: all at once took about 6 KB a voxel, 2.5 GB for one tile of
+    400,000 voxels (a bush in a lidar cloud, a fine voxel)."""
+    parts = [_eigen_chunk(xyz, tree, query[i:i + EIGEN_CHUNK], radius, k)
+             for i in range(0, len(query), EIGEN_CHUNK)] or [_eigen_chunk(xyz, tree, query, radius, k)]
+    return tuple(np.concatenate(p) for p in zip(*parts, strict=True))
+
+
+def _eigen_chunk(xyz: NDArray, tree: cKDTree, query: NDArray, radius: float, k: int):
     dist, idx = tree.query(query, k=k, distance_upper_bound=radius, workers=-1)
     valid = np.isfinite(dist)
     idx = np.where(valid, idx, 0)

@@ -166,10 +166,19 @@ def analysis_voxel_size(local: NDArray, voxel_m: float, sample: int = 20000,
 
 def _median_spacing(points: NDArray, queries: NDArray, sample: int,
                     rng: np.random.Generator) -> float:
-    """Median distance from up to `sample` of the queries to their nearest other point."""
+    """Median distance from up to `sample` of the queries to their nearest other point, at
+    another place: duplicates (overlapping flight strips, merged tiles) are at distance 0,
+    and a cloud with every point written twice got the voxel of a cloud ten times as dense
+    (0.080 m against 0.134 m) and lost half its sets."""
     pick = queries if len(queries) <= sample else queries[
         rng.choice(len(queries), sample, replace=False)]
-    return float(np.median(cKDTree(points).query(pick, k=2, workers=-1)[0][:, 1]))
+    dist = cKDTree(points).query(pick, k=DUPLICATES_SEEN + 1, workers=-1)[0]
+    nearest = np.where(dist > 0, dist, np.inf).min(axis=1)
+    nearest = nearest[np.isfinite(nearest)]
+    return float(np.median(nearest)) if len(nearest) else 0.0
+
+
+DUPLICATES_SEEN = 7  # copies of one point the spacing looks past
 
 
 def feature_tile_m(params: ExtractParams, voxel_m: float) -> float:

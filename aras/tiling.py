@@ -58,13 +58,23 @@ def make_tiles(xyz: NDArray[np.float64], tile_size: float, halo: float,
     order = np.lexsort(keys.T[::-1])
     sorted_keys = keys[order]
     boundaries = np.flatnonzero(np.any(np.diff(sorted_keys, axis=0) != 0, axis=1)) + 1
+    chunks = np.split(order, boundaries)
+    by_key = {tuple(int(v) for v in keys[c[0]]): c for c in chunks}
+    # a halo under half a tile reaches only the 26 neighbouring tiles: each tile's support is
+    # looked for among their points, not the whole cloud's (every tile scanning every point
+    # took 6.6 s of 7.9 s labelling a 200 m face, and grew with the square of the cloud)
+    steps = [np.array(d) for d in np.ndindex(3, 3, 3)]
     tiles = []
-    for chunk in np.split(order, boundaries):
+    for chunk in chunks:
         k = tuple(int(v) for v in keys[chunk[0]])
+        near = [by_key[n] for d in steps if (n := tuple(int(v) for v in np.array(k) + d - 1))
+                in by_key]
+        candidates = np.concatenate(near)
         box_lo = lo + np.array(k) * tile_size - halo
         box_hi = box_lo + tile_size + 2 * halo
-        inside = np.all((xyz >= box_lo) & (xyz < box_hi), axis=1)
-        tiles.append(Tile(k, chunk, np.flatnonzero(inside)))
+        pts = xyz[candidates]
+        inside = np.all((pts >= box_lo) & (pts < box_hi), axis=1)
+        tiles.append(Tile(k, chunk, np.sort(candidates[inside])))
     return tiles
 
 

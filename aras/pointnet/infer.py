@@ -5,6 +5,10 @@ voxels are shuffled and cut into 2048-voxel samples (the last one topped up with
 of the tile), so one pass already covers every voxel; further passes add votes. Class
 probabilities are summed over every sample and tile that holds a voxel, the tile's own core
 counting fully and its halo half, so neighbouring tiles blend instead of meeting at a seam.
+The grid is one, though: where its tiles fall still moves labels (a review shifted it by 1 to
+2 m: 3.1 to 3.7 % of voxel labels changed, against 1.7 % from the sampling's seed alone, and
+0.8 to 0.95 % of points changed joint status after the plane stage). Averaging several
+shifted grids would halve that, at several times the labelling cost; not done.
 """
 
 from __future__ import annotations
