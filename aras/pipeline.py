@@ -168,8 +168,8 @@ def _median_spacing(points: NDArray, queries: NDArray, sample: int,
                     rng: np.random.Generator) -> float:
     """Median distance from up to `sample` of the queries to their nearest other point, at
     another place: duplicates (overlapping flight strips, merged tiles) are at distance 0,
-    and a cloud with every point written twice got the voxel of a cloud ten times as dense
-    (0.080 m against 0.134 m) and lost half its sets."""
+    and a 60 pts/m^2 cloud with every point written twice got the 0.080 m floor instead of
+    its 0.134 m voxel (and PointNet found 2 of its 4 sets instead of 3, in a review's run)."""
     pick = queries if len(queries) <= sample else queries[
         rng.choice(len(queries), sample, replace=False)]
     dist = cKDTree(points).query(pick, k=DUPLICATES_SEEN + 1, workers=-1)[0]

@@ -24,8 +24,7 @@ def test_voxel_is_one_and_a_half_spacings_of_a_sparse_cloud(density):
 @pytest.mark.parametrize("n", [20_000, 300_000])  # every point, and sampled blocks
 def test_points_written_twice_do_not_shrink_the_voxel(n):
     """Duplicates (overlapping flight strips, merged tiles) sit at distance 0: a sparse cloud
-    with every point written twice got the voxel of a cloud ten times as dense, and lost half
-    its joint sets."""
+    with every point written twice got the requested voxel instead of its own, coarser one."""
     rng = np.random.default_rng(5)
     xy = rng.uniform(0, np.sqrt(n / 30.0), (n, 2))  # 30 points per m^2
     xyz = np.c_[xy, 0.3 * xy[:, 1] + rng.normal(0, 0.003, n)]
