@@ -142,3 +142,26 @@ def test_a_take_off_point_on_an_undeclared_zero_fill_is_refused_as_such(pit, tmp
         plan_mission(dem, tmp_path / "out", MissionSettings(
             gsd=0.02, mode="benches", compare=False, home=home), area_path=area_file)
     assert not (tmp_path / "out").exists()
+
+
+def test_litchi_flights_over_a_battery_are_a_skipped_format_not_a_failed_mission(
+        pit_tif, tmp_path, monkeypatch):
+    """Costing the Litchi parts refused the whole mission when one part needed more than a
+    battery's allowance, though the other formats fly each sortie whole."""
+    from aras.missions.model import Route as RouteType
+
+    real = plan_module.route_pieces
+
+    def heavy(route: RouteType, dem, max_air: int) -> list[RouteType]:
+        pieces = real(route, dem, max_air)
+        first = pieces[0]  # its speed made slow: the same flight costs many times the energy
+        slow = RouteType(first.xyz, first.role, first.heading, first.pitch, first.speed / 20,
+                         first.sortie, first.stats)
+        return [slow, *pieces[1:]]
+
+    monkeypatch.setattr(plan_module, "route_pieces", heavy)
+    rep = plan_mission(pit_tif, tmp_path / "out", MissionSettings(
+        gsd=0.02, mode="benches", compare=False))
+    (note,) = [n for n in rep["files"]["skipped"] if n.startswith("litchi")]
+    assert "of a battery, over the 80% allowed" in note
+    assert not list((tmp_path / "out").glob("*_litchi*.csv")) and rep["files"]["plan"]
