@@ -132,20 +132,17 @@ def read_table(root: str | Path, table: str, survey: str | None = None) -> pd.Da
         return dataset.to_table().to_pandas()
     except (pa.ArrowException, OSError):
         for file in files:  # which file: Arrow's message names it only sometimes
-            _check_readable(file)
+            _read_schema(file)
         raise
 
 
 def partition_metadata(root: str | Path, table: str, survey: str) -> dict[str, str]:
-    """The key-value metadata of one survey's partition of `table` (`aras.run_id`,
+    """The key-value metadata of one survey's partition of `table` (`aras.joint_sets_run`,
     `aras.source`, ...), read from its file's footer alone."""
-    import pyarrow.parquet as pq
-
     files = _partition_files(partition_dir(root, table, survey))
     if not files:
         return {}
-    _check_readable(files[0])
-    meta = pq.read_schema(files[0]).metadata or {}
+    meta = _read_schema(files[0]).metadata or {}
     return {k.decode(): v.decode() for k, v in meta.items() if not k.startswith(b"pandas")}
 
 
@@ -156,14 +153,15 @@ def _partition_files(path: Path) -> list[Path]:
                   if not any(part.startswith((".", "_")) for part in f.relative_to(path).parts))
 
 
-def _check_readable(file: Path) -> None:
+def _read_schema(file: Path):  # noqa: ANN202 - a pyarrow Schema, pyarrow imported late
+    """The file's schema (its footer), or an error naming the file."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from aras.errors import InputError
 
     try:
-        pq.read_schema(file)
+        return pq.read_schema(file)
     except (pa.ArrowException, OSError) as exc:
         raise InputError(file, f"is not a readable Parquet file ({str(exc).splitlines()[0]}); "
                                "re-run the job that writes this table for that survey") from exc

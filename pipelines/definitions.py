@@ -10,13 +10,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from dagster import Definitions, load_assets_from_modules
+from dagster import Definitions
 
-from assets.survey import characterisation, ingest, labels, planes, segments, sets, tables, tiling
 from assets.survey.checks import survey_checks
 from assets.survey.compare import comparison_job, survey_comparison
 from assets.survey.training import pointnet_finetuned, pointnet_model, training_set
-from pipelines.jobs import characterisation_job, survey_job
+from pipelines.jobs import characterisation_assets, characterisation_job, survey_assets, survey_job
 from pipelines.mission import mission_assets, mission_jobs, mission_resources
 from pipelines.schedules import survey_schedules
 from pipelines.sensors import survey_sensors
@@ -26,8 +25,6 @@ from resources.settings import CharacterisationSettings, ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
 REPO = Path(__file__).resolve().parents[1]
-survey_assets = load_assets_from_modules([ingest, tiling, labels, segments, planes, sets, tables])
-characterisation_assets = load_assets_from_modules([characterisation])
 
 
 # Run config for runs started from the command line (demo, backfill): the console shows the

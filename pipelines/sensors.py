@@ -33,17 +33,21 @@ from dagster import (
     SensorEvaluationContext,
     SensorResult,
     SkipReason,
-    load_assets_from_modules,
     run_status_sensor,
     sensor,
 )
 
 from aras.compare import site_of
 from aras.errors import InputError
-from assets.survey import characterisation
 from assets.survey.common import survey_partitions
-from assets.survey.compare import comparison_job, ensure_sites, site_partitions, sites_comparing
-from pipelines.jobs import characterisation_job, survey_job
+from assets.survey.compare import (
+    COMPARED_TABLES,
+    comparison_job,
+    ensure_sites,
+    site_partitions,
+    sites_to_compare,
+)
+from pipelines.jobs import characterisation_assets, characterisation_job, survey_job
 from resources.survey import MARKER, SurveyRoot, Warehouse, fingerprint, input_files
 
 DEFAULT_QUIET_S = 300.0
@@ -172,12 +176,11 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
     return scan(survey_root, cursor, known, sites, latest_run=latest_run)
 
 
-COMPARED = frozenset({AssetKey("sets"), AssetKey("spacing")})  # what a site's comparison reads
+COMPARED = frozenset(AssetKey(t) for t in COMPARED_TABLES)  # what a site's comparison reads
 # what makes a survey's characterisation go (`joint_sets`, see assets/survey/sets.py), and the
 # characterisation's own assets
 CHARACTERISED_FROM = frozenset({AssetKey("joint_sets")})
-CHARACTERISATION = frozenset(key for a in load_assets_from_modules([characterisation])
-                             for key in a.keys)
+CHARACTERISATION = frozenset(key for a in characterisation_assets for key in a.keys)
 
 
 def survey_of_run(context: RunStatusSensorContext, made: frozenset[AssetKey],
@@ -205,8 +208,7 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
         site = site_of(survey, survey_root.survey_dir(survey))
     except InputError as exc:
         return SkipReason(str(exc))
-    # a survey moved to another site (its site.txt) leaves its old site's comparison too
-    sites = list(dict.fromkeys([site, *sites_comparing(warehouse, survey)]))
+    sites = sites_to_compare(warehouse, survey, site)
     ensure_sites(context.instance, sites)
     return [RunRequest(run_key=f"{context.dagster_run.run_id}:{s}", partition_key=s)
             for s in sites]

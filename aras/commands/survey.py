@@ -266,7 +266,7 @@ def run_backfill_command(args: argparse.Namespace) -> int:
     from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, survey_state
 
     defs = _definitions()
-    survey_root = _survey_root()
+    survey_root, warehouse = defs.resources["survey_root"], defs.resources["warehouse"]
     instance = _instance()
     if args.all:
         surveys = []
@@ -304,9 +304,8 @@ def run_backfill_command(args: argparse.Namespace) -> int:
 
     from aras.characterise import TABLES as CHARACTERISATION_TABLES
     from aras.outputs import TABLES as EXTRACTION_TABLES
-    from pipelines.definitions import QUIET_CONSOLE, build_resources
+    from pipelines.definitions import QUIET_CONSOLE
 
-    warehouse = build_resources()["warehouse"]
     status = run_backfill(instance, defs.resolve_job_def("survey_job"), surveys, name, tags_for,
                           run_config=QUIET_CONSOLE,
                           missing=lambda s: warehouse.missing(s, EXTRACTION_TABLES))
@@ -323,10 +322,10 @@ def run_backfill_command(args: argparse.Namespace) -> int:
         # every site of these surveys, and any other whose comparison still holds one (a
         # survey moved to another site): a comparison that failed before runs again, where
         # only the sites of surveys run in this pass left it failed for good
-        from assets.survey.compare import ensure_sites, sites_comparing
+        from assets.survey.compare import ensure_sites, sites_to_compare
 
-        touched = sorted({sites[s] for s in processed}
-                         | {site for s in processed for site in sites_comparing(warehouse, s)})
+        touched = sorted({site for s in processed
+                          for site in sites_to_compare(warehouse, s, sites[s])})
         ensure_sites(instance, touched)
         failed += [f"site {site} (comparison)" for site in
                    compare_sites(instance, survey_root, warehouse, touched)]

@@ -16,10 +16,9 @@ from pathlib import Path
 
 from aras.atomic import check_output_file
 from aras.commands.options import add_device_option
-from aras.pointnet import HOLDOUT
+from aras.pointnet import HOLDOUT, MIX_SCENES
 
 HELP = "train the PointNet joint labeller (or fine-tune it on your own labelled cloud)"
-MIX_SCENES = 4  # generated scenes a fine-tune mixes in, so the model keeps what it knew
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -424,7 +424,8 @@ def _litchi_line(rep: dict) -> list[str]:
     lit = rep.get("litchi")
     if not lit or lit["flights"] == len(rep["sorties"]):
         return []
-    return [f"- as Litchi CSVs (at most 99 waypoints a flight): {lit['flights']} flights, "
+    return [f"- as Litchi CSVs (at most {LITCHI_MAX_WAYPOINTS} waypoints a flight): "
+            f"{lit['flights']} flights, "
             f"{lit['batteries_needed']} batteries, {lit['energy_j'] / 1000:.1f} kJ, "
             f"{lit['time_s'] / 60:.1f} min"]
 

@@ -239,7 +239,7 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
     loss_fn = nn.CrossEntropyLoss(ignore_index=IGNORE)
     history = History()
     judged_clouds = ts.val if judge is None else judge
-    best: tuple[float, int, dict] | None = None  # (score, epoch, weights)
+    best: tuple[float, int, dict, dict] | None = None  # (score, epoch, weights, val metrics)
     start = time.perf_counter()
     for epoch in range(cfg.epochs):
         model.train()
@@ -278,7 +278,7 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
                         if k in judged})
         score = _selection_score(judged, judged_clouds)
         if cfg.keep_best and score is not None and (best is None or score > best[0]):
-            best = (score, epoch + 1, copy.deepcopy(model.state_dict()))
+            best = (score, epoch + 1, copy.deepcopy(model.state_dict()), val)
         history.add(**row)
         if log:
             log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
@@ -286,10 +286,10 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
         if cfg.time_budget_s and time.perf_counter() - start > cfg.time_budget_s:
             break
     elapsed = time.perf_counter() - start
-    kept = len(history.epochs)
+    kept, kept_val = len(history.epochs), val  # the validation of the weights kept, as measured
     if best is not None and best[1] != kept:
         model.load_state_dict(best[2])
-        kept = best[1]
+        kept, kept_val = best[1], best[3]
         if log:
             log(f"kept the weights of epoch {kept}, which labelled the "
                 f"{'selection' if judge is not None else 'validation'} clouds best")
@@ -298,7 +298,7 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
                "epoch_kept": kept,
                "parameters": n_parameters(model), "device": str(device), "threads": cfg.threads,
                "config": _config_record(cfg, model), "training_set": ts.summary(),
-               "val": evaluate(model, ts.val, inputs, device), "history": history.epochs}
+               "val": kept_val, "history": history.epochs}
     if init is not None:
         metrics["finetuned_from"] = init.name
     return ModelBundle(model, cfg.name, inputs, metrics), history

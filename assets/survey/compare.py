@@ -33,6 +33,7 @@ from resources.survey import SurveyRoot, Warehouse
 site_partitions = DynamicPartitionsDefinition(name="survey_site")
 COMPARISON_GROUP = "survey_comparison"
 DRIFT_TABLE = "set_drift"  # the warehouse table of drift, one partition per site
+COMPARED_TABLES = ("sets", "spacing")  # what a site's comparison reads of each survey
 
 
 def ensure_sites(instance, sites: list[str]) -> None:  # noqa: ANN001 - a DagsterInstance
@@ -49,14 +50,18 @@ def sites_comparing(warehouse: Warehouse, survey: str) -> list[str]:
     return sites_holding(Path(warehouse.root) / DRIFT_TABLE, survey)
 
 
+def sites_to_compare(warehouse: Warehouse, survey: str, site: str) -> list[str]:
+    """After `survey` is processed: its site, and any other whose comparison still holds it
+    (a survey moved to another site by its site.txt leaves the old one's comparison too)."""
+    return list(dict.fromkeys([site, *sites_comparing(warehouse, survey)]))
+
+
 def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,
                     warehouse: Warehouse) -> tuple[list[str], list[str]]:
     """The site's surveys whose `sets` and `spacing` partitions are in the warehouse, and
     the surveys whose site cannot be told (an id no longer accepted, a site.txt that cannot
     be read), with why: one such survey failed every site's comparison."""
-    root = Path(warehouse.root)
-    have = [s for s in surveys
-            if (root / "sets" / f"survey={s}").is_dir() and (root / "spacing" / f"survey={s}").is_dir()]
+    have = [s for s in surveys if not warehouse.missing(s, COMPARED_TABLES)]
     ours, unknown = [], []
     for s in have:
         try:
@@ -75,7 +80,7 @@ def _survey_tables(warehouse: Warehouse, survey: str):  # noqa: ANN202 - (sets, 
     from aras.warehouse import partition_metadata
     from assets.survey.tables import RUN_KEY
 
-    runs = {t: partition_metadata(warehouse.root, t, survey).get(RUN_KEY) for t in ("sets", "spacing")}
+    runs = {t: partition_metadata(warehouse.root, t, survey).get(RUN_KEY) for t in COMPARED_TABLES}
     # a table written before the key existed says nothing either way: not refused on that
     if None not in runs.values() and runs["sets"] != runs["spacing"]:
         raise InputError(None, f"its sets (run {str(runs['sets'])[:8]}) and spacing (run "

@@ -12,7 +12,7 @@ from pathlib import Path
 from dagster import AssetExecutionContext, Config, MetadataValue, asset
 
 from aras.errors import InputError, ParameterError
-from aras.pointnet import HOLDOUT
+from aras.pointnet import HOLDOUT, MIX_SCENES
 from aras.pointnet.dataset import (
     TrainingSet,
     build_training_set,
@@ -63,9 +63,9 @@ class FinetuneConfig(Config):
     class_map: str = ""
     epochs: int = 4
     lr: float = 5e-4
-    mix_scenes: int = 4
+    mix_scenes: int = MIX_SCENES
     val_scenes: int = 2  # held-out generated scenes, as `aras train --val-scenes`
-    holdout: float = HOLDOUT  # of the cloud, a strip to judge the fine-tune on (`--holdout`)
+    holdout: float = HOLDOUT  # of the cloud, two strips: the epoch's and the fit's (`--holdout`)
     seed: int = 0
 
 
