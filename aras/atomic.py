@@ -27,7 +27,8 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
+        with _naming(target):
+            yield tmp_path
         os.chmod(tmp_path, FILE_MODE)
         os.replace(tmp_path, target)
     finally:
@@ -38,20 +39,25 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
 @contextlib.contextmanager
 def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = (),
                replaces: Iterable[str] = ()) -> Iterator[Path]:
-    """Yield a temporary sibling folder; move its files into `target` only if the block
-    succeeds, and only if none would replace a file in `keep` (the inputs) or a folder.
+    """Yield a temporary folder; move its files into `target` only if the block succeeds,
+    and only if none would replace a file in `keep` (the inputs) or a folder.
 
     Files already in `target` that the block does not write are kept, except those matching
     a glob of `replaces` (an earlier run's outputs that this run does not make), never an
     input of `keep`. Every check runs before the first move, so a refusal leaves `target` as
-    it was.
+    it was; a move that fails part-way (a file another program holds, a full disk) puts the
+    earlier files back (`_swap_in`), so `target` holds one run's results, never a mix. The
+    temporary folder lies on `target`'s own file system (`_work_parent`): a rename cannot
+    cross file systems.
     """
     target = Path(target)
     check_output_folder(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp",
+                                dir=_work_parent(target)))
     try:
-        yield tmp
+        with _naming(target):
+            yield tmp
         written = sorted(i.name for i in tmp.iterdir())
         _refuse_replacing(keep, target, written)
         for name in written:
@@ -60,12 +66,56 @@ def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = (),
         inputs = {Path(p).resolve() for p in keep if p is not None}
         stale = [p for pattern in replaces for p in target.glob(pattern)
                  if p.is_file() and p.name not in written and p.resolve() not in inputs]
-        for name in written:
-            os.replace(tmp / name, target / name)
+        _swap_in(tmp, target, written)
         for path in stale:
-            path.unlink()
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _naming(target: Path) -> Iterator[None]:
+    """A write that fails on an open file (a full disk, a quota: `[Errno 27] File too
+    large`) names no file; name the output it was for."""
+    try:
+        yield
+    except OSError as exc:
+        if not exc.filename:
+            exc.filename = str(target)
+        raise
+
+
+def _work_parent(target: Path) -> Path:
+    """Where a temporary folder for `target` goes: beside it, unless `target` is a folder on
+    another file system than its parent (a mount point, a Docker volume, a link to another
+    disk), then inside it. Hidden either way."""
+    real = target.resolve()
+    if real.is_dir() and (target.is_symlink() or os.path.ismount(real)
+                          or real.stat().st_dev != real.parent.stat().st_dev):
+        return real
+    return real.parent
+
+
+def _swap_in(tmp: Path, target: Path, names: list[str]) -> None:
+    """Move `names` from `tmp` into `target`, the files they replace set aside in `tmp` first
+    and put back if any move fails."""
+    backup = Path(tempfile.mkdtemp(prefix=".replaced.", dir=tmp))
+    moved: list[str] = []
+    try:
+        for name in names:
+            if (target / name).exists():
+                os.replace(target / name, backup / name)
+            moved.append(name)
+            os.replace(tmp / name, target / name)
+    except BaseException:
+        for name in reversed(moved):
+            with contextlib.suppress(OSError):
+                if (backup / name).exists():
+                    os.replace(backup / name, target / name)
+                elif (target / name).exists() and not (tmp / name).exists():
+                    (target / name).unlink()
+        raise
 
 
 def _no_folder_at(path: Path) -> None:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
+from collections.abc import Iterator
 
 from aras.errors import ArasError
 
@@ -38,14 +40,68 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with _stopped_by_signals():
+            return int(args.func(args) or 0)
     except ArasError as exc:
         print(f"aras {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the machine's, not the input's: a full disk, a file held open
+        print(f"aras {args.command}: error: {_os_error_text(exc)}; no partial output was "
+              "kept", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("aras: interrupted; no partial output was kept", file=sys.stderr)
         _exit_now_if_colmap_was_interrupted(130)
         return 130
+    except Stopped as exc:
+        print(f"aras: stopped by {exc.name}; no partial output was kept", file=sys.stderr)
+        _exit_now_if_colmap_was_interrupted(exc.code)
+        return exc.code
+
+
+class Stopped(BaseException):
+    """SIGTERM or SIGHUP (`kill`, `timeout`, a closed terminal, a scheduler cancelling the
+    job), raised where the work is, so that every clean-up runs as for Ctrl-C: by default
+    those signals end the process at once and left the hidden output folders behind."""
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        super().__init__(signum)
+        self.name = signal.Signals(signum).name
+        self.code = 128 + signum
+
+
+@contextlib.contextmanager
+def _stopped_by_signals() -> Iterator[None]:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signals reach only the main thread; a caller's thread keeps its own
+        return
+
+    def stop(signum: int, _frame: object) -> None:
+        raise Stopped(signum)
+
+    wanted = [sig for sig in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None))
+              if sig is not None]
+    before = {sig: signal.signal(sig, stop) for sig in wanted
+              if signal.getsignal(sig) in (signal.SIG_DFL, None)}
+    try:
+        yield
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
+
+
+def _os_error_text(exc: OSError) -> str:
+    """`[Errno 28] No space left on device: 'out/labelled.laz'` as `out/labelled.laz: no space
+    left on device`."""
+    path = exc.filename2 or exc.filename
+    reason = (exc.strerror or str(exc)).rstrip(".")
+    reason = reason[:1].lower() + reason[1:]
+    return f"{path}: {reason}" if path else reason
 
 
 def _exit_now_if_colmap_was_interrupted(code: int) -> None:

@@ -134,7 +134,12 @@ def _write(las, path: Path) -> None:  # noqa: ANN001 - laspy.LasData
     backend = _laz_backend(path) if compressed else None  # before the temporary file
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
-            las.write(fh, do_compress=compressed, laz_backend=backend)
+            try:
+                las.write(fh, do_compress=compressed, laz_backend=backend)
+            except OSError:
+                raise
+            except Exception as exc:  # lazrs reports a full disk as LazrsError
+                raise ArasError(f"{path}: cannot be written: {exc}") from exc
 
 
 def _laz_backend(path: Path):  # noqa: ANN202 - laspy.LazBackend

@@ -26,10 +26,15 @@ class VoxelGrid:
     size: float
 
 
-def voxel_downsample(xyz: NDArray[np.float64], size: float) -> VoxelGrid:
+def voxel_downsample(xyz: NDArray[np.float64], size: float,
+                     origin: NDArray[np.float64] | None = None) -> VoxelGrid:
+    """Voxels of `size` from `origin` (at most the points' minimum; default that minimum).
+    The joint chain's figures depend on where the voxel boundaries fall (BENCHMARKS.md
+    section 1, sixteenth session; `bench/bench_grid_phase.py` shifts them)."""
     if size <= 0:
         raise ValueError("voxel size must be positive")
-    keys = np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64)
+    lo = xyz.min(axis=0) if origin is None else np.asarray(origin, dtype=np.float64)
+    keys = np.floor((xyz - lo) / size).astype(np.int64)
     dims = keys.max(axis=0) + 1
     flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
     _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)

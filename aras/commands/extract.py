@@ -19,7 +19,7 @@ from aras.commands.options import (
 )
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 from aras.errors import ArasError, InputError
-from aras.io import PointCloud, folder_cloud, folder_gcp_file, read_cloud
+from aras.io import STRUCTURED_CLOUDS, PointCloud, folder_cloud, folder_gcp_file, read_cloud
 from aras.labelling import Labeller
 from aras.outputs import LABELLED_CLOUD, format_set_table, write_extraction
 from aras.photogrammetry.exif import list_photos
@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     params = extract_params(args)
     labeller = labeller_from_args(args)  # a mistyped --weights before the photos' minutes
-    if args.cloud.is_dir() and not list_photos(args.cloud):  # a survey folder, as Dagster's
+    if args.cloud.is_dir() and _is_survey_folder(args.cloud):  # as Dagster's survey root's
         folder, args.cloud = args.cloud, folder_cloud(args.cloud)  # its cloud, or its images/
         if args.cloud.is_dir() and args.gcp is None:
             args.gcp = folder_gcp_file(folder)  # and its gcp*.csv, as the survey assets take it
@@ -87,6 +87,16 @@ def run(args: argparse.Namespace) -> int:
                 raise ArasError(f"{exc}; the dense cloud made from the photos is kept: {kept} "
                                 f"(aras extract {kept} --out ... reads it)") from exc
     return _extract_and_write(args, params, labeller, read_cloud(args.cloud))
+
+
+def _is_survey_folder(folder: Path) -> bool:
+    """A folder holding a cloud (or no photo at its top level) is a survey folder, whose
+    cloud or `images/` is read (`folder_cloud`); only one of photos alone is photos. A
+    stereonet.png written into the folder, or a site photo beside the cloud, had made the
+    folder a photo survey of one photo."""
+    return not list_photos(folder) or any(
+        p.is_file() and p.suffix.lower() in STRUCTURED_CLOUDS and not p.name.startswith(".")
+        for p in folder.iterdir())
 
 
 def _keep_dense_cloud(dense: dict[str, Path], out_dir: Path) -> Path | None:
