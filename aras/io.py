@@ -6,9 +6,11 @@ so float32 work loses no precision at UTM magnitudes.
 
 from __future__ import annotations
 
+import codecs
 import itertools
 import re
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -157,6 +159,7 @@ def _read_las(path: Path) -> PointCloud:
 
     with laspy.open(path) as reader:
         _check_laz_backend(path, reader.header)
+        _check_las_complete(path, reader.header)
         las = reader.read()
         declared = reader.header.point_count
     if len(las.points) < declared:  # cut at a record's end: laspy reads the records there are
@@ -181,6 +184,22 @@ def _read_las(path: Path) -> PointCloud:
                       extra=extra, georeferenced=not is_marked_unreferenced(las.header))
 
 
+def _check_las_complete(path: Path, header) -> None:  # noqa: ANN001 - laspy.LasHeader
+    """An uncompressed LAS holds its points as fixed-size records: count those the file has
+    room for before reading, so a file cut mid-record is told as truncated with both counts
+    (laspy's own "buffer size must be a multiple of element size" says neither)."""
+    if header.are_points_compressed or header.point_format.size <= 0:
+        return
+    end = path.stat().st_size
+    evlrs = getattr(header, "start_of_first_evlr", 0) or 0
+    if getattr(header, "number_of_evlrs", 0) and header.offset_to_point_data < evlrs < end:
+        end = evlrs  # LAS 1.4's extended records follow the points
+    held = max(end - header.offset_to_point_data, 0) // header.point_format.size
+    if held < header.point_count:
+        raise InputError(path, f"is truncated: its header declares {header.point_count} "
+                               f"points, the file holds {held}")
+
+
 def _check_laz_backend(path: Path, header) -> None:  # noqa: ANN001 - laspy.LasHeader
     """A compressed cloud needs a LAZ backend (lazrs or laszip): without one, laspy's "No
     LazBackend selected" came out as "truncated or corrupt?", blaming a sound file. The
@@ -195,6 +214,9 @@ def _check_laz_backend(path: Path, header) -> None:  # noqa: ANN001 - laspy.LasH
 PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2,
              "int16": 2, "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4,
              "float": 4, "float32": 4, "double": 8, "float64": 8}
+PLY_BYTES = {"uchar", "uint8", "char", "int8"}
+PLY_FLOATS = {"float", "float32", "double", "float64"}
+PLY_FLOAT32 = {"float", "float32"}
 
 
 def _ply_header(path: Path) -> tuple[list[list[str]], int]:
@@ -294,25 +316,30 @@ def _read_open3d(path: Path) -> PointCloud:
     xyz = np.asarray(pcd.points, dtype=np.float64)
     if len(xyz) == 0:
         raise InputError(path, "holds no points (not a point cloud, or truncated)")
+    lines = header[0]
+    float32_axes = [i for i, axis in enumerate("xyz")
+                    if _ply_property_type(lines, (axis,), "double") in PLY_FLOAT32]
+    if float32_axes:
+        _check_float32(path, float(np.abs(xyz[:, float32_axes]).max()))
     rgb = None
     if pcd.has_colors():
         # Open3D divides every colour by 255, whatever its type: 16-bit colours come back
         # up to 257, floats of 0..1 as 0..1/255
         stored = np.asarray(pcd.colors) * 255.0
-        kind = _ply_colour_type(header[0]) if header is not None else "uchar"
-        if kind in ("float", "float32", "double", "float64"):
-            full = 1.0
-        elif kind in ("uchar", "uint8", "char", "int8"):
-            full = 255.0
-        else:  # 16 bits, or wider integers used for 8- or 16-bit values
-            full = _full_scale(stored)
-        rgb = _to_16bit(stored, full)
-    return PointCloud(xyz, rgb, _ply_classification(path, header[0], len(xyz)))
+        kind = _ply_property_type(lines, ("red", "r"), "uchar")
+        # bytes are 0..255; 16 bits, wider integers and floats (0..1, or 0..255 as some
+        # photogrammetry writes) are told by their values
+        rgb = _rgb16(path, stored, 255.0 if kind in PLY_BYTES else None,
+                     floats=kind in PLY_FLOATS)
+    return PointCloud(xyz, rgb, _ply_classification(path, lines, len(xyz)))
 
 
-# the names a PLY property or a text column holding a classification goes by
-# (CloudCompare writes its scalar fields as `scalar_<name>`)
-CLASSIFICATION_NAMES = ("classification", "scalar_classification", "class")
+# the names a PLY property, a PCD field or a text column holding a classification goes by
+# (CloudCompare writes its scalar fields as `scalar_<name>`; PCL's labelled points `label`)
+CLASSIFICATION_NAMES = ("classification", "scalar_classification", "class", "label")
+# coarser than this, coordinates stored as 32-bit floats are warned of (joints are fitted to
+# points of a few mm noise: a grid of centimetres or more leaves them meaningless)
+FLOAT32_FINEST_M = 0.001
 
 
 def _ply_classification(path: Path, lines: list[list[str]], n: int) -> NDArray[np.uint8] | None:
@@ -351,20 +378,65 @@ def _read_pcd(path: Path) -> PointCloud:
         pcd = o3d.t.io.read_point_cloud(str(path))
     if "positions" not in pcd.point or len(pcd.point.positions) == 0:
         raise InputError(path, "holds no points (not a point cloud, or truncated)")
-    xyz = pcd.point.positions.numpy().astype(np.float64)
+    positions = pcd.point.positions.numpy()
+    xyz = positions.astype(np.float64)
+    if positions.dtype == np.float32:  # what PCL writes: its points are floats
+        _check_float32(path, float(np.abs(xyz).max()))
     rgb = None
     if "colors" in pcd.point:
         stored = pcd.point.colors.numpy()
-        full = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(
-            stored.dtype, 1.0 if np.issubdtype(stored.dtype, np.floating) else None)
-        rgb = _to_16bit(stored, full if full is not None else _full_scale(stored))
-    return PointCloud(xyz, rgb)
+        full = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(stored.dtype)
+        rgb = _rgb16(path, stored, full, floats=np.issubdtype(stored.dtype, np.floating))
+    name = next((k for k in pcd.point if k.lower() in CLASSIFICATION_NAMES), None)
+    cls = None if name is None else _classification(path, pcd.point[name].numpy().ravel(),
+                                                    len(xyz))
+    return PointCloud(xyz, rgb, cls)
 
 
-def _full_scale(colours: NDArray) -> float:
-    """255 or 65535: the full scale of integer colours where no type or limit says, by their
-    values (every reader's fallback)."""
-    return 255.0 if colours.max() <= 255 else 65535.0
+def _check_float32(path: Path, magnitude: float) -> None:
+    """Warn of coordinates stored as 32-bit floats where their magnitude leaves them on a grid
+    coarser than `FLOAT32_FINEST_M` (0.5 m at UTM northings): the points were rounded when the
+    file was written, so no reader can restore them, and joints fitted to them mean little."""
+    step = float(np.spacing(np.float32(magnitude)))
+    if not step > FLOAT32_FINEST_M:  # also NaN: validate() names bad coordinates
+        return
+    shown = f"{step:.3g} m" if step >= 1 else f"{step * 1000:.3g} mm"
+    warnings.warn(f"{path}: its coordinates are stored as 32-bit floats, which at their "
+                  f"magnitude ({magnitude:,.0f}) resolve only {shown}: every point was rounded "
+                  f"to a {shown} grid when the file was written, and joints fitted to it are "
+                  "unreliable; export the cloud with 64-bit (double) coordinates, or shifted "
+                  "to a local origin", stacklevel=4)
+
+
+def _full_scale(colours: NDArray, floats: bool = False) -> float:
+    """1, 255 or 65535: the full scale of colours where no type or limit says, by their values
+    (every reader's fallback). 0..1 where none is above 1 and they are floats (a type or a
+    text table says) or some are fractions; integers of 0 and 1 alone are a dark 8-bit."""
+    top = colours.max() if colours.size else 0.0
+    if top <= 1.0 and (floats or np.any(colours % 1)):
+        return 1.0
+    return 255.0 if top <= 255 else 65535.0
+
+
+def _rgb16(path: Path, stored: NDArray, full: float | None = None,
+           floats: bool = False) -> NDArray[np.uint16] | None:
+    """Colours of any type as LAS's 16-bit colours, at `full` where a type or a limit says,
+    else by their values (`_full_scale`). A point whose colour is NaN is read as 0, 0, 0 (LAS's
+    no colour), and a warning says how many: numpy's cast made them 0 with a bare
+    RuntimeWarning. None, with a warning, when no point has a colour."""
+    stored = np.asarray(stored, dtype=np.float64)
+    bad = ~np.isfinite(stored).all(axis=1)
+    if bad.all():
+        warnings.warn(f"{path}: every point's colour is NaN or infinite: read without colour",
+                      stacklevel=4)
+        return None
+    if bad.any():
+        warnings.warn(f"{path}: {int(bad.sum()):,} of {len(stored):,} points have a NaN or "
+                      "infinite colour: they are read as black (0, 0, 0), no colour",
+                      stacklevel=4)
+        stored = np.where(bad[:, None], 0.0, stored)
+    return _to_16bit(stored, full if full is not None else
+                     _full_scale(stored[~bad], floats))
 
 
 def _to_16bit(colours: NDArray, full: float) -> NDArray[np.uint16]:
@@ -373,10 +445,10 @@ def _to_16bit(colours: NDArray, full: float) -> NDArray[np.uint16]:
         .astype(np.uint16)
 
 
-def _ply_colour_type(lines: list[list[str]]) -> str:
-    """The declared type of a PLY's `red` property ("uchar" when it cannot tell)."""
+def _ply_property_type(lines: list[list[str]], names: tuple[str, ...], default: str) -> str:
+    """The declared type of the first PLY property of one of `names` (`default` when none)."""
     return next((w[1] for w in lines if w[:1] == ["property"] and len(w) == 3
-                 and w[2] in ("red", "r")), "uchar")
+                 and w[2] in names), default)
 
 
 def _read_e57(path: Path) -> PointCloud:
@@ -385,17 +457,38 @@ def _read_e57(path: Path) -> PointCloud:
     e57 = pye57.E57(str(path))
     parts: list[NDArray] = []
     colours: list[NDArray | None] = []
+    single = 0.0  # the largest coordinate a scan stores as a 32-bit float
     for i in range(e57.scan_count):
         scan = e57.read_scan(i, ignore_missing_fields=True, transform=True)
         parts.append(np.column_stack([scan["cartesianX"], scan["cartesianY"],
                                       scan["cartesianZ"]]))
+        single = max(single, _e57_single_magnitude(e57, i, parts[-1]))
         c = _e57_scan_colours(e57, i)  # None: a scan without colour fields
         if c is not None and len(c) != len(parts[-1]):  # colours that match no point: none
             c = None
-        colours.append(None if c is None else _to_16bit(c, _e57_colour_max(e57, i, c)))
+        colours.append(None if c is None else _rgb16(path, c, _e57_colour_limit(e57, i)))
     if not parts:
         raise InputError(path, "E57 file holds no scans")
+    _check_float32(path, single)
     return PointCloud(np.vstack(parts).astype(np.float64), _e57_colours(path, e57, parts, colours))
+
+
+def _e57_single_magnitude(e57, index: int, xyz: NDArray) -> float:  # noqa: ANN001 - pye57.E57
+    """The largest coordinate a scan stores in single precision (0 where it stores doubles or
+    scaled integers), in its own frame before its pose: the rounding happened there, so a
+    scan at the scanner's origin posed into UTM loses nothing, one stored in UTM up to 0.5 m."""
+    from pye57 import libe57
+
+    header = e57.get_header(index)
+    prototype = libe57.StructureNode(header.points.prototype())
+    nodes = [prototype.get(f) for f in ("cartesianX", "cartesianY", "cartesianZ")
+             if prototype.isDefined(f)]
+    if len(xyz) == 0 or not any(n.type() == libe57.E57_FLOAT and libe57.FloatNode(n)
+                                .precision() == libe57.E57_SINGLE for n in nodes):
+        return 0.0
+    # read_scan gives R s + t: the stored s is (p - t) R
+    stored = (xyz - header.translation) @ header.rotation_matrix
+    return float(np.abs(stored).max())
 
 
 E57_COLOURS = ("colorRed", "colorGreen", "colorBlue")
@@ -461,19 +554,15 @@ def _e57_scan_name(e57, index: int) -> str:  # noqa: ANN001 - pye57.E57
     return f"'{name}', {place}" if name else place
 
 
-def _e57_colour_max(e57, index: int, colours: NDArray) -> float:  # noqa: ANN001 - pye57.E57
-    """Full scale of a scan's colours: its colorLimits (E57 says 0..255 or 0..65535, or any
-    range), else 255 or 65535 by the values."""
+def _e57_colour_limit(e57, index: int) -> float | None:  # noqa: ANN001 - pye57.E57
+    """Full scale of a scan's colours by its colorLimits (E57 says 0..255 or 0..65535, or any
+    range); None where it has none, and the values tell (`_full_scale`)."""
     try:
         limits = e57.get_header(index).node["colorLimits"]
         top = float(limits["colorRedMaximum"].value())
-        if top > 0:
-            return top
     except Exception:  # noqa: BLE001 - colorLimits is optional in E57
-        pass
-    if colours.max() <= 1.0 and np.any(colours % 1):  # float colours of 0..1
-        return 1.0
-    return _full_scale(colours)
+        return None
+    return top if top > 0 else None
 
 
 # the names a header may give its columns, each axis triple taken whole, in this order
@@ -489,8 +578,10 @@ def _read_text(path: Path) -> PointCloud:
     """XYZ / CSV / TXT: x y z [r g b ...], any of space, comma, semicolon or tab, optional
     header (its names place the columns: X,Y,Z,Intensity,R,G,B). PTS (Leica): a point-count
     line before each scan, then x y z [intensity] [r g b]. Without a header, colour is read
-    only where the layout says which columns hold it (6 columns, or PTS's 7)."""
-    with open(path, encoding="utf-8-sig", errors="replace") as fh:  # a BOM is no character
+    where the layout says which columns hold it (6 columns, or PTS's 7), or, in 7 columns or
+    more, where one run of three looks like colour (`_headerless_colour`)."""
+    encoding = _text_encoding(path)
+    with open(path, encoding=encoding, errors="replace") as fh:  # a BOM is no character
         head = [fh.readline() for _ in range(50)]  # comments, a header, blank lines, a row
     rows = [i for i, ln in enumerate(head) if ln.strip() and not ln.lstrip().startswith("#")]
     first_row = rows[0] if rows else 0
@@ -501,9 +592,7 @@ def _read_text(path: Path) -> PointCloud:
         skip, sample = first_row + 1, head[rows[1]]
         first = sample.replace(",", " ").replace(";", " ").split()
     names = None
-    try:
-        [float(v) for v in first[:3]]
-    except ValueError:  # a header: its names, then the first row of numbers is the sample
+    if not all(_is_number(v) for v in first[:3]):  # a header: its names, then the first row
         skip = head.index(sample) + 1
         hdelim = next((d for d in [",", ";", "\t"] if d in sample), None)
         names = [_column_name(w) for w in (sample.split(hdelim) if hdelim else sample.split())]
@@ -519,27 +608,16 @@ def _read_text(path: Path) -> PointCloud:
         # 12,5;3,25 or 12,5 3,25: the comma is the decimal mark
         raise InputError(path, "numbers with decimal commas (12,5): save the table with "
                                "decimal points")
-    try:
-        with open(path, encoding="utf-8-sig", errors="replace") as fh:
-            lines = itertools.islice(fh, skip, None)
-            if path.suffix.lower() == ".pts":  # each scan's own count line
-                lines = (ln for ln in lines if not ln.strip().isdigit())
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # "input contained no data": below
-                data = np.loadtxt(lines, delimiter=delim, ndmin=2, comments="#")
-    except ValueError as exc:
-        raise InputError(path, f"not a table of numbers x y z [r g b]: {exc}") from exc
+    table = _TableLayout(path, encoding, skip, delim, path.suffix.lower() == ".pts")
+    data = _load_table(table)
     if data.size == 0:
         raise InputError(path, "holds no points (a header or blank lines, no rows)")
     if data.shape[1] < 3:
         raise InputError(path, f"needs at least 3 columns (x y z), found {data.shape[1]}")
-    xyz_cols, colour_cols = _text_columns(path, names, data.shape[1],
-                                          path.suffix.lower() == ".pts")
-    rgb = None
-    if colour_cols is not None:
-        c = data[:, colour_cols]
-        if c.min() >= 0 and c.max() <= 65535:
-            rgb = _to_16bit(c, 1.0 if c.max() <= 1.0 else _full_scale(c))
+    xyz_cols, colour_cols = _text_columns(path, names, data.shape[1], table.pts)
+    if names is None and colour_cols is None and data.shape[1] >= 7:
+        colour_cols = _headerless_colour(path, data)
+    rgb = None if colour_cols is None else _text_colours(path, data[:, colour_cols])
     column = next((names.index(n) for n in CLASSIFICATION_NAMES
                    if names is not None and n in names[:data.shape[1]]), None)
     cls = None if column is None else _classification(path, data[:, column], len(data))
@@ -555,11 +633,156 @@ def _column_name(word: str) -> str:
 
 
 def _is_number(word: str) -> bool:
+    """A number as a table writes it, quoted ("1.5", a spreadsheet's text cell) or not."""
     try:
-        float(word)
+        float(word.strip().strip('"'))
     except ValueError:
         return False
     return True
+
+
+# byte order marks of the encodings a text cloud comes in besides UTF-8 (Excel's "Unicode
+# Text" is UTF-16 with a BOM); UTF-32's first, as UTF-16's LE mark begins it
+TEXT_BOMS = ((codecs.BOM_UTF32_LE, "utf-32"), (codecs.BOM_UTF32_BE, "utf-32"),
+             (codecs.BOM_UTF16_LE, "utf-16"), (codecs.BOM_UTF16_BE, "utf-16"))
+# how other clouds' files begin: one given a text extension is named, not parsed as numbers
+CLOUD_SIGNATURES = ((b"LASF", "LAS/LAZ", ".las or .laz"), (b"ASTM-E57", "E57", ".e57"),
+                    (b"ply\n", "PLY", ".ply"), (b"ply\r\n", "PLY", ".ply"),
+                    (b"# .PCD", "PCD", ".pcd"), (b"VERSION 0.", "PCD", ".pcd"))
+TEXT_CONTROLS = (9, 10, 11, 12, 13, 26)  # tab, line ends, form feed, DOS's end of file
+
+
+def _text_encoding(path: Path) -> str:
+    """The encoding a text cloud is read in: UTF-16 or UTF-32 where a BOM says, else UTF-8
+    (its BOM skipped). Another cloud format's file, or binary bytes, is refused here: read
+    as text, its bytes came out raw in the "not a number" message."""
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    encoding = next((enc for bom, enc in TEXT_BOMS if head.startswith(bom)), None)
+    if encoding is not None:
+        return encoding
+    found = next(((kind, ext) for sig, kind, ext in CLOUD_SIGNATURES if head.startswith(sig)),
+                 None)
+    if found is not None:
+        raise InputError(path, f"looks like a {found[0]} file with the wrong extension (it "
+                               f"begins as {found[0]} files do): rename it {found[1]}")
+    codes = np.frombuffer(head, np.uint8)
+    control = (codes < 32) & ~np.isin(codes, TEXT_CONTROLS)
+    if (codes == 0).any() or control.mean() > 0.01:
+        raise InputError(path, "holds binary data, not text: not an XYZ/CSV/TXT table of "
+                               "numbers (a LAS/LAZ, PLY, PCD or E57 cloud needs its own "
+                               "extension)")
+    return "utf-8-sig"
+
+
+@dataclass(frozen=True)
+class _TableLayout:
+    """Where a text table's rows are and how they split: read by numpy, and again, line by
+    line, to say where one is not numbers."""
+
+    path: Path
+    encoding: str
+    skip: int  # lines before the rows: comments, a header, a count line
+    delim: str | None  # None: whitespace
+    pts: bool  # Leica PTS: each scan's count line among the rows
+
+    def rows(self, fh) -> Iterator[str]:  # noqa: ANN001 - a text file
+        """The rows after `skip`, cleaned (`_table_row`), PTS's count lines left out."""
+        rows = (_table_row(ln, self.delim) for ln in itertools.islice(fh, self.skip, None))
+        return (r for r in rows if not r.strip().isdigit()) if self.pts else rows
+
+    def numbered_rows(self, fh) -> Iterator[tuple[int, str]]:  # noqa: ANN001 - a text file
+        """`rows`, each with its line number as an editor shows it: for messages only, as
+        numbering every row slowed numpy's reading by half."""
+        lines = enumerate(itertools.islice(fh, self.skip, None), start=self.skip + 1)
+        rows = ((n, _table_row(ln, self.delim)) for n, ln in lines)
+        return ((n, r) for n, r in rows if not (self.pts and r.strip().isdigit()))
+
+
+def _table_row(line: str, delim: str | None) -> str:
+    """A row as numpy reads it: without the quotes a spreadsheet puts around a number kept as
+    text ("1.5"), or the trailing delimiter some write after the last column (1,2,3,)."""
+    row = line.replace('"', "").rstrip()
+    return row.rstrip(delim) if delim else row
+
+
+def _load_table(table: _TableLayout) -> NDArray[np.float64]:
+    """The table's numbers; where a row is not, a message naming its line and what is wrong
+    there (numpy's names a row of its own count and advises `usecols`)."""
+    try:
+        with open(table.path, encoding=table.encoding, errors="replace") as fh:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # "input contained no data": later
+                return np.loadtxt(table.rows(fh), delimiter=table.delim, ndmin=2, comments="#")
+    except ValueError as exc:
+        fault = _table_fault(table) or first_line(exc)
+        raise InputError(table.path, f"not a table of numbers x y z [r g b]: {fault}") from exc
+
+
+def _table_fault(table: _TableLayout) -> str | None:
+    """The first line that breaks the table: a column count unlike the rows above it (a file
+    cut short, or a second table), or a word that is no number. None where none is found."""
+    width = None
+    with open(table.path, encoding=table.encoding, errors="replace") as fh:
+        rows = table.numbered_rows(fh)
+        for number, row in rows:
+            row = row.split("#", 1)[0]  # a comment, as numpy reads one
+            if not row.strip():
+                continue
+            words = row.split(table.delim) if table.delim else row.split()
+            width = width or len(words)
+            if len(words) != width:
+                last = not any(r.split("#", 1)[0].strip() for _, r in rows)
+                return (f"line {number} has {len(words)} columns, the rows above it {width}"
+                        + (" (it is the last: is the file cut short?)" if last else ""))
+            bad = next((i for i, w in enumerate(words) if not _is_number(w)), None)
+            if bad is not None:
+                word = words[bad].strip()
+                what = f"{word[:20]!r} is not a number" if word else "is empty"
+                return f"line {number}, column {bad + 1}: {what}"
+    return None
+
+
+def _text_colours(path: Path, columns: NDArray) -> NDArray[np.uint16] | None:
+    """A table's colour columns as 16-bit colours: 0..1, 0..255 or 0..65535 by their values;
+    columns outside 0..65535 are no colour (normals, say)."""
+    finite = columns[np.isfinite(columns)]
+    if not finite.size or finite.min() < 0 or finite.max() > 65535:
+        return None
+    return _rgb16(path, columns, floats=True)
+
+
+def _looks_like_colour(columns: NDArray) -> bool:
+    """Three columns whose values are colour's: whole numbers of 0..255 or 0..65535, or
+    numbers of 0..1."""
+    finite = columns[np.isfinite(columns).all(axis=1)]
+    if not finite.size or finite.min() < 0:
+        return False
+    return finite.max() <= 1.0 or (finite.max() <= 65535 and not np.any(finite % 1))
+
+
+def _headerless_colour(path: Path, data: NDArray) -> list[int] | None:
+    """Colour in a headerless table of 7 or more columns (CloudCompare's X Y Z R G B SF): the
+    one run of three columns after x, y, z whose values look like colour, with a warning of
+    which columns were read as what. Where none or several do (X Y Z I R G B with intensity
+    of 0..255: I R G or R G B?), no guess: a warning that the extra columns were ignored."""
+    n = data.shape[1]
+    runs = [s for s in range(3, n - 2) if _looks_like_colour(data[:, s:s + 3])]
+    advice = "; a header line (x y z r g b ...) says which column holds what"
+    if len(runs) == 1:
+        start = runs[0]
+        rest = [str(i + 1) for i in range(3, n) if not start <= i < start + 3]
+        warnings.warn(f"{path}: no header: columns 1-3 read as x, y, z and {start + 1}-"
+                      f"{start + 3} as red, green, blue (their values look like colour)"
+                      + (f", column(s) {', '.join(rest)} ignored" if rest else "") + advice,
+                      stacklevel=4)
+        return [start, start + 1, start + 2]
+    why = ("none of them looks like colour" if not runs else
+           "more than one run of three looks like colour: columns "
+           + ", ".join(f"{s + 1}-{s + 3}" for s in runs))
+    warnings.warn(f"{path}: no header: columns 1-3 read as x, y, z and columns 4-{n} ignored "
+                  f"({why}){advice}", stacklevel=4)
+    return None
 
 
 def _text_columns(path: Path, names: list[str] | None, n_cols: int, pts: bool

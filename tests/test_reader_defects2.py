@@ -63,7 +63,11 @@ def test_one_uncoloured_scan_leaves_the_other_scans_their_colours(tmp_path):
 
 
 def test_an_e57_with_no_colour_at_all_reads_without_it_and_without_a_warning(tmp_path):
-    path = _e57(tmp_path / "plain.e57", [("a", _xyz(200, 4), None), ("b", _xyz(200, 5), None)])
+    """In local coordinates: pye57 writes single precision, which at UTM magnitudes is warned
+    of (tests/test_reader_defects4.py), and this test is about colour."""
+    local = np.array([700000.0, 4350000.0, 1500.0])
+    path = _e57(tmp_path / "plain.e57", [("a", _xyz(200, 4) - local, None),
+                                         ("b", _xyz(200, 5) - local, None)])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         cloud = read_cloud(path)
