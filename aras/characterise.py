@@ -192,4 +192,7 @@ def format_summary(char: Characterisation) -> str:
         lines.append(f"| {r.set_id} | {dip_text(r.dip_deg, r.dip_direction_deg)} | "
                      f"{r.spacing_fp_mean_m:.2f} | {r.spacing_terzaghi_m:.2f} | {r.spacing_class} | "
                      f"{r.trace_length_median_m:.2f} | {r.persistence_class} | {r.jrc_median:.1f} |")
+    note = sv.get("jrc_note")
+    if isinstance(note, str) and note:  # JRC 0 at cloud scale is the sampling, not the rock
+        lines += ["", f"JRC: {note}"]
     return "\n".join(lines)

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from aras.atomic import atomic_path
 from aras.lasout import write_las
+from aras.orientation import azimuth_text
 from aras.tables import figure
 
 GPKG_APPLICATION_ID = 0x47504B47  # "GPKG"
@@ -41,7 +42,8 @@ def _set_label(set_id: int) -> str:
 
 def write_dips_csv(path: str | Path, joints: pd.DataFrame,
                    persistence: pd.DataFrame | None = None) -> Path:
-    """Planes for Dips: one row per joint with Dip, Dip Direction and Set (1-based).
+    """Planes for Dips: one row per joint with Dip, Dip Direction and Set (1-based); a dip
+    direction that rounds to 360.0 is written 0.0 (`azimuth_text`), a missing one an empty field.
 
     Extra columns (position, points, area, trace length) import as Dips' extra columns.
     """
@@ -56,7 +58,7 @@ def write_dips_csv(path: str | Path, joints: pd.DataFrame,
         w.writerow(["ID", "Dip", "Dip Direction", "Set", "Quantity", "X", "Y", "Z", "Points",
                     "Area m2", "Trace Length m"])
         for r in joints.itertuples():
-            w.writerow([int(r.joint_id), f"{r.dip_deg:.1f}", f"{r.dip_direction_deg:.1f}",
+            w.writerow([int(r.joint_id), figure(r.dip_deg, ".1f"), azimuth_text(r.dip_direction_deg),
                         _set_label(r.set_id), 1, f"{r.centroid_x:.3f}", f"{r.centroid_y:.3f}",
                         f"{r.centroid_z:.3f}", int(r.n_points), f"{r.area_m2:.3f}",
                         f"{trace[int(r.joint_id)]:.3f}" if int(r.joint_id) in trace else ""])
@@ -70,8 +72,9 @@ def write_dips_sets_csv(path: str | Path, sets: pd.DataFrame) -> Path:
         w = csv.writer(fh)
         w.writerow(["Set", "Dip", "Dip Direction", "Fisher K", "Alpha95", "Joints"])
         for r in sets.itertuples():
-            w.writerow([_set_label(r.set_id), f"{r.dip_deg:.1f}", f"{r.dip_direction_deg:.1f}",
-                        figure(r.fisher_k, ".1f"), figure(r.alpha95_deg, ".2f"), int(r.n_joints)])
+            w.writerow([_set_label(r.set_id), figure(r.dip_deg, ".1f"),
+                        azimuth_text(r.dip_direction_deg), figure(r.fisher_k, ".1f"),
+                        figure(r.alpha95_deg, ".2f"), int(r.n_joints)])
     return Path(path)
 
 
@@ -217,31 +220,84 @@ def _q(path: Path) -> str:
     return str(path.resolve()).replace("'", "''")
 
 
+# DuckDB types of the documented columns that are not DOUBLE (typed_frame's default)
+_SQL_TYPES = {
+    **dict.fromkeys(("set_id", "joint_id", "set_a", "set_b", "set_c"), "INTEGER"),
+    **dict.fromkeys(("plane_id", "n_points", "n_joints", "n_planes", "n_profiles_dip",
+                     "n_profiles_strike", "n_jrc_floor", "n", "n_intersections", "n_sets",
+                     "unassigned_joints"), "BIGINT"),
+    **dict.fromkeys(("kind", "joint_ids", "outline", "spacing_class", "persistence_class",
+                     "spacing_source", "shape", "number_of_sets", "block_sets", "block_size_class",
+                     "block_shape", "jrc_note"), "VARCHAR"),
+    **dict.fromkeys(("blind_zone", "usable", "principal", "georeferenced"), "BOOLEAN"),
+}
+
+
+def warehouse_columns() -> dict[str, list[str]]:
+    """The documented columns of each survey table of the warehouse, from the modules that
+    write them, `georeferenced` (a survey without north) last."""
+    from aras import blocks, isrm, persistence, pipeline, roughness
+
+    tables = {"sets": pipeline.SET_COLUMNS, "joints": pipeline.JOINT_COLUMNS,
+              "spacing": pipeline.SPACING_COLUMNS, "persistence": persistence.PLANE_COLUMNS,
+              "persistence_sets": persistence.SET_STAT_COLUMNS, "roughness": roughness.JOINT_COLUMNS,
+              "roughness_sets": roughness.SET_COLUMNS, "spacing_terzaghi": blocks.TERZAGHI_COLUMNS,
+              "blocks": blocks.BLOCK_COLUMNS, "isrm_sets": isrm.SET_COLUMNS,
+              "isrm_survey": isrm.SURVEY_COLUMNS}
+    return {t: [*cols, pipeline.GEOREFERENCED] for t, cols in tables.items()}
+
+
+def _typed_empty(columns: list[str], key: str) -> str:
+    """A relation of no rows with these columns, each NULL of its documented type."""
+    cols = [f'CAST(NULL AS {_SQL_TYPES.get(c, "DOUBLE")}) AS "{c}"' for c in columns]
+    return f"SELECT {', '.join(cols)}, CAST(NULL AS VARCHAR) AS \"{key}\" WHERE false"
+
+
+def _table_view(table: Path, documented: list[str] | None) -> str | None:
+    """The SELECT of one warehouse table's view, or None for an undocumented table with no
+    partition. A documented table is its typed empty relation UNION ALL BY NAME its files: a
+    column no remaining survey's file has (`georeferenced` once the one survey without north
+    is retired) reads NULL, not a Binder Error, and a table whose every survey is gone reads
+    as no rows with its columns, not "No files found"."""
+    from aras.warehouse import PARTITION_KEY
+
+    parts = [d for d in table.iterdir() if d.is_dir() and "=" in d.name  # not a staging .survey=
+             and not d.name.startswith(".") and any(d.glob("*.parquet"))]
+    key = parts[0].name.split("=", 1)[0] if parts else PARTITION_KEY
+    files = (f"SELECT * FROM read_parquet('{_q(table)}/{key}=*/*.parquet', hive_partitioning = true, "
+             f"union_by_name = true, hive_types = {{'{key}': VARCHAR}})") if parts else None
+    if documented is None:
+        return files
+    empty = _typed_empty(documented, key)
+    return f"{empty} UNION ALL BY NAME {files}" if files else empty
+
+
 def duckdb_views(db_path: str | Path, root: str | Path,
                  files: list[str] | None = None) -> list[str]:
     """A DuckDB database of views over the Parquet under `root`; returns the view names.
 
     A folder of hive partitions (`TABLE/survey=<id>/*.parquet`, the warehouse) becomes a view
     `TABLE` with a `survey` column (only `survey=` folders: a partition being swapped in sits
-    beside them under a hidden name, and DuckDB refuses a table whose folders disagree); a
-    Parquet file directly in `root` (an `aras extract` or `aras characterise` folder)
-    becomes a view named after the file; with `files`, only those files (what one run wrote:
-    a file of the user's that only looks like Parquet is not ours to read).
+    beside them under a hidden name, and DuckDB refuses a table whose folders disagree). A
+    survey table (`warehouse_columns`) has every documented column, NULL where no survey's
+    file has it, and stays a view of no rows once its last survey is removed; another table
+    with no partition left has no view. The views read the files at query time but take
+    their tables from the folders at build time: rebuild them after a survey is removed or
+    a new table appears (`aras survey retire` does). A Parquet file directly in `root` (an
+    `aras extract` or `aras characterise` folder) becomes a view named after the file; with
+    `files`, only those files (what one run wrote: a file of the user's that only looks like
+    Parquet is not ours to read).
     """
     import duckdb
 
     root = Path(root)
     statements = {}
+    documented = warehouse_columns() if files is None else {}
     folders = [] if files is not None else root.iterdir()
     for table in sorted(p for p in folders if p.is_dir() and not p.name.startswith(".")):
-        parts = [d for d in table.iterdir() if d.is_dir() and "=" in d.name  # not a staging .survey=
-                 and not d.name.startswith(".") and any(d.glob("*.parquet"))]
-        if parts:
-            key = parts[0].name.split("=", 1)[0]
-            statements[table.name] = (
-                f"SELECT * FROM read_parquet('{_q(table)}/{key}=*/*.parquet', "
-                f"hive_partitioning = true, "
-                f"union_by_name = true, hive_types = {{'{key}': VARCHAR}})")
+        select = _table_view(table, documented.get(table.name))
+        if select is not None:
+            statements[table.name] = select
     for file in sorted(root.glob("*.parquet")):
         if files is None or file.name in files:
             statements.setdefault(file.stem, f"SELECT * FROM read_parquet('{_q(file)}')")

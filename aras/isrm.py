@@ -21,7 +21,9 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from aras.atomic import atomic_path
-from aras.pipeline import has_north, mark_not_georeferenced
+from aras.orientation import azimuth_text
+from aras.pipeline import AZIMUTH_COLUMNS, has_north, mark_not_georeferenced
+from aras.roughness import TSE_CRUDEN_SAMPLE_M
 from aras.tables import typed_frame
 
 SPACING_CLASSES = [(0.02, "extremely close"), (0.06, "very close"), (0.2, "close"),
@@ -39,7 +41,7 @@ SET_COLUMNS = ["set_id", "dip_deg", "dip_direction_deg", "fisher_k", "alpha95_de
                "asperity_rms_median_m"]
 SURVEY_COLUMNS = ["n_sets", "n_joints", "unassigned_joints", "number_of_sets", "block_sets",
                   "block_volume_m3", "block_size_class", "block_shape", "roughness_sample_m",
-                  "scan_azimuth_deg"]
+                  "jrc_note", "scan_azimuth_deg"]
 
 
 def classify(value: float, classes: list[tuple[float, str]]) -> str:
@@ -72,6 +74,28 @@ def number_of_sets_term(n_sets: int, n_joints: int, unassigned: int) -> str:
              (3, False): "VI", (3, True): "VII"}[(n_sets, random)]
     words = {1: "one set", 2: "two sets", 3: "three sets"}[n_sets]
     return f"{roman}: {words}{' plus random joints' if random else ''}"
+
+
+def jrc_floor_note(n_floor: int, n_joints: int, sample_m: float) -> str:
+    """What a JRC of 0 means when Z2 was below the formula's range: at cloud scale that is the
+    sampling interval speaking, not a smooth planar joint. Empty when no JRC is clipped."""
+    if n_floor <= 0:
+        return ""
+    interval = f" of {sample_m:g} m" if np.isfinite(sample_m) else ""
+    return (f"JRC from Z2 (Tse and Cruden 1979) is calibrated on profiles sampled every "
+            f"{TSE_CRUDEN_SAMPLE_M * 1000:g} mm; at this survey's sampling interval{interval}, "
+            f"Z2 is below the formula's range (JRC clipped to 0) for {n_floor} of {n_joints} "
+            "joints measured in sets: JRC 0 does not mean smooth and planar here; read Z2 and "
+            "the asperity amplitude instead (the roughness tables' z2_dip, z2_strike, "
+            "asperity_rms_m)")
+
+
+def _jrc_note(roughness_sets: pd.DataFrame | None, sample_m: float) -> str:
+    """`jrc_floor_note` over the sets of the roughness set table (none: no note)."""
+    if roughness_sets is None or "n_jrc_floor" not in roughness_sets:
+        return ""
+    return jrc_floor_note(int(roughness_sets["n_jrc_floor"].sum()),
+                          int(roughness_sets["n_joints"].sum()), sample_m)
 
 
 @dataclass
@@ -135,6 +159,7 @@ def isrm_summary(joints: pd.DataFrame, sets: pd.DataFrame, spacing: pd.DataFrame
         "block_volume_m3": volume, "block_size_class": classify(volume, BLOCK_CLASSES),
         "block_shape": str(principal["shape"].iloc[0]) if has_block else "not measured",
         "roughness_sample_m": float(roughness_sample_m),
+        "jrc_note": _jrc_note(roughness_sets, float(roughness_sample_m)),
         "scan_azimuth_deg": float(terzaghi["scan_azimuth_deg"].iloc[0])
         if terzaghi is not None and len(terzaghi) else np.nan,
     }], columns=SURVEY_COLUMNS)
@@ -209,13 +234,30 @@ def spacing_png(spacing_values: dict[tuple[int, str], NDArray], kind: str = "FP"
 
 def _table(df: pd.DataFrame) -> str:
     """Angles to a tenth of a degree (three significant figures would print a dip direction
-    of 254.6 as 255 and 359.7 as 360); other quantities to three significant figures."""
+    of 254.6 as 255 and 359.7 as 360), azimuths as `azimuth_text` writes them (359.96 is
+    0.0); other quantities to three significant figures."""
     def angle(v: float) -> str:
         return "-" if pd.isna(v) else f"{v:.1f}"
 
-    angles = {c: angle for c in df.columns if c.endswith("_deg")}
+    def azimuth(v: float) -> str:
+        return azimuth_text(v, missing="-")
+
+    angles = {c: azimuth if c in AZIMUTH_COLUMNS else angle for c in df.columns
+              if c.endswith("_deg")}
     return df.to_html(index=False, float_format=lambda v: f"{v:.3g}", formatters=angles,
                       border=0, classes="t", na_rep="-")
+
+
+def _roughness_notes(sv) -> str:  # noqa: ANN001 - a row of the isrm_survey table
+    """Footnotes under the set table: what the roughness columns are, and when a JRC of 0 is
+    the formula's floor (`jrc_floor_note`)."""
+    notes = ["asperity_rms_median_m: rms height of the joints' detrended profiles, point noise "
+             "removed (the roughness tables' asperity_ptv_m is the peak-to-valley of a sinusoid "
+             "of that rms, 2&radic;2 rms)."]
+    note = str(getattr(sv, "jrc_note", "") or "")
+    if note:
+        notes.insert(0, f"<strong>JRC:</strong> {html.escape(note)}.")
+    return "".join(f"<p class='note'>{n}</p>" for n in notes)
 
 
 def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
@@ -231,7 +273,8 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
         "<!doctype html><html><head><meta charset='utf-8'>",
         f"<title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em}}"
         "table.t{border-collapse:collapse;font-size:12px}table.t td,table.t th{border:1px solid #ccc;"
-        "padding:3px 6px}.plots img{max-width:32%;vertical-align:top}</style></head><body>",
+        "padding:3px 6px}.plots img{max-width:32%;vertical-align:top}"
+        ".note{font-size:12px;max-width:60em}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
         f"<p>{int(sv.n_sets)} sets ({html.escape(str(sv.number_of_sets))}), {int(sv.n_joints)} joints "
         f"({int(sv.unassigned_joints)} in no set). "
@@ -244,7 +287,7 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
                      "so no dip direction, strike or scanline azimuth is reported; the "
                      "stereonet's azimuths are measured from an arbitrary axis.</p>")
     parts += [
-        "<h2>Sets (ISRM)</h2>", _table(summary.sets),
+        "<h2>Sets (ISRM)</h2>", _table(summary.sets), _roughness_notes(sv),
         "<h2>Plots</h2><div class='plots'>",
         img.format("stereonet", stereonet_png(
             joints, sets, "poles, lower hemisphere" + ("" if north else " (north arbitrary)"))),

@@ -48,11 +48,21 @@ def dip_and_direction(normals: ArrayLike) -> tuple[FloatArray, FloatArray]:
     return dip, direction - 360.0 * (direction >= 360.0)
 
 
+def azimuth_text(azimuth_deg: float, missing: str = "", pad: bool = False) -> str:
+    """An azimuth (dip direction, scanline azimuth) to a tenth of a degree, as every table,
+    CSV and report writes it: 359.96 rounds to 0.0, not to "360.0" (north is 0, and Dips or
+    a reader's range check takes 360 for an error); `missing` where there is none (NaN: no
+    north), never the text "nan". `pad`: three digits before the point (005.5)."""
+    if azimuth_deg is None or not np.isfinite(azimuth_deg):
+        return missing
+    tenth = round(float(azimuth_deg), 1) % 360.0 + 0.0  # + 0.0: no "-0.0"
+    return f"{tenth:05.1f}" if pad else f"{tenth:.1f}"
+
+
 def dip_text(dip_deg: float, dip_direction_deg: float) -> str:
     """Dip / dip direction as a geologist writes it (72.0/135.5); `---` for a dip direction
     the cloud cannot give (not georeferenced: no north)."""
-    dd = f"{dip_direction_deg:05.1f}" if np.isfinite(dip_direction_deg) else "---"
-    return f"{dip_deg:4.1f}/{dd}"
+    return f"{dip_deg:4.1f}/{azimuth_text(dip_direction_deg, missing='---', pad=True)}"
 
 
 def normal_from_dip(dip_deg: ArrayLike, dip_direction_deg: ArrayLike) -> FloatArray:

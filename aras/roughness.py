@@ -9,9 +9,24 @@ Z2 = sqrt(mean((dz/dx)^2)) over all steps between neighbouring cells of all prof
 Point noise is the confounder: it adds var_a/m_a + var_b/m_b to each squared step (cell means
 of m points with within-cell variance var). That noise term is estimated from the cells
 themselves and subtracted from the mean squared step before the square root; the raw value
-is kept beside it. JRC = 32.2 + 32.47 log10(Z2), reported within Barton's 0 to 20 range.
-Z2 depends on the sampling interval (Tse and Cruden sampled at 0.5 mm): values at cloud
-scale are field-scale roughness, lower than a laboratory profile of the same surface.
+is kept beside it. The rms height gets the same correction, less the share of each cell's
+noise that the profile's fitted line absorbed (its leverage h: E[resid^2] = var/m (1 - h)),
+which a plain subtraction took twice and so read a rough surface smoother than it is.
+
+The asperity amplitude `asperity_ptv_m` is the peak-to-valley of the sinusoid with that
+noise-corrected rms height, 2 sqrt(2) rms, not the extremes of the profile: the extremes are
+what noise inflates most (the range of n noisy cell means grows like 2 sqrt(2 ln n) times
+their noise: 18 mm on a flat joint with 8 mm of point noise at 300 points per m^2) and no
+estimate of the noise corrects an extreme, while the noise's share of the mean square is
+known, cell by cell. For a wavy joint it is the wave's peak-to-valley; a rough surface whose
+heights are not sinusoidal has taller single asperities than this (about 4 rms over 30 cells
+of a Gaussian surface).
+
+JRC = 32.2 + 32.47 log10(Z2), reported within Barton's 0 to 20 range. The formula is
+calibrated on Barton's profiles sampled every 1.27 mm (0.05 in, `TSE_CRUDEN_SAMPLE_M`); Z2
+falls as the sampling interval grows, so at cloud scale (0.1 m) Z2 is far below the formula's
+range (Z2 < `Z2_FLOOR`, JRC 0) even on a rough joint: JRC 0 there is not "smooth planar". The
+set table counts such joints (`n_jrc_floor`) and the ISRM summary says so.
 """
 
 from __future__ import annotations
@@ -32,8 +47,11 @@ JOINT_COLUMNS = ["joint_id", "set_id", "n_points", "sample_m", "n_profiles_dip",
                  "z2_dip", "z2_strike", "jrc_dip", "jrc_strike", "z2_dip_raw", "z2_strike_raw",
                  "asperity_rms_m", "asperity_ptv_m", "noise_m"]
 SET_COLUMNS = ["set_id", "n_joints", "z2_dip_median", "z2_strike_median", "jrc_dip_median",
-               "jrc_strike_median", "jrc_median", "jrc_p25", "jrc_p75", "asperity_rms_median_m",
-               "asperity_ptv_median_m", "noise_median_m"]
+               "jrc_strike_median", "jrc_median", "jrc_p25", "jrc_p75", "n_jrc_floor",
+               "asperity_rms_median_m", "asperity_ptv_median_m", "noise_median_m"]
+TSE_CRUDEN_SAMPLE_M = 0.00127  # the sampling interval the JRC formula was fitted at (0.05 in)
+Z2_FLOOR = 10.0 ** (-32.2 / 32.47)  # below this Z2 the formula gives JRC < 0, reported as 0
+SINE_PTV_PER_RMS = 2.0 * np.sqrt(2.0)  # peak-to-valley of a sinusoid of unit rms
 
 
 @dataclass
@@ -57,7 +75,8 @@ class Roughness:
 
 
 def jrc_from_z2(z2: NDArray | float) -> NDArray:
-    """Tse and Cruden: JRC = 32.2 + 32.47 log10(Z2), held within 0..20 (Barton's scale)."""
+    """Tse and Cruden: JRC = 32.2 + 32.47 log10(Z2), held within 0..20 (Barton's scale): 0 for
+    any Z2 below `Z2_FLOOR`."""
     z = np.asarray(z2, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         jrc = 32.2 + 32.47 * np.log10(z)
@@ -71,56 +90,85 @@ class ProfileStats:
     z2_raw: float
     n_profiles: int
     rms: float  # noise-corrected rms height of the detrended profiles
-    ptv: float  # median peak-to-valley of the detrended cell means
+    ptv: float  # peak-to-valley of the sinusoid of that rms (module docstring)
     noise_var: float  # mean within-cell variance
 
 
-def profile_stats(along: NDArray, across: NDArray, w: NDArray, params: RoughnessParams) -> ProfileStats:
-    """Z2 of profiles running along `along`, stacked across `across`, with heights `w`."""
-    dx = params.sample_m
-    strip = params.strip_m or dx
-    nan = ProfileStats(np.nan, np.nan, 0, np.nan, np.nan, np.nan)
-    if len(w) < params.min_profile_cells * params.min_cell_points:
-        return nan
+NO_PROFILE = ProfileStats(np.nan, np.nan, 0, np.nan, np.nan, np.nan)
+
+
+@dataclass
+class _Cells:
+    """The cells of the profiles long enough to measure, in profile then cell order."""
+
+    profile: NDArray  # 0..P-1
+    cell: NDArray  # position along the profile, in cells (float)
+    mean: NDArray
+    var: NDArray  # within-cell variance of the heights
+    count: NDArray
+
+
+def _cells(along: NDArray, across: NDArray, w: NDArray, params: RoughnessParams) -> _Cells | None:
+    """Cell means and within-cell variances of heights `w`, profiles along `along`."""
+    strip = params.strip_m or params.sample_m
     prof = np.floor((across - across.min()) / strip).astype(np.int64)
-    cell = np.floor((along - along.min()) / dx).astype(np.int64)
-    key = prof * (int(cell.max()) + 2) + cell
-    keys, inv, count = np.unique(key, return_inverse=True, return_counts=True)
-    s1 = np.bincount(inv, weights=w)
-    s2 = np.bincount(inv, weights=w * w)
-    mean = s1 / count
-    var = np.where(count > 1, (s2 - count * mean**2) / np.maximum(count - 1, 1), np.nan)
-    ok = count >= params.min_cell_points
-    keys, mean, var, count = keys[ok], mean[ok], np.maximum(var[ok], 0.0), count[ok]
+    cell = np.floor((along - along.min()) / params.sample_m).astype(np.int64)
     span = int(cell.max()) + 2
-    p_id, c_id = keys // span, (keys % span).astype(float)
-    # profiles with enough cells; a least-squares line removed from each (vectorised by bincount)
-    _, p_dense, p_cells = np.unique(p_id, return_inverse=True, return_counts=True)
+    keys, inv, count = np.unique(prof * span + cell, return_inverse=True, return_counts=True)
+    s1, s2 = np.bincount(inv, weights=w), np.bincount(inv, weights=w * w)
+    mean = s1 / count
+    var = np.maximum((s2 - count * mean**2) / np.maximum(count - 1, 1), 0.0)
+    ok = count >= params.min_cell_points
+    keys, mean, var, count = keys[ok], mean[ok], var[ok], count[ok]
+    _, p_dense, p_cells = np.unique(keys // span, return_inverse=True, return_counts=True)
     good = p_cells[p_dense] >= params.min_profile_cells
     if not good.any():
-        return nan
-    p_id, p_dense, c_id, mean, var, count = (a[good] for a in (p_id, p_dense, c_id, mean, var, count))
-    _, p_dense = np.unique(p_dense, return_inverse=True)
-    n = np.bincount(p_dense).astype(float)
-    sx, sy = np.bincount(p_dense, weights=c_id), np.bincount(p_dense, weights=mean)
-    sxx, sxy = np.bincount(p_dense, weights=c_id**2), np.bincount(p_dense, weights=c_id * mean)
-    denom = n * sxx - sx**2
-    slope = np.where(denom > 0, (n * sxy - sx * sy) / np.where(denom > 0, denom, 1), 0.0)
+        return None
+    profile = np.unique(p_dense[good], return_inverse=True)[1]
+    return _Cells(profile, (keys[good] % span).astype(float), mean[good], var[good], count[good])
+
+
+def _detrend(c: _Cells) -> tuple[NDArray, NDArray]:
+    """Each profile's cell means less its least-squares line, and each cell's leverage in
+    that fit (1/n + (x - mean x)^2 / Sxx), vectorised by bincount."""
+    p, x = c.profile, c.cell
+    n = np.bincount(p).astype(float)
+    sx, sy = np.bincount(p, weights=x), np.bincount(p, weights=c.mean)
+    sxx, sxy = np.bincount(p, weights=x**2), np.bincount(p, weights=x * c.mean)
+    sxx_c = sxx - sx**2 / n  # > 0: a profile has min_profile_cells (>= 3, validated) cells
+    slope = (sxy - sx * sy / n) / sxx_c
     icpt = (sy - slope * sx) / n
-    resid = mean - (icpt[p_dense] + slope[p_dense] * c_id)
-    # steps between neighbouring cells of one profile (keys are sorted: profile, then cell)
-    step = (p_dense[1:] == p_dense[:-1]) & (np.diff(c_id) == 1)
+    resid = c.mean - (icpt[p] + slope[p] * x)
+    leverage = 1.0 / n[p] + (x - sx[p] / n[p]) ** 2 / sxx_c[p]
+    return resid, leverage
+
+
+def profile_stats(along: NDArray, across: NDArray, w: NDArray, params: RoughnessParams) -> ProfileStats:
+    """Z2, rms height and asperity amplitude of profiles running along `along`, stacked
+    across `across`, with heights `w`; point noise removed (module docstring)."""
+    dx = params.sample_m
+    if len(w) < params.min_profile_cells * params.min_cell_points:
+        return NO_PROFILE
+    c = _cells(along, across, w, params)
+    if c is None:
+        return NO_PROFILE
+    resid, leverage = _detrend(c)
+    # steps between neighbouring cells of one profile (sorted: profile, then cell)
+    step = (c.profile[1:] == c.profile[:-1]) & (np.diff(c.cell) == 1)
     if not step.any():
-        return nan
-    dz2 = np.diff(resid)[step] ** 2
-    noise = (var / count)[1:][step] + (var / count)[:-1][step]
-    raw = float(np.mean(dz2))
-    corrected = max(raw - float(np.mean(noise)), 0.0) if params.noise_correction else raw
-    rms2 = float(np.mean(resid**2) - (np.mean(var / count) if params.noise_correction else 0.0))
-    ptv = [np.ptp(resid[idx]) for idx in members_of(p_dense, int(p_dense.max()) + 1)]
+        return NO_PROFILE
+    noise = c.var / c.count  # the noise variance of each cell mean
+    raw = float(np.mean(np.diff(resid)[step] ** 2))
+    rms2 = float(np.mean(resid**2))
+    if params.noise_correction:
+        corrected = max(raw - float(np.mean(noise[1:][step] + noise[:-1][step])), 0.0)
+        rms2 -= float(np.mean(noise * (1.0 - leverage)))
+    else:
+        corrected = raw
+    rms = float(np.sqrt(max(rms2, 0.0)))
     return ProfileStats(float(np.sqrt(corrected)) / dx, float(np.sqrt(raw)) / dx,
-                        int(p_dense.max() + 1), float(np.sqrt(max(rms2, 0.0))),
-                        float(np.median(ptv)), float(np.mean(var)))
+                        int(c.profile.max() + 1), rms, SINE_PTV_PER_RMS * rms,
+                        float(np.mean(c.var)))
 
 
 def joint_roughness(points: NDArray, normal: NDArray, d: float, params: RoughnessParams) -> dict:
@@ -166,8 +214,15 @@ def measure_roughness(xyz: NDArray, point_joint: NDArray, joints: pd.DataFrame,
     return Roughness(table, sets)
 
 
+def at_jrc_floor(table: pd.DataFrame) -> pd.Series:
+    """Joints whose Z2 along dip or strike is below the formula's range (JRC clipped to 0)."""
+    return (table["z2_dip"] < Z2_FLOOR) | (table["z2_strike"] < Z2_FLOOR)
+
+
 def set_statistics(table: pd.DataFrame) -> pd.DataFrame:
-    """Median roughness per set (joints with measurable profiles only)."""
+    """Median roughness per set (joints with measurable profiles only), and how many of its
+    joints have a JRC at the formula's floor (`n_jrc_floor`: their JRC 0 says only that Z2 is
+    below the formula's range, which at cloud scale every joint's may be)."""
     rows = []
     for s, g in table[table["set_id"] >= 0].groupby("set_id"):
         jrc = np.concatenate([g["jrc_dip"].dropna(), g["jrc_strike"].dropna()])
@@ -178,9 +233,10 @@ def set_statistics(table: pd.DataFrame) -> pd.DataFrame:
             "z2_dip_median": g["z2_dip"].median(), "z2_strike_median": g["z2_strike"].median(),
             "jrc_dip_median": g["jrc_dip"].median(), "jrc_strike_median": g["jrc_strike"].median(),
             "jrc_median": float(np.median(jrc)), "jrc_p25": float(np.percentile(jrc, 25)),
-            "jrc_p75": float(np.percentile(jrc, 75)),
+            "jrc_p75": float(np.percentile(jrc, 75)), "n_jrc_floor": int(at_jrc_floor(g).sum()),
             "asperity_rms_median_m": g["asperity_rms_m"].median(),
             "asperity_ptv_median_m": g["asperity_ptv_m"].median(),
             "noise_median_m": g["noise_m"].median(),
         })
-    return typed_frame(rows, SET_COLUMNS, {"set_id": "int32", "n_joints": "int64"})
+    return typed_frame(rows, SET_COLUMNS, {"set_id": "int32", "n_joints": "int64",
+                                           "n_jrc_floor": "int64"})

@@ -48,7 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-noise-correction", action="store_true",
                    help="do not subtract the point-noise term from Z2")
     p.add_argument("--coplanar-gap", type=float, default=PersistenceParams.coplanar_gap_m,
-                   help="exposures within this distance of each other's plane merge, m")
+                   help="persistence: coplanar exposures of one set within this distance of "
+                        "each other's plane merge before they are measured, m (the extraction's "
+                        "own merge is --coplanar-gap-m)")
     p.add_argument("--coplanar-angle", type=float, default=PersistenceParams.coplanar_angle_deg,
                    help="... and with normals within this angle, degrees")
     p.add_argument("--outline", choices=["concave", "convex"], default=PersistenceParams.outline,

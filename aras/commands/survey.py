@@ -44,9 +44,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "and its warehouse tables",
                         description="Remove survey ID from the Dagster instance and its tables "
                                     "and files from the warehouse, so site comparisons and "
-                                    "reads across surveys no longer include it. Its folder "
-                                    "must be out of the survey root first (the sensor would "
-                                    "add it again).")
+                                    "reads across surveys no longer include it, and rebuild "
+                                    "the warehouse's aras.duckdb views (where there is one): a "
+                                    "table whose last survey goes stays a view of no rows with "
+                                    "its documented columns. Its folder must be out of the "
+                                    "survey root first (the sensor would add it again).")
     t.add_argument("ids", nargs="+", metavar="ID", help="survey ids")
     t.set_defaults(func=run_retire)
     b = cmds.add_parser("backfill", help="run survey_job over surveys, continuing an interrupted run",
@@ -235,8 +237,25 @@ def run_retire(args: argparse.Namespace) -> int:
         instance.delete_dynamic_partition(survey_partitions.name, survey)
         print(f"survey {survey}: retired (partition and {len(tables)} warehouse tables: "
               f"{', '.join(tables) or 'none'})")
+    rebuild_views(warehouse.root)
     ensure_sites(instance, sites)  # compared again without it
     return 1 if compare_sites(instance, survey_root, warehouse, sites) else 0
+
+
+def rebuild_views(root: str | Path, echo: Callable[[str], None] = print) -> list[str]:
+    """The warehouse's DuckDB views made again from the tables left (`aras.duckdb`, which
+    `survey_exports` writes; none made where there is none): a view over a table whose files
+    are gone failed every query ("No files found"), and one naming a column only a removed
+    survey had failed with a Binder Error. Returns the views."""
+    from aras.characterise import DUCKDB_FILE
+    from aras.exports import duckdb_views
+
+    db = Path(root) / DUCKDB_FILE
+    if not db.is_file():
+        return []
+    views = duckdb_views(db, root)
+    echo(f"{db}: {len(views)} views rebuilt")
+    return views
 
 
 def compare_sites(instance, survey_root, warehouse, sites: list[str],  # noqa: ANN001
