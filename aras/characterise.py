@@ -17,12 +17,13 @@ from aras.atomic import atomic_dir, check_output_file
 from aras.blocks import block_size
 from aras.errors import ParameterError, check_range
 from aras.io import PointCloud
-from aras.isrm import IsrmSummary, block_sentence, isrm_summary, write_report
+from aras.isrm import IsrmSummary, block_sentence, isrm_summary
 from aras.orientation import dip_text
 from aras.outputs import TABLES as EXTRACTION_TABLES
 from aras.outputs import write_parquet
 from aras.persistence import Persistence, PersistenceParams, measure_persistence
 from aras.pipeline import ExtractionResult, has_north
+from aras.reports import REPORT_FILES, write_reports
 from aras.roughness import Roughness, RoughnessParams, measure_roughness
 
 EXPORT_CLOUD = "cloudcompare.las"
@@ -33,7 +34,7 @@ TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets", "spa
 # refuses an input of one of these names in the output folder before any work, and an
 # earlier run's that this run does not write (Dips files of a cloud now without north) go.
 # the files of one survey's characterisation beside its tables (the warehouse's survey files)
-SURVEY_FILES = ("report.html", "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD,
+SURVEY_FILES = (*REPORT_FILES, "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD,
                 "joint_outlines.gpkg")
 OUTPUT_FILES = (*(f"{t}.parquet" for t in (*TABLES, *EXTRACTION_TABLES)), *SURVEY_FILES,
                 DUCKDB_FILE)
@@ -155,7 +156,7 @@ def write_exports(out: Path, char: Characterisation, cloud: PointCloud, point_cl
 def write_characterisation(char: Characterisation, result: ExtractionResult, cloud: PointCloud,
                            out_dir: str | Path, *, report: bool = True, exports: bool = True,
                            duckdb: bool = True, title: str = "") -> dict[str, Path]:
-    """Tables (Parquet), report.html, exports and a DuckDB file of views over the tables,
+    """Tables (Parquet), report.html and report.pdf, exports and a DuckDB file of views over the tables,
     written through a temporary folder: a failed run adds nothing to `out_dir`."""
     from aras.exports import duckdb_views
 
@@ -167,9 +168,9 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
         for name, df in char.tables().items():
             write_parquet(df, tmp / f"{name}.parquet", meta)
         if report:
-            write_report(tmp / "report.html", char.summary, result.joints, result.sets,
-                         result.spacing_values, char.blocks, char.terzaghi,
-                         title or f"ARAS: {Path(cloud.source).name if cloud.source else 'survey'}")
+            write_reports(tmp, char.summary, result.joints, result.sets,
+                          result.spacing_values, char.blocks, char.terzaghi,
+                          title or f"ARAS: {Path(cloud.source).name if cloud.source else 'survey'}")
         if exports:
             write_exports(tmp, char, cloud, result.point_class, result.point_joint_id,
                           result.point_set_id, result.joints, result.sets)

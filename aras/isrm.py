@@ -178,6 +178,10 @@ def _png(fig) -> str:
 
 
 def rose_png(joints: pd.DataFrame, title: str = "") -> str:
+    return _png(rose_figure(joints, title))
+
+
+def rose_figure(joints: pd.DataFrame, title: str = ""):  # noqa: ANN201 - a matplotlib Figure
     """Rose diagram of joint strikes (both ends, 10 degree petals, weighted by points)."""
     import matplotlib.pyplot as plt
 
@@ -194,10 +198,15 @@ def rose_png(joints: pd.DataFrame, title: str = "") -> str:
            linewidth=0.4)
     ax.set_yticklabels([])
     ax.set_title(title or "strikes (weighted by points)", fontsize=9)
-    return _png(fig)
+    return fig
 
 
 def stereonet_png(joints: pd.DataFrame, sets: pd.DataFrame, title: str = "") -> str:
+    return _png(stereonet_figure(joints, sets, title))
+
+
+def stereonet_figure(joints: pd.DataFrame, sets: pd.DataFrame,  # noqa: ANN201 - a Figure
+                     title: str = ""):
     import matplotlib.pyplot as plt
 
     from aras.stereonet import draw_stereonet
@@ -206,10 +215,15 @@ def stereonet_png(joints: pd.DataFrame, sets: pd.DataFrame, title: str = "") -> 
     draw_stereonet(ax, joints[["normal_x", "normal_y", "normal_z"]].to_numpy(float),
                    joints["set_id"].to_numpy(), sets[["normal_x", "normal_y", "normal_z"]].to_numpy(float),
                    joints["n_points"].to_numpy(float), title)
-    return _png(fig)
+    return fig
 
 
 def spacing_png(spacing_values: dict[tuple[int, str], NDArray], kind: str = "FP") -> str:
+    return _png(spacing_figure(spacing_values, kind))
+
+
+def spacing_figure(spacing_values: dict[tuple[int, str], NDArray],  # noqa: ANN201 - a Figure
+                   kind: str = "FP"):
     """Kernel density (and histogram) of the spacings of each set."""
     import matplotlib.pyplot as plt
 
@@ -229,7 +243,7 @@ def spacing_png(spacing_values: dict[tuple[int, str], NDArray], kind: str = "FP"
         ax.legend(fontsize=8)
     else:
         ax.text(0.5, 0.5, "no set has two planes", ha="center", transform=ax.transAxes)
-    return _png(fig)
+    return fig
 
 
 def _table(df: pd.DataFrame) -> str:
@@ -248,16 +262,19 @@ def _table(df: pd.DataFrame) -> str:
                       border=0, classes="t", na_rep="-")
 
 
-def _roughness_notes(sv) -> str:  # noqa: ANN001 - a row of the isrm_survey table
-    """Footnotes under the set table: what the roughness columns are, and when a JRC of 0 is
-    the formula's floor (`jrc_floor_note`)."""
+def report_notes(sv) -> list[str]:  # noqa: ANN001 - a row of the isrm_survey table
+    """Footnotes to the set table, as text: when a JRC of 0 is the formula's floor
+    (`jrc_floor_note`), and what the roughness columns are."""
     notes = ["asperity_rms_median_m: rms height of the joints' detrended profiles, point noise "
              "removed (the roughness tables' asperity_ptv_m is the peak-to-valley of a sinusoid "
-             "of that rms, 2&radic;2 rms)."]
+             "of that rms, 2 sqrt(2) rms)."]
     note = str(getattr(sv, "jrc_note", "") or "")
-    if note:
-        notes.insert(0, f"<strong>JRC:</strong> {html.escape(note)}.")
-    return "".join(f"<p class='note'>{n}</p>" for n in notes)
+    return ([f"JRC: {note}."] if note else []) + notes
+
+
+def _roughness_notes(sv) -> str:  # noqa: ANN001 - a row of the isrm_survey table
+    """`report_notes` as the HTML's footnotes."""
+    return "".join(f"<p class='note'>{html.escape(n)}</p>" for n in report_notes(sv))
 
 
 def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,

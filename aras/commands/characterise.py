@@ -36,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "characterise", help=HELP,
         description=HELP + ". Extracts the joints as `aras extract` does, then writes into DIR: "
         "persistence, roughness, spacing_terzaghi, blocks, isrm_sets, isrm_survey (+ the "
-        "_sets tables) as Parquet, report.html, dips_planes.csv, dips_sets.csv, "
+        "_sets tables) as Parquet, report.html, report.pdf, dips_planes.csv, dips_sets.csv, "
         "cloudcompare.las, joint_outlines.gpkg and aras.duckdb (views over the Parquet).")
     p.add_argument("cloud", type=Path, help="the survey's point cloud")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")
@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scan-band", type=float, default=CharacteriseParams.scan_band_m,
                    help="a joint crosses the scanline where its points come within this "
                         "distance of it, m")
-    p.add_argument("--no-report", action="store_true", help="skip report.html")
+    p.add_argument("--no-report", action="store_true", help="skip report.html and report.pdf")
     p.add_argument("--no-exports", action="store_true",
                    help="skip the Dips CSVs, cloudcompare.las and joint_outlines.gpkg")
     p.add_argument("--no-duckdb", action="store_true", help="skip aras.duckdb")

@@ -11,9 +11,10 @@ from aras.characterise import Characterisation, format_summary, write_exports
 from aras.errors import ArasError
 from aras.exports import duckdb_views
 from aras.io import PointCloud
-from aras.isrm import IsrmSummary, write_report
+from aras.isrm import IsrmSummary
 from aras.persistence import Persistence, measure_persistence
 from aras.pipeline import JointPlanes, JointSets
+from aras.reports import write_reports
 from aras.roughness import Roughness, measure_roughness
 from assets.survey.common import survey_partitions, user_errors
 from resources.settings import CharacterisationSettings
@@ -122,13 +123,13 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_p
     return {"terzaghi": terz, "blocks": blocks}
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="4")
 @user_errors()
 def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
                  joint_persistence: Persistence, joint_roughness: Roughness, block_size: dict,
                  warehouse: Warehouse, characterisation: CharacterisationSettings) -> IsrmSummary:
-    """`isrm_sets` and `isrm_survey` tables, and report.html (stereonet, rose diagram,
-    spacing densities) in the survey's files."""
+    """`isrm_sets` and `isrm_survey` tables, and report.html and report.pdf (stereonet, rose
+    diagram, spacing densities) in the survey's files."""
     summary = isrm.isrm_summary(joint_sets.joints, joint_sets.sets, joint_sets.spacing,
                                 joint_persistence.sets, joint_roughness.sets, block_size["terzaghi"],
                                 block_size["blocks"], characterisation.params().roughness.sample_m)
@@ -136,12 +137,14 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
     provenance = _provenance(characterisation)
     warehouse.write("isrm_sets", survey, summary.sets, provenance)
     warehouse.write("isrm_survey", survey, summary.survey, provenance)
-    report = write_report(warehouse.files_dir(survey) / "report.html", summary, joint_sets.joints,
-                          joint_sets.sets, joint_sets.spacing_values, block_size["blocks"],
-                          block_size["terzaghi"], f"ARAS survey {survey}")
+    report, report_pdf = write_reports(warehouse.files_dir(survey), summary, joint_sets.joints,
+                                       joint_sets.sets, joint_sets.spacing_values,
+                                       block_size["blocks"], block_size["terzaghi"],
+                                       f"ARAS survey {survey}")
     char = Characterisation(joint_persistence, joint_roughness, block_size["terzaghi"],
                             block_size["blocks"], summary, characterisation.params().to_dict())
     context.add_output_metadata({"report": MetadataValue.path(str(report)),
+                                 "report_pdf": MetadataValue.path(str(report_pdf)),
                                  "summary": MetadataValue.md(format_summary(char))})
     return summary
 

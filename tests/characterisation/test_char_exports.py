@@ -25,11 +25,25 @@ def written(characterised, tmp_path_factory):
 def test_every_output_is_written(written):
     out, files = written
     for name in ("persistence.parquet", "roughness.parquet", "blocks.parquet", "spacing_terzaghi.parquet",
-                 "isrm_sets.parquet", "isrm_survey.parquet", "report.html", "dips_planes.csv",
+                 "isrm_sets.parquet", "isrm_survey.parquet", "report.html", "report.pdf",
+                 "dips_planes.csv",
                  "dips_sets.csv", "cloudcompare.las", "joint_outlines.gpkg", "aras.duckdb"):
         assert name in files and (out / name).stat().st_size > 0, name
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left
     assert set(files) <= set(OUTPUT_FILES)  # what the early overwrite check knows of
+
+
+def test_the_pdf_report_is_a_pdf_of_its_pages(written, characterised):
+    """A PDF an engineer attaches: the set table, a page per plot (stereonet, rose diagram,
+    spacing density), the blocks and the scanline's spacing, titled by the cloud."""
+    import re
+
+    pdf = (written[0] / "report.pdf").read_bytes()
+    assert pdf.startswith(b"%PDF-") and pdf.rstrip().endswith(b"%%EOF")
+    pages = len(re.findall(rb"/Type\s*/Page[^s]", pdf))
+    char = characterised.char
+    assert pages == 4 + (len(char.blocks) > 0) + (len(char.terzaghi) > 0)
+    assert re.search(rb"/Title \(ARAS[^)]*\)", pdf)
 
 
 def test_an_input_named_like_an_output_is_never_overwritten(characterised, tmp_path,

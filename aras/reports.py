@@ -1,0 +1,154 @@
+"""The survey's reports: `report.html` (`aras.isrm.report_html`) and `report.pdf`, what an
+engineer attaches to a slope assessment: the same summary, notes and plots, the plots as
+vectors."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from aras.atomic import atomic_path
+from aras.isrm import (
+    IsrmSummary,
+    block_sentence,
+    report_notes,
+    rose_figure,
+    spacing_figure,
+    stereonet_figure,
+    write_report,
+)
+from aras.orientation import azimuth_text
+from aras.pipeline import AZIMUTH_COLUMNS, has_north
+
+A4_LANDSCAPE = (11.69, 8.27)  # inches
+# the set table's columns on paper, with their headings: the HTML shows every column
+PDF_SET_COLUMNS = {
+    "set_id": "set", "dip_deg": "dip", "dip_direction_deg": "dip dir", "fisher_k": "Fisher K",
+    "alpha95_deg": "a95", "n_joints": "joints", "spacing_fp_mean_m": "FP spacing m",
+    "spacing_np_mean_m": "NP spacing m", "spacing_terzaghi_m": "Terzaghi m",
+    "spacing_class": "spacing class", "trace_length_median_m": "trace m",
+    "persistence_class": "persistence", "jrc_median": "JRC", "asperity_rms_median_m": "asperity rms m",
+}
+PDF_BLOCK_COLUMNS = {
+    "set_a": "set a", "set_b": "set b", "set_c": "set c", "volume_m3": "volume m3",
+    "edge_short_m": "short m", "edge_mid_m": "mid m", "edge_long_m": "long m", "shape": "shape",
+    "principal": "principal",
+}
+PDF_TERZAGHI_COLUMNS = {
+    "set_id": "set", "scan_azimuth_deg": "scanline azimuth", "angle_to_planes_deg": "angle to planes",
+    "n_intersections": "crossings", "apparent_mean_m": "apparent m", "corrected_mean_m": "Terzaghi m",
+    "normal_mean_m": "along normal m", "blind_zone": "blind zone", "usable": "usable",
+}
+
+
+def _cell(column: str, value: object) -> str:
+    if isinstance(value, str):
+        return value
+    if value is None or pd.isna(value):
+        return "-"
+    if column in AZIMUTH_COLUMNS:
+        return azimuth_text(float(value), missing="-")
+    if column.endswith("_deg"):
+        return f"{float(value):.1f}"
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return f"{float(value):.3g}"
+
+
+def _table_page(pdf, title: str, df: pd.DataFrame, columns: dict[str, str],  # noqa: ANN001
+                lines: list[str]) -> None:
+    """One landscape page: a heading, paragraphs, and a table of `columns` of `df`."""
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=A4_LANDSCAPE)
+    fig.text(0.05, 0.94, title, fontsize=16, weight="bold", va="top")
+    y = 0.89
+    for line in lines:
+        wrapped = textwrap.fill(line, 150)
+        fig.text(0.05, y, wrapped, fontsize=9, va="top")
+        y -= 0.03 * (wrapped.count("\n") + 1) + 0.01
+    shown = [c for c in columns if c in df.columns]
+    if shown and len(df):
+        ax = fig.add_axes((0.05, 0.05, 0.9, max(y - 0.08, 0.1)))
+        ax.axis("off")
+        table = ax.table(cellText=[[_cell(c, v) for c, v in zip(shown, row, strict=True)]
+                                   for row in df[shown].itertuples(index=False)],
+                         colLabels=[columns[c].replace(" ", "\n", 1) if len(columns[c]) > 9
+                                    else columns[c] for c in shown],
+                         loc="upper center", cellLoc="center")
+        table.auto_set_font_size(False)
+        table.set_fontsize(8)
+        table.scale(1.0, 1.4)
+        for (row, _), cell in table.get_celld().items():
+            if row == 0:  # headings of two lines
+                cell.set_height(cell.get_height() * 1.8)
+    pdf.savefig(fig)
+    plt.close(fig)
+
+
+def _plots_page(pdf, joints: pd.DataFrame, sets: pd.DataFrame,  # noqa: ANN001
+                spacing_values: dict[tuple[int, str], NDArray], north: bool) -> None:
+    import matplotlib.pyplot as plt
+
+    for fig in (stereonet_figure(joints, sets, "poles, lower hemisphere"
+                                 + ("" if north else " (north arbitrary)")),
+                *([rose_figure(joints)] if north else []),
+                spacing_figure(spacing_values)):
+        pdf.savefig(fig, bbox_inches="tight")
+        plt.close(fig)
+
+
+def write_report_pdf(path: str | Path, summary: IsrmSummary, joints: pd.DataFrame,
+                     sets: pd.DataFrame, spacing_values: dict[tuple[int, str], NDArray],
+                     blocks: pd.DataFrame | None = None, terzaghi: pd.DataFrame | None = None,
+                     title: str = "ARAS survey") -> Path:
+    """Write the PDF report atomically: the set table and its notes, then a page per plot
+    (stereonet, rose diagram where north is known, spacing density), then the blocks."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    sv = summary.survey.iloc[0]
+    north = has_north(joints)
+    lines = [f"{int(sv.n_sets)} sets ({sv.number_of_sets}), {int(sv.n_joints)} joints "
+             f"({int(sv.unassigned_joints)} in no set). {block_sentence(sv)}. Roughness sampled "
+             f"every {sv.roughness_sample_m:g} m."]
+    if not north:
+        lines.append("NOT georeferenced: the cloud is in an arbitrary frame, so no dip "
+                     "direction, strike or scanline azimuth is reported.")
+    lines += report_notes(sv)
+    with atomic_path(path) as tmp, PdfPages(tmp) as pdf:
+        _table_page(pdf, f"{title}: joint sets (ISRM)", summary.sets, PDF_SET_COLUMNS, lines)
+        _plots_page(pdf, joints, sets, spacing_values, north)
+        if blocks is not None and len(blocks):
+            _table_page(pdf, "Blocks (Cai et al. 2004), each combination of three sets", blocks,
+                        PDF_BLOCK_COLUMNS, [])
+        if terzaghi is not None and len(terzaghi):
+            _table_page(pdf, "Spacing along the scanline (Terzaghi)", terzaghi,
+                        PDF_TERZAGHI_COLUMNS, [])
+        info = pdf.infodict()
+        info["Title"], info["Creator"] = title, "ARAS"
+    return Path(path)
+
+
+REPORT_FILES = ("report.html", "report.pdf")
+
+
+def write_reports(folder: str | Path, summary: IsrmSummary, joints: pd.DataFrame,
+                  sets: pd.DataFrame, spacing_values: dict[tuple[int, str], NDArray],
+                  blocks: pd.DataFrame | None = None, terzaghi: pd.DataFrame | None = None,
+                  title: str = "ARAS survey") -> list[Path]:
+    """Both reports into `folder` (`REPORT_FILES`), each written atomically."""
+    folder = Path(folder)
+    html_name, pdf_name = REPORT_FILES
+    return [write_report(folder / html_name, summary, joints, sets, spacing_values, blocks,
+                         terzaghi, title),
+            write_report_pdf(folder / pdf_name, summary, joints, sets, spacing_values, blocks,
+                             terzaghi, title)]
