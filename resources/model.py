@@ -49,6 +49,10 @@ class ModelStore(ConfigurableResource):
         return max(found, key=lambda f: f[:3])[3] if found else None
 
     def path(self, name: str) -> Path:
+        """The weights of the model `name` (a file name in the store, without `.pt`). A name
+        with a path separator or `..` is refused: `../elsewhere/a` resolved outside the store,
+        and a survey then recorded a model the store does not hold."""
+        _check_model_name(name, self._root())
         p = self._root() / f"{name}.pt"
         if not p.exists():
             raise InputError(p, f"model '{name}' is not in the model store {self._root()}")
@@ -78,6 +82,7 @@ class ModelStore(ConfigurableResource):
         version is claimed by linking the finished weights to its name, which fails where that
         name exists: two runs publishing at once took the same name and replaced each other's
         weights (and metrics), so a survey's recorded model no longer named its weights."""
+        _check_model_name(family, self._root())
         name, dest = self._claim(bundle, family)
         with atomic_path(dest.with_suffix(".json")) as tmp:
             tmp.write_text(json.dumps({"name": name, "published_ns": time.time_ns(),
@@ -86,7 +91,6 @@ class ModelStore(ConfigurableResource):
             with atomic_path(self._root() / f"{name}-curve.png") as tmp:
                 shutil.copyfile(curve_png, tmp)
         return name, dest
-
 
     def _claim(self, bundle: ModelBundle, family: str) -> tuple[str, Path]:
         self._root().mkdir(parents=True, exist_ok=True)
@@ -102,6 +106,14 @@ class ModelStore(ConfigurableResource):
                     continue  # another run published this version first: take the next
             return name, dest
         raise RuntimeError(f"{self._root()}: no free version of {family} after 1000 tries")
+
+
+def _check_model_name(name: str, root: Path) -> None:
+    if not isinstance(name, str) or not name.strip() or "/" in name or "\\" in name \
+            or ".." in name or name.startswith(".") or Path(name).is_absolute():
+        raise InputError(root, f"model name {name!r} is not a model of the store: name one by "
+                               "its file name in the store without '.pt' (e.g. "
+                               "pointnet-slim-v2), with no path separator or '..'")
 
 
 def _published(weights: Path) -> tuple[bool, int]:

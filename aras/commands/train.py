@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -36,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--class-map", default=None,
                    help="JSON {source code: ARAS class}, inline or a .json file; ARAS classes "
                         "0 other rock, 1 joint, 2 vegetation, 3 debris, 4 road/bench floor, "
-                        "-1 ignore (default: identity)")
+                        "-1 ignore (default: none: the cloud must hold ARAS's own codes 0-4, "
+                        "and one with other codes is refused)")
     p.add_argument("--finetune", type=Path, default=None, metavar="CLOUD",
                    help="fine-tune on this labelled cloud instead of training from scratch")
     p.add_argument("--from", dest="from_weights", type=Path, default=None, metavar="WEIGHTS",
@@ -78,15 +80,25 @@ def _paths(out: Path) -> tuple[Path, Path]:
 
 
 def _check_outputs(out: Path, overwrite: bool) -> None:
-    """Before any work: weights already there are replaced only with --overwrite, and the
-    metrics JSON and curve beside them only when they are an earlier training's (a cloud's
-    georeference JSON of the same name, `aras ingest`'s, was overwritten, so a cloud without
-    north then read as georeferenced)."""
+    """Before any work: weights already there are replaced only with --overwrite, and never
+    a model version's (`<family>-v<N>.pt`, the model store's names: a survey labelled with
+    `pointnet-slim-v1` is re-labelled only when the name changes, so other weights under it
+    would never reach those surveys); the metrics JSON and curve beside them only when they
+    are an earlier training's (a cloud's georeference JSON of the same name, `aras ingest`'s,
+    was overwritten, so a cloud without north then read as georeferenced)."""
     from aras.errors import InputError
 
     check_output_file(out, (".pt",))
     for beside in _paths(out):
         check_output_file(beside)
+    version = _VERSIONED.fullmatch(out.name)
+    if out.exists() and version:
+        family = version.group(1)
+        raise InputError(out, f"is the model version '{out.stem}': surveys labelled with it "
+                              "record that name and the schedule re-labels a survey only when "
+                              "the name changes, so a version's weights are never replaced "
+                              "(not even with --overwrite); write a new version, e.g. --out "
+                              f"{out.with_name(_next_version(out.parent, family) + '.pt')}")
     if out.exists() and not overwrite:
         raise InputError(out, "exists already; give --overwrite to replace it, or another --out")
     metrics, curve = _paths(out)
@@ -96,6 +108,16 @@ def _check_outputs(out: Path, overwrite: bool) -> None:
     if curve.exists() and not out.exists():
         raise InputError(curve, f"exists, but no {out.name} beside it: the training curve would "
                                 "replace it; choose another --out")
+
+
+_VERSIONED = re.compile(r"(.+)-v(\d+)\.pt")  # a model store's `<family>-v<N>.pt`
+
+
+def _next_version(folder: Path, family: str) -> str:
+    """The next free `<family>-v<N>` in `folder`, as `ModelStore.next_name` names it."""
+    found = [int(m.group(2)) for p in folder.glob(f"{family}-v*.pt")
+             if (m := _VERSIONED.fullmatch(p.name)) and m.group(1) == family]
+    return f"{family}-v{max(found, default=0) + 1}"
 
 
 def _is_training_metrics(path: Path) -> bool:
@@ -108,6 +130,7 @@ def _is_training_metrics(path: Path) -> bool:
 def run(args: argparse.Namespace) -> int:
     from aras.errors import InputError
     from aras.pointnet.dataset import (
+        add_user_clouds,
         build_training_set,
         load_training_set,
         parse_class_map,
@@ -174,13 +197,15 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(args.training_set, "was built from other generated scenes than "
                                                 "--seed, --scenes and --val-scenes name; give "
                                                 "the same ones, or another --training-set")
-        held = set(ts.meta.get("user_clouds", []))
-        new = [c for c in users if c.name not in held]  # a rerun added them a second time
-        ts.train.extend(new)
-        ts.meta["user_clouds"] = [*ts.meta.get("user_clouds", []), *(c.name for c in new)]
-        log(f"training set from {args.training_set}"
-            + (f" ({len(users) - len(new)} labelled cloud(s) already in it)" if len(new) < len(users)
-               else ""))
+        # by file content and labelling, not name: a rerun added them a second time, and by
+        # name sp100/cloud.laz was taken for small/cloud.laz
+        kept, added, reread = add_user_clouds(ts, users, args.training_set)
+        said = [f"{kept} labelled cloud(s) already in it" if kept else "",
+                f"{added} added" if added else "",
+                f"{reread} re-read (changed, or labelled another way, since it was saved)"
+                if reread else ""]
+        said = [part for part in said if part]
+        log(f"training set from {args.training_set}" + (f" ({'; '.join(said)})" if said else ""))
     else:
         ts = build_training_set(train_seeds, val_seeds, users, progress=log)
         if args.training_set is not None and not finetune:

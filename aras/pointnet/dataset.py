@@ -10,7 +10,9 @@ named extra dimension, mapped to ARAS classes).
 
 from __future__ import annotations
 
+import hashlib
 import json
+import warnings
 import zipfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -67,6 +69,9 @@ class LabelledCloud:
     xyz: NDArray[np.float32]  # local coordinates, metres
     feats: NDArray[np.float32]  # (V, len(FEATURE_INPUTS))
     labels: NDArray[np.int64]
+    # a user's cloud: the file it was read from and how it was labelled (`cloud_source`);
+    # None for generated scenes and for clouds of training sets saved before it was recorded
+    source: dict | None = None
 
     def __len__(self) -> int:
         return len(self.xyz)
@@ -154,11 +159,14 @@ def generated_cloud(seed: int, params: ExtractParams | None = None, **overrides)
     return labelled_from_points(f"generated-{seed}", scene.xyz, scene.cls, params)
 
 
-def parse_class_map(text: str | dict | None) -> dict[int, int]:
+def parse_class_map(text: str | dict | None) -> dict[int, int] | None:
     """'{"2": 4, "5": 2}', a JSON file holding that, or a dict: source code -> ARAS class;
-    codes not named are ignored."""
+    codes not named are ignored. None (no map given) stays None, so that `user_cloud` reads
+    ARAS's own codes 0-4 and refuses a cloud with any other: an identity map returned here
+    had made every caller's "no map" a map, and an ASPRS-coded cloud (1 unclassified, 2
+    ground) trained as joint and vegetation without a word."""
     if text is None:
-        return dict(IDENTITY_MAP)
+        return None
     if isinstance(text, str) and not text.lstrip().startswith("{") and Path(text).is_file():
         try:
             return parse_class_map(json.loads(Path(text).read_text(encoding="utf-8-sig")))
@@ -228,7 +236,79 @@ def user_cloud(path: str | Path, label_source: str = "classification",
         raise InputError(path, f"no point has a class code named in the mapping {mapping}")
     if not (point_cls == JOINT).any():
         raise InputError(path, "no point is labelled joint after mapping: nothing to learn joints from")
-    return labelled_from_points(path.stem, cloud.xyz, point_cls, params)
+    if class_map is not None:
+        absent = sorted(set(class_map) - set(lookup.tolist()))
+        if absent:
+            warnings.warn(f"{path}: the class map names codes {absent[:8]} that no point's "
+                          f"'{label_source}' holds (its codes: {lookup.tolist()[:12]}): a "
+                          "mistyped code, or another cloud's map?", stacklevel=2)
+    present = sorted(set(np.unique(point_cls).tolist()) - {IGNORE})
+    if len(present) == 1:
+        warnings.warn(f"{path}: every labelled point is {CLASS_NAMES[present[0]]} (class "
+                      f"{present[0]}) after mapping: this cloud teaches that one class only "
+                      "(training on it alone is refused)", stacklevel=2)
+    out = labelled_from_points(path.stem, cloud.xyz, point_cls, params)
+    if path.is_file():
+        out.source = cloud_source(path, label_source, class_map)
+    return out
+
+
+def cloud_source(path: str | Path, label_source: str,
+                 class_map: dict[int, int] | None) -> dict:
+    """What a user's labelled cloud was read from: the resolved file, its size and SHA-256,
+    and the label source and map that labelled it. A saved training set knows its clouds by
+    this: by name (the file's stem) alone, sp100/cloud.laz was taken for small/cloud.laz,
+    and a cloud relabelled under its name kept its old labels."""
+    path = Path(path).resolve()
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return {"path": str(path), "size": path.stat().st_size, "sha256": digest.hexdigest(),
+            "label_source": label_source,
+            "class_map": None if class_map is None else sorted(
+                [int(k), int(v)] for k, v in class_map.items())}
+
+
+def _same_labelled_cloud(a: dict | None, b: dict | None) -> bool:
+    """The same file content read the same way (wherever the file lies now)."""
+    keys = ("sha256", "label_source", "class_map")
+    return a is not None and b is not None and all(a.get(k) == b.get(k) for k in keys)
+
+
+def add_user_clouds(ts: TrainingSet, clouds: Iterable[LabelledCloud],
+                    where: str | Path | None = None) -> tuple[int, int, int]:
+    """Add users' labelled clouds to a saved training set `ts` (in place): a cloud already in
+    it (the same content, label source and map) is not added twice; one read from a file the
+    set holds a cloud of, since changed or labelled another way, replaces that cloud; any
+    other is added, whatever its name. Returns (already in it, added, re-read). A set saved
+    before the clouds' files were recorded knows them by name only: a cloud of that name is
+    taken for the same one, with a warning (`where` names the set in it)."""
+    names = list(ts.meta.get("user_clouds", []))
+    n_generated = len(ts.train) - len(names)  # users' clouds come after the generated scenes
+    held = list(ts.train[n_generated:])
+    kept = added = reread = 0
+    for c in clouds:
+        if any(_same_labelled_cloud(h.source, c.source) for h in held):
+            kept += 1
+            continue
+        if any(h.source is None and h.name == c.name for h in held):
+            warnings.warn(f"{where or 'the training set'}: saved before ARAS recorded its "
+                          f"labelled clouds' files, it knows '{c.name}' by name only: taken "
+                          f"for {c.source['path'] if c.source else c.name} unchecked; if that "
+                          "is another cloud, or relabelled since, build a new training set",
+                          stacklevel=2)
+            kept += 1
+            continue
+        stale = [h for h in held if h.source is not None and c.source is not None
+                 and h.source["path"] == c.source["path"]]
+        held = [h for h in held if not any(h is s for s in stale)]
+        reread, added = reread + bool(stale), added + (not stale)
+        held.append(c)
+    ts.train = [*ts.train[:n_generated], *held]
+    ts.meta["user_clouds"] = [h.name for h in held]
+    ts.meta["user_cloud_files"] = [h.source for h in held]
+    return kept, added, reread
 
 
 TRAIN_SEED_BLOCK = 1_000_000  # training seed s draws scenes s * block + 1, s * block + 2, ...
@@ -274,6 +354,7 @@ def build_training_set(train_seeds: Iterable[int], val_seeds: Iterable[int],
     train.extend(users)
     meta = {"train_seeds": train_seeds, "val_seeds": val_seeds, "scene_overrides": over,
             "user_clouds": [c.name for c in users],
+            "user_cloud_files": [c.source for c in users],
             "voxel_m": (params or ExtractParams()).voxel_m}
     return TrainingSet(train, val, meta)
 
@@ -284,7 +365,8 @@ def save_training_set(ts: TrainingSet, path: str | Path) -> Path:
         for i, c in enumerate(getattr(ts, part)):
             arrays[f"{part}_{i}_xyz"], arrays[f"{part}_{i}_feats"] = c.xyz, c.feats
             arrays[f"{part}_{i}_labels"] = c.labels.astype(np.int8)
-    meta = {**ts.meta, "names": {p: [c.name for c in getattr(ts, p)] for p in ("train", "val")}}
+    meta = {**ts.meta, "names": {p: [c.name for c in getattr(ts, p)] for p in ("train", "val")},
+            "sources": {p: [c.source for c in getattr(ts, p)] for p in ("train", "val")}}
     arrays["meta"] = np.array(json.dumps(meta))
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
@@ -297,8 +379,14 @@ def load_training_set(path: str | Path) -> TrainingSet:
     try:
         data = np.load(path)
         meta = json.loads(str(data["meta"]))
+        sources = meta.pop("sources", None) or {}  # absent: saved before it was recorded
+
+        def source(part: str, i: int) -> dict | None:
+            known = sources.get(part) or []
+            return known[i] if i < len(known) else None
+
         parts = {p: [LabelledCloud(name, data[f"{p}_{i}_xyz"], data[f"{p}_{i}_feats"],
-                                   data[f"{p}_{i}_labels"].astype(np.int64))
+                                   data[f"{p}_{i}_labels"].astype(np.int64), source(p, i))
                      for i, name in enumerate(meta["names"][p])] for p in ("train", "val")}
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(path, f"not a readable ARAS training set: {exc}") from exc

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 
 import torch
 
@@ -11,10 +12,14 @@ log = logging.getLogger(__name__)
 CHOICES = ("cpu", "cuda", "auto")
 
 
-def resolve_device(requested: str = "cpu") -> torch.device:
-    """`cpu`; `cuda` (falls back to cpu with a warning when no GPU works); `auto` (cuda if any)."""
-    if requested not in CHOICES and not requested.startswith("cuda:"):
-        raise ValueError(f"unknown device '{requested}' (one of {', '.join(CHOICES)}, or cuda:N)")
+def resolve_device(requested: str | torch.device = "cpu") -> torch.device:
+    """`cpu`; `cuda` or `cuda:N` (falls back to cpu with a warning when no GPU works, or the
+    machine has no GPU N); `auto` (cuda if any). Anything else, `cuda:x` among them (it
+    passed, and would have failed in int() on a machine with a GPU), is a ValueError."""
+    requested = str(requested)
+    if requested not in CHOICES and not re.fullmatch(r"cuda:\d+", requested):
+        raise ValueError(f"unknown device '{requested}' (one of {', '.join(CHOICES)}, or cuda:N "
+                         "with N a GPU's index, 0, 1, ...)")
     if requested == "cpu":
         return torch.device("cpu")
     if cuda_usable():

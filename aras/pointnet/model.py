@@ -8,6 +8,7 @@ once per point: that keeps the slim CPU variant fast.
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -128,24 +129,98 @@ def load_bundle(path: str | Path, device: torch.device | str = "cpu") -> ModelBu
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unpickling failure means an unusable file
-        raise InputError(path, f"not a readable PointNet weights file (truncated or corrupt?): "
-                               f"{type(exc).__name__}") from exc
+        raise InputError(path, _unreadable(exc)) from exc
     if not isinstance(payload, dict) or payload.get("format") != WEIGHTS_FORMAT:
         raise InputError(path, "incompatible weights: not an ARAS PointNet weights file")
     if payload.get("version") != WEIGHTS_VERSION:
         raise InputError(path, f"incompatible weights: format version {payload.get('version')}, "
                                f"this ARAS reads version {WEIGHTS_VERSION}")
+    for key, kind in (("config", dict), ("state_dict", dict), ("inputs", dict)):
+        if not isinstance(payload.get(key), kind):
+            raise InputError(path, f"incompatible weights: its '{key}' is "
+                                   f"{_kind(payload.get(key))}, not a mapping")
+    metrics = payload.get("metrics", {})
+    if not isinstance(metrics, dict):  # was a ValueError from dict() outside the checks
+        raise InputError(path, f"incompatible weights: its 'metrics' are {_kind(metrics)}, "
+                               "not a mapping")
+    name = payload.get("name", path.stem)
+    if not isinstance(name, str) or not name.strip():  # a dict was a survey's model name
+        raise InputError(path, f"incompatible weights: its model name is {_kind(name)}, not "
+                               "text")
+    config = _config(path, payload["config"])
     try:
-        config = PointNetConfig.from_dict(payload["config"])
         model = PointNetSeg(config)
+    except (TypeError, ValueError, IndexError, RuntimeError) as exc:
+        raise InputError(path, f"incompatible weights: no network of the shape it records "
+                               f"({config}): {type(exc).__name__}: {exc}") from exc
+    try:
         model.load_state_dict(payload["state_dict"], strict=True)
-        inputs = dict(payload["inputs"])
-    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
-        raise InputError(path, f"incompatible weights: {str(exc).splitlines()[0]}") from exc
+    except (TypeError, RuntimeError, ValueError) as exc:
+        raise InputError(path, f"incompatible weights: its tensors do not fit the network "
+                               f"shape it records ({config.width}): {_mismatch(exc)}") from exc
+    inputs = dict(payload["inputs"])
     _check_fits_this_aras(path, config, inputs)
     model.to(device).eval()
-    return ModelBundle(model, str(payload.get("name", path.stem)), inputs,
-                       dict(payload.get("metrics", {})))
+    return ModelBundle(model, name, inputs, dict(metrics))
+
+
+def _kind(value: object) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text[:60] + '...' if len(text) > 60 else text}"
+
+
+def _unreadable(exc: BaseException) -> str:
+    """Why torch could not read a weights file: a whole pickled module (`torch.save(model)`)
+    was called "truncated or corrupt?", which sent its owner looking for a disk fault."""
+    found = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(exc))
+    if found:
+        what = found.group(1)
+        guess = (" (a whole network saved with torch.save(model)?)"
+                 if what.rsplit(".", 1)[-1] in ("PointNetSeg", "Module", "Sequential")
+                 or what.startswith("torch.nn.") else "")
+        return (f"not an ARAS PointNet weights file: it holds pickled Python objects ({what})"
+                f"{guess}, which ARAS does not load, as loading them could run code from the "
+                "file; save a model with aras.pointnet.model.save_bundle (as `aras train` does)")
+    return f"not a readable PointNet weights file (truncated or corrupt?): {type(exc).__name__}"
+
+
+def _mismatch(exc: BaseException) -> str:
+    """A state-dict error with its details: its first line ("Error(s) in loading state_dict
+    for PointNetSeg:") was all that was kept, so which tensors did not fit was lost."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    details = [ln if len(ln) <= 300 else ln[:300] + "..." for ln in lines[1:]] or lines[:1]
+    more = len(details) - 3
+    return "; ".join(details[:3]) + (f" (and {more} more)" if more > 0 else "")
+
+
+def _config(path: Path, raw: dict) -> PointNetConfig:
+    """The network shape a weights file records, checked: empty global or head widths were an
+    IndexError from building the network, and other odd values a torch error."""
+    try:
+        config = PointNetConfig.from_dict(raw)
+    except TypeError as exc:
+        raise InputError(path, f"incompatible weights: its network shape {_kind(raw)} is not "
+                               f"one this ARAS builds ({exc})") from exc
+
+    def whole(value: object) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool) and value > 0
+
+    for key in ("local_widths", "global_widths", "head_widths"):
+        widths = getattr(config, key)
+        if not isinstance(widths, tuple) or not widths or not all(whole(w) for w in widths):
+            raise InputError(path, f"incompatible weights: its network shape's {key} is "
+                                   f"{list(widths) if isinstance(widths, tuple) else widths!r}; "
+                                   "a network needs at least one layer width there, each a "
+                                   "whole number above 0")
+    for key in ("in_features", "n_classes"):
+        if not whole(getattr(config, key)):
+            raise InputError(path, f"incompatible weights: its network shape's {key} is "
+                                   f"{getattr(config, key)!r}")
+    dropout = config.dropout
+    if isinstance(dropout, bool) or not isinstance(dropout, int | float) or not 0 <= dropout < 1:
+        raise InputError(path, f"incompatible weights: its network shape's dropout is "
+                               f"{dropout!r}")
+    return config
 
 
 def _check_fits_this_aras(path: Path, config: PointNetConfig, inputs: dict) -> None:

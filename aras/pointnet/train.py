@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -137,25 +138,59 @@ def augment(x: NDArray[np.float32], rng: np.random.Generator, cfg: TrainConfig,
     return x
 
 
-def _epoch_samples(clouds: list[LabelledCloud], cfg: TrainConfig, rng: np.random.Generator,
-                   core: float, halo: float, radius: float):
-    """Tiles of every training cloud on a freshly shifted grid; one 2048-sample per tile."""
+def _usable_tiles(c: LabelledCloud, cfg: TrainConfig, core: float, halo: float,
+                  shift: NDArray | None = None) -> list:
+    """The tiles of `c` a sample is drawn from: enough voxels, a quarter of them labelled."""
+    return [t for t in cut_tiles(c.xyz.astype(np.float64), core, halo, cfg.min_tile_points, shift)
+            if (c.labels[t.support] >= 0).sum() >= cfg.min_tile_points // 4]
+
+
+def _epoch_tiles(clouds: list[LabelledCloud], cfg: TrainConfig, rng: np.random.Generator,
+                 core: float, halo: float) -> list[tuple[int, object]]:
+    """(cloud, tile) of every training cloud on a freshly shifted grid, in a random order. A
+    cloud whose shifted grid gives no tile takes its unshifted one, the grid the "gives no
+    training tile" check cuts: a small cloud that passed it gave samples in 2 epochs of 8
+    (the others trained without it, or recorded n_batches=0 and a NaN loss)."""
     items = []
     for ci, c in enumerate(clouds):
         shift = rng.uniform(0, core, 3)
-        for t in cut_tiles(c.xyz.astype(np.float64), core, halo, cfg.min_tile_points, shift):
-            if (c.labels[t.support] >= 0).sum() < cfg.min_tile_points // 4:
-                continue
+        tiles = _usable_tiles(c, cfg, core, halo, shift) or _usable_tiles(c, cfg, core, halo)
+        for t in tiles:
             for _ in range(cfg.samples_per_tile):
                 items.append((ci, t))
     order = rng.permutation(len(items))
-    for k in order:
-        ci, t = items[k]
+    return [items[k] for k in order]
+
+
+def _tile_samples(clouds: list[LabelledCloud], items: list, cfg: TrainConfig,
+                  rng: np.random.Generator, radius: float):
+    """One augmented 2048-sample per (cloud, tile) of `items`."""
+    for ci, t in items:
         c = clouds[ci]
         idx = t.support[sample_chunks(len(t.support), rng)[0]]
         x = np.concatenate([normalise_xyz(c.xyz[idx].astype(np.float64), t.centre, radius),
                             c.feats[idx]], axis=1)
         yield augment(x, rng, cfg, radius), c.labels[idx]
+
+
+def _epoch_samples(clouds: list[LabelledCloud], cfg: TrainConfig, rng: np.random.Generator,
+                   core: float, halo: float, radius: float):
+    """Tiles of every training cloud on a freshly shifted grid; one 2048-sample per tile."""
+    yield from _tile_samples(clouds, _epoch_tiles(clouds, cfg, rng, core, halo), cfg, rng,
+                             radius)
+
+
+def _batch_sizes(n: int, batch_size: int) -> list[int]:
+    """Batches of an epoch's `n` samples: full ones, the rest in one more; a lone sample left
+    over joins the last full batch (it was dropped: batch norm was taken to need two, but
+    it normalises over every point of the batch, 2048 a sample)."""
+    sizes = [batch_size] * (n // batch_size)
+    rest = n % batch_size
+    if rest == 1 and sizes:
+        sizes[-1] += 1
+    elif rest:
+        sizes.append(rest)
+    return sizes
 
 
 def evaluate(model: PointNetSeg, clouds: list[LabelledCloud], inputs: dict,
@@ -191,8 +226,7 @@ def _refuse_clouds_without_a_tile(ts: TrainingSet, cfg: TrainConfig, core: float
     for c in ts.train:
         if c.name not in users:
             continue
-        tiles = cut_tiles(c.xyz.astype(np.float64), core, halo, cfg.min_tile_points)
-        if not any((c.labels[t.support] >= 0).sum() >= cfg.min_tile_points // 4 for t in tiles):
+        if not _usable_tiles(c, cfg, core, halo):  # the grid an epoch falls back to
             held = ts.meta.get("holdout", 0)
             raise InputError(None, f"labelled cloud '{c.name}' gives no training tile: "
                                    f"{len(c)} analysis voxels"
@@ -202,6 +236,25 @@ def _refuse_clouds_without_a_tile(ts: TrainingSet, cfg: TrainConfig, core: float
                                    f"{cfg.min_tile_points} (a larger or denser cloud is "
                                    "needed" + ("; a smaller holdout trains on more of it"
                                                if held else "") + "); nothing was written")
+
+
+def _refuse_a_single_class(ts: TrainingSet) -> None:
+    """Every labelled voxel of one class (a cloud labelled all joint, trained on alone): the
+    network learns to answer that class everywhere, and the accuracy it reports says nothing.
+    Refused rather than warned of: no setting makes such a model useful, and a fine-tune
+    that mixes in generated scenes (the default) always has the other classes."""
+    from aras.errors import InputError
+
+    if not ts.train:
+        return
+    present = sorted(set(np.unique(np.concatenate([c.labels for c in ts.train])).tolist())
+                     - {IGNORE})
+    if len(present) == 1:
+        k = present[0]
+        raise InputError(None, f"every labelled voxel of the training set is {CLASS_NAMES[k]} "
+                               f"(class {k}): a network trained on one class labels everything "
+                               f"{CLASS_NAMES[k]}; label other classes too, or mix in "
+                               "generated scenes (--scenes, --mix-scenes); nothing was written")
 
 
 def _config_record(cfg: TrainConfig, model: PointNetSeg) -> dict:
@@ -234,6 +287,7 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
         model = PointNetSeg(PointNetConfig.variant(cfg.width, N_INPUTS, N_CLASSES))
     model.to(device)
     _refuse_clouds_without_a_tile(ts, cfg, core, halo)
+    _refuse_a_single_class(ts)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.StepLR(opt, max(cfg.lr_decay_epochs, 1), cfg.lr_decay_rate)
     loss_fn = nn.CrossEntropyLoss(ignore_index=IGNORE)
@@ -247,28 +301,36 @@ def train_model(ts: TrainingSet, cfg: TrainConfig, device: torch.device | str = 
         losses, correct, seen = [], 0, 0
         batch_x: list[NDArray] = []
         batch_y: list[NDArray] = []
-        for x, y in _epoch_samples(ts.train, cfg, rng, core, halo, radius):
+        items = _epoch_tiles(ts.train, cfg, rng, core, halo)
+        sizes = iter(_batch_sizes(len(items), cfg.batch_size))
+        want = next(sizes, 0)
+        for x, y in _tile_samples(ts.train, items, cfg, rng, radius):
             batch_x.append(x), batch_y.append(y)
-            if len(batch_x) == cfg.batch_size:
+            if len(batch_x) == want:
                 loss, c, n = _step(model, opt, loss_fn, batch_x, batch_y, device)
                 losses.append(loss), batch_x.clear(), batch_y.clear()
                 correct, seen = correct + c, seen + n
-        if len(batch_x) > 1:  # batch norm needs more than one sample
-            loss, c, n = _step(model, opt, loss_fn, batch_x, batch_y, device)
-            losses.append(loss)
-            correct, seen = correct + c, seen + n
+                want = next(sizes, 0)
         if not losses and epoch == 0:  # nothing trained: the initial weights are no model
             from aras.errors import InputError
 
             raise InputError(None, "the training set gave no batch to train on: no tile holds "
                                    "enough labelled voxels (a labelled cloud too small or too "
                                    "sparse, or no generated scenes); nothing was written")
+        if not losses:  # cannot happen for the clouds the tile check passed; said if it does
+            note = (f"epoch {epoch + 1} gave no batch to train on (no tile of any training "
+                    "cloud held enough labelled voxels on its grid): it changed nothing, and "
+                    "its loss is recorded as NaN")
+            warnings.warn(note, stacklevel=2)
+            if log:
+                log(f"warning: {note}")
         lr = opt.param_groups[0]["lr"]  # the rate this epoch trained at, before the step
         sched.step()
         train_s = time.perf_counter() - t0
         val = evaluate(model, ts.val, inputs, device)
         row = {"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else math.nan,
                "train_accuracy": correct / max(seen, 1), "n_batches": len(losses),
+               "n_samples": len(items),
                "epoch_s": round(train_s, 1), "lr": lr,
                **{f"val_{k}": v for k, v in val.items() if k in
                   ("accuracy", "joint_iou", "floor_as_joint", "vegetation_as_joint")}}
@@ -336,8 +398,10 @@ def finetune_model(init: ModelBundle, cloud: LabelledCloud, mix: TrainingSet, cf
             "alone")
     before = evaluate(init.model, judge, init.inputs, device)
     users = [*mix.meta.get("user_clouds", []), part.name]
+    files = [*mix.meta.get("user_cloud_files", [None] * (len(users) - 1)), cloud.source]
     ts = TrainingSet([*mix.train, part], mix.val,
-                     {**mix.meta, "user_clouds": users, "holdout": holdout})
+                     {**mix.meta, "user_clouds": users, "user_cloud_files": files,
+                      "holdout": holdout})
     bundle, history = train_model(ts, cfg, device, init=init, log=log,
                                   judge=[select] if select is not None else None)
     after = evaluate(bundle.model, judge, bundle.inputs, device)

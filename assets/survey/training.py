@@ -41,7 +41,8 @@ class TrainingSetConfig(Config):
     seed: int = 0
     labelled_clouds: list[str] = []
     label_source: str = "classification"  # or the name of an extra dimension
-    class_map: str = ""  # JSON {source code: ARAS class}; empty: ARAS codes as they are
+    class_map: str = ""  # JSON {source code: ARAS class}; empty: none, the clouds must hold
+    # ARAS's own codes 0-4, and one with other codes (a survey's ASPRS classes) is refused
     scene_width_m: float = 0.0  # 0: the generator's default slope width
 
 
@@ -60,7 +61,7 @@ class FinetuneConfig(Config):
     from_model: str = ""  # a model-store name (e.g. pointnet-slim-v1); empty: the newest of any
     # family (slim, wide or a fine-tune), as the extraction resource's "latest"
     label_source: str = "classification"
-    class_map: str = ""
+    class_map: str = ""  # as TrainingSetConfig's: empty refuses codes beyond ARAS's own 0-4
     epochs: int = 4
     lr: float = 5e-4
     mix_scenes: int = MIX_SCENES
@@ -71,7 +72,8 @@ class FinetuneConfig(Config):
 
 def _scene_config(asset: str, class_map: str, seed: int, n_scenes: int, val_scenes: int
                   ) -> tuple[dict | None, list[int], list[int]]:
-    """The class map and the generated scenes' seeds of a training config, or one clear
+    """The class map (None where the config gives none: `user_cloud` then refuses codes
+    beyond ARAS's own) and the generated scenes' seeds of a training config, or one clear
     error naming the config (as `aras train` names its flags)."""
     try:
         return (parse_class_map(class_map or None), training_seeds(seed, n_scenes),
