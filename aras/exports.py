@@ -311,3 +311,17 @@ def duckdb_views(db_path: str | Path, root: str | Path,
         finally:
             con.close()
     return list(statements)
+
+
+def rebuild_views(root: str | Path) -> list[str] | None:
+    """The warehouse's DuckDB views made again from the tables left (`aras.duckdb`, which
+    `survey_exports` writes; None, and nothing made, where there is none): after a survey is
+    retired, or its characterisation removed for re-processing, a view over a table whose
+    files are gone failed every query ("No files found"), and one naming a column only a
+    removed survey had failed with a Binder Error. Returns the views."""
+    from aras.characterise import DUCKDB_FILE
+
+    db = Path(root) / DUCKDB_FILE
+    if not db.is_file():
+        return None
+    return duckdb_views(db, root)

@@ -44,6 +44,14 @@ class SurveyRoot(ConfigurableResource):
             raise InputError(folder, f"'{survey}': a survey id cannot hold '%' (pandas, DuckDB "
                                      "and Spark would read 'site%20A' back as 'site A'); "
                                      "rename the folder")
+        if "?" in survey:  # a glob character DuckDB's hive reader cannot match back
+            raise InputError(folder, f"'{survey}': a survey id cannot hold '?' (DuckDB then "
+                                     "reads no survey of the warehouse at all: 'Hive partition "
+                                     "mismatch'); rename the folder")
+        if "..." in survey:  # Dagster's partition range separator
+            raise InputError(folder, f"'{survey}': a survey id cannot hold '...' (Dagster "
+                                     "refuses it in a partition key: it separates the two ends "
+                                     "of a partition range); rename the folder")
         if "=" in survey:  # survey=a=b: DuckDB refuses the whole warehouse, every survey's
             raise InputError(folder, f"'{survey}': a survey id cannot hold '=' (the warehouse's "
                                      "partition folders are survey=<id>, and DuckDB then reads "
@@ -113,8 +121,10 @@ class Warehouse(ConfigurableResource):
         """Remove the survey's characterisation (tables, report, exports): its joints are
         about to be replaced, and a characterisation that then failed left persistence and
         roughness of the old joints beside the new ones, joined by joint ids that no longer
-        name the same planes. Returns what went."""
+        name the same planes. The warehouse's DuckDB views are rebuilt (a view over a table
+        left without files failed every query). Returns what went."""
         from aras.characterise import SURVEY_FILES, TABLES
+        from aras.exports import rebuild_views
 
         gone = remove_partitions(self.root, survey, TABLES)
         files = partition_dir(self.root, "files", survey)
@@ -122,6 +132,8 @@ class Warehouse(ConfigurableResource):
             if (files / name).is_file():
                 (files / name).unlink()
                 gone.append(name)
+        if gone:
+            rebuild_views(self.root)  # the DuckDB views over the tables just emptied
         return gone
 
     def files_dir(self, survey: str) -> Path:

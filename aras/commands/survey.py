@@ -213,6 +213,8 @@ def run_register(args: argparse.Namespace) -> int:
 
 def run_retire(args: argparse.Namespace) -> int:
     """Every survey is checked before any is removed: nothing is half retired."""
+    from aras.characterise import DUCKDB_FILE
+    from aras.exports import rebuild_views
     from aras.warehouse import remove_partitions
     from assets.survey.compare import ensure_sites, sites_comparing
     from pipelines.definitions import build_resources
@@ -234,28 +236,39 @@ def run_retire(args: argparse.Namespace) -> int:
     sites = sorted({site for survey in args.ids for site in sites_comparing(warehouse, survey)})
     for survey in args.ids:
         tables = remove_partitions(warehouse.root, survey)
+        stored = drop_stored_outputs(instance, survey)
         instance.delete_dynamic_partition(survey_partitions.name, survey)
-        print(f"survey {survey}: retired (partition and {len(tables)} warehouse tables: "
-              f"{', '.join(tables) or 'none'})")
-    rebuild_views(warehouse.root)
+        print(f"survey {survey}: retired (partition, {len(tables)} warehouse tables: "
+              f"{', '.join(tables) or 'none'}; {stored} stored step outputs)")
+    views = rebuild_views(warehouse.root)
+    if views is not None:
+        print(f"{Path(warehouse.root) / DUCKDB_FILE}: {len(views)} views rebuilt")
     ensure_sites(instance, sites)  # compared again without it
     return 1 if compare_sites(instance, survey_root, warehouse, sites) else 0
 
 
-def rebuild_views(root: str | Path, echo: Callable[[str], None] = print) -> list[str]:
-    """The warehouse's DuckDB views made again from the tables left (`aras.duckdb`, which
-    `survey_exports` writes; none made where there is none): a view over a table whose files
-    are gone failed every query ("No files found"), and one naming a column only a removed
-    survey had failed with a Binder Error. Returns the views."""
-    from aras.characterise import DUCKDB_FILE
-    from aras.exports import duckdb_views
+def drop_stored_outputs(instance, survey: str) -> int:  # noqa: ANN001 - a DagsterInstance
+    """Remove the survey's asset values from Dagster's own storage (the default filesystem IO
+    manager keeps each step's output under `storage/<asset>/<partition>`: about 11 MB a
+    survey for a 0.55 MB LAZ, which retire had left); none where another IO manager keeps
+    them. Returns how many went."""
+    import shutil
 
-    db = Path(root) / DUCKDB_FILE
-    if not db.is_file():
-        return []
-    views = duckdb_views(db, root)
-    echo(f"{db}: {len(views)} views rebuilt")
-    return views
+    from pipelines.jobs import characterisation_assets, survey_assets
+
+    base = Path(instance.storage_directory())
+    removed = 0
+    for definition in (*survey_assets, *characterisation_assets):
+        for key in getattr(definition, "keys", ()):
+            path = base.joinpath(*key.path, survey)
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.is_file():
+                path.unlink()
+            else:
+                continue
+            removed += 1
+    return removed
 
 
 def compare_sites(instance, survey_root, warehouse, sites: list[str],  # noqa: ANN001

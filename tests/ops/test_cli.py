@@ -177,7 +177,7 @@ def test_a_survey_whose_folder_is_gone_can_be_retired(tmp_path, monkeypatch, sma
         instance.delete_dynamic_partition("survey_site", "pit")  # (another instance, say)
     assert main(["survey", "retire", "pit__2026-01-01"]) == 0
     said = capsys.readouterr().out
-    assert "retired (partition and 2 warehouse tables: sets, spacing)" in said
+    assert "retired (partition, 2 warehouse tables: sets, spacing; 0 stored step outputs)" in said
     assert "site pit: comparison refreshed" in said
     assert read_table(wh, "sets")["survey"].tolist() == ["pit__2026-02-01"]
     assert len(pd.read_parquet(drift)) == 0  # one survey left: nothing to compare it with
