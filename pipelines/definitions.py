@@ -1,7 +1,8 @@
 """The one Dagster code location: both asset graphs, jobs, schedules, sensors, resources.
 
 Resources are chosen per deployment by environment variables (ARAS_SURVEY_ROOT,
-ARAS_WAREHOUSE, ARAS_DASK_ADDRESS, ARAS_MODEL_STORE, ARAS_DEVICE), so the same definitions
+ARAS_WAREHOUSE, ARAS_DASK_ADDRESS, ARAS_MODEL_STORE, ARAS_MISSION_STORE, ARAS_DEVICE), so the
+same definitions
 serve a laptop and a cluster.
 """
 
