@@ -2,8 +2,7 @@
 
 Resources are chosen per deployment by environment variables (ARAS_SURVEY_ROOT,
 ARAS_WAREHOUSE, ARAS_DASK_ADDRESS, ARAS_MODEL_STORE, ARAS_MISSION_STORE, ARAS_DEVICE), so the
-same definitions
-serve a laptop and a cluster.
+same definitions serve a laptop and a cluster.
 """
 
 from __future__ import annotations
