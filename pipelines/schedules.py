@@ -10,9 +10,13 @@ a run of `survey_job` is requested when any of these holds, read from Dagster's 
   "an input file is newer than that materialisation";
 - `model`: the labeller that would run now with the `extraction` resource's `labeller` and
   `model` (its name carries the model version, e.g. `pointnet-slim-v2`) differs from the
-  `labeller` recorded on the latest `point_labels`: pointing `model` at newly published weights
+  `labeller` recorded on the latest `point_labels`, or has the same name and other weights
+  (a short sha256 of the weights' file, which the labelling run records in its tags
+  `aras/labeller` and `aras/labeller_sha256`): pointing `model` at newly published weights
   (`latest`, or a version's name), or shipping new default weights, re-labels every survey
-  once.
+  once. A fresh model store names its first model `pointnet-slim-v1` too, the shipped model's
+  name; its weights tell the two apart. A survey labelled before the hash was recorded is
+  compared by name only, so an upgrade re-labels nothing by itself.
 
 `nightly_recharacterise` (04:00 UTC) does the same for `characterisation_job` (persistence,
 roughness, blocks, report, exports) on the surveys whose joint sets are in the warehouse:
@@ -20,6 +24,8 @@ roughness, blocks, report, exports) on the surveys whose joint sets are in the w
 sets are newer than the characterisation: a re-processed survey whose follow-up run failed).
 A survey that `survey_job` re-processed is characterised by `characterisation_sensor` straight
 after. Neither schedule requests a survey whose `survey_job` run is queued or running.
+A survey root that is missing, or holds none of the registered surveys (a disk not mounted),
+is the tick's skip reason, and registered surveys without a folder are named in it.
 """
 
 
@@ -40,31 +46,60 @@ from dagster import (
 )
 
 from aras.characterise import TABLES as CHARACTERISATION_TABLES
-from aras.errors import InputError
 from aras.outputs import TABLES as EXTRACTION_TABLES
 from assets.survey.common import survey_partitions
-from pipelines.jobs import characterisation_job, survey_job
-from pipelines.sensors import IN_FLIGHT, INPUTS_TAG, PARTITION_TAG, TRIGGER_TAG, survey_state
-from resources.model import ModelStore, labeller_for
+from pipelines.jobs import (
+    CODE_TAG,
+    INPUTS_TAG,
+    TRIGGER_TAG,
+    characterisation_job,
+    code_key,
+    code_versions_of,
+    run_tags,
+    survey_job,
+    survey_job_settings,
+)
+from pipelines.sensors import (
+    IN_FLIGHT,
+    PARTITION_TAG,
+    inputs_changed,
+    is_survey_folder,
+    missing_root,
+    none_in_root,
+    survey_state,
+)
+from resources.model import LabellerIdentity, ModelStore, labeller_identity
 from resources.settings import CharacterisationSettings, ExtractionSettings
-from resources.survey import SurveyRoot, Warehouse, photo_settings
+from resources.survey import SurveyRoot, Warehouse
 
+__all__ = ["CODE_TAG", "INPUTS_TAG", "TRIGGER_TAG", "code_key"]  # from pipelines.jobs, shared
 CODE_VERSION_TAG = "dagster/code_version"
-CODE_TAG = "aras/code"  # code_key() of the code versions and labeller a run was requested under
+
+
+def current_labeller(choice: str = "auto", model_store: ModelStore | None = None,
+                     model: str = "") -> LabellerIdentity:
+    """The identity (name and weights' hash) of the labeller a run would use now."""
+    return labeller_identity(ExtractionSettings(labeller=choice, model=model),
+                             model_store or ModelStore())
 
 
 def current_labeller_name(choice: str = "auto", model_store: ModelStore | None = None,
                           model: str = "") -> str:
     """The name (model version) of the labeller a run would use now."""
-    return labeller_for(ExtractionSettings(labeller=choice, model=model),
-                        model_store or ModelStore()).name
+    return current_labeller(choice, model_store, model).name
+
+
+def _identity(labeller: str | LabellerIdentity | None) -> LabellerIdentity | None:
+    return LabellerIdentity(labeller) if isinstance(labeller, str) else labeller
 
 
 def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
-                      code_versions: dict[AssetKey, str | None], labeller: str | None,
+                      code_versions: dict[AssetKey, str | None],
+                      labeller: str | LabellerIdentity | None,
                       input_mtime: float, upstream_time: float | None = None) -> list[str]:
     """Why `survey` should be re-processed (empty: it is up to date). With `upstream_time`
-    (when the job's input was last materialised), also `upstream`: an asset older than it."""
+    (when the job's input was last materialised), also `upstream`: an asset older than it.
+    `labeller`: the one a run would use now, by name, or by name and weights' hash."""
     reasons: list[str] = []
     latest = {}
     for key in code_versions:
@@ -89,30 +124,19 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
         if older:
             reasons.append("upstream: " + ", ".join(older))
     cloud = latest.get(AssetKey("survey_cloud"))
-    if cloud is not None:
-        run = instance.get_run_by_id(cloud.run_id)
-        recorded = run.tags.get(INPUTS_TAG) if run is not None else None
-        if (recorded is not None and recorded != fingerprint) or (
-                recorded is None and input_mtime > cloud.timestamp):
-            reasons.append("inputs")
+    if cloud is not None and inputs_changed(instance, cloud, fingerprint, input_mtime):
+        reasons.append("inputs")
     labels = latest.get(AssetKey("point_labels"))
-    if labels is not None and labeller is not None:
+    now = _identity(labeller)
+    if labels is not None and now is not None:
         meta = labels.asset_materialization.metadata.get("labeller")
-        if meta is not None and meta.value != labeller:
-            reasons.append(f"model: {meta.value} -> {labeller}")
+        if meta is not None:
+            run = instance.get_run_by_id(labels.run_id) if labels.run_id else None
+            was = LabellerIdentity.recorded(str(meta.value), run.tags if run else None)
+            if now.differs_from(was):
+                reasons.append(f"model: {was} -> {now}" if was.name == now.name
+                               else f"model: {was.name} -> {now.name}")
     return reasons
-
-
-def code_key(code_versions: dict[AssetKey, str | None], labeller: str | None,
-             settings: dict | None = None) -> str:
-    """A short hash of the code versions, the labeller and the settings a run is requested
-    under."""
-    import hashlib
-    import json
-
-    text = json.dumps({"code": {k.to_user_string(): v for k, v in code_versions.items()},
-                       "labeller": labeller, "settings": settings}, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 RETRIES = 3  # runs in a row that failed with nothing changed, after which ticks stop asking
@@ -152,7 +176,8 @@ def failed_as_is(instance: DagsterInstance, job_name: str, survey: str, code: st
 
 
 def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
-                      code_versions: dict[AssetKey, str | None], labeller: str | None,
+                      code_versions: dict[AssetKey, str | None],
+                      labeller: str | LabellerIdentity | None,
                       tick: str, requires: AssetKey | None = None,
                       job_name: str = survey_job.name,
                       settings: dict | None = None,
@@ -169,7 +194,7 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     in_flight = _surveys_in_flight(instance)
     code = code_key(code_versions, labeller, settings)
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
-        if survey in in_flight or not _is_folder(survey_root, survey):
+        if survey in in_flight or not is_survey_folder(survey_root, survey):
             continue
         upstream_time = None
         if requires is not None:
@@ -189,21 +214,39 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
         if reasons and not failed_as_is(instance, job_name, survey, code,
                                         state.fingerprint if requires is None else None,
                                         upstream_time):  # run records only for candidates
-            tags = {TRIGGER_TAG: "nightly", "aras/reasons": "; ".join(reasons), CODE_TAG: code}
-            if requires is None:  # a survey_job run: the inputs it was asked for
-                tags[INPUTS_TAG] = state.fingerprint
+            # a survey_job run: the inputs it was asked for
+            tags = run_tags("nightly", code, state.fingerprint if requires is None else None,
+                            "; ".join(reasons))
             requests.append(RunRequest(run_key=f"nightly:{tick}:{survey}", partition_key=survey,
                                        tags=tags))
     return requests
 
 
-def _is_folder(survey_root: SurveyRoot, survey: str) -> bool:
-    """The survey's folder exists (a partition registered under an id no longer accepted,
-    such as an over-long one, is skipped rather than failing the tick)."""
-    try:
-        return survey_root.survey_dir(survey).is_dir()
-    except InputError:
-        return False
+_is_folder = is_survey_folder  # a partition registered under an id no longer accepted: skipped
+
+
+def root_skip(instance: DagsterInstance, survey_root: SurveyRoot) -> SkipReason | None:
+    """The tick's skip reason where the survey root is missing, or holds none of the
+    registered surveys' folders (a disk not mounted): nothing is planned then, and the tick
+    says so rather than "up to date"."""
+    registered = instance.get_dynamic_partitions(survey_partitions.name)
+    gone = missing_root(survey_root, len(registered))
+    if gone is None and registered and not any(is_survey_folder(survey_root, s)
+                                               for s in registered):
+        gone = none_in_root(survey_root, len(registered))
+    return SkipReason(gone) if gone is not None else None
+
+
+def absent_note(instance: DagsterInstance, survey_root: SurveyRoot, shown: int = 5) -> str:
+    """"; N registered surveys have no folder in the survey root ...: a, b" (or "")."""
+    absent = sorted(s for s in instance.get_dynamic_partitions(survey_partitions.name)
+                    if not is_survey_folder(survey_root, s))
+    if not absent:
+        return ""
+    more = f" and {len(absent) - shown} more" if len(absent) > shown else ""
+    return (f"; {len(absent)} registered survey{'s' if len(absent) > 1 else ''} without a "
+            f"folder in the survey root {survey_root.root} (not looked at): "
+            f"{', '.join(absent[:shown])}{more}")
 
 
 def _surveys_in_flight(instance: DagsterInstance) -> set[str]:
@@ -217,11 +260,7 @@ def _surveys_in_flight(instance: DagsterInstance) -> set[str]:
 def job_code_versions(context: ScheduleEvaluationContext,
                       job_name: str = survey_job.name) -> dict[AssetKey, str | None]:
     """The current code version of every asset the job materialises."""
-    repo = context.repository_def
-    job = repo.get_job(job_name)
-    keys = job.asset_layer.selected_asset_keys
-    graph = repo.asset_graph
-    return {k: graph.get(k).code_version for k in sorted(keys, key=lambda k: k.to_user_string())}
+    return code_versions_of(context.repository_def, job_name)
 
 
 @schedule(job=survey_job, cron_schedule="0 2 * * *", execution_timezone="UTC",
@@ -231,13 +270,16 @@ def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoo
                       extraction: ExtractionSettings, model_store: ModelStore,
                       warehouse: Warehouse):
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
-    labeller = current_labeller_name(extraction.labeller, model_store, extraction.model)
+    skip = root_skip(context.instance, survey_root)
+    if skip is not None:
+        return skip
+    labeller = labeller_identity(extraction, model_store)
     requests = plan_reprocessing(context.instance, survey_root, job_code_versions(context),
-                                 labeller, tick, settings={  # a fixed setting lets it run
-                                     **extraction.model_dump(),
-                                     "photos": photo_settings(survey_root)},
+                                 labeller, tick,  # a fixed setting lets it run
+                                 settings=survey_job_settings(extraction, survey_root),
                                  missing=lambda s: warehouse.missing(s, EXTRACTION_TABLES))
-    return requests or SkipReason("every survey is up to date")
+    return requests or SkipReason("every survey is up to date"
+                                  + absent_note(context.instance, survey_root))
 
 
 @schedule(job=characterisation_job, cron_schedule="0 4 * * *", execution_timezone="UTC",
@@ -247,13 +289,17 @@ def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoo
 def nightly_recharacterise(context: ScheduleEvaluationContext, survey_root: SurveyRoot,
                            characterisation: CharacterisationSettings, warehouse: Warehouse):
     tick = (context.scheduled_execution_time or datetime.now(UTC)).strftime("%Y-%m-%d")
+    skip = root_skip(context.instance, survey_root)
+    if skip is not None:
+        return skip
     requests = plan_reprocessing(context.instance, survey_root,
                                  job_code_versions(context, characterisation_job.name), None, tick,
                                  requires=AssetKey("joint_sets"),
                                  job_name=characterisation_job.name,
                                  settings=characterisation.model_dump(),  # a fix lets it run
                                  missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES))
-    return requests or SkipReason("every processed survey is characterised")
+    return requests or SkipReason("every processed survey is characterised"
+                                  + absent_note(context.instance, survey_root))
 
 
 survey_schedules = [nightly_reprocess, nightly_recharacterise]

@@ -12,6 +12,12 @@ of (path, size, mtime), cheap enough to take every 30 s on clouds of gigabytes.
 The sensor's cursor maps each survey to the fingerprint it last requested a run for: a new
 ready survey adds its `survey` partition (and its `survey_site` partition) and requests
 `survey_job` for it; a changed fingerprint requests it again; an unchanged one requests nothing.
+A registered survey whose inputs were processed already, by a run of any kind (a backfill,
+the schedule, the UI's asset graph, a job run in-process), is not requested either: the rule
+is the nightly schedule's (`inputs_changed`). Its requests carry the tags the schedule's runs
+do (`pipelines.jobs.run_tags`), so a survey whose sensor-requested run failed on its data is
+not retried every night. A survey root that is missing (a disk not mounted) is said, not
+taken for an empty one.
 """
 
 
@@ -25,20 +31,24 @@ from pathlib import Path
 from dagster import (
     AddDynamicPartitionsRequest,
     AssetKey,
+    AssetRecordsFilter,
+    DagsterInstance,
     DagsterRunStatus,
     DefaultSensorStatus,
+    EventLogRecord,
     RunRequest,
     RunsFilter,
     RunStatusSensorContext,
     SensorEvaluationContext,
     SensorResult,
     SkipReason,
+    build_resources,
     run_status_sensor,
     sensor,
 )
 
 from aras.compare import site_of
-from aras.errors import InputError
+from aras.errors import ArasError, InputError
 from assets.survey.common import survey_partitions
 from assets.survey.compare import (
     COMPARED_TABLES,
@@ -47,12 +57,20 @@ from assets.survey.compare import (
     site_partitions,
     sites_to_compare,
 )
-from pipelines.jobs import characterisation_assets, characterisation_job, survey_job
+from pipelines.jobs import (
+    INPUTS_TAG,
+    TRIGGER_TAG,
+    characterisation_assets,
+    characterisation_job,
+    characterisation_job_code,
+    run_tags,
+    survey_job,
+    survey_job_code,
+)
 from resources.survey import MARKER, SurveyRoot, Warehouse, fingerprint, input_files
 
+__all__ = ["INPUTS_TAG", "MARKER", "TRIGGER_TAG"]  # imported from here by the schedules, tests
 DEFAULT_QUIET_S = 300.0
-INPUTS_TAG = "aras/inputs"
-TRIGGER_TAG = "aras/trigger"
 PARTITION_TAG = "dagster/partition"  # Dagster's own tag of a run's partition
 IN_FLIGHT = (DagsterRunStatus.QUEUED, DagsterRunStatus.NOT_STARTED, DagsterRunStatus.STARTING,
              DagsterRunStatus.STARTED)  # a run requested or running, not finished
@@ -99,19 +117,86 @@ def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
                                           f"{quiet_s:.0f} s, no fresh {MARKER})", newest)
 
 
+def latest_cloud(instance: DagsterInstance, survey: str) -> EventLogRecord | None:
+    """The survey's latest `survey_cloud` materialisation (from any job), or None."""
+    records = instance.fetch_materializations(AssetRecordsFilter(
+        asset_key=AssetKey("survey_cloud"), asset_partitions=[survey]), limit=1).records
+    return records[0] if records else None
+
+
+def inputs_changed(instance: DagsterInstance, cloud: EventLogRecord, fingerprint: str,
+                   newest_input_mtime: float) -> bool:
+    """Whether a survey's inputs changed since its latest `survey_cloud` materialisation
+    `cloud`: the one rule of the sensor and the nightly schedule. The inputs' fingerprint
+    differs from the `aras/inputs` tag of the run that made it; a run launched without the tag
+    (the UI's asset graph, a job run in-process, a materialisation reported by hand) falls
+    back to "an input file is newer than that materialisation"."""
+    run = instance.get_run_by_id(cloud.run_id) if cloud.run_id else None
+    recorded = run.tags.get(INPUTS_TAG) if run is not None else None
+    if recorded is not None:
+        return recorded != fingerprint
+    return newest_input_mtime > cloud.timestamp
+
+
+def is_survey_folder(survey_root: SurveyRoot, survey: str) -> bool:
+    """The survey's folder exists (a partition registered under an id no longer accepted,
+    such as an over-long one, has none)."""
+    try:
+        return survey_root.survey_dir(survey).is_dir()
+    except InputError:
+        return False
+
+
+_UNMOUNTED = "a disk not mounted, or ARAS_SURVEY_ROOT naming the wrong folder?"
+
+
+def missing_root(survey_root: SurveyRoot, registered: int) -> str | None:
+    """What to say where the survey root itself is missing (or no folder); None where it is
+    there. `SurveyRoot.list_surveys` lists no survey in a missing root, and a disk not
+    mounted read as "nothing new" and "every survey up to date"."""
+    root = Path(survey_root.root)
+    if root.is_dir():
+        return None
+    return (f"the survey root {root} is missing or not a folder ({_UNMOUNTED})"
+            + (f": none of the {registered} registered surveys was looked at" if registered
+               else ""))
+
+
+def none_in_root(survey_root: SurveyRoot, registered: int) -> str:
+    """What to say where the root is there but holds no registered survey's folder."""
+    return (f"none of the {registered} registered surveys has a folder in the survey root "
+            f"{survey_root.root} ({_UNMOUNTED})")
+
+
 def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known_sites: set[str],
          now: float | None = None, quiet_s: float | None = None,
-         latest_run: Callable[[str], tuple[str, str] | None] | None = None
+         latest_run: Callable[[str], tuple[str, str] | None] | None = None,
+         processed: Callable[[str, SurveyState], bool] | None = None,
+         code: Callable[[], str | None] | None = None,
          ) -> SensorResult | SkipReason:
     """One sensor tick over the survey root, as a pure function of the folder and the cursor.
     `latest_run(survey)`: the run id and inputs fingerprint of the survey's latest run that
     succeeded or is under way (a backfill, the schedule, this sensor), or None. Where it ran
     these inputs the cursor learns it and nothing is requested; otherwise the run key names
     that run too, since the daemon skips a run key it has seen (inputs put back as they were
-    would never run again)."""
+    would never run again). `processed(survey, state)`: its inputs were processed already,
+    by a run of any kind, tagged or not (`inputs_changed`): the cursor learns it too.
+    `code()`: the `code_key` a request runs under (its `aras/code` tag), None where unknown."""
+    gone = missing_root(survey_root, len(known))
+    if gone is not None:
+        return SkipReason(gone)
     requests, new_surveys, new_sites, seen = [], [], [], dict(cursor)
     waiting = []
-    for survey in survey_root.list_surveys():
+    listed = survey_root.list_surveys()
+    run_code: list[str | None] = []  # worked out once, for the first request
+
+    def tags(trigger: str, fp: str) -> dict[str, str]:
+        if not run_code:
+            run_code.append(code() if code is not None else None)
+        return run_tags(trigger, run_code[0], fp, "not processed" if trigger == "new"
+                        else "inputs")
+
+    for survey in listed:
         state = survey_state(survey_root, survey, now, quiet_s)
         if not state.ready:
             waiting.append(f"{survey} ({state.reason})")
@@ -122,7 +207,8 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
         if registered and cursor.get(survey) == state.fingerprint:
             continue
         latest = latest_run(survey) if latest_run is not None else None
-        if registered and latest is not None and latest[1] == state.fingerprint:
+        if registered and ((latest is not None and latest[1] == state.fingerprint)
+                           or (processed is not None and processed(survey, state))):
             seen[survey] = state.fingerprint
             continue
         try:
@@ -138,11 +224,13 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
         requests.append(RunRequest(
             run_key=f"{survey}:{state.fingerprint}"
             + ("" if latest is None else f":after-{latest[0][:12]}"), partition_key=survey,
-            tags={INPUTS_TAG: state.fingerprint,
-                  TRIGGER_TAG: "changed" if registered and survey in cursor else "new"}))
+            tags=tags("changed" if registered and survey in cursor else "new",
+                      state.fingerprint)))
     if not requests:
         skip = "no new or changed ready survey" + (f"; waiting: {', '.join(waiting)}"
                                                    if waiting else "")
+        if known and known.isdisjoint(listed):
+            skip = f"{none_in_root(survey_root, len(known))}; {skip}"
         if seen == cursor:
             return SkipReason(skip)
         return SensorResult(skip_reason=skip, cursor=json.dumps(seen, sort_keys=True))
@@ -173,7 +261,25 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
         run = records[0].dagster_run
         return run.run_id, run.tags.get(INPUTS_TAG, "")
 
-    return scan(survey_root, cursor, known, sites, latest_run=latest_run)
+    def processed(survey: str, state: SurveyState) -> bool:
+        cloud = latest_cloud(context.instance, survey)
+        return cloud is not None and not inputs_changed(
+            context.instance, cloud, state.fingerprint, state.newest_input_mtime)
+
+    def code() -> str | None:
+        repo = context.repository_def
+        if repo is None:  # evaluated without its definitions (a test): the code is unknown
+            return None
+        try:
+            with build_resources({k: repo.get_top_level_resources()[k]
+                                  for k in ("extraction", "model_store")}) as res:
+                return survey_job_code(repo, survey_root, res.extraction, res.model_store)
+        except (ArasError, KeyError) as exc:  # weights the run will refuse too: said there
+            context.log.warning(f"the code key of the requested runs is unknown: {exc}")
+            return None
+
+    return scan(survey_root, cursor, known, sites, latest_run=latest_run, processed=processed,
+                code=code)
 
 
 COMPARED = frozenset(AssetKey(t) for t in COMPARED_TABLES)  # what a site's comparison reads
@@ -222,8 +328,17 @@ def characterisation_sensor(context: RunStatusSensorContext):
     survey = survey_of_run(context, CHARACTERISED_FROM, unless=CHARACTERISATION)
     if not survey:
         return SkipReason("the run made no survey's joint sets, or characterised it too")
+    repo = context.repository_def
+    code = None
+    if repo is not None and "characterisation" in repo.get_top_level_resources():
+        with build_resources({"characterisation":
+                              repo.get_top_level_resources()["characterisation"]}) as res:
+            code = characterisation_job_code(repo, res.characterisation)
     return RunRequest(run_key=f"{context.dagster_run.run_id}:characterisation",
-                      partition_key=survey)
+                      partition_key=survey,
+                      tags=run_tags("survey processed", code,
+                                    reasons=f"upstream: joint_sets (run "
+                                            f"{context.dagster_run.run_id[:8]})"))
 
 
 survey_sensors = [survey_folder_sensor, site_comparison_sensor, characterisation_sensor]

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
 import shutil
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -19,16 +21,90 @@ from aras.errors import InputError
 from aras.pointnet.model import ModelBundle, save_bundle
 
 _VERSIONED = re.compile(r"(.+)-v(\d+)\.pt")  # `<family>-v<N>.pt`
+LABELLER_TAG = "aras/labeller"  # run tags: the labeller a run's `point_labels` used ...
+LABELLER_SHA_TAG = "aras/labeller_sha256"  # ... and a short sha256 of its weights ("": none)
+SHA_CHARS = 12  # of the hex digest: a short hash that tells weights apart, read by a person
+
+
+@dataclass(frozen=True)
+class LabellerIdentity:
+    """What tells labellers apart: the name a survey records (`pointnet-slim-v1`, the weights'
+    file name; `geometric-v2`) and a short sha256 of the weights' file (None: no weights, the
+    geometric labeller). A name alone does not identify weights: a fresh model store
+    (ARAS_MODEL_STORE) publishes its first model as `pointnet-slim-v1`, the shipped model's
+    name, and its surveys recorded the same labeller as those the shipped model labelled."""
+
+    name: str
+    sha256: str | None = None
+
+    def __str__(self) -> str:
+        return self.name if self.sha256 is None else f"{self.name} (sha256 {self.sha256})"
+
+    def tags(self) -> dict[str, str]:
+        return {LABELLER_TAG: self.name, LABELLER_SHA_TAG: self.sha256 or ""}
+
+    @classmethod
+    def recorded(cls, name: str, tags: dict[str, str] | None) -> LabellerIdentity:
+        """The identity a survey recorded: the `labeller` name of its `point_labels`
+        materialisation, and the weights' hash its run's tags hold where they name that same
+        labeller (None for a run from before the hash was recorded)."""
+        tags = tags or {}
+        sha = tags.get(LABELLER_SHA_TAG) if tags.get(LABELLER_TAG) == name else None
+        return cls(name, sha or None)
+
+    def differs_from(self, recorded: LabellerIdentity) -> bool:
+        """Another labeller than `recorded`: another name, or the same name with other weights.
+        A survey whose record holds no hash (labelled before it was recorded) is compared by
+        name only, so an upgrade re-labels nothing by itself."""
+        return self.name != recorded.name or (
+            self.sha256 is not None and recorded.sha256 is not None
+            and self.sha256 != recorded.sha256)
+
+
+_SHA_CACHE: dict[tuple[str, int, int], str] = {}
+
+
+def weights_sha256(path: str | Path) -> str:
+    """A short sha256 of a weights file (SHA_CHARS hex digits), kept per (path, size, mtime):
+    a schedule tick or a sensor request reads each file once per process."""
+    p = Path(path).resolve()
+    st = p.stat()
+    key = (str(p), st.st_size, st.st_mtime_ns)
+    if key not in _SHA_CACHE:
+        digest = hashlib.sha256()
+        with p.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+        _SHA_CACHE[key] = digest.hexdigest()[:SHA_CHARS]
+    return _SHA_CACHE[key]
 
 
 class ModelStore(ConfigurableResource):
     """A folder of versioned weights: `<family>-v<N>.pt` with `<family>-v<N>.json` metrics.
 
     Versions only grow and files are never overwritten, so the model name a labelled survey
-    records (e.g. `pointnet-slim-v3`) always points at the weights that labelled it.
+    records (e.g. `pointnet-slim-v3`) points at the weights that labelled it within one store.
+    Across stores it does not (the shipped model and a fresh ARAS_MODEL_STORE's first model are
+    both `pointnet-slim-v1`), so a labelling run also records the weights' hash
+    (`LabellerIdentity`, `record_labeller`), and the schedule compares both.
     """
 
     root: str = str(Path(__file__).resolve().parents[1] / "data" / "models")
+    # the run this resource was set up for (None outside a run: a schedule tick, a sensor)
+    _instance: object = PrivateAttr(default=None)
+    _run_id: str | None = PrivateAttr(default=None)
+
+    def setup_for_execution(self, context) -> None:  # noqa: ANN001 - dagster's context type
+        run = getattr(context, "run", None)
+        self._instance, self._run_id = context.instance, run.run_id if run is not None else None
+
+    def record_labeller(self, identity: LabellerIdentity) -> None:
+        """Tag the run this resource serves with the labeller and its weights' hash
+        (`LABELLER_TAG`, `LABELLER_SHA_TAG`): the survey's `point_labels` records the name,
+        and the schedule reads the hash from the tags of the run that labelled it, whichever
+        way the run was launched (sensor, schedule, backfill, the UI, in-process)."""
+        if self._instance is not None and self._run_id:
+            self._instance.add_run_tags(self._run_id, identity.tags())  # type: ignore[attr-defined]
 
     def _root(self) -> Path:
         return Path(self.root)
@@ -161,9 +237,35 @@ class ComputeDevice(ConfigurableResource):
 
 def labeller_for(extraction, model_store: ModelStore, device: str = "cpu"):  # noqa: ANN001, ANN201
     """The labeller a survey run uses: the `extraction` resource's choice (auto, geometric,
-    pointnet) with the weights its `model` names (`ModelStore.weights`)."""
+    pointnet) with the weights its `model` names (`ModelStore.weights`). In a run, the run is
+    tagged with its identity (`ModelStore.record_labeller`)."""
+    labeller, identity = _labeller_and_identity(extraction, model_store, device)
+    model_store.record_labeller(identity)
+    return labeller
+
+
+def labeller_identity(extraction, model_store: ModelStore) -> LabellerIdentity:  # noqa: ANN001
+    """The identity (name and weights' hash) of the labeller a run would use now."""
+    return _labeller_and_identity(extraction, model_store, "cpu")[1]
+
+
+def _labeller_and_identity(extraction, model_store: ModelStore, device: str):  # noqa: ANN001, ANN202
     from aras.labelling import make_labeller
 
     choice = None if extraction.labeller == "auto" else extraction.labeller
     weights = None if choice == "geometric" else model_store.weights(extraction.model)
-    return make_labeller(choice, weights, device)
+    labeller = make_labeller(choice, weights, device)
+    return labeller, LabellerIdentity(labeller.name, _weights_hash(labeller, weights))
+
+
+def _weights_hash(labeller, weights: Path | None) -> str | None:  # noqa: ANN001
+    """The hash of the file a PointNet labeller was loaded from (the given weights, else the
+    shipped ones, as `aras.pointnet.labeller.default_labeller` chooses); None for others."""
+    try:
+        from aras.pointnet.labeller import PointNetLabeller, shipped_weights
+    except ImportError:  # no PointNet in this installation: the geometric labeller
+        return None
+    if not isinstance(labeller, PointNetLabeller):
+        return None
+    path = weights if weights is not None else shipped_weights()
+    return weights_sha256(path) if path is not None else None

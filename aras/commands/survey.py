@@ -295,7 +295,8 @@ def compare_sites(instance, survey_root, warehouse, sites: list[str],  # noqa: A
 
 
 def run_backfill_command(args: argparse.Namespace) -> int:
-    from pipelines.sensors import INPUTS_TAG, TRIGGER_TAG, survey_state
+    from pipelines.jobs import characterisation_job_code, run_tags, survey_job_code
+    from pipelines.sensors import survey_state
 
     defs = _definitions()
     survey_root, warehouse = defs.resources["survey_root"], defs.resources["warehouse"]
@@ -331,8 +332,18 @@ def run_backfill_command(args: argparse.Namespace) -> int:
     name = args.name or ("cli-all" if args.all else default_name(surveys))
     print(f"backfill {name}: {len(surveys)} surveys")
 
+    # the schedules' tags (`run_tags`): a survey whose backfill run failed on its data is not
+    # retried by the next nightly tick, as after the sensor's or the schedule's own runs
+    repo = defs.get_repository_def()
+    survey_code = survey_job_code(repo, survey_root, defs.resources["extraction"],
+                                  defs.resources["model_store"])
+    char_code = characterisation_job_code(repo, defs.resources["characterisation"])
+
     def tags_for(survey: str) -> dict[str, str]:
-        return {INPUTS_TAG: survey_state(survey_root, survey).fingerprint, TRIGGER_TAG: "backfill"}
+        return run_tags("backfill", survey_code, survey_state(survey_root, survey).fingerprint)
+
+    def char_tags_for(survey: str) -> dict[str, str]:
+        return run_tags("backfill", char_code, survey_state(survey_root, survey).fingerprint)
 
     from aras.characterise import TABLES as CHARACTERISATION_TABLES
     from aras.outputs import TABLES as EXTRACTION_TABLES
@@ -348,7 +359,7 @@ def run_backfill_command(args: argparse.Namespace) -> int:
         # see for a run of this process: characterise the survey, compare its site
         print(f"backfill {name}: characterisation of {len(processed)} surveys")
         char = run_backfill(instance, defs.resolve_job_def("characterisation_job"), processed,
-                            name, tags_for, run_config=QUIET_CONSOLE,
+                            name, char_tags_for, run_config=QUIET_CONSOLE,
                             missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES))
         failed += sorted(f"{s} (characterisation)" for s, v in char.items() if v == "failed")
         # every site of these surveys, and any other whose comparison still holds one (a
