@@ -16,6 +16,7 @@ Matched sets are chained into tracks (`T1`, `T2`, ...) that follow one set throu
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -157,11 +158,14 @@ def comparable(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]
     return kept, sorted(set(tables) - set(kept))
 
 
-def sites_holding(drift_root: str | Path, survey: str) -> list[str]:
-    """The sites whose drift table (`set_drift/site=<site>/`) compares `survey`: a survey that
-    moved to another site, or was retired, is still in them until they are compared again."""
+def sites_holding(drift_root: str | Path, surveys: str | Iterable[str]) -> list[str]:
+    """The sites whose drift table (`set_drift/site=<site>/`) compares any of `surveys`: a
+    survey that moved to another site, or was retired, is still in them until they are
+    compared again. Each table is read once, however many surveys are asked about (a
+    backfill of every survey had read every site's table once per survey)."""
     import pyarrow.parquet as pq
 
+    wanted = {surveys} if isinstance(surveys, str) else set(surveys)
     found = []
     for part in sorted(Path(drift_root).glob("site=*/part-0.parquet")):
         try:
@@ -170,7 +174,7 @@ def sites_holding(drift_root: str | Path, survey: str) -> list[str]:
             drift = pd.read_parquet(part, columns=["survey_from", "survey_to"])
         except (OSError, ValueError):  # unreadable: no comparison of ours to refresh
             continue
-        if (drift["survey_from"] == survey).any() or (drift["survey_to"] == survey).any():
+        if drift["survey_from"].isin(wanted).any() or drift["survey_to"].isin(wanted).any():
             found.append(part.parent.name.split("=", 1)[1])
     return found
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -246,18 +247,22 @@ def spacing_figure(spacing_values: dict[tuple[int, str], NDArray],  # noqa: ANN2
     return fig
 
 
+def angle_formatter(column: str) -> Callable[[float], str] | None:
+    """How a table writes the angles of `column` (None: not an angle): to a tenth of a degree
+    (three significant figures would print a dip direction of 254.6 as 255 and 359.7 as
+    360), azimuths as `azimuth_text` writes them (359.96 is 0.0), "-" where there is none.
+    The HTML and the PDF report both write them so."""
+    if column in AZIMUTH_COLUMNS:
+        return lambda v: azimuth_text(v, missing="-")
+    if column.endswith("_deg"):
+        return lambda v: "-" if pd.isna(v) else f"{v:.1f}"
+    return None
+
+
 def _table(df: pd.DataFrame) -> str:
-    """Angles to a tenth of a degree (three significant figures would print a dip direction
-    of 254.6 as 255 and 359.7 as 360), azimuths as `azimuth_text` writes them (359.96 is
-    0.0); other quantities to three significant figures."""
-    def angle(v: float) -> str:
-        return "-" if pd.isna(v) else f"{v:.1f}"
-
-    def azimuth(v: float) -> str:
-        return azimuth_text(v, missing="-")
-
-    angles = {c: azimuth if c in AZIMUTH_COLUMNS else angle for c in df.columns
-              if c.endswith("_deg")}
+    """Angles as `angle_formatter` writes them; other quantities to three significant
+    figures."""
+    angles = {c: f for c in df.columns if (f := angle_formatter(c)) is not None}
     return df.to_html(index=False, float_format=lambda v: f"{v:.3g}", formatters=angles,
                       border=0, classes="t", na_rep="-")
 

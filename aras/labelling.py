@@ -6,6 +6,7 @@ needs no training; the PointNet labeller (aras.pointnet) fills the same slot.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -114,7 +115,12 @@ def mark_green_vegetation(labels: LabelResult, features: Features,
 def label_voxels(labeller: Labeller, xyz: NDArray[np.float64], features: Features,
                  voxel_m: float) -> LabelResult:
     """The labelling stage on analysis voxels of `voxel_m`: the labeller's classes, then the
-    colour rule for vegetation."""
+    colour rule for vegetation. A labeller trained at another voxel says how far off this
+    one is (`voxel_mismatch`, PointNet's)."""
+    check = getattr(labeller, "voxel_mismatch", None)
+    note = check(voxel_m) if check is not None else None
+    if note is not None:
+        warnings.warn(note, stacklevel=2)
     return mark_green_vegetation(labeller(xyz, features), features, xyz, voxel_m)
 
 

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from aras.atomic import atomic_path
 from aras.isrm import (
     IsrmSummary,
+    angle_formatter,
     block_sentence,
     report_notes,
     rose_figure,
@@ -21,8 +22,7 @@ from aras.isrm import (
     stereonet_figure,
     write_report,
 )
-from aras.orientation import azimuth_text
-from aras.pipeline import AZIMUTH_COLUMNS, has_north
+from aras.pipeline import has_north
 
 A4_LANDSCAPE = (11.69, 8.27)  # inches
 # the set table's columns on paper, with their headings: the HTML shows every column
@@ -46,14 +46,15 @@ PDF_TERZAGHI_COLUMNS = {
 
 
 def _cell(column: str, value: object) -> str:
+    """A table cell on paper: angles as the HTML writes them (`angle_formatter`), yes / no,
+    whole numbers, else three significant figures."""
     if isinstance(value, str):
         return value
     if value is None or pd.isna(value):
         return "-"
-    if column in AZIMUTH_COLUMNS:
-        return azimuth_text(float(value), missing="-")
-    if column.endswith("_deg"):
-        return f"{float(value):.1f}"
+    angle = angle_formatter(column)
+    if angle is not None:
+        return angle(float(value))
     if isinstance(value, (bool, np.bool_)):
         return "yes" if value else "no"
     if isinstance(value, (int, np.integer)):

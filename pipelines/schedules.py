@@ -51,7 +51,6 @@ from assets.survey.common import survey_partitions
 from pipelines.jobs import (
     CODE_TAG,
     INPUTS_TAG,
-    TRIGGER_TAG,
     characterisation_job,
     code_key,
     code_versions_of,
@@ -72,7 +71,6 @@ from resources.model import LabellerIdentity, ModelStore, labeller_identity
 from resources.settings import CharacterisationSettings, ExtractionSettings
 from resources.survey import SurveyRoot, Warehouse
 
-__all__ = ["CODE_TAG", "INPUTS_TAG", "TRIGGER_TAG", "code_key"]  # from pipelines.jobs, shared
 CODE_VERSION_TAG = "dagster/code_version"
 
 
@@ -220,9 +218,6 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
             requests.append(RunRequest(run_key=f"nightly:{tick}:{survey}", partition_key=survey,
                                        tags=tags))
     return requests
-
-
-_is_folder = is_survey_folder  # a partition registered under an id no longer accepted: skipped
 
 
 def root_skip(instance: DagsterInstance, survey_root: SurveyRoot) -> SkipReason | None:

@@ -59,7 +59,6 @@ from assets.survey.compare import (
 )
 from pipelines.jobs import (
     INPUTS_TAG,
-    TRIGGER_TAG,
     characterisation_assets,
     characterisation_job,
     characterisation_job_code,
@@ -69,7 +68,6 @@ from pipelines.jobs import (
 )
 from resources.survey import MARKER, SurveyRoot, Warehouse, fingerprint, input_files
 
-__all__ = ["INPUTS_TAG", "MARKER", "TRIGGER_TAG"]  # imported from here by the schedules, tests
 DEFAULT_QUIET_S = 300.0
 PARTITION_TAG = "dagster/partition"  # Dagster's own tag of a run's partition
 IN_FLIGHT = (DagsterRunStatus.QUEUED, DagsterRunStatus.NOT_STARTED, DagsterRunStatus.STARTING,
@@ -314,7 +312,7 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
         site = site_of(survey, survey_root.survey_dir(survey))
     except InputError as exc:
         return SkipReason(str(exc))
-    sites = sites_to_compare(warehouse, survey, site)
+    sites = sites_to_compare(warehouse, {survey: site})
     ensure_sites(context.instance, sites)
     return [RunRequest(run_key=f"{context.dagster_run.run_id}:{s}", partition_key=s)
             for s in sites]

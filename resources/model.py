@@ -20,7 +20,7 @@ from aras.atomic import atomic_path
 from aras.errors import InputError
 from aras.pointnet.model import ModelBundle, save_bundle
 
-_VERSIONED = re.compile(r"(.+)-v(\d+)\.pt")  # `<family>-v<N>.pt`
+VERSIONED_NAME = re.compile(r"(.+)-v(\d+)\.pt")  # `<family>-v<N>.pt`: a published version
 LABELLER_TAG = "aras/labeller"  # run tags: the labeller a run's `point_labels` used ...
 LABELLER_SHA_TAG = "aras/labeller_sha256"  # ... and a short sha256 of its weights ("": none)
 SHA_CHARS = 12  # of the hex digest: a short hash that tells weights apart, read by a person
@@ -71,11 +71,8 @@ def weights_sha256(path: str | Path) -> str:
     st = p.stat()
     key = (str(p), st.st_size, st.st_mtime_ns)
     if key not in _SHA_CACHE:
-        digest = hashlib.sha256()
         with p.open("rb") as f:
-            for block in iter(lambda: f.read(1 << 20), b""):
-                digest.update(block)
-        _SHA_CACHE[key] = digest.hexdigest()[:SHA_CHARS]
+            _SHA_CACHE[key] = hashlib.file_digest(f, "sha256").hexdigest()[:SHA_CHARS]
     return _SHA_CACHE[key]
 
 
@@ -110,7 +107,7 @@ class ModelStore(ConfigurableResource):
         return Path(self.root)
 
     def versions(self, family: str = "pointnet-slim") -> list[int]:
-        found = (_VERSIONED.fullmatch(p.name) for p in self._root().glob(f"{family}-v*.pt"))
+        found = (VERSIONED_NAME.fullmatch(p.name) for p in self._root().glob(f"{family}-v*.pt"))
         return sorted(int(m.group(2)) for m in found if m and m.group(1) == family)
 
     def newest(self) -> Path | None:
@@ -121,7 +118,7 @@ class ModelStore(ConfigurableResource):
         it was recorded, or the shipped model) rank below every one that does, by file time
         among themselves."""
         found = [(*_published(p), int(m.group(2)), p) for p in self._root().glob("*-v*.pt")
-                 if (m := _VERSIONED.fullmatch(p.name))]
+                 if (m := VERSIONED_NAME.fullmatch(p.name))]
         return max(found, key=lambda f: f[:3])[3] if found else None
 
     def path(self, name: str) -> Path:

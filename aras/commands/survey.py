@@ -216,7 +216,7 @@ def run_retire(args: argparse.Namespace) -> int:
     from aras.characterise import DUCKDB_FILE
     from aras.exports import rebuild_views
     from aras.warehouse import remove_partitions
-    from assets.survey.compare import ensure_sites, sites_comparing
+    from assets.survey.compare import sites_comparing
     from pipelines.definitions import build_resources
     from pipelines.partitions import survey_partitions
 
@@ -233,7 +233,7 @@ def run_retire(args: argparse.Namespace) -> int:
                                      "sensor registers the survey again")
         if survey not in known:
             raise InputError(None, f"survey {survey} is not registered in this instance")
-    sites = sorted({site for survey in args.ids for site in sites_comparing(warehouse, survey)})
+    sites = sorted(set(sites_comparing(warehouse, args.ids)))
     for survey in args.ids:
         tables = remove_partitions(warehouse.root, survey)
         stored = drop_stored_outputs(instance, survey)
@@ -243,8 +243,7 @@ def run_retire(args: argparse.Namespace) -> int:
     views = rebuild_views(warehouse.root)
     if views is not None:
         print(f"{Path(warehouse.root) / DUCKDB_FILE}: {len(views)} views rebuilt")
-    ensure_sites(instance, sites)  # compared again without it
-    return 1 if compare_sites(instance, survey_root, warehouse, sites) else 0
+    return 1 if compare_sites(instance, survey_root, warehouse, sites) else 0  # without it
 
 
 def drop_stored_outputs(instance, survey: str) -> int:  # noqa: ANN001 - a DagsterInstance
@@ -275,12 +274,14 @@ def compare_sites(instance, survey_root, warehouse, sites: list[str],  # noqa: A
                   echo: Callable[[str], None] = print) -> list[str]:
     """Each site's comparison, run here with the resources this command reads (a run of this
     process is no run of the code location, which its sensors do not see); returns the
-    sites whose comparison failed, each said with its cause."""
+    sites whose comparison failed, each said with its cause. Each site's partition is added
+    first where it is missing (a site whose partition another instance dropped)."""
     from dagster import materialize
 
-    from assets.survey.compare import survey_comparison
+    from assets.survey.compare import ensure_sites, survey_comparison
     from pipelines.definitions import QUIET_CONSOLE
 
+    ensure_sites(instance, sites)
     failed = []
     for site in sites:
         result = materialize([survey_comparison], partition_key=site, instance=instance,
@@ -365,11 +366,9 @@ def run_backfill_command(args: argparse.Namespace) -> int:
         # every site of these surveys, and any other whose comparison still holds one (a
         # survey moved to another site): a comparison that failed before runs again, where
         # only the sites of surveys run in this pass left it failed for good
-        from assets.survey.compare import ensure_sites, sites_to_compare
+        from assets.survey.compare import sites_to_compare
 
-        touched = sorted({site for s in processed
-                          for site in sites_to_compare(warehouse, s, sites[s])})
-        ensure_sites(instance, touched)
+        touched = sorted(sites_to_compare(warehouse, {s: sites[s] for s in processed}))
         failed += [f"site {site} (comparison)" for site in
                    compare_sites(instance, survey_root, warehouse, touched)]
     failed += [f"{s} (not run)" for s in unusable]

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 from pathlib import Path
 
@@ -91,14 +90,16 @@ def _check_outputs(out: Path, overwrite: bool) -> None:
     check_output_file(out, (".pt",))
     for beside in _paths(out):
         check_output_file(beside)
-    version = _VERSIONED.fullmatch(out.name)
+    from resources.model import VERSIONED_NAME, ModelStore
+
+    version = VERSIONED_NAME.fullmatch(out.name)
     if out.exists() and version:
-        family = version.group(1)
+        free = out.with_name(ModelStore(root=str(out.parent)).next_name(version.group(1)) + ".pt")
         raise InputError(out, f"is the model version '{out.stem}': surveys labelled with it "
                               "record that name and the schedule re-labels a survey only when "
                               "the name changes, so a version's weights are never replaced "
                               "(not even with --overwrite); write a new version, e.g. --out "
-                              f"{out.with_name(_next_version(out.parent, family) + '.pt')}")
+                              f"{free}")
     if out.exists() and not overwrite:
         raise InputError(out, "exists already; give --overwrite to replace it, or another --out")
     metrics, curve = _paths(out)
@@ -108,16 +109,6 @@ def _check_outputs(out: Path, overwrite: bool) -> None:
     if curve.exists() and not out.exists():
         raise InputError(curve, f"exists, but no {out.name} beside it: the training curve would "
                                 "replace it; choose another --out")
-
-
-_VERSIONED = re.compile(r"(.+)-v(\d+)\.pt")  # a model store's `<family>-v<N>.pt`
-
-
-def _next_version(folder: Path, family: str) -> str:
-    """The next free `<family>-v<N>` in `folder`, as `ModelStore.next_name` names it."""
-    found = [int(m.group(2)) for p in folder.glob(f"{family}-v*.pt")
-             if (m := _VERSIONED.fullmatch(p.name)) and m.group(1) == family]
-    return f"{family}-v{max(found, default=0) + 1}"
 
 
 def _is_training_metrics(path: Path) -> bool:

@@ -18,6 +18,8 @@ from aras.errors import ArasError
 class PlanningError(ArasError):
     """The asked-for mission cannot be flown (GSD out of reach, height cap, ...)."""
 
+LEAST_FLOOR_M = 5.0  # the default floor's lower bound (imaging_plan, plan.floor_for, near_photo_floor)
+
 
 @dataclass(frozen=True)
 class Camera:
@@ -79,7 +81,7 @@ def gsd_at(camera: Camera, height_m: float) -> float:
 
 def imaging_plan(camera: Camera, gsd_m: float, forward_overlap: float = 0.8,
                  side_overlap: float = 0.8, *, height_cap_m: float = 120.0,
-                 agl_floor_m: float = 5.0, max_speed_mps: float = 15.0,
+                 agl_floor_m: float = LEAST_FLOOR_M, max_speed_mps: float = 15.0,
                  max_blur_px: float = 0.5) -> ImagingPlan:
     """Height, footprint, spacing and speed for a target GSD, or a PlanningError saying why not.
 

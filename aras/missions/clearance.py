@@ -20,12 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from aras.missions.camera import PlanningError
+from aras.missions.camera import LEAST_FLOOR_M, PlanningError
 from aras.missions.dem import Dem
 from aras.missions.model import FlightLine, Route
 
 FloatArray = np.ndarray
-LEAST_FLOOR_M = 5.0  # the default floor's own lower bound (plan.floor_for)
 
 
 @dataclass(frozen=True)

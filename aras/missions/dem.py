@@ -169,8 +169,10 @@ def _check_scale(path: Path, crs: CRS, transform: Affine, shape: tuple[int, int]
                                f"centre: {first_line(exc)}; reproject it to the local UTM "
                                "zone") from exc
     if not (abs(k - 1.0) <= MAX_SCALE_ERROR):  # NaN too
+        from aras.photogrammetry.georef import utm_epsg  # the zone, with its exceptions
+
         code = crs.to_epsg()
-        utm = (32600 if lat >= 0 else 32700) + int((lon + 180) // 6) % 60 + 1
+        utm = utm_epsg(lat, lon)
         raise InputError(path, f"the DEM's CRS ({crs.name}{f', EPSG:{code}' if code else ''}) "
                                f"has a scale factor of {k:.4f} at the DEM's centre (lat "
                                f"{lat:.2f}, lon {lon:.2f}): its metres are "

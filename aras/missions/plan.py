@@ -19,7 +19,7 @@ from aras.atomic import atomic_dir
 from aras.errors import InputError
 from aras.missions import plots
 from aras.missions.benches import bench_lines
-from aras.missions.camera import ImagingPlan, PlanningError, imaging_plan
+from aras.missions.camera import LEAST_FLOOR_M, ImagingPlan, PlanningError, imaging_plan
 from aras.missions.clearance import near_photo_floor, photo_offsets
 from aras.missions.dem import Dem, check_area, check_zero_fill, read_area, read_dem
 from aras.missions.energy import EnergyModel, PowerModel
@@ -111,7 +111,7 @@ def load_site(dem_path: str | Path, area_path: str | Path | None = None,
 
 
 def floor_for(plan: ImagingPlan, settings: MissionSettings) -> float:
-    return settings.agl_floor if settings.agl_floor is not None else max(5.0, plan.height_m / 2)
+    return settings.agl_floor if settings.agl_floor is not None else max(LEAST_FLOOR_M, plan.height_m / 2)
 
 
 def check_floor(plan: ImagingPlan, settings: MissionSettings) -> None:

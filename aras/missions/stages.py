@@ -74,11 +74,19 @@ def _write_json(path: Path, doc: dict) -> None:
         tmp.write_text(json.dumps(doc))
 
 
-# each stage's file and the stage (the Dagster asset) that writes it
-_ASSET_OF = {"dem.json": "mission_dem", "lines.json": "mission_waypoints",
-             "tour.json": "mission_tour", "routes.json": "mission_sorties"}
-_MADE_BY = {"dem.json": "DEM (mission_dem)", "lines.json": "waypoints (mission_waypoints)",
-            "tour.json": "tour (mission_tour)", "routes.json": "sorties (mission_sorties)"}
+# each stage's Dagster asset, and the stage that writes each stage file
+_ASSET = {"DEM": "mission_dem", "waypoints": "mission_waypoints", "tour": "mission_tour",
+          "sorties": "mission_sorties", "exports": "mission_exports"}
+_STAGE_OF_FILE = {"dem.json": "DEM", "lines.json": "waypoints", "tour.json": "tour",
+                  "routes.json": "sorties"}
+
+
+def _made_by(name: str) -> str:
+    """The stage that writes the stage file `name`, as messages name it: "tour (mission_tour)"."""
+    stage = _STAGE_OF_FILE.get(name)
+    return name if stage is None else f"{stage} ({_ASSET[stage]})"
+
+
 # the earlier stage files each stage file must have been made from (lines.json records
 # dem.json too where it took its datum from there)
 _UPSTREAM = {"lines.json": (), "tour.json": ("lines.json",),
@@ -119,11 +127,11 @@ def _read_stage(work: Path, name: str, inputs: dict,
         if not isinstance(doc, dict):
             raise ValueError("not a JSON object")
     except FileNotFoundError:
-        raise InputError(path, f"not made yet: run the {_MADE_BY[name]} stage first") from None
+        raise InputError(path, f"not made yet: run the {_made_by(name)} stage first") from None
     except ValueError as exc:
-        raise InputError(path, f"unreadable ({exc}): run the {_MADE_BY[name]} stage again") \
+        raise InputError(path, f"unreadable ({exc}): run the {_made_by(name)} stage again") \
             from exc
-    again = f"the {_MADE_BY[name]} stage; re-run {_ASSET_OF[name]} and the stages after it"
+    again = f"the {_made_by(name)} stage; re-run {_ASSET[_STAGE_OF_FILE[name]]} and the stages after it"
     for key, what in (("dem", "DEM"), ("area", "area")):
         if key not in doc:
             why = f"it does not say which {what} it was made from (made by an older ARAS) by"
@@ -143,7 +151,7 @@ def _read_stage(work: Path, name: str, inputs: dict,
         now = loaded[upstream] if upstream in loaded else _file_digest(work / upstream)
         if now != then:
             done = "removed" if now is None else "run again"
-            raise InputError(path, f"the {_MADE_BY.get(upstream, upstream)} stage was {done} "
+            raise InputError(path, f"the {_made_by(upstream)} stage was {done} "
                                    f"since {again}")
     return doc, _digest(data)
 
@@ -159,8 +167,6 @@ _OWNER = {"waypoints": ("gsd", "drone", "mode", "forward_overlap", "side_overlap
           "sorties": ("reserve", "agl_floor"),
           "exports": ("firmware",)}
 _OWNER_OF = {name: stage for stage, names in _OWNER.items() for name in names}
-_ASSET = {"waypoints": "mission_waypoints", "tour": "mission_tour", "sorties": "mission_sorties",
-          "exports": "mission_exports"}
 
 
 def _plain(value: object) -> object:

@@ -260,10 +260,8 @@ def cloud_source(path: str | Path, label_source: str,
     this: by name (the file's stem) alone, sp100/cloud.laz was taken for small/cloud.laz,
     and a cloud relabelled under its name kept its old labels."""
     path = Path(path).resolve()
-    digest = hashlib.sha256()
     with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
+        digest = hashlib.file_digest(fh, "sha256")
     return {"path": str(path), "size": path.stat().st_size, "sha256": digest.hexdigest(),
             "label_source": label_source,
             "class_map": None if class_map is None else sorted(

@@ -21,16 +21,10 @@ MODELS_DIR = Path(__file__).resolve().parents[2] / "data" / "models"
 SHIPPED_WEIGHTS = MODELS_DIR / "pointnet-slim-v1.pt"
 
 
-# The analysis voxel of an extraction, read from its voxels' spacing (the labeller is handed
-# voxels and features, not the grid): the median nearest-neighbour distance of voxel centres
-# (point means) is 0.70 to 0.86 voxels, measured on generated clouds from 0.08 m to 0.3 m
-# voxels and 50 to 300 points/m^2; the sparse clouds' 0.85 is taken, so that a coarsened grid
-# is not over-estimated.
-SPACING_PER_VOXEL = 0.85
-# Warn beyond this ratio either way between that voxel and the model's `voxel_m`: a sparse
-# cloud's automatic coarsening (1.5 x its point spacing: 0.08 -> 0.107 to 0.149 m at 100 to
-# 50 points/m^2, 1.3 to 1.9 x) stays inside it, while the shipped model's joint IoU had fallen
-# from 0.61 to 0.35 at 0.2 m (2.5 x) and to 0.06 at 0.3 m (3.75 x), without a word.
+# Warn beyond this ratio either way between the analysis voxel and the model's `voxel_m`: a
+# sparse cloud's automatic coarsening (1.5 x its point spacing: 0.08 -> 0.107 to 0.149 m at 100
+# to 50 points/m^2, 1.3 to 1.9 x) stays inside it, while the shipped model's joint IoU had
+# fallen from 0.61 to 0.35 at 0.2 m (2.5 x) and to 0.06 at 0.3 m (3.75 x), without a word.
 VOXEL_RATIO_WARN = 2.0
 
 
@@ -66,36 +60,25 @@ class PointNetLabeller:
                           stacklevel=2)
         return cls(bundle, dev, name=stem, **kw)
 
-    def voxel_mismatch(self, xyz: NDArray[np.float64]) -> str | None:
-        """A note when these voxels lie further apart (or closer) than the model's training
-        voxel by more than VOXEL_RATIO_WARN (2 x) either way; None when they fit, or are too
-        few to tell. The extraction's voxel is read from their spacing (`SPACING_PER_VOXEL`).
-        Why 2 x: the automatic coarsening of an ordinary sparse cloud (0.08 -> 0.107 to 0.149
-        m, read as 1.3 to 1.9 x) must not warn on every survey, while 0.2 m (2.5 x; joint IoU
-        0.61 -> 0.35) and 0.3 m (3.75 x; 0.06) must; and a voxel under half the model's
-        gives neighbourhoods and roughness (in voxels) it never saw."""
-        from aras.pipeline import analysis_voxel_size
-
-        if len(xyz) < 200:
-            return None
+    def voxel_mismatch(self, voxel_m: float) -> str | None:
+        """A note when the analysis voxel `voxel_m` differs from the model's training voxel
+        by more than VOXEL_RATIO_WARN (2 x) either way; None when it fits. Why 2 x: the
+        automatic coarsening of an ordinary sparse cloud (0.08 -> 0.107 to 0.149 m, 1.3 to
+        1.9 x) must not warn on every survey, while 0.2 m (2.5 x; joint IoU 0.61 -> 0.35) and
+        0.3 m (3.75 x; 0.06) must; and a voxel under half the model's gives neighbourhoods and
+        roughness (in voxels) it never saw. `aras.labelling.label_voxels` asks it."""
         trained = float(self.bundle.inputs["voxel_m"])
-        # analysis_voxel_size(.., 0) is 1.5 x the median nearest-neighbour spacing
-        voxel = analysis_voxel_size(np.asarray(xyz, dtype=np.float64), 0.0) / 1.5 \
-            / SPACING_PER_VOXEL
-        ratio = voxel / trained
+        ratio = voxel_m / trained
         if 1 / VOXEL_RATIO_WARN <= ratio <= VOXEL_RATIO_WARN:
             return None
         return (f"PointNet model '{self.name}' was trained on {trained:g} m voxels, but these "
-                f"analysis voxels are about {voxel:.2g} m ({ratio:.2g} x, beyond "
+                f"analysis voxels are about {voxel_m:.2g} m ({ratio:.2g} x, beyond "
                 f"1/{VOXEL_RATIO_WARN:g} to {VOXEL_RATIO_WARN:g} x): its labels are unreliable "
                 "there (at 3.75 x the shipped model labelled almost no joint); use an analysis "
                 f"voxel near {trained:g} m, weights trained at about this one, or the geometric "
                 "labeller")
 
     def probabilities(self, xyz: NDArray[np.float64], features: Features) -> NDArray[np.float32]:
-        note = self.voxel_mismatch(xyz)
-        if note is not None:
-            warnings.warn(note, stacklevel=2)
         if self.threads:
             torch.set_num_threads(self.threads)
         feats = feature_block(features, float(self.bundle.inputs["voxel_m"]))

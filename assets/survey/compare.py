@@ -10,6 +10,7 @@ It sits in its own group so that `survey_job` (one survey partition) does not in
 
 import base64
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 from dagster import (
@@ -45,15 +46,16 @@ def ensure_sites(instance, sites: list[str]) -> None:  # noqa: ANN001 - a Dagste
         instance.add_dynamic_partitions(site_partitions.name, missing)
 
 
-def sites_comparing(warehouse: Warehouse, survey: str) -> list[str]:
-    """The sites whose drift table holds `survey` (`aras.compare.sites_holding`)."""
-    return sites_holding(Path(warehouse.root) / DRIFT_TABLE, survey)
+def sites_comparing(warehouse: Warehouse, surveys: str | Iterable[str]) -> list[str]:
+    """The sites whose drift table holds any of `surveys` (`aras.compare.sites_holding`)."""
+    return sites_holding(Path(warehouse.root) / DRIFT_TABLE, surveys)
 
 
-def sites_to_compare(warehouse: Warehouse, survey: str, site: str) -> list[str]:
-    """After `survey` is processed: its site, and any other whose comparison still holds it
-    (a survey moved to another site by its site.txt leaves the old one's comparison too)."""
-    return list(dict.fromkeys([site, *sites_comparing(warehouse, survey)]))
+def sites_to_compare(warehouse: Warehouse, sites_of: dict[str, str]) -> list[str]:
+    """After the surveys of `sites_of` (survey -> its site) are processed: their sites, and
+    any other whose comparison still holds one of them (a survey moved to another site by
+    its site.txt leaves the old one's comparison too)."""
+    return list(dict.fromkeys([*sites_of.values(), *sites_comparing(warehouse, sites_of)]))
 
 
 def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,

@@ -307,6 +307,7 @@ def test_bad_weights_files_are_each_a_clear_error_naming_the_file(tmp_path, caps
 def test_labelling_voxels_far_coarser_than_the_models_is_warned_of(scene):
     """0.3 m analysis voxels on 0.08 m weights labelled almost nothing joint, without a word;
     the coarsening of an ordinary sparse cloud (to 0.107 - 0.149 m) is not warned of."""
+    from aras.labelling import label_voxels
     from aras.pipeline import ExtractParams, analyse_geometry
     from aras.pointnet.labeller import PointNetLabeller, shipped_weights
 
@@ -314,11 +315,11 @@ def test_labelling_voxels_far_coarser_than_the_models_is_warned_of(scene):
     local = scene.xyz - scene.xyz.min(axis=0)
     for voxel in (0.08, 0.15):
         grid, _ = analyse_geometry(local, ExtractParams(voxel_m=voxel))
-        assert labeller.voxel_mismatch(grid.centres) is None, voxel
+        assert labeller.voxel_mismatch(grid.size) is None, voxel
     grid, feats = analyse_geometry(local, ExtractParams(voxel_m=0.3))
     with pytest.warns(UserWarning, match=r"'pointnet-slim-v1' was trained on 0.08 m voxels, "
                                          r"but these analysis voxels are about 0\.\d+ m"):
-        labeller(grid.centres, feats)
+        label_voxels(labeller, grid.centres, feats, grid.size)
 
 
 # 7. model identity: no name outside the store, no version replaced, the file's name recorded
