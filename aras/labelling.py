@@ -7,7 +7,7 @@ needs no training; the PointNet labeller (aras.pointnet) fills the same slot.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -23,6 +23,7 @@ class LabelResult:
     cls: NDArray[np.int32]  # class codes of aras.synthetic.slope (JOINT, OTHER_ROCK, ...)
     labeller: str  # name and version, recorded with every survey it labels
     in_bush: NDArray[np.bool_] | None = None  # `GreenVegetation.in_bush`, with colour
+    labeller_sha256: str | None = None  # of the weights (`aras.fingerprint`); None: none
 
     @property
     def is_joint(self) -> NDArray[np.bool_]:
@@ -109,7 +110,7 @@ def mark_green_vegetation(labels: LabelResult, features: Features,
         return labels
     cls = labels.cls.copy()
     cls[green.vegetation] = VEGETATION
-    return LabelResult(cls, labels.labeller, green.in_bush)
+    return replace(labels, cls=cls, in_bush=green.in_bush)
 
 
 def label_voxels(labeller: Labeller, xyz: NDArray[np.float64], features: Features,

@@ -61,6 +61,16 @@ def write_labelled_cloud(path: str | Path, cloud: PointCloud, point_class: NDArr
                      input_classification=cloud.classification)
 
 
+def labeller_metadata(name: str, sha256: str | None) -> dict[str, str]:
+    """The Parquet key-value metadata that says which labeller made a table: its name and,
+    for PointNet, a short sha256 of its weights (`aras.fingerprint`): a name alone does not
+    tell a fresh model store's `pointnet-slim-v1` from the shipped one."""
+    meta = {"aras.labeller": name}
+    if sha256:
+        meta["aras.labeller_sha256"] = sha256
+    return meta
+
+
 def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str | Path,
                      *, labelled_cloud: bool = True,
                      also: dict[str, Path] | None = None) -> dict[str, Path]:
@@ -69,7 +79,8 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
     linked (or copied) in, not moved: where the outputs fail, the temporary folder goes and
     the originals stay for the caller to keep (minutes of reconstruction)."""
     out_dir = Path(out_dir)
-    meta = {"aras.labeller": result.labeller, "aras.source": str(cloud.source or "")}
+    meta = {**labeller_metadata(result.labeller, result.labeller_sha256),
+            "aras.source": str(cloud.source or "")}
     with atomic_dir(out_dir, keep=[cloud.source], replaces=EXTRACTION_FILES) as tmp:
         for name, path in (also or {}).items():
             _link_or_copy(Path(path), tmp / name)

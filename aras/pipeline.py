@@ -121,6 +121,7 @@ class ExtractionResult:
     labeller: str = ""
     params: dict = field(default_factory=dict)
     origin: NDArray[np.float64] | None = None
+    labeller_sha256: str | None = None  # of the labeller's weights (None: it has none)
 
 
 class _Timer:
@@ -1025,7 +1026,7 @@ def extract_joints(
     timer.lap("sets_and_spacing")
     return ExtractionResult(jp.point_class, jp.point_joint.astype(np.int32), js.point_set,
                             js.joints, js.sets, js.spacing, js.spacing_values, timer.times,
-                            labels.labeller, params.to_dict(), origin)
+                            labels.labeller, params.to_dict(), origin, labels.labeller_sha256)
 
 
 def _joint_table(planes: pd.DataFrame, normals: NDArray, set_of_joint: NDArray,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -23,7 +22,6 @@ from aras.pointnet.model import ModelBundle, save_bundle
 VERSIONED_NAME = re.compile(r"(.+)-v(\d+)\.pt")  # `<family>-v<N>.pt`: a published version
 LABELLER_TAG = "aras/labeller"  # run tags: the labeller a run's `point_labels` used ...
 LABELLER_SHA_TAG = "aras/labeller_sha256"  # ... and a short sha256 of its weights ("": none)
-SHA_CHARS = 12  # of the hex digest: a short hash that tells weights apart, read by a person
 
 
 @dataclass(frozen=True)
@@ -59,21 +57,6 @@ class LabellerIdentity:
         return self.name != recorded.name or (
             self.sha256 is not None and recorded.sha256 is not None
             and self.sha256 != recorded.sha256)
-
-
-_SHA_CACHE: dict[tuple[str, int, int], str] = {}
-
-
-def weights_sha256(path: str | Path) -> str:
-    """A short sha256 of a weights file (SHA_CHARS hex digits), kept per (path, size, mtime):
-    a schedule tick or a sensor request reads each file once per process."""
-    p = Path(path).resolve()
-    st = p.stat()
-    key = (str(p), st.st_size, st.st_mtime_ns)
-    if key not in _SHA_CACHE:
-        with p.open("rb") as f:
-            _SHA_CACHE[key] = hashlib.file_digest(f, "sha256").hexdigest()[:SHA_CHARS]
-    return _SHA_CACHE[key]
 
 
 class ModelStore(ConfigurableResource):
@@ -252,17 +235,5 @@ def _labeller_and_identity(extraction, model_store: ModelStore, device: str):  #
     choice = None if extraction.labeller == "auto" else extraction.labeller
     weights = None if choice == "geometric" else model_store.weights(extraction.model)
     labeller = make_labeller(choice, weights, device)
-    return labeller, LabellerIdentity(labeller.name, _weights_hash(labeller, weights))
-
-
-def _weights_hash(labeller, weights: Path | None) -> str | None:  # noqa: ANN001
-    """The hash of the file a PointNet labeller was loaded from (the given weights, else the
-    shipped ones, as `aras.pointnet.labeller.default_labeller` chooses); None for others."""
-    try:
-        from aras.pointnet.labeller import PointNetLabeller, shipped_weights
-    except ImportError:  # no PointNet in this installation: the geometric labeller
-        return None
-    if not isinstance(labeller, PointNetLabeller):
-        return None
-    path = weights if weights is not None else shipped_weights()
-    return weights_sha256(path) if path is not None else None
+    # the PointNet labeller hashed the file it loaded (given weights, else the shipped ones)
+    return labeller, LabellerIdentity(labeller.name, getattr(labeller, "sha256", None))

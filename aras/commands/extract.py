@@ -129,7 +129,8 @@ def _extract_and_write(args: argparse.Namespace, params: ExtractParams, labeller
     written = write_extraction(result, cloud, args.out, labelled_cloud=not args.no_labelled_cloud,
                                also=also)
     print(f"{args.cloud}: {len(cloud):,} points, {len(result.joints)} joints, "
-          f"{len(result.sets)} sets (labeller {result.labeller})")
+          f"{len(result.sets)} sets (labeller {result.labeller}"
+          + (f", weights sha256 {result.labeller_sha256})" if result.labeller_sha256 else ")"))
     print(format_set_table(result.sets, result.spacing))
     print("stage times (s): " + json.dumps(result.timings_s))
     print(f"wrote {', '.join(sorted(written))} to {args.out}", file=sys.stderr)

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from aras.errors import InputError
 from aras.features import Features
+from aras.fingerprint import weights_sha256
 from aras.labelling import GeometricLabeller, LabelResult
 from aras.pointnet.dataset import feature_block
 from aras.pointnet.device import resolve_device
@@ -32,8 +33,10 @@ class PointNetLabeller:
     """Labels analysis voxels with a trained network; its name records the model version."""
 
     def __init__(self, bundle: ModelBundle, device: torch.device | str = "cpu", votes: int = 1,
-                 threads: int | None = None, name: str | None = None):
+                 threads: int | None = None, name: str | None = None,
+                 sha256: str | None = None):
         self.bundle = bundle
+        self.sha256 = sha256  # of the weights file (`from_file`); None for weights in memory
         # resolved as `aras extract --device` is: "cuda" on a machine without one labels on
         # the CPU with a warning (it was an AssertionError from torch), and a malformed
         # device ("cuda:x", "gpu") is a ValueError naming it
@@ -58,7 +61,7 @@ class PointNetLabeller:
             warnings.warn(f"{path}: the weights call themselves '{bundle.name}', but the file "
                           f"is named '{stem}': surveys labelled with it record '{stem}'",
                           stacklevel=2)
-        return cls(bundle, dev, name=stem, **kw)
+        return cls(bundle, dev, name=stem, sha256=weights_sha256(path), **kw)
 
     def voxel_mismatch(self, voxel_m: float) -> str | None:
         """A note when the analysis voxel `voxel_m` differs from the model's training voxel
@@ -87,7 +90,7 @@ class PointNetLabeller:
 
     def __call__(self, xyz: NDArray[np.float64], features: Features) -> LabelResult:
         cls = self.probabilities(xyz, features).argmax(axis=1).astype(np.int32)
-        return LabelResult(cls, self.name)
+        return LabelResult(cls, self.name, labeller_sha256=self.sha256)
 
 
 def shipped_weights() -> Path | None:

@@ -28,7 +28,8 @@ def point_labels(context: AssetExecutionContext, analysis_voxels: dict,
     counts = np.bincount(result.cls, minlength=5)
     context.add_output_metadata({
         "duration_s": round(time.perf_counter() - started, 3),
-        "labeller": result.labeller, "device": str(device) if device is not None else "none",
+        "labeller": result.labeller, "labeller_sha256": result.labeller_sha256 or "none",
+        "device": str(device) if device is not None else "none",
         "joint_fraction": float(result.is_joint.mean()),
         **{f"voxels_{CLASS_NAMES[c]}": int(n) for c, n in enumerate(counts)},
     })

@@ -8,7 +8,13 @@ from dagster import AssetExecutionContext, MaterializeResult, MetadataValue, ass
 
 from aras.io import PointCloud
 from aras.labelling import LabelResult
-from aras.outputs import LABELLED_CLOUD, format_set_table, stereonet_for, write_labelled_cloud
+from aras.outputs import (
+    LABELLED_CLOUD,
+    format_set_table,
+    labeller_metadata,
+    stereonet_for,
+    write_labelled_cloud,
+)
 from aras.pipeline import JointPlanes, JointSets
 from assets.survey.common import survey_partitions, user_errors
 from resources.survey import SurveyRoot, Warehouse
@@ -33,7 +39,7 @@ def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js:
     # the Parquet key-value metadata `aras extract` writes too: labeller and source; and the
     # run that made the joint sets these rows come from, so that a reader tells tables of one
     # extraction from a mix a failed re-run left
-    meta = {"aras.labeller": labels.labeller,
+    meta = {**labeller_metadata(labels.labeller, labels.labeller_sha256),
             "aras.source": str(survey_root.cloud_path(context.partition_key)),
             RUN_KEY: _joint_sets_run(context)}
     path = warehouse.write(table, context.partition_key, df, meta)

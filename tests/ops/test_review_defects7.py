@@ -21,6 +21,7 @@ from dagster import (
 )
 from ops_support import make_defs, make_resources, write_wall
 
+from aras.fingerprint import weights_sha256
 from aras.pointnet.dataset import FEATURE_INPUTS, tile_geometry
 from aras.pointnet.labeller import SHIPPED_WEIGHTS
 from aras.pointnet.model import ModelBundle, PointNetConfig, PointNetSeg, save_bundle
@@ -40,7 +41,7 @@ from pipelines.sensors import (
     survey_folder_sensor,
     survey_state,
 )
-from resources.model import LABELLER_SHA_TAG, LABELLER_TAG, ModelStore, weights_sha256
+from resources.model import LABELLER_SHA_TAG, LABELLER_TAG, ModelStore
 from resources.settings import CharacterisationSettings, ExtractionSettings
 
 SURVEY = "wall"  # one smooth wall of 4,000 points: survey_job runs it in about a second
@@ -126,6 +127,8 @@ def test_a_labelling_run_records_its_weights_and_the_schedule_tells_them_apart(t
         labels = [e for e in result.get_asset_materialization_events()
                   if e.asset_key == AssetKey("point_labels")]
         assert labels, "point_labels was not materialised"
+        labels_meta = labels[0].event_specific_data.materialization.metadata
+        assert labels_meta["labeller_sha256"].value == weights_sha256(mine)
         tags = instance.get_run_by_id(result.run_id).tags
         assert tags[LABELLER_TAG] == "pointnet-slim-v1"
         assert tags[LABELLER_SHA_TAG] == weights_sha256(mine) != weights_sha256(SHIPPED_WEIGHTS)
