@@ -39,6 +39,12 @@ def test_stray_planes_fall_to_the_background_not_a_new_set():
     strays = unit(np.random.default_rng(3).normal(size=(4, 3)))
     labels = watson_mixture(np.vstack([normals, strays]), seed=0)
     assert labels.max() + 1 == 3
+    means = np.array([normal_from_dip(dip, dd) for dip, dd, _ in SETS])
+    far = np.array([axial_angle_deg(means, s).min() > 30.0 for s in strays])
+    assert far.sum() >= 3  # the draw holds strays far from every set ...
+    assert (labels[-4:][far] == -1).all()  # ... and those join none
+    own = labels[:-4]  # the sets' own planes keep their sets
+    assert all(len(set(own[truth == s])) == 1 and -1 not in own[truth == s] for s in range(3))
 
 
 def test_steep_set_whose_poles_straddle_the_horizontal_is_one_set():

@@ -81,7 +81,8 @@ def test_dense_rough_rock_called_joint_gains_no_planes():
     with_step = extract_joints(cloud, labeller=JointAndPatchyRock())
     without = extract_joints(cloud, ExtractParams(sparse_surfaces=False),
                              labeller=JointAndPatchyRock())
-    assert len(with_step.joints) == len(without.joints)
+    assert len(without.joints) >= 1  # the dense plane itself is found ...
+    assert len(with_step.joints) == len(without.joints)  # ... and the step adds none
 
 
 def _floor_and_joints(floor_m, floor_density, floor_noise, joint_noise, n_joints=2):

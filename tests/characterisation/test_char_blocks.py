@@ -76,14 +76,17 @@ def test_terzaghi_recovers_the_normal_spacing_from_an_oblique_scanline():
 
 def test_generated_block_volume_against_the_generators(characterised):
     """Cai volume of the three generated sets: the generator's spacings and normals vs the
-    extracted ones (Terzaghi-corrected spacing, set-normal spacing where blind)."""
+    extracted ones (Terzaghi-corrected spacing, set-normal spacing where blind). This small
+    scene's three sets are well exposed: 1.15 times the truth when written; within 35 %,
+    so a spacing 20 % off either way fails (the bench's harder scenes are off by more,
+    BENCHMARKS.md section 7)."""
     truth_sets = characterised.scene.truth["sets"]
     true_v = _hull_volume(np.array([s["normal_generating"] for s in truth_sets]),
                           np.array([s["spacing_mean_m"] for s in truth_sets]))
     blocks = characterised.char.blocks
     assert blocks["principal"].sum() == 1
     v = float(blocks.loc[blocks["principal"], "volume_parallelepiped_m3"].iloc[0])
-    assert 0.5 * true_v < v < 2.0 * true_v, (v, true_v)
+    assert 0.65 * true_v < v < 1.35 * true_v, (v, true_v)
     terz = characterised.char.terzaghi
     seen = terz[~terz["blind_zone"]]
     assert len(seen) >= 2

@@ -88,10 +88,18 @@ def test_jrc_increases_with_the_generated_roughness_amplitude():
 
 def test_a_set_counts_joints_measured_along_strike_only():
     """A joint too short along dip for a profile, measured along strike, is in its set's
-    JRC; the set's n_joints left it out (and said NaN where 0 was the median)."""
+    JRC; the set's n_joints left it out (and said NaN where 0 was the median). A set whose
+    only joint is measured along strike has its JRC too."""
     from aras.roughness import set_statistics
 
-    table = pd.DataFrame({"set_id": [0, 0], "z2_dip": [0.05, np.nan], "z2_strike": [0.06, 0.07],
-                          "jrc_dip": [0.0, np.nan], "jrc_strike": [0.0, 0.0],
-                          "asperity_rms_m": 0.002, "asperity_ptv_m": 0.01, "noise_m": 0.001})
-    assert set_statistics(table)["n_joints"].iloc[0] == 2
+    table = pd.DataFrame({"set_id": [0, 0, 1], "z2_dip": [0.10, np.nan, np.nan],
+                          "z2_strike": [0.12, 0.2, 0.15], "jrc_dip": [2.0, np.nan, np.nan],
+                          "jrc_strike": [4.0, 12.0, 6.0], "asperity_rms_m": 0.002,
+                          "asperity_ptv_m": 0.01, "noise_m": 0.001})
+    stats = set_statistics(table).set_index("set_id")
+    assert stats.loc[0, "n_joints"] == 2 and stats.loc[1, "n_joints"] == 1
+    # set 0's JRC over every profile direction: 2, 4 and 12
+    assert stats.loc[0, "jrc_median"] == 4.0
+    assert stats.loc[0, "jrc_p25"] == 3.0 and stats.loc[0, "jrc_p75"] == 8.0
+    assert stats.loc[1, "jrc_median"] == 6.0
+    assert np.isnan(stats.loc[1, "jrc_dip_median"])

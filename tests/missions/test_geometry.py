@@ -23,6 +23,9 @@ def test_gsd_height_and_spacing_follow_the_dissertation_formulas():
     cam = MAVIC.camera
     h = height_for_gsd(cam, 0.0127)
     assert gsd_at(cam, h) == pytest.approx(0.0127)
+    # the pinhole's own form, independent of the angle of view: GSD = pixel pitch x h / f
+    pitch_m = cam.sensor_width_mm / 1000 / cam.image_width_px
+    assert h == pytest.approx(0.0127 * cam.focal_mm / 1000 / pitch_m)
     plan = imaging_plan(cam, 0.01, 0.8, 0.7)
     assert plan.footprint_across_m == pytest.approx(0.01 * cam.image_width_px)
     assert plan.footprint_along_m == pytest.approx(plan.footprint_across_m * 3 / 4)

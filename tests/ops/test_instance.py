@@ -10,9 +10,11 @@ from dagster import DagsterInstance
 REPO = Path(__file__).resolve().parents[2]
 
 
-def test_two_runs_of_one_survey_wait_for_each_other(tmp_path):
+def test_the_run_queue_holds_one_run_per_survey_at_a_time(tmp_path):
     """A re-upload while its survey's run was under way queued a second run beside it: both
-    wrote the survey's stored step outputs and warehouse partition, and the tables mixed."""
+    wrote the survey's stored step outputs and warehouse partition, and the tables mixed.
+    The instance the repository's dagster.yaml makes limits runs per partition to one; the
+    waiting itself is Dagster's queued run coordinator's (the daemon), not exercised here."""
     config = yaml.safe_load((REPO / "dagster.yaml").read_text())
     config["storage"] = {"sqlite": {"base_dir": str(tmp_path / "storage")}}
     config["local_artifact_storage"]["config"]["base_dir"] = str(tmp_path)
