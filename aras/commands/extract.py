@@ -40,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "only; as `aras ingest --gcp`)")
     p.add_argument("--gcp-crs", default=None, metavar="CRS",
                    help="the CRS of the GCP coordinates (as `aras ingest --gcp-crs`)")
-    add_photo_frame_options(p)
+    add_photo_frame_options(p, prefix="photos only: ")
     p.add_argument("--photo-seed", type=int, default=0,
                    help="photos only: the reconstruction's seed (as `aras ingest --seed`)")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")

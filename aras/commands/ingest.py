@@ -28,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the CRS of the GCP coordinates when not that UTM zone, e.g. "
                         "EPSG:2193 (any projected CRS pyproj reads)")
     add_photo_frame_options(p)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the reconstruction's random steps (0)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--colmap-log", action="store_true", help="show COLMAP's own log lines")
     p.set_defaults(func=run)

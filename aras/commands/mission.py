@@ -31,7 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      "map and profile PNGs and report.json / report.md in --out."))
     p.add_argument("dem", type=Path, nargs="?", help="DEM GeoTIFF (omit with --demo)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--area", type=Path, help="area GeoJSON (default: the DEM's valid area)")
+    p.add_argument("--area", type=Path,
+                   help="area GeoJSON polygon, in lon/lat (RFC 7946) or in a projected CRS its "
+                        "legacy \"crs\" member names (default: the DEM's valid area)")
     p.add_argument("--gsd", type=float, default=0.01, help="target GSD, m/px (default 0.01)")
     p.add_argument("--drone", choices=sorted(DRONES), default="mavic-pro")
     p.add_argument("--mode", choices=MODES, default="benches",
@@ -44,16 +46,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                                    "(default half the flying height, >= 5 m)")
     p.add_argument("--wind", type=_pair, default=(0.0, 0.0), metavar="E,N",
                    help="wind velocity towards East,North in m/s (default 0,0)")
-    p.add_argument("--solver", choices=("fast-tsp", "ga", "parallel"), default="fast-tsp")
+    p.add_argument("--solver", choices=("fast-tsp", "ga", "parallel"), default="fast-tsp",
+                   help="how the photo lines are ordered: fast-tsp (default; lines and their "
+                        "directions by energy), ga (the dissertation's genetic algorithm over "
+                        "single waypoints), parallel (the lines in turn, as a pilot flies them)")
     p.add_argument("--no-compare", action="store_true",
-                   help="skip the GA / parallel-grid comparison in the report")
-    p.add_argument("--ga-iterations", type=int, default=10_000)
-    p.add_argument("--seed", type=int, default=0)
+                   help="skip the comparison in the report: the other solvers on the same lines, "
+                        "and a pilot's area grid over the lines' footprint")
+    p.add_argument("--ga-iterations", type=int, default=10_000,
+                   help="generations of the genetic algorithm (10000, the dissertation's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the genetic algorithm (0)")
     p.add_argument("--reserve", type=float, default=0.2, help="battery reserve fraction (0.2)")
     p.add_argument("--home", type=_pair, metavar="E,N", help="take-off point in the DEM CRS")
     p.add_argument("--vertical-datum", choices=("egm96", "ellipsoid"),
                    help="heights of the DEM, when its CRS does not say")
-    p.add_argument("--firmware", choices=("px4", "ardupilot"), default="px4")
+    p.add_argument("--firmware", choices=("px4", "ardupilot"), default="px4",
+                   help="autopilot firmware the QGC .plan names (px4)")
     p.add_argument("--power-log", type=Path,
                    help="telemetry CSV to fit this drone's power model (Eq. 14 form)")
     p.add_argument("--demo", action="store_true",
@@ -102,8 +110,9 @@ def plan_and_print(args: argparse.Namespace, dem: Path | None) -> int:
         print(f"  {name:9s} not run: {why}")
     if "saving_vs_parallel_grid" in rep:
         s = rep["saving_vs_parallel_grid"]
-        print(f"  vs a parallel grid over the same benches: {s['energy'] * 100:.0f}% less "
-              f"energy, {s['time'] * 100:.0f}% less time")
+        grid = rep["parallel_grid_baseline"]["waypoints"]
+        print(f"  vs a pilot's area grid over the same footprint ({grid} waypoints): "
+              f"{s['energy'] * 100:.0f}% less energy, {s['time'] * 100:.0f}% less time")
     files = rep["files"]
     written = [k for k, v in files.items() if k != "skipped" and v]
     print(f"wrote {args.out}: {', '.join(written)}")

@@ -85,13 +85,14 @@ def warn_if_unreferenced(cloud) -> None:  # noqa: ANN001 - aras.io.PointCloud
               "and axes", file=sys.stderr)
 
 
-def add_photo_frame_options(p: argparse.ArgumentParser) -> None:
+def add_photo_frame_options(p: argparse.ArgumentParser, prefix: str = "") -> None:
     """The frame of a cloud made from photos, for `aras ingest` and `aras extract PHOTOS`
-    alike (the survey_root resource's photo_frame and photo_allow_unreferenced)."""
+    alike (the survey_root resource's photo_frame and photo_allow_unreferenced); `prefix`
+    says when they apply where the command takes clouds too."""
     p.add_argument("--frame", choices=("utm", "enu"), default="utm",
-                   help="photos only: the cloud's coordinates, the photos' UTM zone (grid north; "
+                   help=f"{prefix}the cloud's coordinates, the photos' UTM zone (grid north; "
                         "default) or local East-North-Up about their mean position (true north; "
                         "the LAZ then holds no CRS, the JSON says where the origin is)")
     p.add_argument("--allow-unreferenced", action="store_true",
-                   help="photos only: reconstruct photos without GPS in an arbitrary frame "
+                   help=f"{prefix}reconstruct photos without GPS in an arbitrary frame "
                         "(marked not georeferenced)")

@@ -14,7 +14,7 @@ HELP = ("generate a synthetic jointed rock slope (LAS/LAZ with class, joint id, 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("synth", help=HELP, description=HELP + ".")
-    p.add_argument("--out", type=Path, required=True, help="output folder: cloud.laz, truth.json")
+    p.add_argument("--out", type=Path, required=True, help="output folder: cloud.laz, truth.json, labels.npz")
     p.add_argument("--seed", type=int, default=0, help="random seed (the scene is a function of it)")
     p.add_argument("--sets", type=int, default=None,
                    help="number of joint sets, 1 to 6 (default: 3 to 5, drawn from the seed)")

@@ -80,11 +80,11 @@ def _paths(out: Path) -> tuple[Path, Path]:
 
 def _check_outputs(out: Path, overwrite: bool) -> None:
     """Before any work: weights already there are replaced only with --overwrite, and never
-    a model version's (`<family>-v<N>.pt`, the model store's names: a survey labelled with
-    `pointnet-slim-v1` is re-labelled only when the name changes, so other weights under it
-    would never reach those surveys); the metrics JSON and curve beside them only when they
-    are an earlier training's (a cloud's georeference JSON of the same name, `aras ingest`'s,
-    was overwritten, so a cloud without north then read as georeferenced)."""
+    a model version's (`<family>-v<N>.pt`, the model store's names: surveys record the name
+    they were labelled with, and a version names one set of weights); the metrics JSON and
+    curve beside them only when they are an earlier training's (a cloud's georeference JSON
+    of the same name, `aras ingest`'s, was overwritten, so a cloud without north then read as
+    georeferenced)."""
     from aras.errors import InputError
 
     check_output_file(out, (".pt",))
@@ -161,7 +161,8 @@ def run(args: argparse.Namespace) -> int:
                                           ("--mix-scenes", args.mix_scenes),
                                           ("--holdout", args.holdout)) if value is not None]
         if given:
-            raise InputError(None, f"{', '.join(given)} are for a fine-tune (--finetune CLOUD); "
+            verb = "is" if len(given) == 1 else "are"
+            raise InputError(None, f"{', '.join(given)} {verb} for a fine-tune (--finetune CLOUD); "
                                    "without it a model is trained from scratch")
     mix_scenes = MIX_SCENES if args.mix_scenes is None else args.mix_scenes
     try:

@@ -397,7 +397,7 @@ def report_markdown(rep: dict) -> str:
     if "parallel_grid_baseline" in rep:
         b = rep["parallel_grid_baseline"]
         s = rep["saving_vs_parallel_grid"]
-        lines += ["", f"Parallel grid over the same benches: {b['waypoints']} waypoints, "
+        lines += ["", f"A pilot's area grid over the same footprint: {b['waypoints']} waypoints, "
                       f"{b['energy_j'] / 1000:.1f} kJ, {b['time_s'] / 60:.1f} min; the tour "
                       f"saves {s['energy'] * 100:.0f}% energy and {s['time'] * 100:.0f}% time."]
     lines += ["", "## Sorties", "", "| sortie | photos | energy (kJ) | time (min) | battery |",

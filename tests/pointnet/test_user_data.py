@@ -137,7 +137,7 @@ def test_cli_reports_unusable_weights(labelled_las, tmp_path, capsys):
     (["--threads", "0"], "--threads must be in"),
     (["--seed", "-1"], "training seed must be 0 or more"),
     (["--scenes", "1000"], "generated scenes must lie in 0..999"),
-    (["--holdout", "0.3"], "are for a fine-tune"),
+    (["--holdout", "0.3"], "--holdout is for a fine-tune"),
     (["--finetune", "mine.laz", "--holdout", "1"], "--holdout must be in")])
 def test_training_that_cannot_train_writes_nothing(tmp_path, capsys, args, said):
     """With no tile to train on, `aras train` saved the random initial weights as a model and
