@@ -97,6 +97,15 @@ def test_wpl_and_plan_agree(mission):
     assert len(rows) - 1 == len(plan["items"])
     nav = [r for r in rows[1:] if r[3] == "16"]
     assert all(r[2] == "3" for r in nav)
+    # the same items, numbers included: command, frame, position and altitude
+    home = [float(v) for v in rows[0][8:11]]
+    assert home == pytest.approx(plan["plannedHomePosition"], abs=1e-6)
+    for row, it in zip(rows[1:], plan["items"], strict=True):
+        assert (int(row[3]), int(row[2])) == (it["command"], it["frame"])
+        if it["command"] in (16, 21, 22):
+            lat, lon, alt = (float(v) for v in row[8:11])
+            assert (lat, lon) == pytest.approx(it["params"][4:6], abs=1e-8)  # about 1 mm
+            assert alt == pytest.approx(it["params"][6], abs=1e-3)  # the WPL's 3 decimals
 
 
 def test_kmz_holds_wellformed_kml_and_wpml_with_matching_counts(wpml_mission):
@@ -177,6 +186,14 @@ def test_plan_altitudes_are_relative_to_home(mission, pit_tif):
     x, y = geo.from_lonlat(lon, lat)
     ground = dem.sample(x, y)
     assert np.all(home_amsl + rel - ground > 10)
+    # each airborne waypoint's altitude is its planned height over home's, where it was planned
+    xyz = np.array(routes[0]["xyz"])
+    air = [i for i, role in enumerate(routes[0]["role"]) if role not in ("takeoff", "land")]
+    flown = [it for it in plan["items"] if it["command"] in (16, 22)]  # takeoff, then waypoints
+    lat, lon, rel = np.array([it["params"][4:7] for it in flown]).T
+    assert rel == pytest.approx(xyz[air, 2] - home_amsl, abs=2e-3)
+    x, y = geo.from_lonlat(lon, lat)
+    assert np.hypot(x - xyz[air, 0], y - xyz[air, 1]).max() < 0.01
 
 
 def _write_area(path: Path, ring: list[list[float]]) -> None:

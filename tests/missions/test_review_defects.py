@@ -41,14 +41,15 @@ def test_a_face_pass_round_a_tight_bend_keeps_its_speed(pit_tif):
     """Standing off the pit's inner faces by the range pinched the camera track at a cusp:
     two photos 8 cm apart slowed that whole face line to 0.04 m/s (3 m/s planned), an hour
     over 100 m. Photos stay close to a face pass's spacing apart all the same (the track's
-    bends take some further: 1.06 of it at most here)."""
+    bends take some further: 1.06 of it at most here), and where a bend brings a pair to
+    half the spacing the line flies at 0.3 of the planned speed (when written): at least 0.25."""
     dem = read_dem(pit_tif)
     plan = imaging_plan(MAVIC.camera, 0.01)
     faces = face_lines(dem, dem.area_mask(dem.valid_area()), plan)
     assert len(faces) >= 4
     for ln in faces:
         step = np.hypot(*np.diff(ln.xyz[:, :2], axis=0).T)
-        assert ln.speed >= 0.2 * plan.speed_mps, (ln.speed, step.min())
+        assert ln.speed >= 0.25 * plan.speed_mps, (ln.speed, step.min())
         assert step.max() <= 1.25 * face_spacing(plan)[1]
 
 

@@ -116,6 +116,23 @@ def test_the_report_says_every_photo_is_where_it_was_planned(mission):
     assert "photos off their planned position: 0" in (out / "report.md").read_text()
 
 
+def test_a_photo_moved_off_its_planned_position_is_counted():
+    """The check above sees only photos where they were planned; one lifted 3 m (its gimbal
+    kept) must read 3 m, and the others 0."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from aras.missions.clearance import photo_offsets
+
+    planned = np.array([[0.0, 0.0, 30.0], [5.0, 0.0, 30.0], [10.0, 0.0, 31.0]])
+    flown = np.vstack([[-20.0, 0.0, 40.0], planned, [30.0, 0.0, 40.0]])  # transits about them
+    flown[2, 2] += 3.0
+    route = SimpleNamespace(xyz=flown, photo=np.array([False, True, True, True, False]))
+    moved = photo_offsets([route], [SimpleNamespace(xyz=planned)])
+    assert moved == pytest.approx([0.0, 3.0, 0.0])
+
+
 def test_a_take_off_point_on_an_undeclared_zero_fill_is_refused_as_such(pit, tmp_path):
     """Home may now lie outside the area, where the area's 0-fill check did not look: the plan
     then failed blaming the battery ("a single waypoint is out of one battery's reach")."""

@@ -25,6 +25,39 @@ def test_dask_mapper_keeps_order_and_bounds_in_flight(cluster):
     assert out == [x * x for x in range(20)]
 
 
+class _RecordingClient:
+    """A client that runs each task at once and records how many were submitted and not yet
+    taken (what the scheduler would hold), and what was cancelled."""
+
+    def __init__(self):
+        self.ahead, self.most_ahead, self.cancelled = 0, 0, []
+
+    def submit(self, fn, item, pure=False):
+        client, value = self, fn(item)
+        self.ahead += 1
+        self.most_ahead = max(self.most_ahead, self.ahead)
+
+        class Future:
+            def result(self):
+                client.ahead -= 1
+                return value
+        return Future()
+
+    def cancel(self, futures):
+        self.cancelled += futures
+
+
+def test_dask_mapper_holds_at_most_max_in_flight_and_cancels_the_rest_on_stop():
+    client = _RecordingClient()
+    out = list(dask_mapper(client, max_in_flight=3)(lambda x: x, range(20)))
+    assert out == list(range(20)) and client.most_ahead == 3
+    client = _RecordingClient()
+    results = dask_mapper(client, max_in_flight=4)(lambda x: x, range(20))
+    assert [next(results), next(results)] == [0, 1]
+    results.close()  # the consumer stops early (a failed tile, say)
+    assert len(client.cancelled) == 3  # the tiles submitted ahead, and no more
+
+
 def test_survey_on_local_cluster_equals_in_process(processed, cluster, tmp_path):
     wh = tmp_path / "warehouse"
     instance = DagsterInstance.ephemeral()

@@ -81,8 +81,11 @@ def test_a_column_up_a_cliff_without_gimbal_is_refused_for_its_heading():
 def test_a_facade_without_gimbal_is_aligned_and_its_tilt_doubt_said():
     recon, photos = _survey(_facade((3.5, 7.5, 11.5)), gimbal=False)
     alignment = align(recon, photos, FRAME, origin=ORIGIN)
-    assert 0.5 < alignment.residuals["tilt_uncertainty_deg"] < 10
+    # three rows 8 m apart under GPS of 1 / 1.5 m noise: about 3 deg of doubt (3.15 when written),
+    # warned of (over 2 deg) and not refused (over 10)
+    assert 2.0 < alignment.residuals["tilt_uncertainty_deg"] < 5.0
     assert any("fixes the cloud's up to about" in w for w in alignment.warnings)
+    assert _camera_errors(recon, alignment).max() < 1.0  # and aligned: 0.73 m when written
 
 
 def test_two_take_offs_give_the_barometer_two_zeros():

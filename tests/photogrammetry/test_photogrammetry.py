@@ -217,10 +217,26 @@ def test_a_local_east_north_up_frame_is_chosen_by_the_cli(survey, tmp_path, caps
     truth = {c["name"]: np.array(c["position_real"]) for c in survey.truth["cameras"]}
     names = sorted(meta["camera_centres"])
     got = np.array([meta["camera_centres"][n] for n in names])
-    want = np.array([truth[n] for n in names])  # UTM: East, North, Up to within 0.1 % here
+    want = np.array([truth[n] for n in names])  # UTM
     assert np.abs(np.linalg.norm(got[:, None] - got[None], axis=2)
                   - np.linalg.norm(want[:, None] - want[None], axis=2)).max() < 0.5
-    assert np.abs(got[:, 2] - got[:, 2].mean() - (want[:, 2] - want[:, 2].mean())).max() < 0.5
+    # the true positions in the frame the description names, by PROJ's own topocentric
+    # conversion: East, North and Up axis by axis, about the photos' mean GPS position
+    import re
+
+    from pyproj import Transformer
+
+    lat0, lon0, h0 = (float(v) for v in re.search(
+        r"lat ([-\d.]+), lon ([-\d.]+), h ([-\d.]+) m", meta["crs"]["description"]).groups())
+    lon, lat = Transformer.from_crs(survey.truth["crs"], "EPSG:4326",
+                                    always_xy=True).transform(want[:, 0], want[:, 1])
+    topocentric = Transformer.from_pipeline(
+        "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step +proj=cart "
+        f"+ellps=WGS84 +step +proj=topocentric +ellps=WGS84 +lat_0={lat0} +lon_0={lon0} "
+        f"+h_0={h0}")
+    want_enu = np.column_stack(topocentric.transform(lon, lat, want[:, 2]))
+    assert np.abs(got.mean(axis=0)).max() < 2.0  # local: about the origin, not UTM-sized
+    assert np.abs((got - got.mean(axis=0)) - (want_enu - want_enu.mean(axis=0))).max() < 0.5
 
 
 def test_photos_without_gps_refused_then_unreferenced(survey, tmp_path):
