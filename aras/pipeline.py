@@ -458,6 +458,25 @@ def _free_voxels(grid: VoxelGrid, point_joint: NDArray[np.int32], planes: pd.Dat
     return vox, np.flatnonzero((vox < 0) & claimable)
 
 
+class BoxLookup:
+    """The points inside axis-aligned boxes, found through the points sorted along x: a plane's
+    box holds a small share of a long face, and testing every point for every plane made
+    the plane stage grow with planes x voxels (a 400 m face: 42 s of 146)."""
+
+    def __init__(self, points: NDArray[np.float64]):
+        self.points = points
+        self.order = np.argsort(points[:, 0], kind="stable")
+        self.x = points[self.order, 0]
+
+    def __call__(self, lo: NDArray, hi: NDArray) -> NDArray[np.int64]:
+        """Indices of the points with lo <= p <= hi, ascending."""
+        a = np.searchsorted(self.x, lo[0], side="left")
+        b = np.searchsorted(self.x, hi[0], side="right")
+        cand = self.order[a:b]
+        inside = np.all((self.points[cand] >= lo) & (self.points[cand] <= hi), axis=1)
+        return np.sort(cand[inside])
+
+
 def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: NDArray[np.bool_],
                  point_joint: NDArray[np.int32], planes: pd.DataFrame, threshold: float,
                  max_angle_deg: float = 12.0, reach_m: float = 3.0,
@@ -475,12 +494,12 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
     best = np.full(len(free), -1, dtype=np.int64)
     best_dist = np.full(len(free), np.inf)
     cos_max = np.cos(np.radians(max_angle_deg))
+    in_box = BoxLookup(centres)
     for j, group in enumerate(members_of(vox, len(planes))):
         if len(group) == 0:
             continue
         pts = grid.centres[group]
-        lo, hi = pts.min(axis=0) - reach_m, pts.max(axis=0) + reach_m
-        near = np.flatnonzero(np.all((centres >= lo) & (centres <= hi), axis=1))
+        near = in_box(pts.min(axis=0) - reach_m, pts.max(axis=0) + reach_m)
         dist = np.abs(centres[near] @ normals[j] + d[j])
         ok = ((dist < threshold) & (np.abs(vn[near] @ normals[j]) > cos_max)
               & (dist < best_dist[near]))
@@ -545,20 +564,22 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
         return point_joint
     normals, d = np.vstack(planes["normal"]), planes["d"].to_numpy()
     out = point_joint.copy()
-    taken = np.zeros(len(grid.centres), dtype=bool)
+    free_centres = grid.centres[free]  # gathered once: per plane it cost as much as the test
+    untaken = np.ones(len(free), dtype=bool)
     order = np.argsort(grid.inverse, kind="stable")
     starts = np.concatenate([[0], np.cumsum(grid.counts)[:-1]])
     all_centres = None  # built for the first patch that gets as far as its surroundings
     for j in np.argsort(-planes["n_points"].to_numpy(), kind="stable"):  # large planes first
-        on = free[~taken[free]]
-        on = on[np.abs(grid.centres[on] @ normals[j] + d[j]) < threshold]
+        on_at = np.flatnonzero(untaken & (np.abs(free_centres @ normals[j] + d[j]) < threshold))
+        on = free[on_at]
         if grid.counts[on].sum() < min_points:
             continue
         pairs = cKDTree(plane_uv(grid.centres[on], normals[j])).query_pairs(
             gap_voxels * grid.size, output_type="ndarray")
         comp = pair_components(pairs, len(on))
         for c in np.flatnonzero(np.bincount(comp, weights=grid.counts[on]) >= min_points):
-            patch = on[comp == c]
+            patch_at = on_at[comp == c]
+            patch = free[patch_at]
             pts = _points_of(order, starts, grid.counts, patch)
             pts = pts[(out[pts] < 0) & _on_plane(local[pts], np.full(len(pts), j), normals, d,
                                                  threshold)]
@@ -574,7 +595,7 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
             if np.mean(np.abs(grid.centres[around] @ normals[j] + d[j]) < threshold) < min_on_plane:
                 continue
             out[pts] = j
-            taken[patch] = True
+            untaken[patch_at] = False
     return out
 
 
