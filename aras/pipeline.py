@@ -459,19 +459,21 @@ def _free_voxels(grid: VoxelGrid, point_joint: NDArray[np.int32], planes: pd.Dat
 
 
 class BoxLookup:
-    """The points inside axis-aligned boxes, found through the points sorted along x: a plane's
-    box holds a small share of a long face, and testing every point for every plane made
-    the plane stage grow with planes x voxels (a 400 m face: 42 s of 146)."""
+    """The points inside axis-aligned boxes, found through the points sorted along their
+    longest extent: a plane's box holds a small share of a long face, and testing every
+    point for every plane made the plane stage grow with planes x voxels (a 400 m face: 42 s
+    of 146)."""
 
     def __init__(self, points: NDArray[np.float64]):
         self.points = points
-        self.order = np.argsort(points[:, 0], kind="stable")
-        self.x = points[self.order, 0]
+        self.axis = int(np.argmax(np.ptp(points, axis=0))) if len(points) else 0
+        self.order = np.argsort(points[:, self.axis], kind="stable")
+        self.along = points[self.order, self.axis]
 
     def __call__(self, lo: NDArray, hi: NDArray) -> NDArray[np.int64]:
         """Indices of the points with lo <= p <= hi, ascending."""
-        a = np.searchsorted(self.x, lo[0], side="left")
-        b = np.searchsorted(self.x, hi[0], side="right")
+        a = np.searchsorted(self.along, lo[self.axis], side="left")
+        b = np.searchsorted(self.along, hi[self.axis], side="right")
         cand = self.order[a:b]
         inside = np.all((self.points[cand] >= lo) & (self.points[cand] <= hi), axis=1)
         return np.sort(cand[inside])
