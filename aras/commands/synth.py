@@ -8,12 +8,15 @@ from pathlib import Path
 from aras.synthetic.io import write_scene
 from aras.synthetic.slope import generate_slope, random_spec
 
-HELP = ("generate a synthetic jointed rock slope (LAS/LAZ with class, joint id, set id; "
-        "labels.npz with the same per point; truth JSON)")
+HELP = ("generate a synthetic jointed rock slope (LAS/LAZ in WGS 84 / UTM 11N with class, joint "
+        "id, set id; labels.npz with the same per point; truth JSON)")
+CLASSES = ("classification 0 other rock, 1 joint, 2 vegetation, 3 debris, 4 road / bench floor; "
+           "joint_id and set_id -1 off any joint; truth.json lists the joints of 30 points or "
+           "more")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("synth", help=HELP, description=HELP + ".")
+    p = sub.add_parser("synth", help=HELP, description=f"{HELP}: {CLASSES}.")
     p.add_argument("--out", type=Path, required=True, help="output folder: cloud.laz, truth.json, labels.npz")
     p.add_argument("--seed", type=int, default=0, help="random seed (the scene is a function of it)")
     p.add_argument("--sets", type=int, default=None,

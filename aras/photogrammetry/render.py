@@ -23,10 +23,16 @@ from numpy.typing import NDArray
 from aras.lasout import write_las
 from aras.orientation import normal_from_dip, plane_basis
 from aras.photogrammetry.exif import dji_xmp, exif_bytes, insert_xmp
-from aras.synthetic.slope import DEBRIS, FLOOR, SyntheticScene, generate_slope, random_spec
+from aras.synthetic.slope import (
+    DEBRIS,
+    FLOOR,
+    SCENE_CRS,
+    SyntheticScene,
+    generate_slope,
+    random_spec,
+)
 
 # The generator's origin (612000 E, 4212000 N) lies in Nevada: UTM zone 11 north.
-SCENE_CRS = "EPSG:32611"
 SENSOR_WIDTH_MM = 6.17  # a 1/2.3" sensor, as on a Mavic Pro
 
 
@@ -279,7 +285,7 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
     and yaw the compass error `compass_sigma_deg`.
     """
     from PIL import Image
-    from pyproj import Transformer
+    from pyproj import CRS, Transformer
 
     out_dir = Path(out_dir)
     images = out_dir / "images"
@@ -332,7 +338,8 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
              "gimbal_sigma_deg": gimbal_sigma_deg, "mesh_triangles": int(len(mesh.triangles))}
     # the generator's own cloud of the same scene: a baseline for what the joint pipeline
     # reaches without photogrammetry in between
-    write_las(out_dir / "scene.laz", scene.xyz, rgb=scene.rgb, classification=scene.cls)
+    write_las(out_dir / "scene.laz", scene.xyz, rgb=scene.rgb, classification=scene.cls,
+              crs_wkt=CRS.from_user_input(SCENE_CRS).to_wkt())
     truth_path = out_dir / "truth.json"
     truth_path.write_text(json.dumps(truth, indent=1))
     return RenderedSurvey(images, truth_path, gcp_path, truth)

@@ -6,11 +6,12 @@ import json
 from pathlib import Path
 
 import numpy as np
+from pyproj import CRS
 
 from aras.atomic import atomic_dir
 from aras.errors import InputError
 from aras.lasout import write_las
-from aras.synthetic.slope import GENERATOR, SyntheticScene
+from aras.synthetic.slope import GENERATOR, SCENE_CRS, SyntheticScene
 
 LABELS, TRUTH = "labels.npz", "truth.json"
 
@@ -22,7 +23,8 @@ def write_scene(scene: SyntheticScene, out_dir: str | Path, name: str = "cloud.l
     _refuse_replacing_other_files(out_dir, (name, LABELS, TRUTH))
     with atomic_dir(out_dir) as tmp:
         write_las(tmp / name, scene.xyz, rgb=scene.rgb, classification=scene.cls,
-                  extra={"joint_id": scene.joint_id, "set_id": scene.set_id})
+                  extra={"joint_id": scene.joint_id, "set_id": scene.set_id},
+                  crs_wkt=CRS.from_user_input(SCENE_CRS).to_wkt())
         with open(tmp / LABELS, "wb") as fh:  # per-point truth in the cloud's order
             np.savez_compressed(fh, cls=scene.cls, joint_id=scene.joint_id, set_id=scene.set_id,
                                 facet_id=np.full(len(scene.cls), -1, dtype=np.int32))
