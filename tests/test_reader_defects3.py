@@ -162,7 +162,7 @@ def test_the_photos_dense_cloud_stays_when_the_outputs_fail(tmp_path):
     dense["cloud.laz"].write_bytes(b"minutes of reconstruction")
     dense["cloud.json"].write_text("{}")
     unit = {"normal_x": [0.0], "normal_y": [0.0], "normal_z": [1.0]}
-    result = SimpleNamespace(labeller="t", spacing=pd.DataFrame({"set_id": [0]}),
+    result = SimpleNamespace(labeller="t", labeller_sha256=None, spacing=pd.DataFrame({"set_id": [0]}),
                              sets=pd.DataFrame(unit),
                              joints=pd.DataFrame({**unit, "set_id": [0], "n_points": [10]}))
     cloud = PointCloud(np.zeros((200, 3)), source=tmp_path / "in.laz")
