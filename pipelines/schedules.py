@@ -23,7 +23,8 @@ roughness, blocks, report, exports) on the surveys whose joint sets are in the w
 `not processed`, `code` (a characterisation asset's version bumped) or `upstream` (the joint
 sets are newer than the characterisation: a re-processed survey whose follow-up run failed).
 A survey that `survey_job` re-processed is characterised by `characterisation_sensor` straight
-after. Neither schedule requests a survey whose `survey_job` run is queued or running.
+after. Neither schedule requests a survey whose `survey_job` run, or a run from the asset
+graph making its joint graph (the UI's Materialize), is queued or running.
 A survey root that is missing, or holds none of the registered surveys (a disk not mounted),
 is the tick's skip reason, and registered surveys without a folder are named in it.
 """
@@ -59,13 +60,13 @@ from pipelines.jobs import (
     survey_job_settings,
 )
 from pipelines.sensors import (
-    IN_FLIGHT,
     PARTITION_TAG,
     inputs_changed,
     is_survey_folder,
     missing_root,
     none_in_root,
     survey_state,
+    surveys_in_flight,
 )
 from resources.model import LabellerIdentity, ModelStore, labeller_identity
 from resources.settings import CharacterisationSettings, ExtractionSettings
@@ -181,7 +182,7 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
                       settings: dict | None = None,
                       missing: Callable[[str], list[str]] | None = None) -> list[RunRequest]:
     """The run requests of one nightly tick, one per survey that needs re-processing. A
-    survey whose `survey_job` run is queued or running is left to it. With `requires`, only
+    survey a run is making (`surveys_in_flight`) is left to it. With `requires`, only
     surveys for which that asset has been materialised, and also those whose assets are older
     than its latest materialisation (a re-processed survey whose follow-up run failed). A
     survey whose last run failed on its data, or whose last `RETRIES` runs failed, with
@@ -189,7 +190,7 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     job's warehouse tables that hold no partition for a survey), also `missing`: a survey
     retired and put back as it was, whose runs Dagster still records."""
     requests = []
-    in_flight = _surveys_in_flight(instance)
+    in_flight = surveys_in_flight(instance)
     code = code_key(code_versions, labeller, settings)
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
         if survey in in_flight or not is_survey_folder(survey_root, survey):
@@ -242,14 +243,6 @@ def absent_note(instance: DagsterInstance, survey_root: SurveyRoot, shown: int =
     return (f"; {len(absent)} registered survey{'s' if len(absent) > 1 else ''} without a "
             f"folder in the survey root {survey_root.root} (not looked at): "
             f"{', '.join(absent[:shown])}{more}")
-
-
-def _surveys_in_flight(instance: DagsterInstance) -> set[str]:
-    """Surveys whose `survey_job` run is queued or running: one query per tick."""
-    runs = instance.get_runs(filters=RunsFilter(
-        job_name=survey_job.name,
-        statuses=list(IN_FLIGHT)))
-    return {r.tags[PARTITION_TAG] for r in runs if PARTITION_TAG in r.tags}
 
 
 def job_code_versions(context: ScheduleEvaluationContext,

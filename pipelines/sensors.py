@@ -63,6 +63,7 @@ from pipelines.jobs import (
     characterisation_job,
     characterisation_job_code,
     run_tags,
+    survey_assets,
     survey_job,
     survey_job_code,
 )
@@ -72,6 +73,22 @@ DEFAULT_QUIET_S = 300.0
 PARTITION_TAG = "dagster/partition"  # Dagster's own tag of a run's partition
 IN_FLIGHT = (DagsterRunStatus.QUEUED, DagsterRunStatus.NOT_STARTED, DagsterRunStatus.STARTING,
              DagsterRunStatus.STARTED)  # a run requested or running, not finished
+SURVEY_GRAPH = frozenset(key for a in survey_assets for key in a.keys)
+
+
+def surveys_in_flight(instance: DagsterInstance) -> set[str]:
+    """Surveys with a run queued or running that makes their joint graph: a `survey_job` run,
+    or one from the asset graph (the UI's Materialize); one query per tick. A survey
+    materialised from the UI was requested again while its run was under way, and processed
+    twice: the runs of one partition wait for each other, so the second ran after it."""
+    busy = set()
+    for record in instance.get_run_records(RunsFilter(statuses=list(IN_FLIGHT))):
+        run = record.dagster_run
+        survey = run.tags.get(PARTITION_TAG)
+        if survey is not None and (run.job_name == survey_job.name
+                                   or SURVEY_GRAPH & set(run.asset_selection or ())):
+            busy.add(survey)
+    return busy
 
 
 @dataclass(frozen=True)
@@ -171,6 +188,7 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
          latest_run: Callable[[str], tuple[str, str] | None] | None = None,
          processed: Callable[[str, SurveyState], bool] | None = None,
          code: Callable[[], str | None] | None = None,
+         busy: set[str] | frozenset[str] = frozenset(),
          ) -> SensorResult | SkipReason:
     """One sensor tick over the survey root, as a pure function of the folder and the cursor.
     `latest_run(survey)`: the run id and inputs fingerprint of the survey's latest run that
@@ -179,7 +197,9 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
     that run too, since the daemon skips a run key it has seen (inputs put back as they were
     would never run again). `processed(survey, state)`: its inputs were processed already,
     by a run of any kind, tagged or not (`inputs_changed`): the cursor learns it too.
-    `code()`: the `code_key` a request runs under (its `aras/code` tag), None where unknown."""
+    `code()`: the `code_key` a request runs under (its `aras/code` tag), None where unknown.
+    `busy`: surveys a run is making now (`surveys_in_flight`): they wait for it, and the tick
+    after it ends finds their inputs processed or not."""
     gone = missing_root(survey_root, len(known))
     if gone is not None:
         return SkipReason(gone)
@@ -208,6 +228,9 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
         if registered and ((latest is not None and latest[1] == state.fingerprint)
                            or (processed is not None and processed(survey, state))):
             seen[survey] = state.fingerprint
+            continue
+        if registered and survey in busy:
+            waiting.append(f"{survey} (a run of it is under way)")
             continue
         try:
             site = site_of(survey, survey_root.survey_dir(survey))
@@ -277,7 +300,7 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
             return None
 
     return scan(survey_root, cursor, known, sites, latest_run=latest_run, processed=processed,
-                code=code)
+                code=code, busy=surveys_in_flight(context.instance))
 
 
 COMPARED = frozenset(AssetKey(t) for t in COMPARED_TABLES)  # what a site's comparison reads

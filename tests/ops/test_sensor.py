@@ -175,3 +175,32 @@ def test_a_file_renamed_while_the_tick_reads_the_folder_waits_for_the_next_tick(
     monkeypatch.setattr(sensors, "input_files", listing_with_a_file_gone)
     result = _tick(DagsterInstance.ephemeral(), root)
     assert isinstance(result, SkipReason) and "being written (cloud.laz.part" in result.skip_message
+
+
+def test_a_survey_the_ui_is_materialising_waits_for_that_run(root, small_scene_dir):
+    """A survey materialised from the UI (a run of the asset graph, not `survey_job`) was
+    requested again while that run was under way, and processed twice; a run that makes
+    only its characterisation does not hold it back."""
+    from dagster import AssetKey, DagsterRunStatus
+    from dagster._core.storage.dagster_run import DagsterRun
+
+    from pipelines.schedules import surveys_in_flight
+
+    instance = DagsterInstance.ephemeral()
+    _upload(root, "s1", small_scene_dir / "cloud.laz")
+    instance.add_dynamic_partitions("survey", ["s1"])
+    instance.add_run(DagsterRun(job_name="__ASSET_JOB", status=DagsterRunStatus.STARTED,
+                                tags={"dagster/partition": "s1"},
+                                asset_selection=frozenset({AssetKey("survey_cloud"),
+                                                           AssetKey("joint_sets")})))
+    assert surveys_in_flight(instance) == {"s1"}
+    waiting = _tick(instance, root)
+    assert isinstance(waiting, SkipReason) and "s1 (a run of it is under way)" in waiting.skip_message
+
+    other = DagsterInstance.ephemeral()
+    other.add_dynamic_partitions("survey", ["s1"])
+    other.add_run(DagsterRun(job_name="__ASSET_JOB", status=DagsterRunStatus.STARTED,
+                             tags={"dagster/partition": "s1"},
+                             asset_selection=frozenset({AssetKey("persistence")})))
+    assert surveys_in_flight(other) == set()
+    assert [r.partition_key for r in _tick(other, root).run_requests] == ["s1"]
