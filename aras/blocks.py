@@ -191,21 +191,37 @@ def scanline_crossings(xyz: NDArray, point_plane: NDArray, n_planes: int, refere
         return np.where(count > 0, total / count, np.nan)[:n_planes]
 
 
-def face_point(xyz: NDArray, max_points: int = 200_000) -> NDArray[np.float64]:
-    """The face point nearest the face's centre: where the scanline is laid (the centre
-    itself may be in the air in front of a benched face)."""
+def face_point(xyz: NDArray, plane: NDArray, direction: NDArray, band_m: float,
+               max_points: int = 200_000, candidates: int = 64) -> NDArray[np.float64]:
+    """Where the scanline is laid: of face points spread over the face's height (a slice
+    through its centre across the line), the one whose line along `direction` crosses the
+    most planes (`plane`: each point's, -1 for none) within the tape's band, nearest the
+    face's centre among equals: a tape laid across the jointing. The face point nearest the
+    centre alone put the tape of a two-bench face along the bench floor between the faces,
+    where no joint crossed it (every Terzaghi figure blank)."""
+    direction = unit(direction)
     step = max(1, len(xyz) // max_points)
-    sample = xyz[::step]
+    sample, plane = np.asarray(xyz[::step], dtype=float), np.asarray(plane)[::step]
     centre = sample.mean(axis=0)
-    return sample[np.argmin(np.linalg.norm(sample - centre, axis=1))].astype(float)
+    pool = np.flatnonzero(np.abs((sample - centre) @ direction) <= max(band_m, 1.0))
+    if len(pool) == 0:
+        pool = np.arange(len(sample))
+    pool = pool[np.argsort(sample[pool, 2], kind="stable")]
+    pool = pool[np.unique(np.linspace(0, len(pool) - 1, min(candidates, len(pool))).astype(int))]
+    cross = sample - (sample @ direction)[:, None] * direction  # positions across the line
+    on_plane = plane >= 0
+    crossed = np.array([len(np.unique(plane[on_plane & (np.linalg.norm(cross - cross[k], axis=1)
+                                                        <= band_m)])) for k in pool])
+    best = pool[crossed == crossed.max()]
+    return sample[best[np.argmin(np.linalg.norm(sample[best] - centre, axis=1))]]
 
 
 def block_size(planes: pd.DataFrame, sets: pd.DataFrame, spacing: pd.DataFrame, xyz: NDArray,
                origin: NDArray, point_plane: NDArray, point_class: NDArray,
                scan_azimuth_deg: float | None = None, scan_plunge_deg: float = 0.0,
                scan_band_m: float = 0.5) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Terzaghi spacing along a scanline laid on the face (default: along its strike through
-    the face point nearest the face's centre; `point_plane` is each point's merged plane, -1
+    """Terzaghi spacing along a scanline laid on the face (default: along its strike, at the
+    height where it crosses the most planes, `face_point`; `point_plane` is each point's merged plane, -1
     for none; `point_class` tells the face, rock and joints, from floors, debris and bushes),
     and block volumes from the set-normal FP spacing.
 
@@ -220,13 +236,15 @@ def block_size(planes: pd.DataFrame, sets: pd.DataFrame, spacing: pd.DataFrame, 
     if len(planes):  # a floor piece too small to be called a floor is labelled joint
         low = planes["dip_deg"].to_numpy(float) < FLOOR_DIP_DEG
         on_face &= ~((point_plane >= 0) & low[np.maximum(point_plane, 0)])
-    face_xyz = local_xyz[on_face] if on_face.sum() >= 3 else local_xyz
+    if on_face.sum() < 3:
+        on_face[:] = True
+    face_xyz = local_xyz[on_face]
     az = face_strike_azimuth(face_xyz) if scan_azimuth_deg is None else scan_azimuth_deg
     direction = scan_direction(az, scan_plunge_deg)
     local = planes.copy()
     normals = local[["normal_x", "normal_y", "normal_z"]].to_numpy(float)
     local["d"] = local["d"].to_numpy(float) + normals @ origin
-    reference = face_point(face_xyz)
+    reference = face_point(face_xyz, point_plane[on_face], direction, scan_band_m)
     positions = scanline_crossings(local_xyz, point_plane, len(planes), reference,
                                    direction, scan_band_m)
     fp = spacing[spacing["kind"] == "FP"].set_index("set_id")["mean_m"].to_dict() if len(spacing) else {}

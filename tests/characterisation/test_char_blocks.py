@@ -183,3 +183,24 @@ def test_the_default_scanline_keeps_to_the_face_where_floors_are_labelled_joint(
     strike = (scene.truth["face"]["dip_direction"] - 90.0) % 180.0
     az = float(terz["scan_azimuth_deg"].iloc[0]) % 180.0
     assert min(abs(az - strike), 180 - abs(az - strike)) < 10.0, (az, strike)
+
+
+def test_the_tape_of_a_two_bench_face_crosses_its_joints():
+    """The face point nearest the face's centre lies at a bench's crest or toe, between the
+    two faces: a tape along strike there crossed no joint (every Terzaghi figure blank). It
+    is laid where it crosses the most planes: on a face, across the joints."""
+    from aras.blocks import face_point, scanline_crossings
+
+    rng = np.random.default_rng(0)
+    faces = []
+    for k, (y, z0) in enumerate([(0.0, 0.0), (-8.0, 6.0)]):  # two vertical bench faces
+        x, z = rng.uniform(0, 30, 20000), rng.uniform(z0, z0 + 6, 20000)
+        plane = np.where((z > z0 + 1) & (z < z0 + 5) & (x % 3 < 0.2),  # joints every 3 m
+                         (x // 3).astype(int) + 10 * k, -1)  # none near crest or toe
+        faces.append((np.column_stack([x, np.full_like(x, y), z]), plane))
+    xyz = np.vstack([f[0] for f in faces])
+    plane = np.concatenate([f[1] for f in faces])
+    direction = np.array([1.0, 0.0, 0.0])  # along strike
+    ref = face_point(xyz, plane, direction, band_m=0.5)
+    crossed = scanline_crossings(xyz, plane, int(plane.max()) + 1, ref, direction, 0.5)
+    assert np.isfinite(crossed).sum() >= 9  # the ten joints of one face, bar a sliver
