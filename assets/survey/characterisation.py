@@ -89,7 +89,7 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
     return rough
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="4")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="5")
 @user_errors()
 def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                joint_sets: JointSets, joint_persistence: Persistence, warehouse: Warehouse,
