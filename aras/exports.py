@@ -304,7 +304,9 @@ def duckdb_views(db_path: str | Path, root: str | Path,
     db_path = Path(db_path)
     with atomic_path(db_path) as tmp:
         tmp.unlink()
-        con = duckdb.connect(str(tmp))
+        # views only: written in DuckDB 1.0's storage format, which DuckDB 1.x clients (its
+        # CLI, DBeaver's driver, older Python) open; 2.0's default format they refuse
+        con = duckdb.connect(str(tmp), config={"storage_compatibility_version": "v1.0.0"})
         try:
             for name, select in statements.items():
                 con.execute(f'CREATE OR REPLACE VIEW "{name}" AS {select}')

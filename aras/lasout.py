@@ -66,6 +66,21 @@ def _offsets_and_scale(xyz: NDArray[np.float64], scale: float) -> tuple[NDArray,
     return offsets, scale * steps[k % 3] * 10 ** (k // 3)
 
 
+# the extra dimensions ARAS writes: a description, and -1 declared as "none" (no joint, no
+# set), so a viewer that honours the LAS no-data value leaves those points out of the range
+FIELDS = {"joint_id": ("ARAS joint id (-1: none)", -1), "set_id": ("ARAS set id (-1: none)", -1),
+          "dip": ("joint dip, deg", None), "dip_direction": ("joint dip direction, deg", None)}
+
+
+def field_params(name: str, dtype: np.dtype):  # noqa: ANN201 - a laspy.ExtraBytesParams
+    """The extra-bytes description of one of ARAS's fields (a plain one for others)."""
+    import laspy
+
+    description, no_data = FIELDS.get(name, ("", None))
+    return laspy.ExtraBytesParams(name=name, type=dtype, description=description,
+                                  no_data=None if no_data is None else [no_data])
+
+
 def write_las(
     path: str | Path,
     xyz: NDArray[np.float64],
@@ -106,19 +121,21 @@ def write_las(
     header.offsets = offsets
     extra = extra or {}
     for name, values in extra.items():
-        header.add_extra_dim(laspy.ExtraBytesParams(name=name, type=np.asarray(values).dtype))
+        header.add_extra_dim(field_params(name, np.asarray(values).dtype))
     _claim_no_extent(header)
     if crs_wkt:
         try:
-            from pyproj import CRS
-
-            header.add_crs(CRS.from_wkt(crs_wkt))
+            _add_wkt1(header, crs_wkt)
         except Exception:  # noqa: BLE001 - a CRS we cannot encode must not block the cloud
             pass
     if not georeferenced:
         _mark_unreferenced(header)
     las = laspy.LasData(header)
     las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    # LAS 1.4's formats 6-10 number returns from 1: zeros (a cloud from photos or a scanner
+    # export without returns) left a PDAL returns filter nothing to select
+    las.return_number = np.ones(len(xyz), dtype=np.uint8)
+    las.number_of_returns = np.ones(len(xyz), dtype=np.uint8)
     if rgb is not None:
         las.red, las.green, las.blue = rgb[:, 0], rgb[:, 1], rgb[:, 2]
     if classification is not None:
@@ -127,6 +144,21 @@ def write_las(
         las[name] = values
     _write(las, path)
     return path
+
+
+def _add_wkt1(header, crs_wkt: str) -> None:  # noqa: ANN001 - a laspy.LasHeader
+    """The CRS as LAS 1.4 states it: OGC WKT 1 (GDAL's dialect, as PDAL writes it); WKT 2,
+    which laspy writes, older readers do not parse. WKT 2 where WKT 1 cannot say it."""
+    import laspy
+    from pyproj import CRS
+
+    crs = CRS.from_wkt(crs_wkt)
+    wkt1 = crs.to_wkt("WKT1_GDAL")
+    if not wkt1:
+        header.add_crs(crs)
+        return
+    header.vlrs.append(laspy.vlrs.known.WktCoordinateSystemVlr(wkt1))
+    header.global_encoding.wkt = True
 
 
 def _write(las, path: Path) -> None:  # noqa: ANN001 - laspy.LasData
@@ -192,7 +224,7 @@ def _on_input_records(like: str | Path | None, xyz: NDArray, classification: NDA
             las.remove_extra_dim(name)  # a uint8 set_id of the input's would store -1 as 255
             names.discard(name)
         if name not in names:
-            las.add_extra_dim(laspy.ExtraBytesParams(name=name, type=values.dtype))
+            las.add_extra_dim(field_params(name, values.dtype))
         las[name] = values
     _claim_no_extent(las.header)
     return las

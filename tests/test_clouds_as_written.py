@@ -194,3 +194,20 @@ def test_a_header_after_comment_lines_and_both_axis_families(tmp_path):
     text = "# a\n# b\n# c\n# d\nx,y,z,easting,northing,elevation\n\n" + rows + "\n"
     (tmp_path / "both.csv").write_text(text)
     assert np.allclose(read_cloud(tmp_path / "both.csv").xyz, local, atol=1e-4)
+
+
+def test_a_fresh_las_numbers_its_returns_and_states_its_crs_in_wkt1(tmp_path):
+    """LAS 1.4 formats 6-10 number returns from 1 (all zeros left a PDAL returns filter
+    nothing to select) and state the CRS in OGC WKT 1, which PDAL writes and older readers
+    parse (laspy writes WKT 2)."""
+    from pyproj import CRS
+
+    from aras.lasout import write_las
+
+    utm = CRS.from_epsg(32611)
+    write_las(tmp_path / "c.laz", _xyz(), crs_wkt=utm.to_wkt())
+    las = laspy.read(tmp_path / "c.laz")
+    assert set(las.return_number) == {1} and set(las.number_of_returns) == {1}
+    wkt = next(v for v in las.header.vlrs if isinstance(v, laspy.vlrs.known.WktCoordinateSystemVlr))
+    assert wkt.string.startswith("PROJCS[") and las.header.global_encoding.wkt
+    assert las.header.parse_crs() == utm

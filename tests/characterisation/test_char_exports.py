@@ -150,6 +150,10 @@ def test_duckdb_views_over_the_output_folder(written, characterised):
         assert n == len(characterised.char.persistence.planes)
         joined = con.execute("SELECT count(*) FROM roughness r JOIN joints j USING (joint_id)").fetchone()[0]
         assert joined == len(characterised.result.joints)
+        # in the storage format DuckDB 1.x clients open (2.0's own they refuse)
+        tags = con.execute("SELECT tags FROM duckdb_databases() WHERE database_name = 'aras'"
+                           ).fetchone()[0]
+        assert tags["storage_version"].startswith("v1.0.0")
     finally:
         con.close()
 
