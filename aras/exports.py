@@ -40,28 +40,28 @@ def _set_label(set_id: int) -> str:
     return "" if set_id < 0 else str(int(set_id) + 1)
 
 
-def write_dips_csv(path: str | Path, joints: pd.DataFrame,
-                   persistence: pd.DataFrame | None = None) -> Path:
-    """Planes for Dips: one row per joint with Dip, Dip Direction and Set (1-based); a dip
-    direction that rounds to 360.0 is written 0.0 (`azimuth_text`), a missing one an empty field.
-
-    Extra columns (position, points, area, trace length) import as Dips' extra columns.
-    """
-    trace = {}
-    if persistence is not None and len(persistence):
-        for r in persistence.itertuples():
-            for j in str(r.joint_ids).split(","):
-                if j:
-                    trace[int(j)] = float(r.trace_length_m)
+def write_dips_csv(path: str | Path, joints: pd.DataFrame, persistence: pd.DataFrame) -> Path:
+    """Planes for Dips: one row per discontinuity, the merged plane of `persistence` (its
+    exposures pooled: a joint seen in ten places was ten rows, ten poles in Dips' contours),
+    with Dip, Dip Direction and Set (1-based); a dip direction that rounds to 360.0 is
+    written 0.0 (`azimuth_text`), a missing one an empty field. Further columns import as
+    Dips' extra columns: ARAS's plane id and its joints' ids (as in persistence.parquet and
+    joints.parquet), the position (the exposures' point-weighted centroid), points, area and
+    trace length. No `ID` column: Dips numbers its rows itself."""
+    centroid = joints.set_index("joint_id")[["centroid_x", "centroid_y", "centroid_z", "n_points"]]
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["ID", "Dip", "Dip Direction", "Set", "Quantity", "X", "Y", "Z", "Points",
-                    "Area m2", "Trace Length m"])
-        for r in joints.itertuples():
-            w.writerow([int(r.joint_id), figure(r.dip_deg, ".1f"), azimuth_text(r.dip_direction_deg),
-                        _set_label(r.set_id), 1, f"{r.centroid_x:.3f}", f"{r.centroid_y:.3f}",
-                        f"{r.centroid_z:.3f}", int(r.n_points), f"{r.area_m2:.3f}",
-                        f"{trace[int(r.joint_id)]:.3f}" if int(r.joint_id) in trace else ""])
+        w.writerow(["Dip", "Dip Direction", "Set", "Quantity", "Plane", "Joints", "X", "Y", "Z",
+                    "Points", "Area m2", "Trace Length m"])
+        for r in persistence.itertuples():
+            ids = [int(j) for j in str(r.joint_ids).split(",") if j]
+            c = centroid.loc[ids]
+            xyz = np.average(c[["centroid_x", "centroid_y", "centroid_z"]].to_numpy(float),
+                             axis=0, weights=c["n_points"].to_numpy(float))
+            w.writerow([figure(r.dip_deg, ".1f"), azimuth_text(r.dip_direction_deg),
+                        _set_label(r.set_id), 1, int(r.plane_id), " ".join(map(str, ids)),
+                        *(f"{v:.3f}" for v in xyz), int(r.n_points), f"{r.area_m2:.3f}",
+                        f"{r.trace_length_m:.3f}"])
     return Path(path)
 
 

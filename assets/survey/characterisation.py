@@ -149,7 +149,7 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
     return summary
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="3")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="4")
 @user_errors()
 def survey_exports(context: AssetExecutionContext, survey_cloud: PointCloud,
                    joint_planes: JointPlanes, joint_sets: JointSets, joint_persistence: Persistence,

@@ -126,16 +126,21 @@ def test_geopackage_carries_the_survey_crs(tmp_path):
     assert "32611" in pyogrio.read_info(path)["crs"]
 
 
-def test_dips_csv_has_dip_direction_and_set(written, characterised):
+def test_dips_csv_has_one_row_per_discontinuity(written, characterised):
+    """One row per plane, its exposures pooled (a joint seen in ten places was ten rows: ten
+    poles in Dips' contours), with dip, dip direction and Set as persistence measured them."""
     with open(written[0] / "dips_planes.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    joints = characterised.result.joints
-    assert len(rows) == len(joints)
-    assert {"Dip", "Dip Direction", "Set"} <= set(rows[0])
-    for row, j in zip(rows, joints.itertuples(), strict=True):
-        assert float(row["Dip"]) == pytest.approx(j.dip_deg, abs=0.06)
-        assert float(row["Dip Direction"]) == pytest.approx(j.dip_direction_deg, abs=0.06)
-        assert row["Set"] == ("" if j.set_id < 0 else str(j.set_id + 1))
+    planes = characterised.char.persistence.planes
+    assert len(rows) == len(planes) < len(characterised.result.joints)
+    assert {"Dip", "Dip Direction", "Set", "Quantity"} <= set(rows[0]) and "ID" not in rows[0]
+    for row, p in zip(rows, planes.itertuples(), strict=True):
+        assert float(row["Dip"]) == pytest.approx(p.dip_deg, abs=0.06)
+        assert float(row["Dip Direction"]) == pytest.approx(p.dip_direction_deg, abs=0.06)
+        assert row["Set"] == ("" if p.set_id < 0 else str(p.set_id + 1))
+        assert int(row["Plane"]) == p.plane_id and row["Quantity"] == "1"
+    joints = sorted(int(j) for row in rows for j in row["Joints"].split())
+    assert joints == sorted(characterised.result.joints["joint_id"])  # each joint once
     with open(written[0] / "dips_sets.csv", newline="") as fh:
         sets = list(csv.DictReader(fh))
     assert [s["Set"] for s in sets] == [str(s + 1) for s in characterised.result.sets["set_id"]]
