@@ -106,8 +106,12 @@ def test_dips_files_write_north_as_zero_and_a_missing_direction_blank(tmp_path):
     joints = pd.DataFrame({"joint_id": [0, 1, 2], "set_id": [0, 0, 1], "dip_deg": [45.0, 89.97, 60.0],
                            "dip_direction_deg": [359.96, 0.02, np.nan], "centroid_x": 1.0,
                            "centroid_y": 1.0, "centroid_z": 1.0, "n_points": 10, "area_m2": 1.0})
-    rows = _rows(write_dips_csv(tmp_path / "planes.csv", joints))
-    assert [r[1:3] for r in rows[1:]] == [["45.0", "0.0"], ["90.0", "0.0"], ["60.0", ""]]
+    planes = pd.DataFrame({"plane_id": [0, 1, 2], "set_id": [0, 0, 1], "joint_ids": ["0", "1", "2"],
+                           "n_points": 10, "dip_deg": joints["dip_deg"],
+                           "dip_direction_deg": joints["dip_direction_deg"], "area_m2": 1.0,
+                           "trace_length_m": 1.0})
+    rows = _rows(write_dips_csv(tmp_path / "planes.csv", joints, planes))
+    assert [r[0:2] for r in rows[1:]] == [["45.0", "0.0"], ["90.0", "0.0"], ["60.0", ""]]
     sets = pd.DataFrame({"set_id": [0, 1], "dip_deg": [45.0, 60.0],
                          "dip_direction_deg": [359.97, 359.94], "fisher_k": [20.0, 50.0],
                          "alpha95_deg": [5.0, 3.0], "n_joints": [3, 5]})
