@@ -191,29 +191,35 @@ def scanline_crossings(xyz: NDArray, point_plane: NDArray, n_planes: int, refere
         return np.where(count > 0, total / count, np.nan)[:n_planes]
 
 
-def face_point(xyz: NDArray, plane: NDArray, direction: NDArray, band_m: float,
+def face_point(face: NDArray, xyz: NDArray, plane: NDArray, direction: NDArray, band_m: float,
                max_points: int = 200_000, candidates: int = 64) -> NDArray[np.float64]:
-    """Where the scanline is laid: of face points spread over the face's height (a slice
-    through its centre across the line), the one whose line along `direction` crosses the
-    most planes (`plane`: each point's, -1 for none) within the tape's band, nearest the
-    face's centre among equals: a tape laid across the jointing. The face point nearest the
-    centre alone put the tape of a two-bench face along the bench floor between the faces,
-    where no joint crossed it (every Terzaghi figure blank)."""
+    """Where the scanline is laid: of the `face` points (the tape's ground) spread over the
+    face's height in a slice through its centre across the line, the one whose line along
+    `direction` crosses the most planes (`plane`: each of the `xyz` points', -1 for none)
+    within the tape's band, as `scanline_crossings` counts them; nearest the face's centre
+    among equals: a tape laid across the jointing. The face point nearest the centre alone
+    put the tape of a two-bench face along the bench floor between the faces, where no joint
+    crossed it (every Terzaghi figure blank)."""
     direction = unit(direction)
+    ground = np.asarray(face[::max(1, len(face) // max_points)], dtype=float)
     step = max(1, len(xyz) // max_points)
-    sample, plane = np.asarray(xyz[::step], dtype=float), np.asarray(plane)[::step]
-    centre = sample.mean(axis=0)
-    pool = np.flatnonzero(np.abs((sample - centre) @ direction) <= max(band_m, 1.0))
+    pts, plane = np.asarray(xyz[::step], dtype=float), np.asarray(plane)[::step]
+    pts, plane = pts[plane >= 0], plane[plane >= 0]
+    centre = ground.mean(axis=0)
+    pool = np.flatnonzero(np.abs((ground - centre) @ direction) <= max(band_m, 1.0))
     if len(pool) == 0:
-        pool = np.arange(len(sample))
-    pool = pool[np.argsort(sample[pool, 2], kind="stable")]
+        pool = np.arange(len(ground))
+    pool = pool[np.argsort(ground[pool, 2], kind="stable")]
     pool = pool[np.unique(np.linspace(0, len(pool) - 1, min(candidates, len(pool))).astype(int))]
-    cross = sample - (sample @ direction)[:, None] * direction  # positions across the line
-    on_plane = plane >= 0
-    crossed = np.array([len(np.unique(plane[on_plane & (np.linalg.norm(cross - cross[k], axis=1)
-                                                        <= band_m)])) for k in pool])
+
+    def across(p: NDArray) -> NDArray:  # positions in the plane square to the line
+        return p - (p @ direction)[:, None] * direction
+
+    cross, start = across(pts), across(ground[pool])
+    crossed = np.array([len(np.unique(plane[np.linalg.norm(cross - c, axis=1) <= band_m]))
+                        for c in start])
     best = pool[crossed == crossed.max()]
-    return sample[best[np.argmin(np.linalg.norm(sample[best] - centre, axis=1))]]
+    return ground[best[np.argmin(np.linalg.norm(ground[best] - centre, axis=1))]]
 
 
 def block_size(planes: pd.DataFrame, sets: pd.DataFrame, spacing: pd.DataFrame, xyz: NDArray,
@@ -244,7 +250,7 @@ def block_size(planes: pd.DataFrame, sets: pd.DataFrame, spacing: pd.DataFrame, 
     local = planes.copy()
     normals = local[["normal_x", "normal_y", "normal_z"]].to_numpy(float)
     local["d"] = local["d"].to_numpy(float) + normals @ origin
-    reference = face_point(face_xyz, point_plane[on_face], direction, scan_band_m)
+    reference = face_point(face_xyz, local_xyz, point_plane, direction, scan_band_m)
     positions = scanline_crossings(local_xyz, point_plane, len(planes), reference,
                                    direction, scan_band_m)
     fp = spacing[spacing["kind"] == "FP"].set_index("set_id")["mean_m"].to_dict() if len(spacing) else {}

@@ -201,6 +201,6 @@ def test_the_tape_of_a_two_bench_face_crosses_its_joints():
     xyz = np.vstack([f[0] for f in faces])
     plane = np.concatenate([f[1] for f in faces])
     direction = np.array([1.0, 0.0, 0.0])  # along strike
-    ref = face_point(xyz, plane, direction, band_m=0.5)
+    ref = face_point(xyz, xyz, plane, direction, band_m=0.5)
     crossed = scanline_crossings(xyz, plane, int(plane.max()) + 1, ref, direction, 0.5)
     assert np.isfinite(crossed).sum() >= 9  # the ten joints of one face, bar a sliver
