@@ -196,8 +196,9 @@ def face_point(face: NDArray, xyz: NDArray, plane: NDArray, direction: NDArray, 
     """Where the scanline is laid: of the `face` points (the tape's ground) spread over the
     face's height in a slice through its centre across the line, the one whose line along
     `direction` crosses the most planes (`plane`: each of the `xyz` points', -1 for none)
-    within the tape's band, as `scanline_crossings` counts them; nearest the face's centre
-    among equals: a tape laid across the jointing. The face point nearest the centre alone
+    within the tape's band, as `scanline_crossings` counts them (on a sample of up to
+    `max_points` points: a plane with a few points in the band may be missed); nearest the
+    face's centre among equals: a tape laid across the jointing. The face point nearest the centre alone
     put the tape of a two-bench face along the bench floor between the faces, where no joint
     crossed it (every Terzaghi figure blank)."""
     direction = unit(direction)

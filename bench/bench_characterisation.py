@@ -238,7 +238,7 @@ def main() -> None:
         row["all three within 20%"] = float(((g["strike_err"].abs() <= 0.2)
                                               & (g["dip_err"].abs() <= 0.2)
                                               & (g["area_err"].abs() <= 0.2)).mean())
-        row["truth area vs generator count-area, median e"] = float(
+        row["truth area vs generator area, median e"] = float(
             g["area_vs_generator_err" if outline == "concave" else "area_convex_vs_generator_err"].median())
         summary.append(row)
     print(md(pd.DataFrame(summary)) + "\n")

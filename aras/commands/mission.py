@@ -111,7 +111,7 @@ def plan_and_print(args: argparse.Namespace, dem: Path | None) -> int:
     if "saving_vs_parallel_grid" in rep:
         s = rep["saving_vs_parallel_grid"]
         grid = rep["parallel_grid_baseline"]["waypoints"]
-        print(f"  vs a pilot's area grid over the same footprint ({grid} waypoints): "
+        print(f"  vs a pilot's area grid over the lines' footprint ({grid} waypoints): "
               f"{s['energy'] * 100:.0f}% less energy, {s['time'] * 100:.0f}% less time")
     files = rep["files"]
     written = [k for k, v in files.items() if k != "skipped" and v]

@@ -96,7 +96,7 @@ def _check_outputs(out: Path, overwrite: bool) -> None:
     if out.exists() and version:
         free = out.with_name(ModelStore(root=str(out.parent)).next_name(version.group(1)) + ".pt")
         raise InputError(out, f"is the model version '{out.stem}': surveys labelled with it "
-                              "record that name, so that a version names one set of weights "
+                              "record that name; so that a version names one set of weights, "
                               "they are never replaced (not even with --overwrite); write a "
                               f"new version, e.g. --out {free}")
     if out.exists() and not overwrite:

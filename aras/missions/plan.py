@@ -232,7 +232,8 @@ def optimise(problem: TourProblem, settings: MissionSettings) -> dict[str, TourR
 
 def parallel_grid_baseline(site: Site, plan: ImagingPlan, lines: list[FlightLine],
                            problem: TourProblem) -> dict[str, float] | None:
-    """A pilot's parallel grid over the same benches (their footprint), same energy model."""
+    """A pilot's parallel grid over the lines' footprint (its largest part where it falls
+    apart), same energy model."""
     if not lines:
         return None
     cover = unary_union([LineString(ln.xyz[:, :2]).buffer(plan.footprint_across_m / 2)
@@ -397,7 +398,7 @@ def report_markdown(rep: dict) -> str:
     if "parallel_grid_baseline" in rep:
         b = rep["parallel_grid_baseline"]
         s = rep["saving_vs_parallel_grid"]
-        lines += ["", f"A pilot's area grid over the same footprint: {b['waypoints']} waypoints, "
+        lines += ["", f"A pilot's area grid over the lines' footprint: {b['waypoints']} waypoints, "
                       f"{b['energy_j'] / 1000:.1f} kJ, {b['time_s'] / 60:.1f} min; the tour "
                       f"saves {s['energy'] * 100:.0f}% energy and {s['time'] * 100:.0f}% time."]
     lines += ["", "## Sorties", "", "| sortie | photos | energy (kJ) | time (min) | battery |",

@@ -78,7 +78,7 @@ def spacing(context: AssetExecutionContext, joint_sets: JointSets, point_labels:
     return _write(context, warehouse, "spacing", joint_sets, point_labels, survey_root)
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="3")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="4")
 @user_errors()
 def survey_files(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                  joint_sets: JointSets, warehouse: Warehouse) -> MaterializeResult:

@@ -201,6 +201,6 @@ def test_a_survey_the_ui_is_materialising_waits_for_that_run(root, small_scene_d
     other.add_dynamic_partitions("survey", ["s1"])
     other.add_run(DagsterRun(job_name="__ASSET_JOB", status=DagsterRunStatus.STARTED,
                              tags={"dagster/partition": "s1"},
-                             asset_selection=frozenset({AssetKey("persistence")})))
+                             asset_selection=frozenset({AssetKey("joint_persistence")})))
     assert surveys_in_flight(other) == set()
     assert [r.partition_key for r in _tick(other, root).run_requests] == ["s1"]

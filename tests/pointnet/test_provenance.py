@@ -29,3 +29,15 @@ def test_the_geometric_labeller_records_no_weights(tmp_path, small_scene_dir):
     meta = pq.read_schema(out / "sets.parquet").metadata
     assert meta[b"aras.labeller"].startswith(b"geometric")
     assert b"aras.labeller_sha256" not in meta
+
+
+def test_aras_characterise_records_the_labeller_in_every_table(tmp_path, small_scene_dir):
+    out = tmp_path / "char"
+    assert main(["characterise", str(small_scene_dir / "cloud.laz"), "--out", str(out),
+                 "--quiet", "--no-report"]) == 0
+    sha = weights_sha256(SHIPPED_WEIGHTS).encode()
+    tables = sorted(out.glob("*.parquet"))
+    assert len(tables) >= 8
+    for path in tables:
+        meta = pq.read_schema(path).metadata
+        assert meta[b"aras.labeller"] == b"pointnet-slim-v1" and meta[b"aras.labeller_sha256"] == sha
