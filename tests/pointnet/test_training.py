@@ -18,7 +18,10 @@ def test_tiny_training_lowers_the_loss(tiny_trained):
     _, history = tiny_trained
     losses = [row["loss"] for row in history.epochs]
     assert len(losses) == 2
-    assert losses[-1] < losses[0]
+    # 1.30 -> 1.12 when written; without a single optimiser step the two epochs read 1.65 and
+    # 1.67 (a review's mutation), about ln 5 = 1.61, the loss of a uniform guess at 5 classes
+    assert losses[-1] < 0.95 * losses[0]
+    assert losses[-1] < np.log(5) - 0.2
 
 
 def test_inference_gives_every_voxel_a_probability(tiny_trained, tiny_set):
