@@ -259,18 +259,55 @@ def angle_formatter(column: str) -> Callable[[float], str] | None:
     return None
 
 
-def _table(df: pd.DataFrame) -> str:
+# headings of the report's tables: the HTML shows every column, these under their headings;
+# the PDF only these, in this order
+SET_LABELS = {
+    "set_id": "set", "dip_deg": "dip", "dip_direction_deg": "dip dir", "fisher_k": "Fisher K",
+    "alpha95_deg": "a95", "n_joints": "joints", "spacing_fp_mean_m": "FP spacing m",
+    "spacing_np_mean_m": "NP spacing m", "spacing_terzaghi_m": "Terzaghi m",
+    "spacing_class": "spacing class", "trace_length_median_m": "trace m",
+    "persistence_class": "persistence", "jrc_median": "JRC", "asperity_rms_median_m": "asperity rms m",
+}
+BLOCK_LABELS = {
+    "set_a": "set a", "set_b": "set b", "set_c": "set c", "volume_m3": "volume m3",
+    "edge_short_m": "short m", "edge_mid_m": "mid m", "edge_long_m": "long m", "shape": "shape",
+    "principal": "principal",
+}
+TERZAGHI_LABELS = {
+    "set_id": "set", "scan_azimuth_deg": "scanline azimuth", "angle_to_planes_deg": "angle to planes",
+    "n_intersections": "crossings", "apparent_mean_m": "apparent m", "corrected_mean_m": "Terzaghi m",
+    "normal_mean_m": "along normal m", "blind_zone": "blind zone", "usable": "usable",
+}
+
+
+# the HTML's headings of the columns the PDF leaves out
+HTML_LABELS = {
+    "strike_extent_median_m": "strike extent m", "dip_extent_median_m": "dip extent m",
+    "jrc_dip_median": "JRC along dip", "jrc_strike_median": "JRC along strike",
+    "scan_plunge_deg": "plunge", "terzaghi_weight": "Terzaghi weight", "n_planes": "planes",
+    "corrected_median_m": "Terzaghi median m", "spacing_a_m": "spacing a m",
+    "spacing_b_m": "spacing b m", "spacing_c_m": "spacing c m", "spacing_source": "spacing",
+    "angle_ab_deg": "angle a-b", "angle_bc_deg": "angle b-c", "angle_ac_deg": "angle a-c",
+    "volume_parallelepiped_m3": "parallelepiped m3", "shape_factor": "shape factor",
+}
+
+
+def _table(df: pd.DataFrame, labels: dict[str, str] | None = None) -> str:
     """Angles as `angle_formatter` writes them; other quantities to three significant
-    figures."""
-    angles = {c: f for c in df.columns if (f := angle_formatter(c)) is not None}
-    return df.to_html(index=False, float_format=lambda v: f"{v:.3g}", formatters=angles,
-                      border=0, classes="t", na_rep="-")
+    figures; every column under its heading (`labels`, then `HTML_LABELS`; else its name)."""
+    labels = {**HTML_LABELS, **(labels or {})}
+    angles = {labels.get(c, c): f for c in df.columns if (f := angle_formatter(c)) is not None}
+    return df.rename(columns=labels).to_html(index=False, float_format=lambda v: f"{v:.3g}",
+                                             formatters=angles, border=0, classes="t",
+                                             na_rep="-")
 
 
 def report_notes(sv) -> list[str]:  # noqa: ANN001 - a row of the isrm_survey table
     """Footnotes to the set table, as text: when a JRC of 0 is the formula's floor
     (`jrc_floor_note`), and what the roughness columns are."""
-    notes = ["asperity_rms_median_m: rms height of the joints' detrended profiles, point noise "
+    notes = ["set: ARAS's set_id, numbered from 0 as in the tables (the Dips files number sets "
+             "from 1).",
+             "asperity rms m: rms height of the joints' detrended profiles, point noise "
              "removed (the roughness tables' asperity_ptv_m is the peak-to-valley of a sinusoid "
              "of that rms, 2 sqrt(2) rms)."]
     note = str(getattr(sv, "jrc_note", "") or "")
@@ -309,7 +346,7 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
                      "so no dip direction, strike or scanline azimuth is reported; the "
                      "stereonet's azimuths are measured from an arbitrary axis.</p>")
     parts += [
-        "<h2>Sets (ISRM)</h2>", _table(summary.sets), _roughness_notes(sv),
+        "<h2>Sets (ISRM)</h2>", _table(summary.sets, SET_LABELS), _roughness_notes(sv),
         "<h2>Plots</h2><div class='plots'>",
         img.format("stereonet", stereonet_png(
             joints, sets, "poles, lower hemisphere" + ("" if north else " (north arbitrary)"))),
@@ -317,9 +354,11 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
         img.format("spacing density", spacing_png(spacing_values)), "</div>",
     ]
     if terzaghi is not None and len(terzaghi):
-        parts += ["<h2>Spacing along the scanline (Terzaghi)</h2>", _table(terzaghi)]
+        parts += ["<h2>Spacing along the scanline (Terzaghi)</h2>",
+                  _table(terzaghi, TERZAGHI_LABELS)]
     if blocks is not None and len(blocks):
-        parts += ["<h2>Blocks (Cai et al. 2004), each combination of three sets</h2>", _table(blocks)]
+        parts += ["<h2>Blocks (Cai et al. 2004), each combination of three sets</h2>",
+                  _table(blocks, BLOCK_LABELS)]
     parts.append("</body></html>")
     return "\n".join(parts)
 

@@ -13,6 +13,9 @@ from numpy.typing import NDArray
 
 from aras.atomic import atomic_path
 from aras.isrm import (
+    BLOCK_LABELS,
+    SET_LABELS,
+    TERZAGHI_LABELS,
     IsrmSummary,
     angle_formatter,
     block_sentence,
@@ -25,24 +28,6 @@ from aras.isrm import (
 from aras.pipeline import has_north
 
 A4_LANDSCAPE = (11.69, 8.27)  # inches
-# the set table's columns on paper, with their headings: the HTML shows every column
-PDF_SET_COLUMNS = {
-    "set_id": "set", "dip_deg": "dip", "dip_direction_deg": "dip dir", "fisher_k": "Fisher K",
-    "alpha95_deg": "a95", "n_joints": "joints", "spacing_fp_mean_m": "FP spacing m",
-    "spacing_np_mean_m": "NP spacing m", "spacing_terzaghi_m": "Terzaghi m",
-    "spacing_class": "spacing class", "trace_length_median_m": "trace m",
-    "persistence_class": "persistence", "jrc_median": "JRC", "asperity_rms_median_m": "asperity rms m",
-}
-PDF_BLOCK_COLUMNS = {
-    "set_a": "set a", "set_b": "set b", "set_c": "set c", "volume_m3": "volume m3",
-    "edge_short_m": "short m", "edge_mid_m": "mid m", "edge_long_m": "long m", "shape": "shape",
-    "principal": "principal",
-}
-PDF_TERZAGHI_COLUMNS = {
-    "set_id": "set", "scan_azimuth_deg": "scanline azimuth", "angle_to_planes_deg": "angle to planes",
-    "n_intersections": "crossings", "apparent_mean_m": "apparent m", "corrected_mean_m": "Terzaghi m",
-    "normal_mean_m": "along normal m", "blind_zone": "blind zone", "usable": "usable",
-}
 
 
 def _cell(column: str, value: object) -> str:
@@ -126,14 +111,14 @@ def write_report_pdf(path: str | Path, summary: IsrmSummary, joints: pd.DataFram
                      "direction, strike or scanline azimuth is reported.")
     lines += report_notes(sv)
     with atomic_path(path) as tmp, PdfPages(tmp) as pdf:
-        _table_page(pdf, f"{title}: joint sets (ISRM)", summary.sets, PDF_SET_COLUMNS, lines)
+        _table_page(pdf, f"{title}: joint sets (ISRM)", summary.sets, SET_LABELS, lines)
         _plots_page(pdf, joints, sets, spacing_values, north)
         if blocks is not None and len(blocks):
             _table_page(pdf, "Blocks (Cai et al. 2004), each combination of three sets", blocks,
-                        PDF_BLOCK_COLUMNS, [])
+                        BLOCK_LABELS, [])
         if terzaghi is not None and len(terzaghi):
             _table_page(pdf, "Spacing along the scanline (Terzaghi)", terzaghi,
-                        PDF_TERZAGHI_COLUMNS, [])
+                        TERZAGHI_LABELS, [])
         info = pdf.infodict()
         info["Title"], info["Creator"] = title, "ARAS"
     return Path(path)

@@ -222,6 +222,17 @@ def test_report_embeds_stereonet_rose_and_spacing_plots(written):
     assert "Sets (ISRM)" in text and "Cai et al." in text
 
 
+def test_report_tables_are_headed_in_words(written):
+    """The HTML headed its tables with the Parquet column names (alpha95_deg,
+    spacing_fp_mean_m); the PDF's headings are now the HTML's too."""
+    import re
+
+    text = (written[0] / "report.html").read_text()
+    headings = re.findall(r"<th>(.*?)</th>", text)
+    assert {"dip dir", "FP spacing m", "Terzaghi m", "volume m3"} <= set(headings)
+    assert not [h for h in headings if "_" in h]
+
+
 def test_report_gives_orientations_to_a_tenth_of_a_degree(written, characterised):
     """The report's set table must agree with the Dips CSV and the terminal summary (a
     three-significant-figure format printed a dip direction of 254.6 as 255)."""
