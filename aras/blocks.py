@@ -243,9 +243,7 @@ def block_size(planes: pd.DataFrame, sets: pd.DataFrame, spacing: pd.DataFrame, 
     if len(planes):  # a floor piece too small to be called a floor is labelled joint
         low = planes["dip_deg"].to_numpy(float) < FLOOR_DIP_DEG
         on_face &= ~((point_plane >= 0) & low[np.maximum(point_plane, 0)])
-    if on_face.sum() < 3:
-        on_face[:] = True
-    face_xyz = local_xyz[on_face]
+    face_xyz = local_xyz[on_face] if on_face.sum() >= 3 else local_xyz
     az = face_strike_azimuth(face_xyz) if scan_azimuth_deg is None else scan_azimuth_deg
     direction = scan_direction(az, scan_plunge_deg)
     local = planes.copy()
