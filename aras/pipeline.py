@@ -874,6 +874,8 @@ class JointPlanes:
     planes: pd.DataFrame  # normal, d, centroid, n_points, rmse_m, area_m2 (local frame)
     point_joint: NDArray[np.int32]
     point_class: NDArray[np.uint8]
+    labeller: str = ""  # the labeller whose labels these planes grew from (`LabelResult`)
+    labeller_sha256: str | None = None
 
 
 def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelResult,
@@ -929,7 +931,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
     if face_rock.any() and not face_rock.all():
         point_class[np.isin(point_joint, np.flatnonzero(face_rock))] = OTHER_ROCK
         planes, point_joint = _keep_planes(planes, point_joint, np.flatnonzero(~face_rock))
-    return JointPlanes(planes, point_joint, point_class)
+    return JointPlanes(planes, point_joint, point_class, labels.labeller, labels.labeller_sha256)
 
 
 def _keep_planes(planes: pd.DataFrame, point_joint: NDArray[np.int32], keep: NDArray[np.int64]
@@ -998,6 +1000,8 @@ class JointSets:
     spacing: pd.DataFrame  # SPACING_COLUMNS
     spacing_values: dict[tuple[int, str], NDArray]
     point_set: NDArray[np.int32]
+    labeller: str = ""  # carried from `JointPlanes`, for the tables made from these sets
+    labeller_sha256: str | None = None
 
 
 def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams,
@@ -1018,7 +1022,8 @@ def group_sets(jp: JointPlanes, origin: NDArray, params: ExtractParams,
     sets = _to_input_frame_sets(sets)
     if not georeferenced:
         mark_not_georeferenced(sets, joints, spacing)
-    return JointSets(joints, sets, spacing, values, point_set.astype(np.int32))
+    return JointSets(joints, sets, spacing, values, point_set.astype(np.int32), jp.labeller,
+                     jp.labeller_sha256)
 
 
 def extract_joints(

@@ -12,6 +12,7 @@ from aras.errors import ArasError
 from aras.exports import duckdb_views
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary
+from aras.outputs import labeller_metadata
 from aras.persistence import Persistence, measure_persistence
 from aras.pipeline import JointPlanes, JointSets
 from aras.reports import write_reports
@@ -37,12 +38,15 @@ def _table_meta(path, df) -> dict:
             "preview": MetadataValue.md(df.head(20).to_markdown(index=False))}
 
 
-def _provenance(characterisation: CharacterisationSettings, cloud: PointCloud | None = None
-                ) -> dict[str, str]:
-    """The Parquet key-value metadata `aras characterise` writes too: settings and source."""
+def _provenance(characterisation: CharacterisationSettings, joint_sets: JointSets,
+                cloud: PointCloud | None = None) -> dict[str, str]:
+    """The Parquet key-value metadata `aras characterise` writes too: settings, source, and
+    the labeller the joints came from (none for joint sets stored before it was carried)."""
     meta = {"aras.characterise": str(characterisation.params().to_dict())}
     if cloud is not None:
         meta["aras.source"] = str(cloud.source or "")
+    if joint_sets.labeller:
+        meta.update(labeller_metadata(joint_sets.labeller, joint_sets.labeller_sha256))
     return meta
 
 
@@ -69,7 +73,7 @@ def joint_persistence(context: AssetExecutionContext, survey_cloud: PointCloud,
     pers = measure_persistence(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                                survey_cloud.origin, params)
     _write_with_sets(context, warehouse, "persistence", pers.planes, pers.sets, params,
-                     _provenance(characterisation, survey_cloud), n_planes=len(pers.planes))
+                     _provenance(characterisation, joint_sets, survey_cloud), n_planes=len(pers.planes))
     return pers
 
 
@@ -85,7 +89,7 @@ def joint_roughness(context: AssetExecutionContext, survey_cloud: PointCloud,
     rough = measure_roughness(survey_cloud.xyz, joint_planes.point_joint, joint_sets.joints,
                               survey_cloud.origin, params)
     _write_with_sets(context, warehouse, "roughness", rough.joints, rough.sets, params,
-                     _provenance(characterisation, survey_cloud), sample_m=params.sample_m)
+                     _provenance(characterisation, joint_sets, survey_cloud), sample_m=params.sample_m)
     return rough
 
 
@@ -106,7 +110,7 @@ def block_size(context: AssetExecutionContext, survey_cloud: PointCloud, joint_p
                                       params.scan_plunge_deg,
                                       params.scan_band_m)
     survey = context.partition_key
-    provenance = _provenance(characterisation, survey_cloud)
+    provenance = _provenance(characterisation, joint_sets, survey_cloud)
     warehouse.write("spacing_terzaghi", survey, terz, provenance)
     path = warehouse.write("blocks", survey, blocks, provenance)
     principal = blocks[blocks["principal"]]
@@ -134,7 +138,7 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
                                 joint_persistence.sets, joint_roughness.sets, block_size["terzaghi"],
                                 block_size["blocks"], characterisation.params().roughness.sample_m)
     survey = context.partition_key
-    provenance = _provenance(characterisation)
+    provenance = _provenance(characterisation, joint_sets)
     warehouse.write("isrm_sets", survey, summary.sets, provenance)
     warehouse.write("isrm_survey", survey, summary.survey, provenance)
     report, report_pdf = write_reports(warehouse.files_dir(survey), summary, joint_sets.joints,

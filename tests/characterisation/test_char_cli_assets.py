@@ -72,9 +72,14 @@ def test_assets_materialise_per_survey_into_the_warehouse(scene_dir, tmp_path):
             for ev in result.get_asset_materialization_events()}
     assert meta["joint_roughness"]["sample_m"].value == 0.05  # the resource's settings, used
     assert meta["joint_persistence"]["params"].value["coplanar_angle_deg"] == 4.0
+    import pyarrow.parquet as pq
+
     for table in ("persistence", "persistence_sets", "roughness", "roughness_sets", "blocks",
                   "spacing_terzaghi", "isrm_sets", "isrm_survey"):
-        assert (wh / table / "survey=2026-03-01" / "part-0.parquet").exists(), table
+        part = wh / table / "survey=2026-03-01" / "part-0.parquet"
+        assert part.exists(), table
+        # the labeller the joints came from, as the extraction's tables and the CLI record it
+        assert pq.read_schema(part).metadata[b"aras.labeller"].startswith(b"geometric"), table
     files = wh / "files" / "survey=2026-03-01"
     for name in ("report.html", "dips_planes.csv", "dips_sets.csv", "cloudcompare.las",
                  "joint_outlines.gpkg"):
