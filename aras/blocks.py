@@ -41,6 +41,11 @@ BLOCK_COLUMNS = ["set_a", "set_b", "set_c", "spacing_a_m", "spacing_b_m", "spaci
 BLIND_ZONE_COS = float(np.sin(np.radians(20.0)))
 FACE_CLASSES = (OTHER_ROCK, JOINT)  # the class codes of a tape's ground: the face
 FLOOR_DIP_DEG = 30.0  # planes flatter than this lie under the face, not on it
+# three sets close a block where the parallelepiped they cut is at most this many times Cai's
+# volume: three steep sets (normals all near the horizontal) cut columns open at both ends,
+# and Cai's formula still gives a number (dissertation_c: 22.7 m3 against a parallelepiped of
+# 738; 1.0 for sets that meet squarely)
+CLOSURE_MAX_RATIO = 2.0
 
 
 def scan_direction(azimuth_deg: float, plunge_deg: float = 0.0) -> NDArray[np.float64]:
@@ -155,7 +160,8 @@ def block_volume(normals: NDArray, spacings: NDArray) -> dict:
 def block_volumes(sets: pd.DataFrame, spacing_m: dict[int, float], source: str = "",
                   weight_column: str = "n_points") -> pd.DataFrame:
     """One row per combination of three sets with a spacing; the principal block is the one
-    of the three sets with the most weight (points, by default)."""
+    of the three sets with the most weight (points, by default) among those that close a block
+    (`CLOSURE_MAX_RATIO`), of all where none does."""
     with_spacing = np.array([np.isfinite(spacing_m.get(int(s), np.nan)) for s in sets["set_id"]],
                             dtype=bool)  # a mask even when there is no set
     usable = sets[with_spacing]
@@ -168,7 +174,12 @@ def block_volumes(sets: pd.DataFrame, spacing_m: dict[int, float], source: str =
                      "spacing_b_m": sp[1], "spacing_c_m": sp[2], "spacing_source": source,
                      **block_volume(normals, sp),
                      "weight": float(sub[weight_column].sum()) if weight_column in sub else 0.0})
-    weight = [r.pop("weight") for r in rows]
+    weight = np.array([r.pop("weight") for r in rows])
+    closes = np.array([np.isfinite(r["volume_m3"])
+                       and r["volume_parallelepiped_m3"] <= CLOSURE_MAX_RATIO * r["volume_m3"]
+                       for r in rows], dtype=bool)
+    if closes.any():
+        weight = np.where(closes, weight, -np.inf)
     principal = int(np.argmax(weight)) if rows else -1  # the most weight: one per survey
     for i, r in enumerate(rows):
         r["principal"] = i == principal

@@ -204,3 +204,24 @@ def test_the_tape_of_a_two_bench_face_crosses_its_joints():
     ref = face_point(xyz, xyz, plane, direction, band_m=0.5)
     crossed = scanline_crossings(xyz, plane, int(plane.max()) + 1, ref, direction, 0.5)
     assert np.isfinite(crossed).sum() >= 9  # the ten joints of one face, bar a sliver
+
+
+def test_the_principal_block_is_closed_by_its_three_sets():
+    """Three steep sets (normals near the horizontal) cut columns open at both ends; with the
+    most points they were the principal block (dissertation_c: Cai's 22.7 m3 against a
+    parallelepiped of 738). A sub-horizontal set closes the block: the principal holds it."""
+    from aras.blocks import block_volumes
+    from aras.orientation import normal_from_dip
+
+    orient = [(85.0, 0.0), (85.0, 60.0), (85.0, 120.0), (5.0, 30.0)]
+    normals = np.array([normal_from_dip(dip, dd) for dip, dd in orient])
+    sets = pd.DataFrame({"set_id": range(4), "normal_x": normals[:, 0], "normal_y": normals[:, 1],
+                         "normal_z": normals[:, 2], "n_points": [900, 800, 700, 100]})
+    blocks = block_volumes(sets, {0: 1.0, 1: 1.2, 2: 1.5, 3: 2.0})
+    principal = blocks[blocks["principal"]].iloc[0]
+    assert 3 in (principal.set_a, principal.set_b, principal.set_c)
+    assert principal.volume_parallelepiped_m3 <= 2 * principal.volume_m3
+    steep = blocks[(blocks.set_a == 0) & (blocks.set_b == 1) & (blocks.set_c == 2)].iloc[0]
+    assert steep.volume_parallelepiped_m3 > 2 * steep.volume_m3  # the columns: not closed
+    only_steep = block_volumes(sets[sets.set_id < 3], {0: 1.0, 1: 1.2, 2: 1.5})
+    assert only_steep["principal"].tolist() == [True]  # none closes: the heaviest all the same
