@@ -292,10 +292,14 @@ HTML_LABELS = {
 }
 
 
-def _table(df: pd.DataFrame, labels: dict[str, str] | None = None) -> str:
+# every heading of the HTML's tables (a column's name is the same quantity in each table)
+HEADINGS = {**SET_LABELS, **BLOCK_LABELS, **TERZAGHI_LABELS, **HTML_LABELS}
+
+
+def _table(df: pd.DataFrame) -> str:
     """Angles as `angle_formatter` writes them; other quantities to three significant
-    figures; every column under its heading (`labels`, then `HTML_LABELS`; else its name)."""
-    labels = {**HTML_LABELS, **(labels or {})}
+    figures; every column under its heading (`HEADINGS`; else its name)."""
+    labels = HEADINGS
     angles = {labels.get(c, c): f for c in df.columns if (f := angle_formatter(c)) is not None}
     return df.rename(columns=labels).to_html(index=False, float_format=lambda v: f"{v:.3g}",
                                              formatters=angles, border=0, classes="t",
@@ -346,7 +350,7 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
                      "so no dip direction, strike or scanline azimuth is reported; the "
                      "stereonet's azimuths are measured from an arbitrary axis.</p>")
     parts += [
-        "<h2>Sets (ISRM)</h2>", _table(summary.sets, SET_LABELS), _roughness_notes(sv),
+        "<h2>Sets (ISRM)</h2>", _table(summary.sets), _roughness_notes(sv),
         "<h2>Plots</h2><div class='plots'>",
         img.format("stereonet", stereonet_png(
             joints, sets, "poles, lower hemisphere" + ("" if north else " (north arbitrary)"))),
@@ -354,11 +358,10 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
         img.format("spacing density", spacing_png(spacing_values)), "</div>",
     ]
     if terzaghi is not None and len(terzaghi):
-        parts += ["<h2>Spacing along the scanline (Terzaghi)</h2>",
-                  _table(terzaghi, TERZAGHI_LABELS)]
+        parts += ["<h2>Spacing along the scanline (Terzaghi)</h2>", _table(terzaghi)]
     if blocks is not None and len(blocks):
         parts += ["<h2>Blocks (Cai et al. 2004), each combination of three sets</h2>",
-                  _table(blocks, BLOCK_LABELS)]
+                  _table(blocks)]
     parts.append("</body></html>")
     return "\n".join(parts)
 

@@ -95,10 +95,11 @@ def write_las(
     input_classification: NDArray | None = None,
 ) -> Path:
     """Write points atomically; `extra` arrays become extra dimensions (scalar fields).
-    `like`: the LAS/LAZ these very points were read from, in its order. `georeferenced`
-    False marks the file itself as in an arbitrary frame. `input_classification`: the
-    input's own classes (a PLY's or a text column's), kept as a field of that name where the
-    file is not written on the input's LAS records, which carry their own."""
+    `crs_wkt`: the CRS as WKT, or in any form pyproj reads (`EPSG:32611`). `like`: the
+    LAS/LAZ these very points were read from, in its order. `georeferenced` False marks the
+    file itself as in an arbitrary frame. `input_classification`: the input's own classes (a
+    PLY's or a text column's), kept as a field of that name where the file is not written on
+    the input's LAS records, which carry their own."""
     import laspy
 
     path = Path(path)
@@ -152,7 +153,7 @@ def _add_wkt1(header, crs_wkt: str) -> None:  # noqa: ANN001 - a laspy.LasHeader
     import laspy
     from pyproj import CRS
 
-    crs = CRS.from_wkt(crs_wkt)
+    crs = CRS.from_user_input(crs_wkt)  # WKT, or any form pyproj reads ("EPSG:32611")
     wkt1 = crs.to_wkt("WKT1_GDAL")
     if not wkt1:
         header.add_crs(crs)

@@ -82,12 +82,6 @@ def current_labeller(choice: str = "auto", model_store: ModelStore | None = None
                              model_store or ModelStore())
 
 
-def current_labeller_name(choice: str = "auto", model_store: ModelStore | None = None,
-                          model: str = "") -> str:
-    """The name (model version) of the labeller a run would use now."""
-    return current_labeller(choice, model_store, model).name
-
-
 def _identity(labeller: str | LabellerIdentity | None) -> LabellerIdentity | None:
     return LabellerIdentity(labeller) if isinstance(labeller, str) else labeller
 

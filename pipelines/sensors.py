@@ -188,7 +188,7 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
          latest_run: Callable[[str], tuple[str, str] | None] | None = None,
          processed: Callable[[str, SurveyState], bool] | None = None,
          code: Callable[[], str | None] | None = None,
-         busy: set[str] | frozenset[str] = frozenset(),
+         busy: Callable[[], set[str]] | None = None,
          ) -> SensorResult | SkipReason:
     """One sensor tick over the survey root, as a pure function of the folder and the cursor.
     `latest_run(survey)`: the run id and inputs fingerprint of the survey's latest run that
@@ -198,8 +198,9 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
     would never run again). `processed(survey, state)`: its inputs were processed already,
     by a run of any kind, tagged or not (`inputs_changed`): the cursor learns it too.
     `code()`: the `code_key` a request runs under (its `aras/code` tag), None where unknown.
-    `busy`: surveys a run is making now (`surveys_in_flight`): they wait for it, and the tick
-    after it ends finds their inputs processed or not."""
+    `busy()`: the surveys a run is making now (`surveys_in_flight`), asked once a survey
+    would be requested: they wait for it, and the tick after it ends finds their inputs
+    processed or not."""
     gone = missing_root(survey_root, len(known))
     if gone is not None:
         return SkipReason(gone)
@@ -207,6 +208,7 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
     waiting = []
     listed = survey_root.list_surveys()
     run_code: list[str | None] = []  # worked out once, for the first request
+    in_flight: list[set[str]] = []  # likewise: one query a tick, none where nothing is new
 
     def tags(trigger: str, fp: str) -> dict[str, str]:
         if not run_code:
@@ -229,7 +231,9 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
                            or (processed is not None and processed(survey, state))):
             seen[survey] = state.fingerprint
             continue
-        if registered and survey in busy:
+        if registered and busy is not None and not in_flight:
+            in_flight.append(busy())
+        if registered and busy is not None and survey in in_flight[0]:
             waiting.append(f"{survey} (a run of it is under way)")
             continue
         try:
@@ -300,7 +304,7 @@ def survey_folder_sensor(context: SensorEvaluationContext, survey_root: SurveyRo
             return None
 
     return scan(survey_root, cursor, known, sites, latest_run=latest_run, processed=processed,
-                code=code, busy=surveys_in_flight(context.instance))
+                code=code, busy=lambda: surveys_in_flight(context.instance))
 
 
 COMPARED = frozenset(AssetKey(t) for t in COMPARED_TABLES)  # what a site's comparison reads

@@ -285,7 +285,7 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
     and yaw the compass error `compass_sigma_deg`.
     """
     from PIL import Image
-    from pyproj import CRS, Transformer
+    from pyproj import Transformer
 
     out_dir = Path(out_dir)
     images = out_dir / "images"
@@ -339,7 +339,7 @@ def render_survey(out_dir: str | Path, *, seed: int = 0, n_cols: int = 12, n_row
     # the generator's own cloud of the same scene: a baseline for what the joint pipeline
     # reaches without photogrammetry in between
     write_las(out_dir / "scene.laz", scene.xyz, rgb=scene.rgb, classification=scene.cls,
-              crs_wkt=CRS.from_user_input(SCENE_CRS).to_wkt())
+              crs_wkt=SCENE_CRS)
     truth_path = out_dir / "truth.json"
     truth_path.write_text(json.dumps(truth, indent=1))
     return RenderedSurvey(images, truth_path, gcp_path, truth)

@@ -155,7 +155,7 @@ def training_spec(seed: int, **overrides):
 
 def generated_cloud(seed: int, params: ExtractParams | None = None, **overrides) -> LabelledCloud:
     """One generated scene as labelled voxels; `overrides` set SlopeSpec fields (e.g. width_m)."""
-    scene = generate_slope(training_spec(seed, **overrides))
+    scene = generate_slope(training_spec(seed, **overrides), joint_areas=False)
     return labelled_from_points(f"generated-{seed}", scene.xyz, scene.cls, params)
 
 

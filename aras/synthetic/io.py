@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from pyproj import CRS
 
 from aras.atomic import atomic_dir
 from aras.errors import InputError
@@ -24,7 +23,7 @@ def write_scene(scene: SyntheticScene, out_dir: str | Path, name: str = "cloud.l
     with atomic_dir(out_dir) as tmp:
         write_las(tmp / name, scene.xyz, rgb=scene.rgb, classification=scene.cls,
                   extra={"joint_id": scene.joint_id, "set_id": scene.set_id},
-                  crs_wkt=CRS.from_user_input(SCENE_CRS).to_wkt())
+                  crs_wkt=SCENE_CRS)
         with open(tmp / LABELS, "wb") as fh:  # per-point truth in the cloud's order
             np.savez_compressed(fh, cls=scene.cls, joint_id=scene.joint_id, set_id=scene.set_id,
                                 facet_id=np.full(len(scene.cls), -1, dtype=np.int32))

@@ -139,7 +139,10 @@ class _WaveField:
         return np.sin(x @ self.k.T + self.phase) @ self.a
 
 
-def generate_slope(spec: SlopeSpec, chunk: int = 40000) -> SyntheticScene:
+def generate_slope(spec: SlopeSpec, chunk: int = 40000, *, joint_areas: bool = True
+                   ) -> SyntheticScene:
+    """The scene of `spec`. `joint_areas` False leaves the truth joints' `area_m2` None: the
+    outlines are a third of a scene's time, and a training set reads only the labels."""
     rng = np.random.default_rng(spec.seed)
     face_n = normal_from_dip(spec.face_dip, spec.face_dip_direction)
     strike, down_dip = plane_basis(face_n)
@@ -289,7 +292,8 @@ def generate_slope(spec: SlopeSpec, chunk: int = 40000) -> SyntheticScene:
     rgb = _colours(all_xyz, all_cls, rng)
 
     origin = np.asarray(spec.origin, dtype=np.float64)
-    truth = _truth(spec, pn, pd, pset, poffset, all_xyz, all_jid, face_n, centre, origin)
+    truth = _truth(spec, pn, pd, pset, poffset, all_xyz, all_jid, face_n, centre, origin,
+                   joint_areas)
     truth["class_counts"] = {CLASS_NAMES[c]: int(n)
                              for c, n in enumerate(np.bincount(all_cls, minlength=5))}
     return SyntheticScene(all_xyz + origin, rgb, all_cls, all_jid, all_set, truth)
@@ -410,7 +414,8 @@ def _colours(xyz: np.ndarray, cls: np.ndarray, rng: np.random.Generator) -> np.n
     return (np.clip(rgb, 0, 255) * 257).astype(np.uint16)
 
 
-def _truth(spec, pn, pd, pset, poffset, xyz, jid, face_n, centre, origin) -> dict:
+def _truth(spec, pn, pd, pset, poffset, xyz, jid, face_n, centre, origin,
+           joint_areas: bool = True) -> dict:
     from aras.persistence import PersistenceParams, measure_outline  # it imports the pipeline
 
     n_up, d_up = upward(pn, pd)
@@ -423,13 +428,14 @@ def _truth(spec, pn, pd, pset, poffset, xyz, jid, face_n, centre, origin) -> dic
         # the area its exposed points cover on its plane, as persistence measures it: the
         # points per m^2 of a frontal view (the face's density over the incidence) was 0.5 to
         # 4.6 times it, most for walls seen edge-on and where the density varies
-        area = measure_outline(pts, n_up[k], outline).area_m2
+        area = measure_outline(pts, n_up[k], outline).area_m2 if joint_areas else None
         dip, dd = dip_and_direction(n_up[k])
         joints.append({
             "joint_id": int(k), "set_id": int(pset[k]), "normal": n_up[k].tolist(),
             "d": float(d_up[k] - n_up[k] @ origin), "d_local": float(d_up[k]),
             "dip": float(dip), "dip_direction": float(dd), "n_points": int(counts[k]),
-            "area_m2": float(area), "centroid": (pts.mean(axis=0) + origin).tolist(),
+            "area_m2": None if area is None else float(area),
+            "centroid": (pts.mean(axis=0) + origin).tolist(),
         })
     sets = []
     for s, js in enumerate(spec.sets):

@@ -9,14 +9,14 @@ from dagster import AssetKey, SkipReason, build_schedule_context
 from ops_support import BAD, A, B
 
 from pipelines.schedules import (
-    current_labeller_name,
+    current_labeller,
     job_code_versions,
     nightly_reprocess,
     plan_reprocessing,
 )
 from resources.survey import SurveyRoot
 
-LABELLER = current_labeller_name("geometric")  # what the fixture's runs used
+LABELLER = current_labeller("geometric").name  # what the fixture's runs used
 
 
 def _code(processed) -> dict[AssetKey, str | None]:
