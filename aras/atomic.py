@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import shutil
 import tempfile
@@ -17,12 +18,37 @@ FILE_MODE = 0o666 & ~_UMASK
 DIR_MODE = 0o777 & ~_UMASK
 
 
+# A hidden temporary file or folder older than this was left by a process killed mid-write
+# (outputs are written in seconds, after the work); the next write of that output removes it
+STALE_S = 3600.0
+
+
+def remove_stale(folder: Path, pattern: str) -> None:
+    """The hidden leftovers matching `pattern` in `folder` that a killed writer left (a
+    SIGKILL runs no clean-up), older than `STALE_S`: else they stayed for good, hundreds of
+    MB beside a partition or an output folder."""
+    import time
+
+    now = time.time()
+    for left in folder.glob(pattern):
+        try:
+            if now - left.lstat().st_mtime <= STALE_S:
+                continue
+            if left.is_dir() and not left.is_symlink():
+                shutil.rmtree(left, ignore_errors=True)
+            else:
+                left.unlink()
+        except FileNotFoundError:  # another writer's, just renamed
+            continue
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary sibling path; rename it onto `target` only if the block succeeds."""
     target = Path(target)
     _no_folder_at(target)
     target.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale(target.parent, f".{glob.escape(target.name)}.*.tmp")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
@@ -55,8 +81,9 @@ def atomic_dir(target: str | Path, keep: Iterable[str | Path | None] = (),
     target = Path(target)
     check_output_folder(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.resolve().name}.", suffix=".tmp",
-                                dir=_work_parent(target)))
+    work = _work_parent(target)
+    remove_stale(work, f".{glob.escape(target.resolve().name)}.*.tmp")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.resolve().name}.", suffix=".tmp", dir=work))
     try:
         with _naming(target, tmp):
             yield tmp
@@ -231,4 +258,6 @@ def remove_after_exit(folders: list[Path]) -> None:
     subprocess.Popen([sys.executable, "-c", script, str(os.getpid()), *map(str, folders)],
                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                      stderr=subprocess.DEVNULL, start_new_session=True,
-                     env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
+                     env={**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (
+                         str(Path(__file__).resolve().parents[1]),  # the folder holding aras/
+                         os.environ.get("PYTHONPATH"))))})

@@ -19,26 +19,16 @@ from aras.errors import ParameterError, check_range
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary, block_sentence, isrm_summary
 from aras.orientation import dip_text
-from aras.outputs import TABLES as EXTRACTION_TABLES
-from aras.outputs import labeller_metadata, write_parquet, written_by_aras
+from aras.output_names import CHARACTERISATION_TABLES as TABLES
+from aras.output_names import DUCKDB_FILE, EXPORT_CLOUD, OUTPUT_FILES, SURVEY_FILES
+from aras.outputs import labeller_metadata, write_extraction_files, write_parquet, written_by_aras
 from aras.persistence import Persistence, PersistenceParams, measure_persistence
 from aras.pipeline import ExtractionResult, has_north
-from aras.reports import REPORT_FILES, write_reports
+from aras.reports import write_reports
 from aras.roughness import Roughness, RoughnessParams, measure_roughness
 from aras.tables import figure
 
-EXPORT_CLOUD = "cloudcompare.las"
-DUCKDB_FILE = "aras.duckdb"
-TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets", "spacing_terzaghi",
-          "blocks", "isrm_sets", "isrm_survey")
-# Every file `write_characterisation` may write (checked in its tests): `aras characterise`
-# refuses an input of one of these names in the output folder before any work, and an
-# earlier run's that this run does not write (Dips files of a cloud now without north) go.
-# the files of one survey's characterisation beside its tables (the warehouse's survey files)
-SURVEY_FILES = (*REPORT_FILES, "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD,
-                "joint_outlines.gpkg")
-OUTPUT_FILES = (*(f"{t}.parquet" for t in (*TABLES, *EXTRACTION_TABLES)), *SURVEY_FILES,
-                DUCKDB_FILE)
+__all__ = ["DUCKDB_FILE", "EXPORT_CLOUD", "OUTPUT_FILES", "SURVEY_FILES", "TABLES"]
 
 
 @dataclass
@@ -177,8 +167,7 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
         if exports:
             write_exports(tmp, char, cloud, result.point_class, result.point_joint_id,
                           result.point_set_id, result.joints, result.sets)
-        for name in EXTRACTION_TABLES:
-            write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
+        write_extraction_files(tmp, result, cloud, meta)  # the joints the tables above describe
         names = sorted(p.name for p in tmp.iterdir())
     if duckdb:
         duckdb_views(out_dir / DUCKDB_FILE, out_dir, names)

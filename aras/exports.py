@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import csv
+import re
 import sqlite3
 import struct
 from pathlib import Path
@@ -40,6 +41,12 @@ def _set_label(set_id: int) -> str:
     return "" if set_id < 0 else str(int(set_id) + 1)
 
 
+DIPS_PLANES_HEADER = ("Dip", "Dip Direction", "Set", "Quantity", "Plane", "Joints", "X", "Y",
+                      "Z", "Points", "Area m2", "Trace Length m")
+DIPS_SETS_HEADER = ("Set", "Dip", "Dip Direction", "Fisher K", "Alpha95", "Planes", "Exposures")
+OUTLINES_LAYER = "joint_outlines"
+
+
 def write_dips_csv(path: str | Path, joints: pd.DataFrame, persistence: pd.DataFrame) -> Path:
     """Planes for Dips: one row per discontinuity, the merged plane of `persistence` (its
     exposures pooled: a joint seen in ten places was ten rows, ten poles in Dips' contours),
@@ -51,8 +58,7 @@ def write_dips_csv(path: str | Path, joints: pd.DataFrame, persistence: pd.DataF
     centroid = joints.set_index("joint_id")[["centroid_x", "centroid_y", "centroid_z", "n_points"]]
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["Dip", "Dip Direction", "Set", "Quantity", "Plane", "Joints", "X", "Y", "Z",
-                    "Points", "Area m2", "Trace Length m"])
+        w.writerow(DIPS_PLANES_HEADER)
         for r in persistence.itertuples():
             ids = [int(j) for j in str(r.joint_ids).split(",") if j]
             c = centroid.loc[ids]
@@ -74,7 +80,7 @@ def write_dips_sets_csv(path: str | Path, sets: pd.DataFrame, planes: pd.DataFra
     n_planes = planes["set_id"].value_counts()
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["Set", "Dip", "Dip Direction", "Fisher K", "Alpha95", "Planes", "Exposures"])
+        w.writerow(DIPS_SETS_HEADER)
         for r in sets.itertuples():
             w.writerow([_set_label(r.set_id), figure(r.dip_deg, ".1f"),
                         azimuth_text(r.dip_direction_deg), figure(r.fisher_k, ".1f"),
@@ -149,15 +155,16 @@ def _sql_type(series: pd.Series) -> str:
 
 def write_outlines_gpkg(path: str | Path, outlines: list[list[list[NDArray]]],
                         attributes: pd.DataFrame, crs_wkt: str | None = None,
-                        layer: str = "joint_outlines") -> Path:
+                        layer: str = OUTLINES_LAYER) -> Path:
     """One feature per plane with an outline: MultiPolygon Z and the attributes' columns."""
     keep = [i for i, polys in enumerate(outlines) if polys]
     attrs = attributes.iloc[keep].reset_index(drop=True)
     srs_id, srs_name, org, code, definition = _srs_row(crs_wkt)
     blobs = [gpkg_geometry(outlines[i], srs_id) for i in keep]
     all_pts = [np.vstack([np.vstack(r) for r in outlines[i]]) for i in keep]
-    lo = np.min([p.min(axis=0) for p in all_pts], axis=0) if all_pts else np.zeros(3)
-    hi = np.max([p.max(axis=0) for p in all_pts], axis=0) if all_pts else np.zeros(3)
+    # no outline, no extent (NULL): 0, 0, 0, 0 sent a GIS to the equator off Africa
+    lo = np.min([p.min(axis=0) for p in all_pts], axis=0) if all_pts else [None] * 3
+    hi = np.max([p.max(axis=0) for p in all_pts], axis=0) if all_pts else [None] * 3
     columns = [c for c in attrs.columns if c.lower() not in ("fid", "geom")]
     with atomic_path(path) as tmp:
         tmp.unlink()
@@ -197,8 +204,8 @@ def write_outlines_gpkg(path: str | Path, outlines: list[list[list[NDArray]]],
                         f'geom MULTIPOLYGON{col_sql})')
             con.execute("INSERT INTO gpkg_contents (table_name, data_type, identifier, description, "
                         "min_x, min_y, max_x, max_y, srs_id) VALUES (?, 'features', ?, ?, ?, ?, ?, ?, ?)",
-                        (layer, layer, "joint outlines in 3D (ARAS)", float(lo[0]), float(lo[1]),
-                         float(hi[0]), float(hi[1]), srs_id))
+                        (layer, layer, "joint outlines in 3D (ARAS)", *map(_py, (*lo[:2], *hi[:2])),
+                         srs_id))
             con.execute("INSERT INTO gpkg_geometry_columns VALUES (?, 'geom', 'MULTIPOLYGON', ?, 1, 0)",
                         (layer, srs_id))
             placeholders = ", ".join("?" * (len(columns) + 1))
@@ -222,7 +229,10 @@ def _py(value):
 
 
 def _q(path: Path) -> str:
-    return str(path.resolve()).replace("'", "''")
+    """A path as a DuckDB string literal that matches only itself: DuckDB globs every path it
+    reads, so a folder named `run [1]` matched nothing and one named `run*` read its
+    neighbours' files too; `[`, `*` and `?` are each put in a class of their own."""
+    return re.sub(r"([\[*?])", r"[\1]", str(path.resolve())).replace("'", "''")
 
 
 # DuckDB types of the documented columns that are not DOUBLE (typed_frame's default)
@@ -307,17 +317,85 @@ def duckdb_views(db_path: str | Path, root: str | Path,
         if files is None or file.name in files:
             statements.setdefault(file.stem, f"SELECT * FROM read_parquet('{_q(file)}')")
     db_path = Path(db_path)
+    if db_path.is_file() and _tables_to_keep(db_path):
+        _replace_views_in_place(db_path, statements)
+        return list(statements)
     with atomic_path(db_path) as tmp:
         tmp.unlink()
         # views only: written in DuckDB 1.0's storage format, which DuckDB 1.x clients (its
         # CLI, DBeaver's driver, older Python) open; 2.0's default format they refuse
         con = duckdb.connect(str(tmp), config={"storage_compatibility_version": "v1.0.0"})
         try:
-            for name, select in statements.items():
-                con.execute(f'CREATE OR REPLACE VIEW "{name}" AS {select}')
+            _create_views(con, statements)
         finally:
             con.close()
     return list(statements)
+
+
+VIEW_COMMENT = "ARAS: a view over the Parquet beside this file"
+
+
+def _create_views(con, statements: dict[str, str]) -> None:  # noqa: ANN001 - a connection
+    for name, select in statements.items():
+        con.execute(f'CREATE OR REPLACE VIEW "{name}" AS {select}')
+        con.execute(f"COMMENT ON VIEW \"{name}\" IS '{VIEW_COMMENT}'")
+
+
+def users_tables(db_path: Path) -> list[str]:
+    """The tables in an `aras.duckdb` (ARAS writes views only, so these are a user's: a
+    table made there to work on the survey)."""
+    import duckdb
+
+    con = duckdb.connect(str(db_path), read_only=True)
+    try:
+        return _tables(con)
+    finally:
+        con.close()
+
+
+def _tables_to_keep(db_path: Path) -> list[str]:
+    import duckdb
+
+    from aras.errors import InputError
+
+    try:
+        return users_tables(db_path)
+    except duckdb.Error as exc:
+        raise InputError(f"{db_path}: cannot be opened to keep what it holds beside ARAS's "
+                         f"views ({exc}); close the program that holds it, or move it away") from exc
+
+
+def _tables(con) -> list[str]:  # noqa: ANN001 - a DuckDB connection
+    return [r[0] for r in con.execute(
+        "SELECT table_name FROM duckdb_tables() WHERE NOT internal ORDER BY 1").fetchall()]
+
+
+def _replace_views_in_place(db_path: Path, statements: dict[str, str]) -> None:
+    """ARAS's views made again inside a database that also holds a user's tables, in one
+    transaction: writing a new file in its place lost those tables on every run. Only views
+    ARAS made (`VIEW_COMMENT`) that it no longer makes are dropped."""
+    import duckdb
+
+    from aras.errors import InputError
+
+    con = duckdb.connect(str(db_path))
+    try:
+        clash = sorted(set(_tables(con)) & set(statements))
+        if clash:
+            raise InputError(f"{db_path}: holds a table of its own named {', '.join(clash)}, "
+                             "where ARAS puts its view of that name; rename the table, or move "
+                             "the file away")
+        ours = [r[0] for r in con.execute(
+            "SELECT view_name FROM duckdb_views() WHERE NOT internal AND comment = ?",
+            [VIEW_COMMENT]).fetchall()]
+        con.execute("BEGIN TRANSACTION")
+        for name in ours:
+            if name not in statements:
+                con.execute(f'DROP VIEW "{name}"')
+        _create_views(con, statements)
+        con.execute("COMMIT")
+    finally:
+        con.close()
 
 
 def rebuild_views(root: str | Path) -> list[str] | None:

@@ -323,6 +323,10 @@ def _roughness_notes(sv) -> str:  # noqa: ANN001 - a row of the isrm_survey tabl
     return "".join(f"<p class='note'>{html.escape(n)}</p>" for n in report_notes(sv))
 
 
+# how a later run knows an earlier run's report from a user's file of that name
+REPORT_GENERATOR = "<meta name='generator' content='ARAS'>"
+
+
 def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
                 spacing_values: dict[tuple[int, str], NDArray], blocks: pd.DataFrame | None = None,
                 terzaghi: pd.DataFrame | None = None, title: str = "ARAS survey") -> str:
@@ -333,7 +337,7 @@ def report_html(summary: IsrmSummary, joints: pd.DataFrame, sets: pd.DataFrame,
     sv = summary.survey.iloc[0]
     img = '<img alt="{0}" src="data:image/png;base64,{1}">'
     parts = [
-        "<!doctype html><html><head><meta charset='utf-8'>",
+        f"<!doctype html><html><head><meta charset='utf-8'>{REPORT_GENERATOR}",
         f"<title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em}}"
         "table.t{border-collapse:collapse;font-size:12px}table.t td,table.t th{border:1px solid #ccc;"
         "padding:3px 6px}.plots img{max-width:32%;vertical-align:top}"

@@ -221,11 +221,10 @@ def _on_input_records(like: str | Path | None, xyz: NDArray, classification: NDA
             las.add_extra_dim(laspy.ExtraBytesParams(name=f"input_{name}", type=own.dtype))
             las[f"input_{name}"] = own
             names.add(f"input_{name}")
-        if name in names and np.asarray(las[name]).dtype != values.dtype:
-            las.remove_extra_dim(name)  # a uint8 set_id of the input's would store -1 as 255
-            names.discard(name)
-        if name not in names:
-            las.add_extra_dim(field_params(name, values.dtype))
+        if name in names:  # made afresh: a uint8 set_id of the input's would store -1 as
+            las.remove_extra_dim(name)  # 255, and one of our type kept the input's description,
+            names.discard(name)  # so the file was not known as ARAS's (`written_by_aras`)
+        las.add_extra_dim(field_params(name, values.dtype))
         las[name] = values
     _claim_no_extent(las.header)
     return las

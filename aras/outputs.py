@@ -16,16 +16,16 @@ from aras.atomic import atomic_dir, atomic_path
 from aras.io import PointCloud
 from aras.lasout import write_las
 from aras.orientation import dip_text
+from aras.output_names import (
+    CHARACTERISATION_FILES,
+    EXTRACTION_FILES,
+    LABELLED_CLOUD,
+    STEREONET,
+    TABLES,
+)
 from aras.pipeline import ExtractionResult, has_north
 from aras.stereonet import save_stereonet
 from aras.tables import figure
-
-TABLES = ("sets", "joints", "spacing")
-LABELLED_CLOUD = "labelled.laz"
-STEREONET = "stereonet.png"
-# every file `write_extraction` can write: an earlier run's that this run does not write
-# (a labelled cloud left out with --no-labelled-cloud) is removed, not left beside new tables
-EXTRACTION_FILES = (*(f"{t}.parquet" for t in TABLES), LABELLED_CLOUD, STEREONET)
 
 
 def write_parquet(df: pd.DataFrame, path: str | Path, metadata: dict[str, str] | None = None) -> Path:
@@ -81,27 +81,39 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
     out_dir = Path(out_dir)
     meta = {**labeller_metadata(result.labeller, result.labeller_sha256),
             "aras.source": str(cloud.source or "")}
-    with atomic_dir(out_dir, keep=[cloud.source], replaces=EXTRACTION_FILES,
+    # an earlier `aras characterise` here described other joints: its files go too
+    with atomic_dir(out_dir, keep=[cloud.source],
+                    replaces=(*EXTRACTION_FILES, *CHARACTERISATION_FILES),
                     replaceable=written_by_aras) as tmp:
         for name, path in (also or {}).items():
             _link_or_copy(Path(path), tmp / name)
-        for name in TABLES:
-            write_parquet(getattr(result, name), tmp / f"{name}.parquet", meta)
-        if labelled_cloud:
-            write_labelled_cloud(tmp / LABELLED_CLOUD, cloud, result.point_class,
-                                 result.point_joint_id, result.point_set_id)
-        stereonet_for(result.joints, result.sets, tmp / STEREONET,
-                      f"{Path(cloud.source).name if cloud.source else ''}: "
-                      f"{len(result.joints)} joints, {len(result.sets)} sets")
+        write_extraction_files(tmp, result, cloud, meta, labelled_cloud=labelled_cloud)
         names = sorted(p.name for p in tmp.iterdir())
     return {n: out_dir / n for n in names}
 
 
+def write_extraction_files(folder: Path, result: ExtractionResult, cloud: PointCloud,
+                           meta: dict[str, str], *, labelled_cloud: bool = True) -> None:
+    """The tables, labelled cloud and stereonet of one extraction into `folder` (a
+    temporary one: `write_extraction` and `aras.characterise.write_characterisation` move
+    them in)."""
+    for name in TABLES:
+        write_parquet(getattr(result, name), folder / f"{name}.parquet", meta)
+    if labelled_cloud:
+        write_labelled_cloud(folder / LABELLED_CLOUD, cloud, result.point_class,
+                             result.point_joint_id, result.point_set_id)
+    stereonet_for(result.joints, result.sets, folder / STEREONET,
+                  f"{Path(cloud.source).name if cloud.source else ''}: "
+                  f"{len(result.joints)} joints, {len(result.sets)} sets")
+
+
 def written_by_aras(path: Path) -> bool:
     """Whether an output-named file that a run does not write again is an earlier run's, to
-    be removed with it: a LAS with ARAS's fields, a Parquet table with ARAS's metadata. A
-    user's own file of that name (another program's labelled.laz) stays. Figures, reports
-    and the like, which say nothing of who wrote them, are taken as ARAS's."""
+    be removed with it, each known by what ARAS puts in it: a LAS with ARAS's fields, a
+    Parquet table with ARAS's metadata, a report with ARAS as its generator, Dips files with
+    ARAS's header, a GeoPackage with ARAS's layer, a DuckDB file of views only. A user's own
+    file of that name (another program's labelled.laz, a DuckDB file holding the user's
+    tables) stays. A figure, which says nothing of who wrote it, is taken as ARAS's."""
     suffix = path.suffix.lower()
     try:
         if suffix in (".las", ".laz"):
@@ -112,9 +124,52 @@ def written_by_aras(path: Path) -> bool:
                            for dim in las.header.point_format.extra_dimensions)
         if suffix == ".parquet":
             return any(key.startswith(b"aras.") for key in pq.read_schema(path).metadata or {})
+        return _SIGNED.get(suffix, lambda _: True)(path)
     except Exception:  # noqa: BLE001 - unreadable as what its name says: not ours
         return False
-    return True
+
+
+def _report_by_aras(path: Path) -> bool:
+    from aras.isrm import REPORT_GENERATOR
+
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        return REPORT_GENERATOR in fh.read(4096)
+
+
+def _pdf_by_aras(path: Path) -> bool:
+    return b"/Creator (ARAS)" in path.read_bytes()
+
+
+def _dips_by_aras(path: Path) -> bool:
+    import csv
+
+    from aras.exports import DIPS_PLANES_HEADER, DIPS_SETS_HEADER
+
+    with open(path, newline="", encoding="utf-8") as fh:
+        return tuple(next(csv.reader(fh), ())) in (DIPS_PLANES_HEADER, DIPS_SETS_HEADER)
+
+
+def _gpkg_by_aras(path: Path) -> bool:
+    import sqlite3
+
+    from aras.exports import OUTLINES_LAYER
+
+    con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+    try:
+        return con.execute("SELECT count(*) FROM gpkg_contents WHERE table_name = ?",
+                           (OUTLINES_LAYER,)).fetchone()[0] > 0
+    finally:
+        con.close()
+
+
+def _duckdb_by_aras(path: Path) -> bool:
+    from aras.exports import users_tables
+
+    return not users_tables(path)
+
+
+_SIGNED = {".html": _report_by_aras, ".pdf": _pdf_by_aras, ".csv": _dips_by_aras,
+           ".gpkg": _gpkg_by_aras, ".duckdb": _duckdb_by_aras}
 
 
 def _link_or_copy(src: Path, dest: Path) -> None:

@@ -25,6 +25,7 @@ from aras.isrm import (
     stereonet_figure,
     write_report,
 )
+from aras.output_names import REPORT_FILES
 from aras.pipeline import has_north
 
 A4_LANDSCAPE = (11.69, 8.27)  # inches
@@ -134,7 +135,6 @@ def write_report_pdf(path: str | Path, summary: IsrmSummary, joints: pd.DataFram
     return Path(path)
 
 
-REPORT_FILES = ("report.html", "report.pdf")
 
 
 def write_reports(folder: str | Path, summary: IsrmSummary, joints: pd.DataFrame,

@@ -6,6 +6,7 @@ so a reader (pandas, DuckDB, Spark) sees the old partition or the new one, never
 
 from __future__ import annotations
 
+import glob
 import os
 import shutil
 import tempfile
@@ -15,13 +16,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from aras.atomic import DIR_MODE
+from aras.atomic import DIR_MODE, remove_stale
 from aras.outputs import write_parquet
 
 PARTITION_KEY = "survey"
-# A hidden staging or set-aside folder of a partition older than this was left by a process
-# killed mid-write (a partition is written in seconds); the next write of it removes it.
-STALE_STAGING_S = 3600.0
 
 
 def partition_dir(root: str | Path, table: str, survey: str) -> Path:
@@ -57,15 +55,7 @@ def write_partition(root: str | Path, table: str, survey: str, df: pd.DataFrame,
 def _remove_stale_staging(target: Path) -> None:
     """The hidden folders a killed writer left beside this partition (staging, set aside),
     which held a survey's rows that no reader sees and no one removed."""
-    import time
-
-    now = time.time()
-    for left in target.parent.glob(f".{target.name}.*"):
-        try:
-            if left.is_dir() and now - left.stat().st_mtime > STALE_STAGING_S:
-                shutil.rmtree(left, ignore_errors=True)
-        except FileNotFoundError:  # another writer's, just renamed
-            continue
+    remove_stale(target.parent, f".{glob.escape(target.name)}.*")
 
 
 def remove_partitions(root: str | Path, survey: str,

@@ -9,7 +9,7 @@ import pytest
 
 from aras.errors import InputError
 from aras.io import read_cloud
-from aras.outputs import write_labelled_cloud
+from aras.outputs import write_labelled_cloud, written_by_aras
 
 
 def _xyz(n=300, seed=0):
@@ -164,6 +164,11 @@ def test_an_inputs_own_joint_ids_are_kept_beside_ours(tmp_path):
     assert np.array_equal(out["joint_id"], ours)
     assert np.array_equal(out["input_joint_id"], truth)
     assert np.array_equal(out["input_set_id"], truth % 3)
+    # ours as ARAS describes them, so a later run knows the file for its own
+    # (`--no-labelled-cloud` removes an earlier run's labelled.laz, never another program's)
+    dims = {d.name: d for d in out.point_format.extra_dimensions}
+    assert dims["joint_id"].description.startswith("ARAS")
+    assert written_by_aras(tmp_path / "out.laz")
 
 
 def test_an_input_changed_since_it_was_read_is_not_written_over_the_points(tmp_path):

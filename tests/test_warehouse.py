@@ -57,6 +57,33 @@ def test_a_partition_is_swapped_in_whole(tmp_path):
     assert sorted(os.listdir(tmp_path / "sets")) == ["survey=001"]
 
 
+def test_what_a_killed_extract_left_beside_its_output_is_removed_by_the_next_write(tmp_path):
+    """`aras extract` killed (SIGKILL) while moving its files in left its hidden temporary
+    folder beside `--out`, and every later run left it there; a file's too."""
+    import os
+    import time
+
+    from aras.atomic import atomic_dir, atomic_path
+
+    out = tmp_path / "out"
+    stale_dir, fresh_dir = tmp_path / ".out.k1ll3d.tmp", tmp_path / ".out.n0w.tmp"
+    stale_file = tmp_path / ".sets.parquet.k1ll3d.tmp"
+    for left in (stale_dir, fresh_dir):
+        left.mkdir()
+        (left / "joints.parquet").write_bytes(b"x" * 1000)
+    stale_file.write_bytes(b"x")
+    old = time.time() - 2 * 3600
+    for left in (stale_dir, stale_file):
+        os.utime(left, (old, old))
+    with atomic_dir(out) as tmp:
+        (tmp / "a.txt").write_text("a")
+    with atomic_path(tmp_path / "sets.parquet") as tmp:
+        tmp.write_text("b")
+    assert not stale_dir.exists() and not stale_file.exists()
+    assert fresh_dir.exists()  # another run's, under way, is left alone
+    assert (out / "a.txt").read_text() == "a"
+
+
 def test_what_a_killed_writer_left_is_removed_by_the_next_write(tmp_path):
     """A hidden staging folder of a writer killed mid-write stayed for good."""
     import os

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from aras.characterise import OUTPUT_FILES, write_characterisation
-from aras.exports import duckdb_views, write_outlines_gpkg
+from aras.exports import DIPS_PLANES_HEADER, duckdb_views, write_outlines_gpkg
 from aras.warehouse import write_partition
 
 
@@ -129,6 +129,18 @@ def test_geopackage_carries_the_survey_crs(tmp_path):
     assert "32611" in pyogrio.read_info(path)["crs"]
 
 
+def test_a_geopackage_without_outlines_has_no_extent(tmp_path):
+    """An empty layer said its extent was 0, 0 to 0, 0: a GIS zoomed to the equator."""
+    import sqlite3
+
+    import pyogrio
+
+    path = write_outlines_gpkg(tmp_path / "o.gpkg", [], pd.DataFrame({"plane_id": []}))
+    with sqlite3.connect(path) as con:
+        assert con.execute("SELECT min_x, max_y FROM gpkg_contents").fetchone() == (None, None)
+    assert pyogrio.read_info(path)["features"] == 0
+
+
 def test_dips_csv_has_one_row_per_discontinuity(written, characterised):
     """One row per plane, its exposures pooled (a joint seen in ten places was ten rows: ten
     poles in Dips' contours), with dip, dip direction and Set as persistence measured them."""
@@ -183,6 +195,25 @@ def test_duckdb_view_over_the_partitioned_warehouse(tmp_path):
     try:
         rows = con.execute("SELECT survey, count(*) FROM blocks GROUP BY survey ORDER BY survey").fetchall()
         assert rows == [("2026-01-05", 3), ("2026-02-09", 2)]  # survey ids stay text
+    finally:
+        con.close()
+
+
+@pytest.mark.parametrize("name", ["run [1]", "run*"])
+def test_duckdb_views_under_a_folder_named_like_a_glob(tmp_path, name):
+    """DuckDB globs every path: a warehouse under `run [1]` failed every query ("No files
+    found") and one under `run*` read the warehouses beside it as well."""
+    import duckdb
+
+    for root, n in ((tmp_path / name, 2), (tmp_path / "run-other", 5)):
+        write_partition(root, "blocks", "2026-01-05", pd.DataFrame({"set_a": range(n), "volume_m3": 1.5}))
+        pd.DataFrame({"set_id": range(n)}).to_parquet(root / "sets.parquet")
+    wh = tmp_path / name
+    duckdb_views(wh / "aras.duckdb", wh)
+    con = duckdb.connect(str(wh / "aras.duckdb"), read_only=True)
+    try:
+        assert con.execute("SELECT count(*) FROM blocks").fetchall() == [(2,)]
+        assert con.execute("SELECT count(*) FROM sets").fetchall() == [(2,)]
     finally:
         con.close()
 
@@ -259,7 +290,7 @@ def test_a_cloud_without_north_gets_no_dips_files(characterised, tmp_path):
     result = extract_joints(cloud)
     assert result.joints["dip_direction_deg"].isna().all()
     (tmp_path / "out").mkdir()  # an earlier, georeferenced run's Dips table must not stay
-    (tmp_path / "out" / "dips_planes.csv").write_text("Dip,Dip Direction\n70,120\n")
+    (tmp_path / "out" / "dips_planes.csv").write_text(",".join(DIPS_PLANES_HEADER) + "\n70,120\n")
     char = characterise(result, cloud)
     files = write_characterisation(char, result, cloud, tmp_path / "out", duckdb=False)
     assert "dips_planes.csv" not in files and not (tmp_path / "out" / "dips_planes.csv").exists()

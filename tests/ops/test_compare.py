@@ -93,6 +93,17 @@ def test_drift_plot_is_a_png(tmp_path):
 
 
 def test_comparison_asset_for_a_site(processed):
+    from aras.exports import duckdb_views
+
+    db = processed.warehouse / "aras.duckdb"
+    duckdb_views(db, processed.warehouse)  # as a survey's exports leave them, before any drift
+    try:
+        _check_comparison_of_site_x(processed)
+    finally:
+        db.unlink()
+
+
+def _check_comparison_of_site_x(processed):
     result = materialize([survey_comparison], partition_key="siteX", instance=processed.instance,
                          resources={k: processed.defs.resources[k] for k in ("survey_root", "warehouse")})
     assert result.success
@@ -103,6 +114,11 @@ def test_comparison_asset_for_a_site(processed):
     assert "data:image/png;base64," in meta["drift_plot"].value
     drift = pd.read_parquet(processed.warehouse / "set_drift" / "site=siteX")
     assert (drift["survey_from"] == A).all() and (drift["survey_to"] == B).all()
+    import duckdb  # the warehouse's views now show the drift (it had no view until a rebuild)
+
+    with duckdb.connect(str(processed.warehouse / "aras.duckdb"), read_only=True) as con:
+        assert con.execute("SELECT count(*) FROM set_drift WHERE site = 'siteX'").fetchone()[0] \
+            == len(drift)
 
 
 def test_a_processed_survey_requests_its_site_comparison(processed):

@@ -1,0 +1,28 @@
+"""The names of the files `aras extract` and `aras characterise` write, in one place: each
+command removes the other's earlier files from its output folder (a table of another
+extraction beside new joints would join on joint ids that now name other planes)."""
+
+from __future__ import annotations
+
+TABLES = ("sets", "joints", "spacing")
+LABELLED_CLOUD = "labelled.laz"
+STEREONET = "stereonet.png"
+# every file `write_extraction` can write: an earlier run's that this run does not write
+# (a labelled cloud left out with --no-labelled-cloud) is removed, not left beside new tables
+EXTRACTION_FILES = (*(f"{t}.parquet" for t in TABLES), LABELLED_CLOUD, STEREONET)
+
+CHARACTERISATION_TABLES = ("persistence", "persistence_sets", "roughness", "roughness_sets",
+                           "spacing_terzaghi", "blocks", "isrm_sets", "isrm_survey")
+REPORT_FILES = ("report.html", "report.pdf")
+EXPORT_CLOUD = "cloudcompare.las"
+DUCKDB_FILE = "aras.duckdb"
+# the files of one survey's characterisation beside its tables (the warehouse's survey files)
+SURVEY_FILES = (*REPORT_FILES, "dips_planes.csv", "dips_sets.csv", EXPORT_CLOUD,
+                "joint_outlines.gpkg")
+# Every file `write_characterisation` may write (checked in its tests): `aras characterise`
+# refuses an input of one of these names in the output folder before any work, and an
+# earlier run's that this run does not write (Dips files of a cloud now without north) go.
+CHARACTERISATION_FILES = (*(f"{t}.parquet" for t in CHARACTERISATION_TABLES), *SURVEY_FILES,
+                          DUCKDB_FILE)
+# what `aras characterise` writes: the extraction's files and its own
+OUTPUT_FILES = (*EXTRACTION_FILES, *CHARACTERISATION_FILES)
