@@ -86,19 +86,23 @@ class ExtractParams:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def validate(self) -> None:
+    def validate(self, names: dict[str, str] | None = None) -> None:
         """Refuse a setting no extraction can use, before any work: `--voxel-m 0` would
-        otherwise be ignored silently and `--min-inlier-fraction 2` blamed on the cloud."""
+        otherwise be ignored silently and `--min-inlier-fraction 2` blamed on the cloud. A
+        setting is named by its field (the Dagster resource's name) or as `names` maps it
+        (the CLI's flags)."""
+        names = names or {}
         for name, kind in (("segmentation", ("region", "dbscan")),
                            ("set_method", ("watson", "dbscan"))):
             if getattr(self, name) not in kind:
-                raise ParameterError(f"{name} must be one of {', '.join(kind)}, "
+                raise ParameterError(f"{names.get(name, name)} must be one of {', '.join(kind)}, "
                                      f"not {getattr(self, name)!r}")
         for name, low, high, low_open in _RANGES:
-            check_range(name, getattr(self, name), low, high, low_open)
+            check_range(names.get(name, name), getattr(self, name), low, high, low_open)
         if self.large_radius_voxels < self.small_radius_voxels:
-            raise ParameterError(f"large_radius_voxels ({self.large_radius_voxels}) must be at "
-                                 f"least small_radius_voxels ({self.small_radius_voxels})")
+            small, large = (names.get(n, n) for n in ("small_radius_voxels", "large_radius_voxels"))
+            raise ParameterError(f"{large} ({self.large_radius_voxels}) must be at least "
+                                 f"{small} ({self.small_radius_voxels})")
 
 
 # (field, lowest, highest, lowest excluded): what each ExtractParams setting can be
@@ -111,7 +115,8 @@ _RANGES = (("voxel_m", 0.0, 10.0, True), ("small_radius_voxels", 0.0, 50.0, True
            ("max_rmse_ratio", 0.0, 1e3, False), ("floor_max_dip_deg", 0.0, 90.0, False),
            ("floor_min_area_m2", 0.0, 1e9, False), ("sets_eps", 0.0, 1.0, True),
            ("sets_min_joints", 1, 10**9, False), ("min_set_plane_area_m2", 0.0, 1e9, False),
-           ("max_set_angle_deg", 0.0, 90.0, True), ("coplanar_gap_m", 0.0, 1e3, False))
+           ("max_set_angle_deg", 0.0, 90.0, True), ("coplanar_gap_m", 0.0, 1e3, False),
+           ("seed", 0, 2**32 - 1, False))  # numpy's generators refuse a negative seed
 
 
 @dataclass
@@ -354,6 +359,9 @@ def fit_segments(local: NDArray, point_seg: NDArray, noise_m: float, params: Ext
     rows = []
     n_seg = int(point_seg.max()) + 1
     for s, idx in enumerate(members_of(point_seg, n_seg)):
+        # RANSAC samples by position in the list: in the points' own order (x, then y, then
+        # z), not the file's, the same cloud stored in another order gives the same planes
+        idx = idx[np.lexsort(local[idx].T[::-1])]
         remaining = idx
         for k in range(params.max_planes_per_segment):
             if len(remaining) < params.min_joint_points:
@@ -1084,7 +1092,6 @@ def _joint_table(planes: pd.DataFrame, normals: NDArray, set_of_joint: NDArray,
 def _set_tables(planes, normals, weights, set_of_joint, groups):
     centroids = np.vstack(planes["centroid"])
     d = planes["d"].to_numpy()
-    reference = np.average(centroids, axis=0, weights=weights)
     set_rows, spacing_rows, values = [], [], {}
     for s in range(int(set_of_joint.max()) + 1 if len(set_of_joint) else 0):
         m = set_of_joint == s
@@ -1093,6 +1100,7 @@ def _set_tables(planes, normals, weights, set_of_joint, groups):
         set_rows.append({"set_id": s, "normal": mean, "n_joints": int(m.sum()),
                          "n_points": int(weights[m].sum()), "fisher_k": kappa,
                          "alpha95_deg": a95})
+        reference = np.average(centroids[m], axis=0, weights=weights[m])  # the set's own
         fp, np_, _ = set_spacing(normals[m], d[m], centroids[m], weights[m], mean, reference,
                                  groups[m])
         for stats in (fp, np_):

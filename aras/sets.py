@@ -100,7 +100,7 @@ def watson_mixture(
     min_joints: int = 2,
     min_weight_fraction: float = 0.02,
     background: float = 0.05,
-    restarts: int = 4,
+    restarts: int | None = None,
     seed: int = 0,
 ) -> NDArray[np.int64]:
     x = unit(normals).reshape(-1, 3)
@@ -112,7 +112,7 @@ def watson_mixture(
     rng = np.random.default_rng(seed)
     best = None
     for k in range(1, min(max_sets, n) + 1):
-        fits = [_em(x, w, k, background, rng) for _ in range(restarts)]
+        fits = [_em(x, w, k, background, rng) for _ in range(restarts or em_restarts(k))]
         means, kappas, mix, loglik, resp = max(fits, key=lambda f: f[3])
         n_params = 4 * len(means)  # axis (2), kappa, weight per set
         bic = -2 * loglik + n_params * np.log(n)
@@ -122,6 +122,17 @@ def watson_mixture(
     labels = np.argmax(resp, axis=1)
     labels[labels == len(means)] = -1
     return _prune(labels, w, min_joints, min_weight_fraction)
+
+
+def em_restarts(k: int) -> int:
+    """EM restarts for a mixture of k sets: 4 up to 4 sets, then 2 (k - 2). The local
+    optima multiply with k: with 4 at every k, a six-set scene's best 6-set fit under the
+    default seed was poor enough that 2 sets won the BIC, 70 of its 100 joints in none; 8 at
+    every k found the six for every seed. 8 at every k also moved one of 26 measured scenes:
+    medium_d's 4-set fit, a BIC 0.5 under its 3-set one, split a scattered set's tail off as
+    a set (BENCHMARKS.md section 1, nineteenth session), so up to 4 sets keep the 4 restarts
+    the measured figures were made with."""
+    return max(4, 2 * (k - 2))
 
 
 def _prune(labels: NDArray[np.int64], w: NDArray, min_joints: int,

@@ -1,10 +1,13 @@
 """Spacing per joint set: full-persistent (FP) and non-persistent (NP), as in DOMAIN.md.
 
 FP takes each plane's position along the set's mean normal where it crosses the line through
-a common reference point along that normal, so planes that are not exactly parallel are
-compared at one place, as full persistence assumes (and as the evaluation truth measures
-it). NP compares each plane with its nearest neighbour, so it takes their positions where
-they are, DOMAIN.md's d = -(a, b, c) . centroid: extended to a reference metres away, a
+a reference point along that normal, so planes that are not exactly parallel are compared at
+one place, as full persistence assumes (and as the evaluation truth measures it). The point
+is the set's own centre (its planes' point-weighted centroid): one point for every set put
+a set exposed 150 m from the others' centre at 3.9 m where it is 1.0 m apart, planes a
+degree off the mean having moved by metres on the way. NP compares each plane with its
+nearest neighbour, so it takes their positions where they are, DOMAIN.md's
+d = -(a, b, c) . centroid: extended to a reference metres away, a
 plane a few degrees off the mean moved by metres (NP error against the exposed truth, 14
 scenes: 59 % -> 40 %, BENCHMARKS.md section 1). Exposures of one plane
 (aras.planes.coplanar_groups) count once.
@@ -76,10 +79,12 @@ def full_persistent(t: NDArray) -> NDArray:
     return np.diff(np.sort(t))
 
 
-def non_persistent(t: NDArray, centroids: NDArray) -> NDArray:
-    """For each plane, the next plane along the normal whose centroid is nearest."""
-    order = np.argsort(t)
-    ts, cs = t[order], centroids[order]
+def non_persistent(d: NDArray, centroids: NDArray) -> NDArray:
+    """DOMAIN.md's rule: planes sorted by their offset d; for each, among the planes of
+    larger d, the one whose centroid is nearest. (The search once ran towards smaller d,
+    the other way along the normal, which gives other pairs.)"""
+    order = np.argsort(d)
+    ts, cs = d[order], centroids[order]
     out = []
     for i in range(len(ts) - 1):
         rest = np.arange(i + 1, len(ts))
@@ -101,5 +106,5 @@ def set_spacing(
     tg = np.bincount(groups, weights=weights * t, minlength=n_groups) / w
     cg = np.column_stack([np.bincount(groups, weights=weights * centroids[:, k],
                                       minlength=n_groups) / w for k in range(3)])
-    return (SpacingStats("FP", full_persistent(tg)), SpacingStats("NP", non_persistent(cg @ mean, cg)),
-            tg)
+    return (SpacingStats("FP", full_persistent(tg)),
+            SpacingStats("NP", non_persistent(-(cg @ mean), cg)), tg)  # d of the mean normal

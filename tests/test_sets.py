@@ -124,3 +124,23 @@ def test_planes_a_few_degrees_off_a_tight_set_stay_in_it():
         other = _fisher_sample(normal_from_dip(80.0, 250.0), 100.0, 20, rng)
         labels = watson_mixture(np.vstack([core, off, other]))
         assert labels.max() + 1 == 2 and len(set(labels[:33])) == 1
+
+
+def test_six_sets_are_found_whatever_the_seed():
+    """Four EM restarts per number of sets left some seeds in a poor optimum: a generated
+    six-set scene came out as 2 sets under the default seed, 70 of its 100 joints in none
+    (and these 60 planes as 7 sets under seed 2)."""
+    from aras.orientation import normal_from_dip
+
+    rng = np.random.default_rng(42)
+    truth = [(64, 106), (45, 12), (55, 155), (74, 23), (73, 307), (38, 252)]
+    for per in (4, 6):  # the draws before those of this set, as the review drew them
+        for dip, dd in truth:
+            normal_from_dip(dip + rng.normal(0, 5, per), dd + rng.normal(0, 6, per))
+    normals = np.vstack([normal_from_dip(dip + rng.normal(0, 5, 10), dd + rng.normal(0, 6, 10))
+                         for dip, dd in truth])
+    for seed in range(12):
+        labels = watson_mixture(normals, seed=seed)
+        assert labels.max() + 1 == 6, seed
+        # each found set is one true set's ten planes
+        assert sorted(np.bincount(labels[labels >= 0])) == [10] * 6, seed

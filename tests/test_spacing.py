@@ -191,3 +191,42 @@ def test_non_persistent_spacing_is_measured_where_the_joints_are():
     _, np_, _ = set_spacing(normals, d, centroids, np.full(4, 1000.0), n,
                             centroids[:2].mean(axis=0), groups)
     assert np.any(np.abs(np_.values - 1.0) < 0.05)
+
+
+def test_a_sets_full_persistent_spacing_does_not_depend_on_where_other_sets_are():
+    """FP was measured through one point for every set, the centroid of all planes: with two
+    sets exposed 150 m along the face, a set of joints 1 m apart, each a degree or two off
+    its mean, came out 1.7 m apart here, and 3.9 m in a review's scene (the planes extended
+    100 m before being compared)."""
+    rng = np.random.default_rng(5)
+    base = normal_from_dip(60.0, 135.0)
+    along = np.cross([0.0, 0.0, 1.0], base)
+    along /= np.linalg.norm(along)
+    tilted = base + rng.normal(0.0, 0.03, (6, 3))  # about 2 deg each way
+    exposures = [_exposure(n / np.linalg.norm(n), 1.0 * k, rng.normal(0, 0.5, 3))
+                 for k, n in enumerate(tilted)]
+    for j, (dip, dd) in enumerate(((30.0, 300.0), (80.0, 40.0))):
+        n = normal_from_dip(dip, dd)
+        exposures += [_exposure(n, 2.0 * k, (150.0 + 10 * k) * along + 3 * j) for k in range(6)]
+    planes = pd.DataFrame({"normal": [e[0] for e in exposures], "d": [e[1] for e in exposures],
+                           "centroid": [e[2] for e in exposures], "n_points": [4000] * 18,
+                           "rmse_m": [0.005] * 18, "area_m2": [9.0] * 18})
+    jp = JointPlanes(planes, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.uint8))
+    js = group_sets(jp, np.zeros(3), ExtractParams())
+    first = js.joints["set_id"].iloc[0]
+    assert (js.joints["set_id"].iloc[:6] == first).all() and len(js.sets) == 3
+    fp = js.spacing[(js.spacing["set_id"] == first) & (js.spacing["kind"] == "FP")]
+    assert fp["mean_m"].iloc[0] == pytest.approx(1.0, rel=0.05)
+
+
+def test_non_persistent_spacing_looks_among_planes_of_larger_d():
+    """DOMAIN.md: planes sorted by d; for each, the nearest (by centroid) among those of
+    larger d. The search ran the other way along the normal, which pairs other planes."""
+    n = np.array([0.0, 0.0, 1.0])
+    exposures = [_exposure(n, z, [x, 0.0, 0.0]) for z, x in ((0.0, 0.0), (1.0, 5.0), (1.5, 0.0))]
+    normals, d, centroids = _set_of_planes(exposures)
+    _, np_, _ = set_spacing(normals, d, centroids, np.full(3, 1000.0), n,
+                            centroids.mean(axis=0), np.arange(3))
+    # d = -z: from z 1.5 (d -1.5) the nearer of the two below is z 0 (1.5 m); from z 1
+    # (d -1) only z 0 is left (1 m). Searching upwards gave 1.5 and 0.5.
+    assert sorted(np_.values) == pytest.approx([1.0, 1.5])

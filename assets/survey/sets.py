@@ -13,7 +13,7 @@ from resources.settings import ExtractionSettings
 from resources.survey import Warehouse
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="4")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="5")
 @user_errors()
 def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                extraction: ExtractionSettings, warehouse: Warehouse) -> JointSets:
