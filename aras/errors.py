@@ -34,8 +34,13 @@ def check_range(name: str, value: float, low: float, high: float = float("inf"),
 
     inside = value > low or (not low_open and value == low)
     if not (inside and value <= high and math.isfinite(value)):
-        span = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+        span = f"{'(' if low_open else '['}{_number(low)}, {_number(high)}]"
         raise ParameterError(f"{name} must be in {span}, not {value}")
+
+
+def _number(value: float) -> str:
+    """An integer bound in full (a seed's 4294967295, not 4.29497e+09), others as %g."""
+    return str(value) if isinstance(value, int) else f"{value:g}"
 
 
 class NoResultError(ArasError):

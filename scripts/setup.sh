@@ -2,12 +2,17 @@
 # Create (or bring up to date) the project's environment in .venv. Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if ! ldconfig -p 2>/dev/null | grep -q libusb-1.0.so.0; then  # open3d needs it to import
+# Debian's libusb-1.0-0 (open3d needs it to import) and proj-data (the EGM96 geoid grid that
+# missions convert heights with), each installed where it is missing
+debs=()
+ldconfig -p 2>/dev/null | grep -q libusb-1.0.so.0 || debs+=(libusb-1.0-0)
+[ -f /usr/share/proj/egm96_15.gtx ] || debs+=(proj-data)
+if [ ${#debs[@]} -gt 0 ]; then
   if command -v apt-get >/dev/null; then
-    (apt-get install -y -qq libusb-1.0-0 proj-data >/dev/null 2>&1) || \
-      (apt-get update -qq && apt-get install -y -qq libusb-1.0-0 proj-data >/dev/null)
+    (apt-get install -y -qq "${debs[@]}" >/dev/null 2>&1) || \
+      (apt-get update -qq && apt-get install -y -qq "${debs[@]}" >/dev/null)
   else
-    echo "setup: install libusb-1.0 (open3d needs it)" >&2
+    echo "setup: install ${debs[*]} (open3d needs libusb-1.0; missions need proj-data's geoid)" >&2
   fi
 fi
 # Debian's chromium and chromedriver for the browser test of the Dagster UI (tests/browser/).

@@ -75,8 +75,9 @@ def test_leica_pts_and_a_header_after_a_blank_line(tmp_path):
 def test_a_setting_out_of_range_is_refused_before_the_cloud_is_read(tmp_path, flag, value,
                                                                       name):
     proc = _aras("extract", tmp_path / "not_read.laz", "--out", tmp_path / "out", flag, value)
-    assert proc.returncode == 2 and name in proc.stderr and "Traceback" not in proc.stderr, \
-        proc.stderr
+    # the command line names its flag; the library and the Dagster settings their field
+    assert proc.returncode == 2 and f"{flag} must be" in proc.stderr \
+        and "Traceback" not in proc.stderr, proc.stderr
     assert not (tmp_path / "out").exists()
     with pytest.raises(ParameterError, match=name):
         ExtractParams(**{name: float(value)}).validate()

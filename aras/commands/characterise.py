@@ -44,23 +44,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sample-interval", type=float, default=RoughnessParams.sample_m,
                    help="roughness profile sampling interval, m (default %(default)s)")
     p.add_argument("--profile-width", type=float, default=RoughnessParams.strip_m,
-                   help="roughness profile strip width, m (0: the sampling interval)")
+                   help="roughness profile strip width, m (0, the default: the sampling "
+                        "interval)")
     p.add_argument("--no-noise-correction", action="store_true",
                    help="do not subtract the point-noise term from Z2")
     p.add_argument("--coplanar-gap", type=float, default=PersistenceParams.coplanar_gap_m,
                    help="persistence: coplanar exposures of one set within this distance of "
                         "each other's plane merge before they are measured, m (the extraction's "
-                        "own merge is --coplanar-gap-m)")
+                        "own merge is --coplanar-gap-m; default %(default)s)")
     p.add_argument("--coplanar-angle", type=float, default=PersistenceParams.coplanar_angle_deg,
-                   help="... and with normals within this angle, degrees")
+                   help="... and with normals within this angle, degrees (default %(default)s)")
     p.add_argument("--outline", choices=["concave", "convex"], default=PersistenceParams.outline,
-                   help="joint outline (area, GeoPackage): concave (exposed surface) or convex hull")
+                   help="joint outline (area, GeoPackage): concave (exposed surface, the "
+                        "default) or convex hull")
     p.add_argument("--scan-azimuth", type=float, default=None,
                    help="Terzaghi scanline azimuth, degrees (default: the face's strike)")
-    p.add_argument("--scan-plunge", type=float, default=0.0, help="scanline plunge, degrees")
+    p.add_argument("--scan-plunge", type=float, default=0.0,
+                   help="scanline plunge, degrees (default 0)")
     p.add_argument("--scan-band", type=float, default=CharacteriseParams.scan_band_m,
                    help="a joint crosses the scanline where its points come within this "
-                        "distance of it, m")
+                        "distance of it, m (default %(default)s)")
     p.add_argument("--no-report", action="store_true", help="skip report.html and report.pdf")
     p.add_argument("--no-exports", action="store_true",
                    help="skip the Dips CSVs, cloudcompare.las and joint_outlines.gpkg")

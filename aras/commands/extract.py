@@ -67,8 +67,9 @@ def run(args: argparse.Namespace) -> int:
                                            ("--allow-unreferenced", args.allow_unreferenced),
                                            ("--photo-seed", args.photo_seed != 0)) if given]
     if photo_only and not args.cloud.is_dir():
-        raise InputError(args.cloud, f"{', '.join(photo_only)} are for a folder of photos; this "
-                                     "is a point cloud, which keeps its own frame")
+        raise InputError(args.cloud, f"{', '.join(photo_only)} "
+                                     f"{'are' if len(photo_only) > 1 else 'is'} for a folder of "
+                                     "photos; this is a point cloud, which keeps its own frame")
     if args.cloud.is_dir():
         from aras.atomic import scratch_folder
         from aras.photogrammetry.ingest import check_replaceable

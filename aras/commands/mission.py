@@ -35,7 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="area GeoJSON polygon, in lon/lat (RFC 7946) or in a projected CRS its "
                         "legacy \"crs\" member names (default: the DEM's valid area)")
     p.add_argument("--gsd", type=float, default=0.01, help="target GSD, m/px (default 0.01)")
-    p.add_argument("--drone", choices=sorted(DRONES), default="mavic-pro")
+    p.add_argument("--drone", choices=sorted(DRONES), default="mavic-pro",
+                   help="the drone and camera (default mavic-pro)")
     p.add_argument("--mode", choices=MODES, default="benches",
                    help="what to photograph (default benches)")
     p.add_argument("--forward-overlap", type=float, default=0.8, help="fraction (0.8)")

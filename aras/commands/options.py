@@ -70,7 +70,7 @@ def labeller_from_args(args: argparse.Namespace):  # noqa: ANN201 - aras.labelli
 def extract_params(args: argparse.Namespace) -> ExtractParams:
     """The flags as ExtractParams, checked before any cloud is read."""
     params = ExtractParams(**{f.name: getattr(args, f.name) for f in fields(ExtractParams)})
-    params.validate()
+    params.validate({f.name: "--" + f.name.replace("_", "-") for f in fields(ExtractParams)})
     return params
 
 

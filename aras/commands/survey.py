@@ -40,8 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "comparison partition). ROOT must be the configured survey root.")
     r.add_argument("folder", type=Path, help="the survey folder, ROOT/ID")
     r.set_defaults(func=run_register)
-    t = cmds.add_parser("retire", help="drop a survey whose folder is gone: its partitions "
-                        "and its warehouse tables",
+    t = cmds.add_parser("retire", help="drop a survey whose folder is gone: its partitions, "
+                        "warehouse tables and stored step outputs (views and site comparison "
+                        "made again)",
                         description="Remove survey ID from the Dagster instance and its tables "
                                     "and files from the warehouse, so site comparisons and "
                                     "reads across surveys no longer include it, and rebuild "

@@ -58,7 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="epochs (default 8; 4 when fine-tuning)")
     p.add_argument("--lr", type=float, default=None, help="learning rate (default 3e-3; 5e-4 "
                    "when fine-tuning)")
-    p.add_argument("--batch-size", type=int, default=12)
+    p.add_argument("--batch-size", type=int, default=12, help="tiles per batch (default 12)")
     p.add_argument("--tilt-deg", type=float, default=0.0,
                    help="random tilt about horizontal axes in augmentation (default 0)")
     p.add_argument("--time-budget-min", type=float, default=0.0,

@@ -71,6 +71,8 @@ class MissionSettings:
         if self.ga_iterations < 1:
             raise PlanningError(f"the genetic solver needs at least 1 iteration, not "
                                 f"{self.ga_iterations}")
+        if self.seed < 0:  # numpy's generator refused it, as a traceback, mid-plan
+            raise PlanningError(f"the genetic solver's seed must be 0 or more, not {self.seed}")
         for name, value in (("climb rate", self.climb_rate), ("descent rate", self.descent_rate),
                             ("transit speed", self.transit_speed)):
             if value is not None and not value > 0:  # NaN too

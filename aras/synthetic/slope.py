@@ -77,6 +77,10 @@ class SyntheticScene:
 
 def random_spec(seed: int, n_sets: int | None = None, **overrides) -> SlopeSpec:
     """A varied scene for training and tests: set and face orientations drawn at random."""
+    if seed < 0:  # numpy's generator refused it with a traceback
+        from aras.errors import ParameterError
+
+        raise ParameterError(f"the scene's seed must be 0 or more, not {seed}")
     rng = np.random.default_rng(seed)
     n_sets = int(rng.integers(3, 6)) if n_sets is None else n_sets
     face_dd = float(rng.uniform(0, 360))

@@ -514,11 +514,11 @@ def test_photo_options_given_with_a_cloud_are_refused(tmp_path, small_scene_dir,
 
     code = main(["extract", str(small_scene_dir / "cloud.laz"), "--out", str(tmp_path / "o"),
                  "--frame", "enu"])
-    assert code == 2 and "--frame are for a folder of photos" in capsys.readouterr().err
+    assert code == 2 and "--frame is for a folder of photos" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
     code = main(["extract", str(small_scene_dir / "cloud.laz"), "--out", str(tmp_path / "o"),
                  "--gcp-crs", "EPSG:2193"])  # was ignored, without a word
-    assert code == 2 and "--gcp-crs are for a folder of photos" in capsys.readouterr().err
+    assert code == 2 and "--gcp-crs is for a folder of photos" in capsys.readouterr().err
 
 
 def test_an_up_looking_row_flies_low_and_looks_up():
