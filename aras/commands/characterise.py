@@ -34,7 +34,8 @@ HELP = "describe the rock mass: persistence, roughness, block size, ISRM summary
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "characterise", help=HELP,
-        description=HELP + ". Extracts the joints as `aras extract` does, then writes into DIR: "
+        description=HELP + ". Extracts the joints as `aras extract` does and writes its files "
+        "(sets, joints, spacing, labelled.laz, stereonet.png), then into the same DIR: "
         "persistence, roughness, spacing_terzaghi, blocks, isrm_sets, isrm_survey (+ the "
         "_sets tables) as Parquet, report.html, report.pdf, dips_planes.csv, dips_sets.csv, "
         "cloudcompare.las, joint_outlines.gpkg and aras.duckdb (views over the Parquet).")
