@@ -21,6 +21,7 @@ from aras.isrm import IsrmSummary, block_sentence, isrm_summary
 from aras.orientation import dip_text
 from aras.output_names import CHARACTERISATION_TABLES as TABLES
 from aras.output_names import DUCKDB_FILE, EXPORT_CLOUD, OUTPUT_FILES, SURVEY_FILES
+from aras.output_names import TABLES as EXTRACTION_TABLES
 from aras.outputs import labeller_metadata, write_extraction_files, write_parquet, written_by_aras
 from aras.persistence import Persistence, PersistenceParams, measure_persistence
 from aras.pipeline import ExtractionResult, has_north
@@ -149,11 +150,12 @@ def write_characterisation(char: Characterisation, result: ExtractionResult, clo
                            duckdb: bool = True, title: str = "") -> dict[str, Path]:
     """Tables (Parquet), report.html and report.pdf, exports and a DuckDB file of views over the tables,
     written through a temporary folder: a failed run adds nothing to `out_dir`."""
-    from aras.exports import duckdb_views
+    from aras.exports import check_view_names, duckdb_views
 
     out_dir = Path(out_dir)
-    if duckdb:  # written after the move: refuse a folder in its way before anything moves in
+    if duckdb:  # written after the move: refuse what is in its way before anything moves in
         check_output_file(out_dir / DUCKDB_FILE)
+        check_view_names(out_dir / DUCKDB_FILE, [*char.tables(), *EXTRACTION_TABLES])
     meta = {"aras.characterise": str(char.params), "aras.source": str(cloud.source or ""),
             **labeller_metadata(result.labeller, result.labeller_sha256)}
     with atomic_dir(out_dir, keep=[cloud.source], replaces=OUTPUT_FILES,

@@ -17,6 +17,7 @@ import csv
 import re
 import sqlite3
 import struct
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -361,8 +362,25 @@ def _tables_to_keep(db_path: Path) -> list[str]:
     try:
         return users_tables(db_path)
     except duckdb.Error as exc:
-        raise InputError(f"{db_path}: cannot be opened to keep what it holds beside ARAS's "
+        raise InputError(db_path, "cannot be opened to keep what it holds beside ARAS's "
                          f"views ({exc}); close the program that holds it, or move it away") from exc
+
+
+def check_view_names(db_path: Path, names: list[str]) -> None:
+    """Refuse, before anything is written, a user's table in `db_path` named like a view
+    ARAS is about to make there."""
+    if db_path.is_file():
+        _refuse_clash(db_path, _tables_to_keep(db_path), names)
+
+
+def _refuse_clash(db_path: Path, tables: list[str], names: Iterable[str]) -> None:
+    from aras.errors import InputError
+
+    clash = sorted(set(tables) & set(names))
+    if clash:
+        raise InputError(db_path, f"holds a table of its own named {', '.join(clash)}, "
+                         "where ARAS puts its view of that name; rename the table, or move "
+                         "the file away")
 
 
 def _tables(con) -> list[str]:  # noqa: ANN001 - a DuckDB connection
@@ -376,15 +394,9 @@ def _replace_views_in_place(db_path: Path, statements: dict[str, str]) -> None:
     ARAS made (`VIEW_COMMENT`) that it no longer makes are dropped."""
     import duckdb
 
-    from aras.errors import InputError
-
     con = duckdb.connect(str(db_path))
     try:
-        clash = sorted(set(_tables(con)) & set(statements))
-        if clash:
-            raise InputError(f"{db_path}: holds a table of its own named {', '.join(clash)}, "
-                             "where ARAS puts its view of that name; rename the table, or move "
-                             "the file away")
+        _refuse_clash(db_path, _tables(con), statements)
         ours = [r[0] for r in con.execute(
             "SELECT view_name FROM duckdb_views() WHERE NOT internal AND comment = ?",
             [VIEW_COMMENT]).fetchall()]

@@ -85,3 +85,36 @@ def test_a_users_own_report_stays_when_no_report_is_asked_for(characterised, tmp
     write_characterisation(c.char, c.result, c.cloud, out, report=False, exports=False,
                            duckdb=False)  # an earlier run's own reports go
     assert not (out / "report.html").exists() and not (out / "report.pdf").exists()
+
+
+def test_a_users_table_named_like_a_view_is_refused_before_anything_moves_in(characterised,
+                                                                            tmp_path):
+    import pytest
+
+    from aras.errors import InputError
+
+    c = characterised
+    out = tmp_path / "out"
+    write_characterisation(c.char, c.result, c.cloud, out, report=False, exports=False)
+    with duckdb.connect(str(out / "aras.duckdb")) as con:
+        con.execute("DROP VIEW joints")
+        con.execute("CREATE TABLE joints AS SELECT 1 AS mine")
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    with pytest.raises(InputError, match="table of its own named joints"):
+        write_characterisation(c.char, c.result, c.cloud, out, report=False, exports=False)
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_an_aras_duckdb_that_is_no_database_is_kept_and_named(characterised, tmp_path):
+    """A file of that name that DuckDB cannot open is not ARAS's to overwrite."""
+    import pytest
+
+    from aras.errors import InputError
+
+    c = characterised
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "aras.duckdb").write_text("my notes")
+    with pytest.raises(InputError, match="aras.duckdb: cannot be opened"):
+        write_characterisation(c.char, c.result, c.cloud, out, report=False, exports=False)
+    assert (out / "aras.duckdb").read_text() == "my notes"
