@@ -27,6 +27,16 @@ def test_sets_match_truth_on_generated_scene(small_scene_dir, small_scene):
     assert len(found) == len(truth), result.sets
     assert errors.max() < 3.0, errors
     assert (result.sets["normal_z"] >= 0).all()
+    # the table's dip and dip direction, what an engineer reads, agree with the truth's
+    for s in small_scene.truth["sets"]:
+        row = result.sets.iloc[int(np.argmin(axial_angle_deg(found, np.array(s["normal"]))))]
+        assert abs(row.dip_deg - s["dip"]) < 3.0, (row, s)
+        if s["dip"] > 20:  # a gentle set's dip direction is ill-defined: judged by its normal
+            assert abs((row.dip_direction_deg - s["dip_direction"] + 180) % 360 - 180) < 5.0
+    # a set's counts are its joints'
+    for row in result.sets.itertuples():
+        members = result.joints[result.joints["set_id"] == row.set_id]
+        assert row.n_joints == len(members) and row.n_points == members["n_points"].sum()
     # spacing per set within 40% of the exposed truth: a small face shows few planes per set
     for t, s in zip(truth, small_scene.truth["sets"], strict=True):
         sid = int(np.argmin(axial_angle_deg(found, t)))
@@ -91,6 +101,12 @@ def test_cli_writes_tables_that_pandas_and_laspy_read(tmp_path, small_scene_dir)
     assert las.header.point_count == src.header.point_count
     assert np.allclose(las.x, src.x) and np.allclose(las.y, src.y)  # the input's order
     assert {"joint_id", "set_id"} <= set(las.point_format.extra_dimension_names)
+    # each point's set is its joint's, and the input's CRS is carried
+    set_of = dict(zip(joints["joint_id"], joints["set_id"], strict=True))
+    pj, ps = np.asarray(las["joint_id"]), np.asarray(las["set_id"])
+    on = pj >= 0
+    assert np.array_equal(ps[on], [set_of[j] for j in pj[on]]) and (ps[~on] == -1).all()
+    assert las.header.parse_crs() == src.header.parse_crs() is not None
     # labelled joint points mostly lie on true joints
     is_joint = np.asarray(las.classification) == 1
     assert (np.asarray(src.classification)[is_joint] == 1).mean() > 0.85

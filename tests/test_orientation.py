@@ -106,3 +106,18 @@ def test_a_vertical_mean_has_one_dip_direction_whatever_the_round_off():
         dip, direction = dip_and_direction(mean)
         assert (float(dip), float(direction)) == pytest.approx((90.0, 90.0))
         assert mean[2] == 0.0 and not np.signbit(mean).any()
+
+
+def test_fisher_k_and_cone_as_worked_by_hand():
+    """Three poles, one on the axis and two 10 deg either side of it (one of them given as
+    its opposite, -n): R = 1 + 2 cos 10 = 2.9696, K = (N - 1) / (N - R) = 65.82, and
+    a95 = arccos(1 - (N - R) / R (20^(1/(N-1)) - 1)) = 15.32 deg (Fisher 1953)."""
+    from aras.orientation import fisher_statistics
+
+    a = np.radians(10.0)
+    poles = np.array([[0.0, 0.0, 1.0], [np.sin(a), 0.0, np.cos(a)],
+                      [np.sin(a), 0.0, -np.cos(a)]])  # the third is -(-sin a, 0, cos a)
+    mean, kappa, a95 = fisher_statistics(poles)
+    assert abs(mean[2]) == pytest.approx(1.0)
+    assert kappa == pytest.approx(65.823, abs=1e-3)
+    assert a95 == pytest.approx(15.318, abs=1e-3)

@@ -133,3 +133,20 @@ def test_a_stop_signal_leaves_no_hidden_folder(small_scene_dir, tmp_path, sig):
     assert f"stopped by {sig.name}" in err
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["paused"]
+
+
+def test_the_set_table_puts_each_spacing_under_its_own_heading():
+    """The terminal's and Dagster's set table: FP and NP in their columns, not swapped."""
+    import pandas as pd
+
+    from aras.outputs import format_set_table
+
+    sets = pd.DataFrame({"set_id": [0], "dip_deg": [60.0], "dip_direction_deg": [120.0],
+                         "n_joints": [5], "n_points": [5000], "fisher_k": [40.0],
+                         "alpha95_deg": [6.0]})
+    spacing = pd.DataFrame({"set_id": [0, 0], "kind": ["FP", "NP"], "mean_m": [1.25, 0.75]})
+    header, _, row = format_set_table(sets, spacing).splitlines()
+    cells = dict(zip([c.strip() for c in header.split("|")], [c.strip() for c in row.split("|")],
+                     strict=True))
+    assert cells["FP spacing m"] == "1.25" and cells["NP spacing m"] == "0.75"
+    assert cells["dip/dip dir"].startswith("60")

@@ -230,3 +230,31 @@ def test_non_persistent_spacing_looks_among_planes_of_larger_d():
     # d = -z: from z 1.5 (d -1.5) the nearer of the two below is z 0 (1.5 m); from z 1
     # (d -1) only z 0 is left (1 m). Searching upwards gave 1.5 and 0.5.
     assert sorted(np_.values) == pytest.approx([1.0, 1.5])
+
+
+def test_the_spacing_summary_is_of_the_gaps_themselves():
+    """mean, population std, min and max of the gaps; n the number of gaps."""
+    from aras.spacing import SpacingStats
+
+    s = SpacingStats("FP", np.array([1.0, 2.0, 4.0])).summary()
+    assert (s["mean_m"], s["min_m"], s["max_m"], s["n"]) == (pytest.approx(7 / 3), 1.0, 4.0, 3)
+    assert s["std_m"] == pytest.approx(np.sqrt(((1 - 7 / 3) ** 2 + (2 - 7 / 3) ** 2
+                                                + (4 - 7 / 3) ** 2) / 3))
+
+
+def test_a_sets_mean_and_size_are_weighted_by_its_joints_points():
+    """A set of a large joint and two small ones tilted 6 deg the other way: its mean lies
+    near the large one (point weighted, as the evaluation truth's mean is), and n_points
+    is the points of its joints, not their number."""
+    base = normal_from_dip(60.0, 120.0)
+    tilts, sizes = (4.0, -6.0, -6.0), (20000, 1000, 1000)
+    exposures = [_exposure(_tilted(base, t), 2.0 * k, [0.0, 0.0, 0.0]) for k, t in enumerate(tilts)]
+    planes = pd.DataFrame({"normal": [e[0] for e in exposures], "d": [e[1] for e in exposures],
+                           "centroid": [e[2] for e in exposures], "n_points": list(sizes),
+                           "rmse_m": [0.005] * 3, "area_m2": [9.0] * 3})
+    jp = JointPlanes(planes, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.uint8))
+    sets = group_sets(jp, np.zeros(3), ExtractParams()).sets
+    assert len(sets) == 1 and sets["n_points"].iloc[0] == 22000
+    mean = sets[["normal_x", "normal_y", "normal_z"]].to_numpy()[0]
+    angle = np.degrees(np.arccos(min(1.0, abs(mean @ _tilted(base, 4.0)))))
+    assert angle < 1.5, angle  # the plain mean of the three lies 6.7 deg from the large one

@@ -314,3 +314,13 @@ def test_settings_no_flight_can_have_are_refused(pit_tif, tmp_path, capsys, flag
     err = capsys.readouterr().err
     assert rc == 2 and said in err, err
     assert not out.exists()
+
+
+def test_a_home_off_the_dem_is_refused_with_exit_2(pit_tif, tmp_path, capsys):
+    """A take-off point with no ground height is the user's input, said in one line."""
+    out = tmp_path / "out"
+    rc = main(["mission", str(pit_tif), "--gsd", "0.012", "--mode", "benches", "--out", str(out),
+               "--no-compare", "--home", "100,100"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "home E 100.0, N 100.0 has no ground height" in err
+    assert "Traceback" not in err and (not out.exists() or not any(out.iterdir()))
