@@ -150,3 +150,31 @@ def test_the_set_table_puts_each_spacing_under_its_own_heading():
                      strict=True))
     assert cells["FP spacing m"] == "1.25" and cells["NP spacing m"] == "0.75"
     assert cells["dip/dip dir"].startswith("60")
+
+
+def test_a_file_write_that_fails_leaves_the_earlier_file_whole(tmp_path):
+    """`atomic_path`: what the block wrote before it failed never reaches the target."""
+    from aras.atomic import atomic_path
+
+    target = tmp_path / "sets.parquet"
+    target.write_text("the earlier run's")
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_text("half of the new")
+        raise RuntimeError("disk gone")
+    assert target.read_text() == "the earlier run's"
+    assert [p.name for p in tmp_path.iterdir()] == ["sets.parquet"]  # no temporary left
+
+
+def test_a_weights_file_replaced_under_its_name_gets_its_own_hash(tmp_path):
+    """A model store's file overwritten by a retraining must not keep the old hash a survey
+    records as its labeller."""
+    import os
+
+    from aras.fingerprint import weights_sha256
+
+    path = tmp_path / "m.pt"
+    path.write_bytes(b"first model")
+    first = weights_sha256(path)
+    path.write_bytes(b"second model, retrained")
+    os.utime(path, ns=(path.stat().st_atime_ns, path.stat().st_mtime_ns + 10**9))
+    assert weights_sha256(path) != first
