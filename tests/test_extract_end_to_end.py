@@ -27,7 +27,12 @@ def test_sets_match_truth_on_generated_scene(small_scene_dir, small_scene):
     assert len(found) == len(truth), result.sets
     assert errors.max() < 3.0, errors
     assert (result.sets["normal_z"] >= 0).all()
-    # the table's dip and dip direction, what an engineer reads, agree with the truth's
+    # the table's dip and dip direction, what an engineer reads, are its normal's (DOMAIN.md)
+    # and agree with the truth's
+    n = result.sets[["normal_x", "normal_y", "normal_z"]].to_numpy()
+    assert np.allclose(result.sets["dip_deg"], np.degrees(np.arccos(n[:, 2])), atol=1e-6)
+    assert np.allclose(result.sets["dip_direction_deg"],
+                       np.degrees(np.arctan2(n[:, 0], n[:, 1])) % 360, atol=1e-6)
     for s in small_scene.truth["sets"]:
         row = result.sets.iloc[int(np.argmin(axial_angle_deg(found, np.array(s["normal"]))))]
         assert abs(row.dip_deg - s["dip"]) < 3.0, (row, s)
