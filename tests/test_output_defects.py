@@ -122,13 +122,20 @@ def test_a_stop_signal_leaves_no_hidden_folder(small_scene_dir, tmp_path, sig):
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-c", script, "extract",
                              str(small_scene_dir / "cloud.laz"), "--out", str(out), "--quiet",
-                             "--labeller", "geometric"], stderr=subprocess.PIPE, text=True)
+                             "--labeller", "geometric"], stderr=subprocess.PIPE, text=True,
+                            # as from a terminal: under nohup the child would inherit an
+                            # ignored SIGHUP, which the CLI rightly leaves ignored
+                            preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not paused.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)
     assert paused.exists(), "the run never reached its outputs"
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:  # not left running after a failure
+            proc.kill()
     assert proc.returncode == 128 + sig, err
     assert f"stopped by {sig.name}" in err
     assert not out.exists()

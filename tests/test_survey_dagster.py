@@ -4,6 +4,7 @@ import shutil
 from pathlib import Path
 
 import duckdb
+import numpy as np
 import pandas as pd
 from dagster import DagsterInstance, materialize
 
@@ -45,6 +46,13 @@ def test_partitioned_materialisation_writes_hive_parquet(tmp_path, small_scene_d
                    "hive_partitioning=true)").fetchall()[0][0]
     assert n == 2
     assert (wh / "files" / "survey=2026-01-05" / "labelled.laz").exists()
+    import laspy  # each labelled point's set is its joint's, as the CLI's labelled.laz
+
+    las = laspy.read(wh / "files" / "survey=2026-01-05" / "labelled.laz")
+    joints = pd.read_parquet(wh / "joints" / "survey=2026-01-05")
+    set_of = dict(zip(joints["joint_id"], joints["set_id"], strict=True))
+    pj, ps = np.asarray(las["joint_id"]), np.asarray(las["set_id"])
+    assert (pj >= 0).any() and np.array_equal(ps[pj >= 0], [set_of[j] for j in pj[pj >= 0]])
     import pyarrow.parquet as pq  # provenance, as `aras extract` writes it
 
     meta = pq.read_schema(next((wh / "joints" / "survey=2026-01-05").glob("*.parquet"))).metadata
@@ -168,3 +176,29 @@ def test_a_photo_surveys_gcp_file_and_settings_reach_its_reconstruction(tmp_path
     assert len(calls) == 4 and calls[-1]["gcp"] is None and calls[-1]["gcp_crs"] is None
     run("EPSG:2193", 4, "enu")  # the CLI's --frame enu, from the resource
     assert len(calls) == 5 and calls[-1]["frame"] == "enu"
+
+
+def test_a_survey_without_north_has_no_dip_directions_in_the_warehouse(tmp_path, small_scene_dir):
+    """A cloud marked as in an arbitrary frame (photos without GPS) must reach the warehouse
+    without azimuths, as `aras extract` writes it: dip directions from an arbitrary axis
+    would read as real ones."""
+    import laspy
+
+    from aras.lasout import write_las
+
+    src = laspy.read(small_scene_dir / "cloud.laz")
+    root, wh = tmp_path / "surveys", tmp_path / "warehouse"
+    (root / "nonorth").mkdir(parents=True)
+    write_las(root / "nonorth" / "cloud.laz", np.column_stack([src.x, src.y, src.z]),
+              georeferenced=False)
+    instance = DagsterInstance.ephemeral()
+    instance.add_dynamic_partitions(survey_partitions.name, ["nonorth"])
+    resources = {"survey_root": SurveyRoot(root=str(root)), "warehouse": Warehouse(root=str(wh)),
+                 "extraction": ExtractionSettings(labeller="geometric"),
+                 "tile_compute": TileCompute(), "compute_device": ComputeDevice(),
+                 "model_store": ModelStore()}
+    assert materialize(survey_assets, partition_key="nonorth", resources=resources,
+                       instance=instance).success
+    sets = pd.read_parquet(wh / "sets" / "survey=nonorth")
+    assert len(sets) and sets["dip_direction_deg"].isna().all()
+    assert (~sets["georeferenced"]).all()

@@ -8,6 +8,7 @@ import json
 import pytest
 from shapely.geometry import Point
 
+from aras.errors import ArasError
 from aras.missions import plan as plan_module
 from aras.missions.dem import read_dem
 from aras.missions.energy import EnergyModel
@@ -49,7 +50,7 @@ def test_a_take_off_point_outside_the_area_is_flown_from(pit_tif, tmp_path):
         gsd=0.02, mode="benches", compare=False, home=home), area_path=area_file)
     assert rep["home"][:2] == pytest.approx(list(home), abs=1e-6)
     off = (x0 - 500.0, y0 - 500.0)
-    with pytest.raises(Exception, match="off the DEM or on its nodata"):
+    with pytest.raises(ArasError, match="off the DEM or on its nodata"):
         plan_mission(pit_tif, tmp_path / "off", MissionSettings(
             gsd=0.02, mode="benches", compare=False, home=off))
     assert not (tmp_path / "off").exists()
@@ -66,7 +67,7 @@ def test_the_ga_comparison_is_left_out_of_a_large_mission_and_said(pit_tif, tmp_
     assert "over the 20" in rep["tours_skipped"]["ga"]
     assert "ga | not run" in (tmp_path / "out" / "report.md").read_text()
     monkeypatch.setattr(plan_module, "GA_MAX_WAYPOINTS", 20)
-    with pytest.raises(Exception, match="use --solver fast-tsp"):
+    with pytest.raises(ArasError, match="use --solver fast-tsp"):
         plan_mission(pit_tif, tmp_path / "ga", MissionSettings(
             gsd=0.03, mode="benches", solver="ga", compare=False, ga_iterations=5))
 
@@ -155,7 +156,7 @@ def test_a_take_off_point_on_an_undeclared_zero_fill_is_refused_as_such(pit, tmp
     area_file.write_text(json.dumps({"type": "Polygon", "coordinates": [
         [list(c) for c in area.exterior.coords]], "crs": {
             "type": "name", "properties": {"name": "EPSG:32611"}}}))
-    with pytest.raises(Exception, match="exactly 0 .*an undeclared nodata fill"):
+    with pytest.raises(ArasError, match="exactly 0 .*an undeclared nodata fill"):
         plan_mission(dem, tmp_path / "out", MissionSettings(
             gsd=0.02, mode="benches", compare=False, home=home), area_path=area_file)
     assert not (tmp_path / "out").exists()
