@@ -17,9 +17,8 @@ from aras.io import PointCloud
 from aras.lasout import write_las
 from aras.orientation import dip_text
 from aras.output_names import (
-    CHARACTERISATION_FILES,
-    EXTRACTION_FILES,
     LABELLED_CLOUD,
+    OUTPUT_FILES,
     STEREONET,
     TABLES,
 )
@@ -81,9 +80,9 @@ def write_extraction(result: ExtractionResult, cloud: PointCloud, out_dir: str |
     out_dir = Path(out_dir)
     meta = {**labeller_metadata(result.labeller, result.labeller_sha256),
             "aras.source": str(cloud.source or "")}
-    # an earlier `aras characterise` here described other joints: its files go too
-    with atomic_dir(out_dir, keep=[cloud.source],
-                    replaces=(*EXTRACTION_FILES, *CHARACTERISATION_FILES),
+    # every file of either command: an earlier `aras characterise` here described other
+    # joints, so its files go too
+    with atomic_dir(out_dir, keep=[cloud.source], replaces=OUTPUT_FILES,
                     replaceable=written_by_aras) as tmp:
         for name, path in (also or {}).items():
             _link_or_copy(Path(path), tmp / name)
