@@ -944,10 +944,11 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
         raise NoResultError(f"{source}: only floors were planar; no joint surface found")
     _describe_members(planes, local, [groups[k] for k in keep])  # remapping moves no point
     face = excavated_face_normal(grid, feats, labels, point_joint)
-    face_rock = face_rock_planes(planes, face, params)
-    if face_rock.any() and not face_rock.all():
-        point_class[np.isin(point_joint, np.flatnonzero(face_rock))] = OTHER_ROCK
-        planes, point_joint = _keep_planes(planes, point_joint, np.flatnonzero(~face_rock))
+    sets = plane_sets(planes, params)[3] if len(planes) >= 2 else None
+    rock = face_rock_planes(planes, face, params, sets) | rough_strays(planes, params, sets)
+    if rock.any() and not rock.all():
+        point_class[np.isin(point_joint, np.flatnonzero(rock))] = OTHER_ROCK
+        planes, point_joint = _keep_planes(planes, point_joint, np.flatnonzero(~rock))
     return JointPlanes(planes, point_joint, point_class, labels.labeller, labels.labeller_sha256)
 
 
@@ -973,24 +974,47 @@ def excavated_face_normal(grid: VoxelGrid, feats: Features, labels: LabelResult,
     return axial_mean(feats.normals[rock]) if rock.sum() >= MIN_FACE_VOXELS else None
 
 
-def face_rock_planes(planes: pd.DataFrame, face: NDArray | None,
-                     params: ExtractParams) -> NDArray[np.bool_]:
+def face_rock_planes(planes: pd.DataFrame, face: NDArray | None, params: ExtractParams,
+                     sets: NDArray[np.int64] | None = None) -> NDArray[np.bool_]:
     """Planes of a set that lies along the excavated face (within `FACE_SET_MAX_DEG`) and
     whose planes scatter, point-weighted, more than `max_rmse_ratio` times a typical joint:
     patches of the face's broken rock, each only a little too rough for the per-plane rule,
     that together pose as a joint set parallel to the face. A set of joints the face was cut
-    along scatters as joints do, and stays."""
+    along scatters as joints do, and stays. `sets`: each plane's set, where the caller has
+    them (`plane_sets`)."""
     out = np.zeros(len(planes), dtype=bool)
     if face is None or not params.max_rmse_ratio or len(planes) < 2:
         return out
-    normals, weights, _, sets = plane_sets(planes, params)
-    ratio = planes["rmse_m"].to_numpy() / joint_residual(planes, params)
+    if sets is None:
+        sets = plane_sets(planes, params)[3]
+    normals = np.vstack(planes["normal"])
+    weights = planes["n_points"].to_numpy(dtype=float)
+    ratio = _rmse_ratio(planes, params)
     for s in range(int(sets.max()) + 1):
         m = sets == s
         if (axial_angle_deg(axial_mean(normals[m], weights[m]), face) <= FACE_SET_MAX_DEG
                 and np.average(ratio[m], weights=weights[m]) > params.max_rmse_ratio):
             out |= m
     return out
+
+
+def rough_strays(planes: pd.DataFrame, params: ExtractParams,
+                 sets: NDArray[np.int64] | None) -> NDArray[np.bool_]:
+    """Planes of no set whose final points scatter more than `max_rmse_ratio` times a typical
+    joint: patches of broken rock. Either sign alone is weak (a joint may fall outside every
+    set, a joint may be rough); together, over 26 generated and evaluation scenes, the planes
+    they marked held 11,738 points of other classes and 741 joint points (BENCHMARKS.md
+    section 1, twentieth session). `sets`: each plane's set (`plane_sets`); None keeps every
+    plane."""
+    if sets is None or not params.max_rmse_ratio:
+        return np.zeros(len(planes), dtype=bool)
+    return (sets < 0) & (_rmse_ratio(planes, params) > params.max_rmse_ratio)
+
+
+def _rmse_ratio(planes: pd.DataFrame, params: ExtractParams) -> NDArray[np.float64]:
+    """Each plane's residual over a typical joint's (`joint_residual`), both of the points
+    the planes hold now."""
+    return planes["rmse_m"].to_numpy() / joint_residual(planes, params)
 
 
 def _describe_members(planes: pd.DataFrame, local: NDArray, groups: list[NDArray]) -> None:

@@ -113,6 +113,31 @@ def test_a_rough_set_along_the_excavated_face_is_its_broken_rock():
     assert not face_rock_planes(planes, None, params).any()  # no face seen: nothing dropped
 
 
+def test_a_rough_plane_of_no_set_is_broken_rock():
+    """A plane far from every set that scatters 40 % more than the joints is a patch of broken
+    rock (on medium_d such planes held 4,180 points of other classes and 195 joint points); a
+    smooth plane of no set is a random joint and stays, and so does a rough plane of a set."""
+    import pandas as pd
+
+    from aras.pipeline import ExtractParams, plane_sets, rough_strays
+
+    params = ExtractParams()
+    planes, truth = _plane_table({0: 0.010, 1: 0.010, 2: 0.010})
+    strays = [normal_from_dip(45.0, 300.0), normal_from_dip(40.0, 90.0)]
+    assert min(axial_angle_deg(normal_from_dip(dip, dd), n)
+               for dip, dd, _ in SETS for n in strays) > 35  # far from every set
+    rows = pd.DataFrame({"normal": strays, "d": [-5.0, -60.0],
+                         "centroid": [strays[0] * 5.0, strays[1] * 60.0], "n_points": [900, 900],
+                         "rmse_m": [0.014, 0.010], "area_m2": [1.2, 1.2]})
+    planes = pd.concat([planes, rows], ignore_index=True)
+    planes.loc[0, "rmse_m"] = 0.014  # a rough joint of set truth[0]
+    sets = plane_sets(planes, params)[3]
+    assert (sets[-2:] == -1).all() and (sets[:-2] >= 0).all()
+    marked = rough_strays(planes, params, sets)
+    assert marked.tolist() == [False] * len(truth) + [True, False]
+    assert not rough_strays(planes, ExtractParams(max_rmse_ratio=0.0), sets).any()
+
+
 def test_planes_a_few_degrees_off_a_tight_set_stay_in_it():
     """25 planes within 3 deg of their mean and 8 more 10 deg off it, a waviness or a fit
     apart: one set, as a joint set scatters by that much. With the concentration allowed up

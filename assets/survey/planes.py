@@ -14,7 +14,7 @@ from assets.survey.common import log_progress, survey_partitions, user_errors
 from resources.settings import ExtractionSettings
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="10")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="11")
 def joint_planes(context: AssetExecutionContext, survey_cloud: PointCloud, analysis_voxels: dict,
                  point_labels: LabelResult, joint_segments: np.ndarray,
                  extraction: ExtractionSettings) -> JointPlanes:
