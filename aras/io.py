@@ -42,7 +42,7 @@ def folder_cloud(folder: Path) -> Path:
               if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
               and not p.name.startswith(".") and not sidecar(p)]
     structured = [p for p in clouds if p.suffix.lower() in STRUCTURED_CLOUDS]
-    photos = (folder / "images").is_dir()
+    photos = survey_images(folder) is not None
     clouds = structured or ([] if photos else clouds)
     if len(clouds) > 1:
         raise InputError(folder, f"holds {len(clouds)} point clouds ("
@@ -54,6 +54,25 @@ def folder_cloud(folder: Path) -> Path:
         return folder / "images"
     raise InputError(folder, "holds no point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT, PTS) "
                              "and no images/ folder")
+
+
+def survey_images(folder: Path) -> Path | None:
+    """A survey folder's photos folder, `images/`, where it has one. Where it has, its photos
+    are the survey's, whatever lies at the folder's top level: a site overview photo beside
+    `images/` had made `aras ingest` and `aras extract` see a survey of one photo, while
+    Dagster read `images/`. The one choice of the photos' folder for all three."""
+    images = Path(folder) / "images"
+    return images if images.is_dir() else None
+
+
+def photos_and_gcps(folder: Path, gcp: Path | None) -> tuple[Path, Path | None]:
+    """The folder of photos to reconstruct from `folder`, and their GCP file: a survey
+    folder's `images/` with, unless `gcp` is given, the folder's `gcp*.csv` (as Dagster's
+    survey assets take it); a folder of photos alone is itself, with `gcp` as given."""
+    images = survey_images(folder)
+    if images is None:
+        return Path(folder), gcp
+    return images, gcp if gcp is not None else folder_gcp_file(folder)
 
 
 def folder_gcp_file(folder: Path) -> Path | None:

@@ -19,7 +19,14 @@ from aras.commands.options import (
 )
 from aras.commands.progress import PHOTO_UNITS, progress_bar, quiet_colmap
 from aras.errors import ArasError, InputError
-from aras.io import STRUCTURED_CLOUDS, PointCloud, folder_cloud, folder_gcp_file, read_cloud
+from aras.io import (
+    STRUCTURED_CLOUDS,
+    PointCloud,
+    folder_cloud,
+    photos_and_gcps,
+    read_cloud,
+    survey_images,
+)
 from aras.labelling import Labeller
 from aras.outputs import LABELLED_CLOUD, format_set_table, write_extraction
 from aras.photogrammetry.exif import list_photos
@@ -56,8 +63,8 @@ def run(args: argparse.Namespace) -> int:
     labeller = labeller_from_args(args)  # a mistyped --weights before the photos' minutes
     if args.cloud.is_dir() and _is_survey_folder(args.cloud):  # as Dagster's survey root's
         folder, args.cloud = args.cloud, folder_cloud(args.cloud)  # its cloud, or its images/
-        if args.cloud.is_dir() and args.gcp is None:
-            args.gcp = folder_gcp_file(folder)  # and its gcp*.csv, as the survey assets take it
+        if args.cloud.is_dir():  # and its gcp*.csv, as `aras ingest` and the survey assets
+            args.cloud, args.gcp = photos_and_gcps(folder, args.gcp)
     refuse_overwriting(args.cloud, args.out, [LABELLED_CLOUD])  # before the work, not after
     if args.gcp is not None and not args.cloud.is_dir():
         raise InputError(args.gcp, f"--gcp is for a folder of photos; {args.cloud} is a point "
@@ -92,11 +99,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _is_survey_folder(folder: Path) -> bool:
-    """A folder holding a cloud (or no photo at its top level) is a survey folder, whose
-    cloud or `images/` is read (`folder_cloud`); only one of photos alone is photos. A
-    stereonet.png written into the folder, or a site photo beside the cloud, had made the
-    folder a photo survey of one photo."""
-    return not list_photos(folder) or any(
+    """A folder holding `images/` (`survey_images`), a cloud, or no photo at its top level is
+    a survey folder, whose cloud or `images/` is read (`folder_cloud`); only one of photos
+    alone is photos. A stereonet.png written into the folder, or a site photo beside the
+    cloud or beside `images/`, had made the folder a photo survey of one photo."""
+    return survey_images(folder) is not None or not list_photos(folder) or any(
         p.is_file() and p.suffix.lower() in STRUCTURED_CLOUDS and not p.name.startswith(".")
         for p in folder.iterdir())
 

@@ -16,7 +16,8 @@ HELP = "reconstruct a folder of geotagged drone photos into a dense point cloud 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("ingest", help=HELP, description=HELP + ". Runs pycolmap SfM, aligns to the "
                        "EXIF GPS (gimbal attitude and GCPs where given), then dense stereo.")
-    p.add_argument("images", type=Path, help="folder of JPEG / PNG / TIFF photos with EXIF GPS")
+    p.add_argument("images", type=Path, help="folder of JPEG / PNG / TIFF photos with EXIF GPS, "
+                   "or a survey folder (its images/, with its gcp*.csv unless --gcp is given)")
     p.add_argument("--out", type=Path, required=True, help="output cloud (.laz); its metadata "
                    "goes beside it as .json")
     p.add_argument("--gcp", type=Path, default=None,
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
               f"GPS residual RMS {gps.get('rms_3d_m', float('nan')):.2f} m")
         if "gcp" in meta["alignment"]:
             print(f"GCP residual RMS {meta['alignment']['gcp']['rms_3d_m']:.3f} m "
-                  f"({meta['alignment']['gcps_used']} GCPs)")
+                  f"({meta['alignment']['gcps_used']} GCPs of {meta['gcp_file']})")
     else:
         print("NOT georeferenced: arbitrary frame; dip directions from this cloud mean nothing")
     for note in reconstruction_notes(meta):

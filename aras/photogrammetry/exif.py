@@ -9,8 +9,12 @@ both are read here; the renderer writes the same tags so synthetic photos look l
 from __future__ import annotations
 
 import math
+import numbers
 import re
-from dataclasses import dataclass
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import datetime
 from fractions import Fraction
 from pathlib import Path
 
@@ -38,6 +42,8 @@ class PhotoMeta:
     relative_altitude: float | None = None
     timestamp: str | None = None
     gps_unusable: str | None = None  # why a GPS position the photo gives cannot be taken
+    # optional tags present but unreadable (corrupt EXIF or XMP), taken as absent
+    unreadable_tags: list[str] = field(default_factory=list)
 
     @property
     def has_gps(self) -> bool:
@@ -127,54 +133,147 @@ def insert_xmp(jpeg: bytes, xmp: bytes) -> bytes:
     return jpeg[:pos] + segment + jpeg[pos:]
 
 
-def _xmp_text(path: Path) -> str:
-    with open(path, "rb") as fh:
-        data = fh.read(256 * 1024)
-    start = data.find(b"<x:xmpmeta")
-    if start < 0:
-        return ""
-    end = data.find(b"</x:xmpmeta>", start)
-    return data[start:end if end > 0 else start + 65536].decode("utf-8", errors="replace")
+# Survey cameras take photos of 100 to 280 MP (a Phase One iXM-RS280F); a file claiming
+# more than this is no photo (a decompression bomb, a corrupt header).
+MAX_PHOTO_PIXELS = 1_000_000_000
+EXIF_TIME_FORMAT = "%Y:%m:%d %H:%M:%S"  # DateTimeOriginal, as the EXIF standard writes it
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
 
-def _xmp_float(xmp: str, tag: str) -> float | None:
-    m = re.search(rf'drone-dji:{tag}\s*=\s*"([-+0-9.eE]+)"', xmp)
-    if m is None:
-        m = re.search(rf"<drone-dji:{tag}>([-+0-9.eE]+)</drone-dji:{tag}>", xmp)
-    return float(m.group(1)) if m else None
+@contextmanager
+def survey_photo_pixels() -> Iterator[None]:
+    """Pillow's decompression-bomb guard lifted for one read: it warns from 89 MP and refuses
+    from 179 MP (web images), and survey cameras take 100 to 280 MP photos, which then ended in
+    a traceback. The guard is put back after (it is process-wide while lifted); the caller
+    checks `MAX_PHOTO_PIXELS` itself (`check_photo_pixels`) before any pixel is decoded."""
+    from PIL import Image
 
-
-def _to_deg(value, ref) -> float:
-    d, m, s = (float(v) for v in value)
-    deg = d + m / 60 + s / 3600
-    ref = ref.decode() if isinstance(ref, bytes) else str(ref)
-    return -deg if ref.strip().upper() in ("S", "W") else deg
-
-
-def read_photo_meta(path: str | Path) -> PhotoMeta:
-    """Read size, GPS, focal length and DJI gimbal tags; a corrupt file is an InputError."""
-    from PIL import Image, UnidentifiedImageError
-
-    path = Path(path)
+    before = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None
     try:
-        with Image.open(path) as im:
-            im.verify()
-        with Image.open(path) as im:
-            im.load()  # verify() misses truncated pixel data; decoding catches it
-            width, height = im.size
-            exif = im.getexif()
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
-        raise InputError(path, f"not a readable image (corrupt or truncated?): {exc}") from exc
-    meta = PhotoMeta(path, width, height)
+        yield
+    finally:
+        Image.MAX_IMAGE_PIXELS = before
+
+
+def check_photo_pixels(path: Path, size: tuple[int, int]) -> None:
+    """The size Pillow read from a photo's header, refused past `MAX_PHOTO_PIXELS` before its
+    pixels are decoded (what the bomb guard was for)."""
+    if size[0] * size[1] > MAX_PHOTO_PIXELS:
+        raise InputError(path, f"claims {size[0]} x {size[1]} pixels ({size[0] * size[1] / 1e6:,.0f} "
+                               f"MP), more than any survey camera's (at most "
+                               f"{MAX_PHOTO_PIXELS / 1e6:,.0f} MP are read): a corrupt header?")
+
+
+def _xmp_text(info: dict) -> str:
+    """The XMP packet Pillow found (a JPEG's APP1, a PNG's iTXt, a TIFF's tag 700), wherever it
+    lies in the file: a scan of the first 256 KB missed a TIFF's written after its pixels, and
+    its gimbal tags with it."""
+    xmp = info.get("xmp") or info.get("XML:com.adobe.xmp") or b""
+    return xmp.decode("utf-8", errors="replace") if isinstance(xmp, bytes) else str(xmp)
+
+
+def _xmp_value(xmp: str, tag: str) -> str | None:
+    """A drone-dji tag's text, as an attribute or an element; None where the packet lacks it."""
+    m = re.search(rf'drone-dji:{tag}\s*=\s*"([^"]*)"', xmp) or re.search(
+        rf"<drone-dji:{tag}>([^<]*)</drone-dji:{tag}>", xmp)
+    return m.group(1) if m else None
+
+
+def _number(raw: object) -> float | None:
+    """One finite number from a tag's value (an EXIF rational or integer, or XMP text), else
+    None: a count or type corruption changed (FocalLength read as 16 rationals) or text that is
+    no number ('E30.00')."""
+    if isinstance(raw, str):
+        raw = raw.strip("\x00 ")
+        if not _NUMBER.fullmatch(raw):
+            return None
+    elif isinstance(raw, bool) or not isinstance(raw, numbers.Real):
+        return None
+    value = float(raw)
+    return value if math.isfinite(value) else None
+
+
+def _timestamp(raw: object) -> str | None:
+    """DateTimeOriginal where it reads as a time (`EXIF_TIME_FORMAT`), else None."""
+    if not isinstance(raw, str):
+        return None
+    raw = raw.strip("\x00 ")
+    try:
+        datetime.strptime(raw, EXIF_TIME_FORMAT)
+    except ValueError:
+        return None
+    return raw
+
+
+def _positive(raw: object) -> float | None:
+    """A focal length: one positive number, else None."""
+    value = _number(raw)
+    return value if value is not None and value > 0 else None
+
+
+# optional tags: (PhotoMeta field, EXIF sub-IFD tag, its name, how it is read)
+EXIF_OPTIONAL = (("focal_35mm", 0xA405, "FocalLengthIn35mmFilm", _positive),
+                 ("focal_mm", 0x920A, "FocalLength", _positive),
+                 ("timestamp", 0x9003, "DateTimeOriginal", _timestamp))
+# (PhotoMeta field, DJI XMP tag), each a number
+XMP_OPTIONAL = (("gimbal_pitch", "GimbalPitchDegree"), ("gimbal_roll", "GimbalRollDegree"),
+                ("gimbal_yaw", "GimbalYawDegree"), ("relative_altitude", "RelativeAltitude"))
+
+
+def _read_optional(meta: PhotoMeta, exif, xmp: str) -> None:  # noqa: ANN001 - PIL.Image.Exif
+    """Focal length, capture time and DJI gimbal and barometer tags. Each is optional: a
+    corrupt one is taken as absent and named in `meta.unreadable_tags` (the ingest's JSON
+    warns of it), not refused: the survey is reconstructed without it (the focal length then
+    starts from a default and the SfM refines it; the gimbal and the barometer are used where
+    enough photos carry them), and one corrupt tag should not reject a survey of hundreds of
+    photos. A zero focal length is a camera's "unknown", absent without a word."""
+    sub = exif.get_ifd(0x8769) if exif else {}
+    for attr, tag, name, parse in EXIF_OPTIONAL:
+        raw = sub.get(tag)
+        if raw is not None and _number(raw) != 0:
+            _set_optional(meta, attr, name, parse(raw))
+    for attr, tag in XMP_OPTIONAL:
+        raw = _xmp_value(xmp, tag)
+        if raw is not None:
+            _set_optional(meta, attr, tag, _number(raw))
+
+
+def _set_optional(meta: PhotoMeta, attr: str, name: str, value: float | str | None) -> None:
+    setattr(meta, attr, value)
+    if value is None:
+        meta.unreadable_tags.append(name)
+
+
+def _hemisphere(ref: object, positive: str, negative: str) -> int | None:
+    """+1 or -1 for a GPSLatitudeRef (N, S) or GPSLongitudeRef (E, W), NUL and blank padding
+    stripped; None for anything else. Drones write empty and NUL-padded refs ('S\\x00'): read
+    as N / E, a southern or western survey came out mirrored on the globe."""
+    text = ref.decode("latin-1") if isinstance(ref, bytes) else ref if isinstance(ref, str) else ""
+    return {positive: 1, negative: -1}.get(text.strip("\x00 ").upper())
+
+
+def _to_deg(value) -> float:  # noqa: ANN001 - degrees, minutes, seconds as EXIF rationals
+    d, m, s = (float(v) for v in value)
+    return d + m / 60 + s / 3600
+
+
+def _read_gps(path: Path, exif, meta: PhotoMeta) -> None:  # noqa: ANN001 - PIL.Image.Exif
+    """Latitude, longitude and altitude. A position without its hemispheres is no position
+    (`gps_unusable`); GPS tags that cannot be read at all are an InputError."""
     gps = exif.get_ifd(0x8825) if exif else {}
     try:
         if gps and 2 in gps and 4 in gps:
-            meta.lat = _to_deg(gps[2], gps.get(1, "N"))
-            meta.lon = _to_deg(gps[4], gps.get(3, "E"))
-            if (1 not in gps or 3 not in gps) and math.isfinite(meta.lat + meta.lon) and (
-                    meta.lat, meta.lon) != (0, 0):  # taken as N / E, a western survey mirrored
-                meta.gps_unusable = ("a GPS position without its hemispheres (no "
-                                     "GPSLatitudeRef / GPSLongitudeRef)")
+            lat_sign, lon_sign = _hemisphere(gps.get(1), "N", "S"), _hemisphere(gps.get(3), "E", "W")
+            meta.lat = _to_deg(gps[2]) * (lat_sign or 1)
+            meta.lon = _to_deg(gps[4]) * (lon_sign or 1)
+            if None in (lat_sign, lon_sign) and math.isfinite(meta.lat + meta.lon) and (
+                    meta.lat, meta.lon) != (0, 0):
+                meta.gps_unusable = "a GPS position without its hemispheres (" + ", ".join(
+                    f"{name} {'missing' if gps.get(tag) is None else repr(gps.get(tag))}"
+                    for name, tag, sign in (("GPSLatitudeRef", 1, lat_sign),
+                                            ("GPSLongitudeRef", 3, lon_sign)) if sign is None
+                ) + "; expected N or S, E or W)"
             if 6 in gps:
                 alt = float(gps[6])
                 meta.alt = -alt if gps.get(5, 0) in (1, b"\x01") else alt
@@ -189,20 +288,32 @@ def read_photo_meta(path: str | Path) -> PhotoMeta:
                                "Earth (latitude within +-90, longitude within +-180)")
     if meta.alt is not None and not math.isfinite(meta.alt):
         meta.alt = None
-    sub = exif.get_ifd(0x8769) if exif else {}
-    if sub:
-        if sub.get(0xA405):
-            meta.focal_35mm = float(sub[0xA405])
-        if sub.get(0x920A):
-            meta.focal_mm = float(sub[0x920A])
-        if sub.get(0x9003):
-            meta.timestamp = str(sub[0x9003])
-    xmp = _xmp_text(path)
-    if xmp:
-        meta.gimbal_pitch = _xmp_float(xmp, "GimbalPitchDegree")
-        meta.gimbal_roll = _xmp_float(xmp, "GimbalRollDegree")
-        meta.gimbal_yaw = _xmp_float(xmp, "GimbalYawDegree")
-        meta.relative_altitude = _xmp_float(xmp, "RelativeAltitude")
+
+
+def _open_photo(path: Path):  # noqa: ANN202 - (width, height, PIL.Image.Exif, XMP text)
+    """Size, EXIF and XMP of a photo whose pixels decode whole; a corrupt file is an InputError."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with survey_photo_pixels():
+            with Image.open(path) as im:
+                check_photo_pixels(path, im.size)
+                im.verify()
+            with Image.open(path) as im:
+                im.load()  # verify() misses truncated pixel data; decoding catches it
+                return im.size[0], im.size[1], im.getexif(), _xmp_text(im.info)
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        raise InputError(path, f"not a readable image (corrupt or truncated?): {exc}") from exc
+
+
+def read_photo_meta(path: str | Path) -> PhotoMeta:
+    """Read size, GPS, focal length and DJI gimbal tags; a corrupt file or GPS tags that
+    cannot be read are an InputError, a corrupt optional tag is absent (`_read_optional`)."""
+    path = Path(path)
+    width, height, exif, xmp = _open_photo(path)
+    meta = PhotoMeta(path, width, height)
+    _read_gps(path, exif, meta)
+    _read_optional(meta, exif, xmp)
     return meta
 
 

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aras.errors import ArasError, InputError
-from aras.photogrammetry.exif import PhotoMeta
+from aras.photogrammetry.exif import EXIF_TIME_FORMAT, PhotoMeta
 from aras.photogrammetry.render import up_in_camera
 
 GPS_SIGMA_V_M = 2.0  # a consumer drone's vertical GPS error, for weighting only
@@ -60,6 +60,15 @@ class Frame:
     description: str
     epsg: int | None = None
     enu_ref: tuple[float, float, float] | None = None
+    centre: tuple[float, float, float] | None = None  # the survey's (`survey_centre`)
+
+    def local_origin(self) -> NDArray:
+        """The origin the cloud's float work is about: the survey's centre in this frame, to
+        the metre, so that a stale GPS fix does not move it as it moved the mean."""
+        if self.centre is None:
+            return np.zeros(3)
+        lat, lon, alt = self.centre
+        return np.round(self.from_wgs84([lat], [lon], [alt])[0])
 
     def from_wgs84(self, lat: NDArray, lon: NDArray, alt: NDArray) -> NDArray:
         from pyproj import Transformer
@@ -129,21 +138,31 @@ def _mean_longitude(lon: NDArray) -> float:
     return float(np.degrees(np.arctan2(np.sin(a).mean(), np.cos(a).mean())))
 
 
+def survey_centre(photos: list[PhotoMeta]) -> tuple[float, float, float]:
+    """The photos' GPS centre: the median latitude, longitude and height, the longitudes
+    taken about their mean on the circle (a survey across the antimeridian). The plain mean
+    of every fix moved 140 km for one stale fix from London among 35 Nevada photos: the UTM
+    zone can change with it, and an ENU frame about it tilted plumb by 1.2 deg."""
+    lon = np.array([p.lon for p in photos], dtype=float)
+    ref = _mean_longitude(lon)
+    centre_lon = ref + float(np.median((lon - ref + 180.0) % 360.0 - 180.0))
+    return (float(np.median([p.lat for p in photos])), (centre_lon + 180.0) % 360.0 - 180.0,
+            float(np.median([p.alt for p in photos])))
+
+
 def choose_frame(photos: list[PhotoMeta], frame: str = "utm") -> Frame:
-    """The survey's UTM zone (from the mean GPS position), or local ENU about it."""
+    """The survey's UTM zone (from its GPS centre, `survey_centre`), or local ENU about it."""
     from pyproj import CRS
 
-    lat = float(np.mean([p.lat for p in photos]))
-    lon = _mean_longitude(np.array([p.lon for p in photos], dtype=float))
-    alt = float(np.mean([p.alt for p in photos]))
+    lat, lon, alt = centre = survey_centre(photos)
     epsg = utm_epsg(lat, lon)
     if frame == "utm":
         crs = CRS.from_epsg(epsg)
         return Frame("utm", crs.to_wkt(), f"{crs.name} (EPSG:{epsg})",
-                     epsg=epsg)
+                     epsg=epsg, centre=centre)
     if frame == "enu":
         return Frame("enu", None, f"local East-North-Up about lat {lat:.7f}, lon {lon:.7f}, "
-                     f"h {alt:.2f} m (WGS84)", epsg=epsg, enu_ref=(lat, lon, alt))
+                     f"h {alt:.2f} m (WGS84)", epsg=epsg, enu_ref=centre, centre=centre)
     raise ArasError(f"unknown georeference frame '{frame}' (expected utm or enu)")
 
 
@@ -249,7 +268,7 @@ def flights(photos: list[PhotoMeta]) -> list[int]:
     from datetime import datetime
 
     try:
-        times = [datetime.strptime(p.timestamp or "", "%Y:%m:%d %H:%M:%S") for p in photos]
+        times = [datetime.strptime(p.timestamp or "", EXIF_TIME_FORMAT) for p in photos]
     except ValueError:
         return [0] * len(photos)
     order = sorted(range(len(photos)), key=lambda k: times[k])
@@ -342,7 +361,11 @@ def _gimbal_doubts(centres: NDArray, gps: NDArray, up_model: NDArray, residuals:
     """The gimbal's up against the one the GPS positions give on their own, where their
     spread fixes it well: a constant error in the pitch tags (a gimbal calibration, another
     convention) has no spread between photos, and tilted the cloud by 20 deg unremarked.
-    One flight only: each take-off's GPS height offset tilts a fit of several."""
+    One flight only: each take-off's GPS height offset tilts a fit of several. Over two
+    benches 80 m apart, each its own flight, GPS heights 10 m apart tilted the GPS fit by
+    6.5 deg against its 1.8 deg doubt, and a correct gimbal was said to be off. (Over one
+    grid split between two flights the threshold alone hides an offset: the tilt it gives
+    grows with it as fast as the doubt it adds to, so it stays under 3 times the doubt.)"""
     if flight is not None and max(flight) > 0:
         return []
     free, keep = robust_fit(centres, gps, None)

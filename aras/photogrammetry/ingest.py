@@ -17,9 +17,10 @@ import numpy as np
 
 from aras.atomic import atomic_path, check_output_file, scratch_folder
 from aras.errors import ArasError, InputError
+from aras.io import photos_and_gcps
 from aras.lasout import write_las
 from aras.photogrammetry.dense import densify, density_pts_per_cm2
-from aras.photogrammetry.exif import list_photos, read_photo_meta
+from aras.photogrammetry.exif import PhotoMeta, list_photos, read_photo_meta
 from aras.photogrammetry.georef import align, choose_frame, read_gcp_csv
 from aras.photogrammetry.sfm import colmap_still_running, run_sfm
 
@@ -27,7 +28,7 @@ MIN_PHOTOS = 5
 MIN_REGISTERED = 3
 # Raised when a change to the georeference or the dense step changes the clouds made, so
 # that a survey's reconstruction kept for reuse is made again.
-RECONSTRUCTION_VERSION = 2
+RECONSTRUCTION_VERSION = 3  # 3: the frame about the median fix, XMP read wherever it lies
 
 
 GCP_TOLERANCE_M = 0.5  # a GCP farther than this from where the photos put it is mistyped
@@ -45,6 +46,19 @@ def reconstruction_notes(meta: dict) -> list[str]:
     return notes
 
 
+def unreadable_tags_note(photos: list[PhotoMeta]) -> list[str]:
+    """Optional tags that were there but unreadable (corrupt EXIF or XMP) and were taken as
+    absent (`exif._read_optional`): said, so that a photo left without its gimbal attitude
+    or focal length is not left so without a word."""
+    hit = [p for p in photos if p.unreadable_tags]
+    if not hit:
+        return []
+    tags = sorted({t for p in hit for t in p.unreadable_tags})
+    return [f"{len(hit)} photo{'s' if len(hit) > 1 else ''} had unreadable {', '.join(tags)} "
+            f"(corrupt EXIF or XMP?), taken as absent (first: {hit[0].path.name}: "
+            f"{', '.join(hit[0].unreadable_tags)})"]
+
+
 def _earlier_ingest_meta(path: Path) -> dict | None:
     """The metadata an earlier ingest wrote at `path`, or None where the file is not that."""
     try:
@@ -56,14 +70,21 @@ def _earlier_ingest_meta(path: Path) -> dict | None:
 
 def check_replaceable(out_cloud: Path) -> None:
     """The cloud and the JSON an ingest writes must not replace files of the user's (a
-    Metashape cloud of the same name): only an earlier ingest's cloud, named by its JSON
-    beside it, and that JSON are replaced."""
+    Metashape cloud of the same name), nor another cloud's metadata: only an earlier ingest's
+    cloud, named by its JSON beside it, and that JSON are replaced. X.las and X.laz share
+    X.json (the name `read_cloud`, Dagster and the README give it): an ingest to X.las beside
+    an earlier X.laz had replaced X.laz's JSON, its CRS, residuals and warnings with it."""
     out_cloud = Path(out_cloud)
     meta_path = out_cloud.with_suffix(".json")
     meta = _earlier_ingest_meta(meta_path) if meta_path.exists() else None
     if meta_path.exists() and meta is None:
         raise InputError(meta_path, "exists and is not an earlier ingest's metadata, but the "
                                     "cloud's JSON would be written there; choose another --out")
+    other = meta.get("cloud") if meta else None
+    if isinstance(other, str) and other != out_cloud.name and (out_cloud.parent / other).exists():
+        raise InputError(meta_path, f"is the metadata of {other} beside it (its CRS, residuals "
+                                    f"and warnings), which writing {out_cloud.name} would replace: "
+                                    f"choose another --out, or move {other} and its JSON away")
     if out_cloud.exists() and (meta is None or meta.get("cloud") != out_cloud.name):
         raise InputError(out_cloud, "exists and is not a cloud an earlier ingest made (no ingest "
                                     "JSON beside it names it); it would be replaced: move it or "
@@ -140,18 +161,17 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                   gcp_crs: str | None = None, allow_unreferenced: bool = False,
                   progress: Callable[[str, int, int], None] | None = None,
                   seed: int = 0, frame: str = "utm") -> dict:
-    """Reconstruct the photos in `images_dir` into `out_cloud` (LAZ) and its JSON metadata,
-    in the photos' UTM zone (`frame` "utm") or East-North-Up about their mean ("enu")."""
+    """Reconstruct the photos in `images_dir` (or in a survey folder's `images/`, with its
+    `gcp*.csv` where `gcp` is not given) into `out_cloud` (LAZ) and its JSON metadata, in
+    the photos' UTM zone (`frame` "utm") or East-North-Up about their centre ("enu")."""
     images_dir, out_cloud = Path(images_dir), Path(out_cloud)
     check_output_file(out_cloud, (".laz", ".las"))  # before minutes of reconstruction
     if frame not in ("utm", "enu"):
         raise InputError(None, f"unknown georeference frame '{frame}' (expected utm or enu)")
     check_replaceable(out_cloud)
     t_start = time.perf_counter()
+    images_dir, gcp = photos_and_gcps(images_dir, gcp)  # a survey folder's images/, gcp*.csv
     paths = list_photos(images_dir)
-    if not paths and (images_dir / "images").is_dir():  # a survey folder holding images/
-        images_dir = images_dir / "images"
-        paths = list_photos(images_dir)
     if len(paths) < MIN_PHOTOS:
         raise InputError(images_dir, f"only {len(paths)} photos (JPEG, PNG or TIFF) found; at least "
                                      f"{MIN_PHOTOS} overlapping photos are needed to reconstruct")
@@ -203,7 +223,8 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                 raise ArasError(f"{images_dir}: only {sfm.n_registered} of {len(photos)} photos could be "
                                 "placed in one model; the photos do not overlap enough")
             timings = dict(sfm.timings_s)
-            meta: dict = {"source": str(images_dir), "georeferenced": georeferenced,
+            meta: dict = {"source": str(images_dir), "gcp_file": None if gcp is None else str(gcp),
+                          "georeferenced": georeferenced,
                           "images_given": len(photos), "images_registered": sfm.n_registered,
                           "registered_fraction": sfm.n_registered / len(photos),
                           "unregistered_images": sorted({p.path.name for p in photos}
@@ -215,9 +236,7 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
             t0 = time.perf_counter()
             if georeferenced:
                 target = choose_frame(photos, frame)
-                gps_xyz = target.from_wgs84([p.lat for p in photos], [p.lon for p in photos],
-                                           [p.alt for p in photos])
-                origin = np.floor(gps_xyz.mean(axis=0))
+                origin = target.local_origin()
                 try:
                     alignment = align(recon, photos, target, origin=origin, gcps=gcps,
                                       gcp_crs=gcp_crs)
@@ -234,8 +253,9 @@ def ingest_images(images_dir: Path, out_cloud: Path, *, gcp: Path | None = None,
                                "north": "grid north of the UTM zone" if target.name == "utm"
                                else "true north at the ENU origin"}
                 meta["alignment"] = {"method": alignment.method, **alignment.residuals}
-                meta["warnings"] = alignment.warnings
+                meta["warnings"] = alignment.warnings + unreadable_tags_note(photos)
             else:
+                meta["warnings"] = unreadable_tags_note(photos)
                 origin = np.zeros(3)
                 meta["crs"] = None
                 meta["alignment"] = {"method": "none: arbitrary SfM frame (no GPS); scale, north and "

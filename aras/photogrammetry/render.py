@@ -387,12 +387,12 @@ def turn_photos_portrait(images: Path, out: Path) -> None:
     then above and below each other in the photos, as in a nadir strip flown forward."""
     from PIL import Image
 
-    from aras.photogrammetry.exif import read_photo_meta
+    from aras.photogrammetry.exif import read_photo_meta, survey_photo_pixels
 
     out.mkdir(parents=True)
     for src in sorted(Path(images).iterdir()):
-        meta = read_photo_meta(src)
-        with Image.open(src) as im:
+        meta = read_photo_meta(src)  # its size checked, as any survey photo's
+        with survey_photo_pixels(), Image.open(src) as im:
             exif, pixels = im.info["exif"], np.rot90(np.asarray(im))
         buf = io.BytesIO()
         Image.fromarray(np.ascontiguousarray(pixels)).save(buf, format="JPEG", quality=93,

@@ -155,15 +155,21 @@ def test_gimbal_tags_the_gps_contradicts_are_said():
 
 
 def test_a_correct_gimbal_is_not_doubted_over_two_flights():
-    """Two flights whose GPS heights differ by 3 m tilt a GPS-only fit: a correct gimbal was
-    said to be 3.2 deg off (a review); the check is left to single flights."""
-    face = _facade((5.0, 15.0, 25.0, 35.0, 45.0), cols=12, span_m=60.0)
-    minutes = np.repeat([0, 20], len(face) // 2)
-    recon, photos = _survey(face, gimbal=True, minutes=minutes)
-    for p, m in zip(photos, minutes, strict=True):
-        p.alt += 3.0 if m else 0.0
-    a = align(recon, photos, FRAME, origin=ORIGIN)
-    assert not any("from where the GPS positions do" in w for w in a.warnings)
+    """Two flights whose GPS heights differ tilt a GPS-only fit: a correct gimbal was said to
+    be off (a review); the check is left to single flights. Over two benches 80 m apart,
+    each flown level in a flight of its own, GPS heights 10 m apart tilt that fit by 6.5 deg
+    against its 1.8 deg doubt: past the warning's 3 times the doubt, so only the flights keep
+    it quiet. (A facade, or one grid split between two flights, never gets there: the test
+    passed with the exemption removed.)"""
+    benches = np.array([[x, y, 40.0] for y in (0.0, 10.0, 20.0, 80.0, 90.0, 100.0)
+                        for x in np.linspace(0.0, 120.0, 9)])
+    second = benches[:, 1] > 50.0
+    for minutes, said in ((np.where(second, 20, 0), False), (np.zeros(len(benches)), True)):
+        recon, photos = _survey(benches, gimbal=True, minutes=minutes)
+        for p, later in zip(photos, second, strict=True):
+            p.alt += 10.0 if later else 0.0
+        a = align(recon, photos, FRAME, origin=ORIGIN)
+        assert any("from where the GPS positions do" in w for w in a.warnings) == said
 
 
 def test_a_mistyped_gcp_is_the_one_the_others_put_elsewhere():
