@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import linear_sum_assignment
 
 from aras.errors import InputError
 from aras.orientation import axial_angle_deg
@@ -85,6 +84,8 @@ def _normals(sets: pd.DataFrame) -> np.ndarray:
 
 def match_sets(a: pd.DataFrame, b: pd.DataFrame, max_angle_deg: float = 15.0) -> list[tuple[int, int]]:
     """Row pairs (i in a, j in b) of the same set: least total angle, none wider than the limit."""
+    from scipy.optimize import linear_sum_assignment
+
     if len(a) == 0 or len(b) == 0:
         return []
     na, nb = _normals(a), _normals(b)

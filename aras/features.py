@@ -7,13 +7,16 @@ largest radius gives exactly the result of the whole cloud.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from aras.orientation import upward
 from aras.tiling import Mapper, make_tiles, serial_map
+
+if TYPE_CHECKING:  # scipy is imported where a tree is built, not with the module
+    from scipy.spatial import cKDTree
 
 
 @dataclass
@@ -76,6 +79,8 @@ def _eigen_chunk(xyz: NDArray, tree: cKDTree, query: NDArray, radius: float, k: 
 
 
 def _tile_features(args) -> tuple[NDArray, NDArray]:
+    from scipy.spatial import cKDTree
+
     pts, position, core, r_small, r_large, k_small, k_large = args
     tree = cKDTree(pts)
     query = pts[position]
@@ -113,6 +118,8 @@ def knn_planes(xyz: NDArray[np.float64], k: int, max_radius: float,
     """Normal, curvature and out-of-plane scatter (m) of each point from its `k` nearest
     (within `max_radius`): a neighbourhood that widens where the points are sparse, unlike
     the fixed radii above. `tree`: a k-d tree of `xyz` the caller already has."""
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(xyz) if tree is None else tree
     normals, curvature, _, scatter = _eigen(xyz, tree, xyz, max_radius, k)
     return upward(normals), curvature, scatter

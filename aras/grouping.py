@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 
 def members_of(labels: NDArray, n: int) -> list[NDArray[np.int64]]:
@@ -18,6 +16,9 @@ def members_of(labels: NDArray, n: int) -> list[NDArray[np.int64]]:
 def pair_components(pairs: NDArray, n: int) -> NDArray[np.int64]:
     """Component label of each of `n` items linked by index `pairs` (k, 2), as from
     `cKDTree.query_pairs(..., output_type="ndarray")`."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])),
                        shape=(n, n))

@@ -12,7 +12,6 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from aras.features import Features
 from aras.synthetic.slope import JOINT, OTHER_ROCK, VEGETATION
@@ -86,6 +85,8 @@ def green_vegetation(features: Features, xyz: NDArray[np.float64], voxel_m: floa
     `min_excess_green`) are; so are voxels at least half as green (a branch, a dry or shaded
     leaf) where most voxels within `radius_m` (at least 3 voxels of `voxel_m`) are green: a
     bush is a green blob. None for a cloud without colour."""
+    from scipy.spatial import cKDTree
+
     exg = features.excess_green
     if exg is None:
         return None

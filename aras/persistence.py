@@ -18,7 +18,6 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
 from aras.grouping import join_within_sets, members_of, pair_components
 from aras.orientation import axial_mean, dip_and_direction, plane_basis, plane_uv
@@ -84,6 +83,8 @@ def concave_triangles(uv: NDArray, edge_spacings: float) -> tuple[NDArray, NDArr
     joint seen at a grazing angle is sampled far more sparsely along one direction than the
     other, and a nearest-neighbour scale would cut its surface into strips.
     """
+    from scipy.spatial import Delaunay
+
     if _collinear(uv):
         return np.empty((0, 3), dtype=np.int64), np.empty(0), 0.0
     try:
@@ -128,6 +129,8 @@ def _fill_sampling_holes(keep: NDArray[np.bool_], neighbours: NDArray[np.int64],
 
 def convex_outline(uv: NDArray) -> tuple[NDArray, float]:
     """The convex hull ring (closed) and its area."""
+    from scipy.spatial import ConvexHull
+
     if _collinear(uv):
         return uv[:0], 0.0
     try:
@@ -190,6 +193,8 @@ def measure_outline(points: NDArray, normal: NDArray, params: PersistenceParams)
 def connected_exposures(uv: NDArray, max_gap_m: float, min_points: int) -> NDArray[np.bool_]:
     """Points in patches of at least `min_points` whose points are within `max_gap_m` of a
     neighbour: a surface's fragments too small to be found as joints are dropped."""
+    from scipy.spatial import cKDTree
+
     if len(uv) == 0:
         return np.zeros(0, dtype=bool)
     labels = pair_components(cKDTree(uv).query_pairs(max_gap_m, output_type="ndarray"), len(uv))

@@ -13,7 +13,6 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from aras.errors import NoResultError, ParameterError, check_range
 from aras.features import Features, compute_features, knn_planes
@@ -182,6 +181,8 @@ def _median_spacing(points: NDArray, queries: NDArray, sample: int,
     another place: duplicates (overlapping flight strips, merged tiles) are at distance 0,
     and a 60 pts/m^2 cloud with every point written twice got the 0.080 m floor instead of
     its 0.134 m voxel (and PointNet found 2 of its 4 sets instead of 3, in a review's run)."""
+    from scipy.spatial import cKDTree
+
     pick = queries if len(queries) <= sample else queries[
         rng.choice(len(queries), sample, replace=False)]
     dist = cKDTree(points).query(pick, k=DUPLICATES_SEEN + 1, workers=-1)[0]
@@ -283,6 +284,8 @@ def add_sparse_surfaces(grid: VoxelGrid, seg: NDArray[np.int64], free: NDArray[n
     `DENSE_GAP_VOXELS` take no part: growth through rough rock or a dense blob would be
     thrown away (bench/bench_sparse_surfaces.py times it).
     """
+    from scipy.spatial import cKDTree
+
     if len(free) < params.min_segment_voxels:
         return seg
     gap = cKDTree(grid.centres).query(grid.centres[free], k=6, workers=-1)[0][:, -1] / grid.size
@@ -401,6 +404,8 @@ def _grow_step(xyz: NDArray, joint: NDArray, members: NDArray, cand: NDArray, ra
                normals: NDArray, d: NDArray, threshold: float) -> tuple[NDArray, NDArray]:
     """Candidates within `radius` of a member that lie on that member's joint plane, and
     that joint: one step of growth, for voxels or for points alike."""
+    from scipy.spatial import cKDTree
+
     dist, nearest = cKDTree(xyz[members]).query(xyz[cand], distance_upper_bound=radius,
                                                 workers=-1)
     near = np.isfinite(dist)
@@ -505,6 +510,8 @@ def claim_facets(local: NDArray, grid: VoxelGrid, feats: Features, claimable: ND
     surface meets a plane along a line, not over a patch). A patch whose points scatter
     about their own plane by more than `max_rmse` (`rough_limit`) is broken rock that
     happens to face the plane's way, and stays unclaimed."""
+    from scipy.spatial import cKDTree
+
     vox, free = _free_voxels(grid, point_joint, planes, claimable)
     if len(free) == 0:
         return point_joint
@@ -578,6 +585,8 @@ def claim_coplanar_exposures(local: NDArray, grid: VoxelGrid, claimable: NDArray
     scenes), and a good share of the surface around it stays on the plane (a crossing leaves
     it on either side).
     """
+    from scipy.spatial import cKDTree
+
     _, free = _free_voxels(grid, point_joint, planes, claimable)
     if len(free) == 0:
         return point_joint
@@ -638,6 +647,8 @@ def grow_rim_points(local: NDArray, point_joint: NDArray[np.int32], planes: pd.D
     """Points at a joint's edge whose analysis voxel straddles joint and rock: the voxel's
     centre is off the plane, so voxel-level growth leaves them; each is tested alone. With
     the analysis `grid`, only points in voxels near a joint's edge are looked at (faster)."""
+    from scipy.spatial import cKDTree
+
     if planes.empty:
         return point_joint
     normals = np.vstack(planes["normal"])

@@ -10,12 +10,16 @@ Each returns a segment id per point, -1 for points in no segment.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from aras.grouping import pair_components
 from aras.planes import least_squares_plane
+
+if TYPE_CHECKING:  # scipy is imported where a tree is built, not with the module
+    from scipy.spatial import cKDTree
 
 
 def _relabel(labels: NDArray[np.int64], min_points: int) -> NDArray[np.int64]:
@@ -44,6 +48,8 @@ def region_growing(
     max_offset_m: float = 0.03,
     min_points: int = 30,
 ) -> NDArray[np.int64]:
+    from scipy.spatial import cKDTree
+
     if len(xyz) == 0:
         return np.zeros(0, dtype=np.int64)
     pairs = cKDTree(xyz).query_pairs(radius, output_type="ndarray")
@@ -90,6 +96,8 @@ def plane_growing(
     the region that lies within `band_m` of the plane and faces within `max_angle_deg` of it
     (so growth stops at an edge with another joint), refitting as the region grows by 30 %.
     """
+    from scipy.spatial import cKDTree
+
     n = len(xyz)
     out = np.full(n, -1, dtype=np.int64)
     if n == 0:

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
-from scipy.special import hyp1f1
 
 from aras.orientation import unit
 
@@ -27,6 +25,8 @@ KAPPA_MAX = 50.0
 
 def _log_norm(kappa: NDArray) -> NDArray:
     """log of the Watson normaliser 1 / (4 pi M(1/2, 3/2, kappa)) on the unit sphere."""
+    from scipy.special import hyp1f1
+
     kappa = np.asarray(kappa, dtype=np.float64)
     log_m = np.where(kappa < 50, np.log(hyp1f1(0.5, 1.5, np.minimum(kappa, 50))),
                      kappa - np.log(2 * np.maximum(kappa, 1e-9))
@@ -36,6 +36,9 @@ def _log_norm(kappa: NDArray) -> NDArray:
 
 def _kappa_mle(r: float) -> float:
     """Solve E[(mu . x)^2] = r for kappa: the Watson MLE given the scatter eigenvalue r."""
+    from scipy.optimize import brentq
+    from scipy.special import hyp1f1
+
     if r <= 1 / 3 + 1e-6:
         return 1e-3
 

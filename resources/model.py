@@ -10,14 +10,18 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import torch
 from dagster import ConfigurableResource
 from pydantic import PrivateAttr
 
 from aras.atomic import atomic_path
 from aras.errors import InputError
-from aras.pointnet.model import ModelBundle, save_bundle
+
+if TYPE_CHECKING:  # torch and the network are imported where a step uses them, not at load
+    import torch
+
+    from aras.pointnet.model import ModelBundle
 
 VERSIONED_NAME = re.compile(r"(.+)-v(\d+)\.pt")  # `<family>-v<N>.pt`: a published version
 LABELLER_TAG = "aras/labeller"  # run tags: the labeller a run's `point_labels` used ...
@@ -149,6 +153,8 @@ class ModelStore(ConfigurableResource):
         return name, dest
 
     def _claim(self, bundle: ModelBundle, family: str) -> tuple[str, Path]:
+        from aras.pointnet.model import ModelBundle, save_bundle
+
         self._root().mkdir(parents=True, exist_ok=True)
         for _ in range(1000):
             name = self.next_name(family)
@@ -206,12 +212,16 @@ class ComputeDevice(ConfigurableResource):
     _resolved: str = PrivateAttr(default="cpu")
 
     def setup_for_execution(self, context) -> None:  # noqa: ANN001 - dagster's context type
+        import torch
+
         from aras.pointnet.device import resolve_device
 
         self._resolved = str(resolve_device(self.device))
         torch.set_num_threads(self.threads)
 
     def torch_device(self) -> torch.device:
+        import torch
+
         return torch.device(self._resolved)
 
 

@@ -5,7 +5,6 @@
 
 import dagster as dg
 
-from aras.missions.stages import stage_dem
 from assets.mission.common import GROUP, png_md, site_partitions
 from assets.survey.common import user_errors
 from resources.mission import MissionStore
@@ -18,6 +17,8 @@ class DemConfig(dg.Config):
 @dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="1")
 def mission_dem(context: dg.AssetExecutionContext, config: DemConfig,
                 mission_store: MissionStore) -> dg.MaterializeResult:
+    from aras.missions.stages import stage_dem  # the planner: imported in the step, not at load
+
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_dem(mission_store.dem(site), mission_store.area(site), config.vertical_datum,

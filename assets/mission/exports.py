@@ -5,7 +5,6 @@
 
 import dagster as dg
 
-from aras.missions.stages import stage_exports
 from assets.mission.common import GROUP, png_md, site_partitions
 from assets.mission.sorties import mission_sorties
 from assets.survey.common import user_errors
@@ -19,6 +18,8 @@ class ExportConfig(dg.Config):
 @dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="1", deps=[mission_sorties])
 def mission_exports(context: dg.AssetExecutionContext, config: ExportConfig,
                     mission_store: MissionStore) -> dg.MaterializeResult:
+    from aras.missions.stages import stage_exports  # the planner: imported in the step, not at load
+
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_exports(mission_store.dem(site), mission_store.area(site),

@@ -5,7 +5,6 @@
 
 import dagster as dg
 
-from aras.missions.stages import stage_sorties
 from assets.mission.common import GROUP, png_md, site_partitions
 from assets.mission.tour import mission_tour
 from assets.survey.common import user_errors
@@ -20,6 +19,8 @@ class SortieConfig(dg.Config):
 @dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="1", deps=[mission_tour])
 def mission_sorties(context: dg.AssetExecutionContext, config: SortieConfig,
                     mission_store: MissionStore) -> dg.MaterializeResult:
+    from aras.missions.stages import stage_sorties  # the planner: imported in the step, not at load
+
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_sorties(mission_store.dem(site), mission_store.area(site),

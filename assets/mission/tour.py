@@ -5,7 +5,6 @@
 
 import dagster as dg
 
-from aras.missions.stages import stage_tour
 from assets.mission.common import GROUP, site_partitions
 from assets.mission.waypoints import mission_waypoints
 from assets.survey.common import user_errors
@@ -25,6 +24,8 @@ class TourConfig(dg.Config):
 @dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="2", deps=[mission_waypoints])
 def mission_tour(context: dg.AssetExecutionContext, config: TourConfig,
                  mission_store: MissionStore) -> dg.MaterializeResult:
+    from aras.missions.stages import stage_tour  # the planner: imported in the step, not at load
+
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_tour(mission_store.dem(site), mission_store.area(site), mission_store.work(site),

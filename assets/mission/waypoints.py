@@ -3,15 +3,18 @@
 # no `from __future__ import annotations`: Dagster reads the config and resource types at
 # definition time.
 
+from typing import TYPE_CHECKING
+
 import dagster as dg
 
 from aras.errors import ParameterError
-from aras.missions.plan import MissionSettings
-from aras.missions.stages import stage_waypoints
 from assets.mission.common import GROUP, site_partitions
 from assets.mission.dem import mission_dem
 from assets.survey.common import user_errors
 from resources.mission import MissionStore
+
+if TYPE_CHECKING:
+    from aras.missions.plan import MissionSettings
 
 
 class WaypointConfig(dg.Config):
@@ -25,7 +28,9 @@ class WaypointConfig(dg.Config):
     home: list[float] | None = None  # take-off point E, N in the DEM CRS (as --home)
 
 
-def _settings(config: WaypointConfig) -> MissionSettings:
+def _settings(config: WaypointConfig) -> "MissionSettings":
+    from aras.missions.plan import MissionSettings
+
     values = config.model_dump()
     if values["home"] is not None:
         if len(values["home"]) != 2:
@@ -37,6 +42,8 @@ def _settings(config: WaypointConfig) -> MissionSettings:
 @dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="1", deps=[mission_dem])
 def mission_waypoints(context: dg.AssetExecutionContext, config: WaypointConfig,
                       mission_store: MissionStore) -> dg.MaterializeResult:
+    from aras.missions.stages import stage_waypoints  # the planner: imported in the step, not at load
+
     site = context.partition_key
     with user_errors():  # the library's one-line message, not a traceback
         s = stage_waypoints(mission_store.dem(site), mission_store.area(site),

@@ -21,14 +21,6 @@ from aras.pointnet.dataset import (
     user_cloud,
     validation_seeds,
 )
-from aras.pointnet.model import WIDTHS, load_bundle
-from aras.pointnet.train import (
-    TrainConfig,
-    check_train_settings,
-    finetune_model,
-    plot_history,
-    train_model,
-)
 from assets.survey.common import user_errors
 from resources.model import ComputeDevice, ModelStore
 
@@ -120,6 +112,9 @@ def training_set(context: AssetExecutionContext, config: TrainingSetConfig) -> T
 def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, training_set: TrainingSet,
                    model_store: ModelStore, compute_device: ComputeDevice) -> dict:
     """Train from scratch and publish the next `pointnet-<width>-vN` in the model store."""
+    from aras.pointnet.model import WIDTHS  # torch (the network's modules), in this step only
+    from aras.pointnet.train import TrainConfig, check_train_settings, plot_history, train_model
+
     check_train_settings({name: getattr(config, name) for name in (
         "epochs", "lr", "batch_size", "tilt_deg", "time_budget_min")})
     if config.width not in WIDTHS:
@@ -142,6 +137,9 @@ def pointnet_model(context: AssetExecutionContext, config: TrainModelConfig, tra
 def pointnet_finetuned(context: AssetExecutionContext, config: FinetuneConfig, model_store: ModelStore,
                        compute_device: ComputeDevice) -> dict:
     """Fine-tune a stored model on a user's labelled cloud; publish `<family>-ft-vN`."""
+    from aras.pointnet.model import load_bundle  # torch, in this step only
+    from aras.pointnet.train import TrainConfig, check_train_settings, finetune_model, plot_history
+
     check_train_settings({name: getattr(config, name)
                           for name in ("epochs", "lr", "mix_scenes", "holdout")})
     device = compute_device.torch_device()
