@@ -25,6 +25,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from aras.atomic import atomic_path
+from aras.errors import InputError, first_line
 from aras.lasout import write_las
 from aras.orientation import azimuth_text
 from aras.tables import figure
@@ -342,12 +343,29 @@ def _create_views(con, statements: dict[str, str]) -> None:  # noqa: ANN001 - a 
         con.execute(f"COMMENT ON VIEW \"{name}\" IS '{VIEW_COMMENT}'")
 
 
+class DatabaseLocked(InputError):
+    """A DuckDB file another program holds open (a DuckDB session, DBeaver): DuckDB lets no
+    other process open a file one process writes. It passes when that program closes it,
+    unlike a file that is no database, so a caller may go on without the views."""
+
+
+def _connect(db_path: Path, read_only: bool = False):  # noqa: ANN202 - a DuckDB connection
+    """A connection to `db_path`; DuckDB's lock conflict raised as `DatabaseLocked`."""
+    import duckdb
+
+    try:
+        return duckdb.connect(str(db_path), read_only=read_only)
+    except duckdb.IOException as exc:
+        if "lock" not in str(exc).lower():
+            raise
+        raise DatabaseLocked(db_path, f"is held open by another program ({first_line(exc)}); "
+                             "close it there") from exc
+
+
 def users_tables(db_path: Path) -> list[str]:
     """The tables in an `aras.duckdb` (ARAS writes views only, so these are a user's: a
     table made there to work on the survey)."""
-    import duckdb
-
-    con = duckdb.connect(str(db_path), read_only=True)
+    con = _connect(db_path, read_only=True)
     try:
         return _tables(con)
     finally:
@@ -356,8 +374,6 @@ def users_tables(db_path: Path) -> list[str]:
 
 def _tables_to_keep(db_path: Path) -> list[str]:
     import duckdb
-
-    from aras.errors import InputError
 
     try:
         return users_tables(db_path)
@@ -374,8 +390,6 @@ def check_view_names(db_path: Path, names: list[str]) -> None:
 
 
 def _refuse_clash(db_path: Path, tables: list[str], names: Iterable[str]) -> None:
-    from aras.errors import InputError
-
     clash = sorted(set(tables) & set(names))
     if clash:
         raise InputError(db_path, f"holds a table of its own named {', '.join(clash)}, "
@@ -392,9 +406,7 @@ def _replace_views_in_place(db_path: Path, statements: dict[str, str]) -> None:
     """ARAS's views made again inside a database that also holds a user's tables, in one
     transaction: writing a new file in its place lost those tables on every run. Only views
     ARAS made (`VIEW_COMMENT`) that it no longer makes are dropped."""
-    import duckdb
-
-    con = duckdb.connect(str(db_path))
+    con = _connect(db_path)
     try:
         _refuse_clash(db_path, _tables(con), statements)
         ours = [r[0] for r in con.execute(
@@ -410,15 +422,16 @@ def _replace_views_in_place(db_path: Path, statements: dict[str, str]) -> None:
         con.close()
 
 
-def rebuild_views(root: str | Path) -> list[str] | None:
+def rebuild_views(root: str | Path, create: bool = False) -> list[str] | None:
     """The warehouse's DuckDB views made again from the tables left (`aras.duckdb`, which
-    `survey_exports` writes; None, and nothing made, where there is none): after a survey is
-    retired, or its characterisation removed for re-processing, a view over a table whose
-    files are gone failed every query ("No files found"), and one naming a column only a
-    removed survey had failed with a Binder Error. Returns the views."""
+    `survey_exports` writes; None, and nothing made, where there is none unless `create`):
+    after a survey is retired, or its characterisation removed for re-processing, a view over
+    a table whose files are gone failed every query ("No files found"), and one naming a
+    column only a removed survey had failed with a Binder Error. Returns the views;
+    `DatabaseLocked` where another program holds the file open."""
     from aras.characterise import DUCKDB_FILE
 
     db = Path(root) / DUCKDB_FILE
-    if not db.is_file():
+    if not db.is_file() and not create:
         return None
     return duckdb_views(db, root)

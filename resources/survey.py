@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -131,14 +132,14 @@ class Warehouse(ConfigurableResource):
         outlive the tables (a survey retired, then put back; a new, empty warehouse)."""
         return [t for t in tables if not partition_dir(self.root, t, survey).is_dir()]
 
-    def forget_characterisation(self, survey: str) -> list[str]:
+    def forget_characterisation(self, survey: str, warn: Callable[[str], None]) -> list[str]:
         """Remove the survey's characterisation (tables, report, exports): its joints are
         about to be replaced, and a characterisation that then failed left persistence and
         roughness of the old joints beside the new ones, joined by joint ids that no longer
         name the same planes. The warehouse's DuckDB views are rebuilt (a view over a table
-        left without files failed every query). Returns what went."""
+        left without files failed every query), or `warn`ed about (`rebuild_views`). Returns
+        what went."""
         from aras.characterise import SURVEY_FILES, TABLES
-        from aras.exports import rebuild_views
 
         gone = remove_partitions(self.root, survey, TABLES)
         files = partition_dir(self.root, "files", survey)
@@ -147,8 +148,24 @@ class Warehouse(ConfigurableResource):
                 (files / name).unlink()
                 gone.append(name)
         if gone:
-            rebuild_views(self.root)  # the DuckDB views over the tables just emptied
+            self.rebuild_views(warn)  # the DuckDB views over the tables just emptied
         return gone
+
+    def rebuild_views(self, warn: Callable[[str], None], create: bool = False) -> list[str] | None:
+        """The warehouse's DuckDB views made again (`aras.exports.rebuild_views`). Where
+        another program holds `aras.duckdb` open (a DuckDB session), `warn` says so and None
+        is returned: the views only read the tables, which are written all the same, and a
+        lock had failed a survey's run after its characterisation was gone, for good (a
+        `Failure` is not retried by the nightly)."""
+        from aras.exports import DatabaseLocked, rebuild_views
+
+        try:
+            return rebuild_views(self.root, create)
+        except DatabaseLocked as exc:
+            warn(f"{exc}: its DuckDB views were not rebuilt (the warehouse's tables are "
+                 "written, nothing is lost); the next characterisation or site comparison "
+                 "rebuilds them, or `aras survey views` once it is closed")
+            return None
 
     def files_dir(self, survey: str) -> Path:
         """Per-survey files that are not tables: labelled.laz, stereonet.png."""

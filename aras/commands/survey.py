@@ -1,6 +1,7 @@
-"""`aras survey register|backfill`: survey partitions and backfills from the command line.
+"""`aras survey register|retire|views|backfill`: survey partitions, the warehouse's DuckDB
+views and backfills from the command line.
 
-Both work on the Dagster instance of `$DAGSTER_HOME` (the repository root when unset, whose
+They work on the Dagster instance of `$DAGSTER_HOME` (the repository root when unset, whose
 `dagster.yaml` keeps SQLite under `data/`), and on the survey root and warehouse the code
 location uses (`ARAS_SURVEY_ROOT`, `ARAS_WAREHOUSE`).
 
@@ -52,6 +53,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "survey root first (the sensor would add it again).")
     t.add_argument("ids", nargs="+", metavar="ID", help="survey ids")
     t.set_defaults(func=run_retire)
+    v = cmds.add_parser("views", help="make the warehouse's aras.duckdb views again",
+                        description="Make the DuckDB views of aras.duckdb at the warehouse root "
+                                    "again, over every table the warehouse holds now (a run "
+                                    "that found the file held open by another program left "
+                                    "them as they were, and said so).")
+    v.set_defaults(func=run_views)
     b = cmds.add_parser("backfill", help="run survey_job over surveys, continuing an interrupted run",
                         description="Run survey_job for each survey in turn, then each "
                                     "survey's characterisation_job and its site's comparison. "
@@ -215,7 +222,6 @@ def run_register(args: argparse.Namespace) -> int:
 def run_retire(args: argparse.Namespace) -> int:
     """Every survey is checked before any is removed: nothing is half retired."""
     from aras.characterise import DUCKDB_FILE
-    from aras.exports import rebuild_views
     from aras.warehouse import remove_partitions
     from assets.survey.compare import sites_comparing
     from pipelines.definitions import build_resources
@@ -241,10 +247,26 @@ def run_retire(args: argparse.Namespace) -> int:
         instance.delete_dynamic_partition(survey_partitions.name, survey)
         print(f"survey {survey}: retired (partition, {len(tables)} warehouse tables: "
               f"{', '.join(tables) or 'none'}; {stored} stored step outputs)")
-    views = rebuild_views(warehouse.root)
+    views = warehouse.rebuild_views(_warn)
     if views is not None:
         print(f"{Path(warehouse.root) / DUCKDB_FILE}: {len(views)} views rebuilt")
     return 1 if compare_sites(instance, survey_root, warehouse, sites) else 0  # without it
+
+
+def run_views(args: argparse.Namespace) -> int:
+    """The views made again here, where a lock is the one error (`DatabaseLocked`)."""
+    from aras.characterise import DUCKDB_FILE
+    from aras.exports import rebuild_views
+    from pipelines.definitions import build_resources
+
+    root = build_resources()["warehouse"].root
+    views = rebuild_views(root, create=True)
+    print(f"{Path(root) / DUCKDB_FILE}: {len(views)} views rebuilt")
+    return 0
+
+
+def _warn(message: str) -> None:
+    print(f"aras survey: warning: {message}", file=sys.stderr)
 
 
 def drop_stored_outputs(instance, survey: str) -> int:  # noqa: ANN001 - a DagsterInstance

@@ -9,7 +9,6 @@ from aras import isrm
 from aras.blocks import block_size as measure_block_size
 from aras.characterise import Characterisation, format_summary, write_exports
 from aras.errors import ArasError
-from aras.exports import duckdb_views
 from aras.io import PointCloud
 from aras.isrm import IsrmSummary
 from aras.outputs import labeller_metadata
@@ -153,7 +152,7 @@ def isrm_summary(context: AssetExecutionContext, joint_sets: JointSets,
     return summary
 
 
-@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="5")
+@asset(partitions_def=survey_partitions, group_name=GROUP, code_version="6")
 @user_errors()
 def survey_exports(context: AssetExecutionContext, survey_cloud: PointCloud,
                    joint_planes: JointPlanes, joint_sets: JointSets, joint_persistence: Persistence,
@@ -169,9 +168,10 @@ def survey_exports(context: AssetExecutionContext, survey_cloud: PointCloud,
     files = write_exports(out, char, survey_cloud, joint_planes.point_class,
                           joint_planes.point_joint, joint_sets.point_set, joint_sets.joints,
                           joint_sets.sets)
-    views = duckdb_views(f"{warehouse.root}/aras.duckdb", warehouse.root)
+    views = warehouse.rebuild_views(context.log.warning, create=True)  # None: held open
     return MaterializeResult(metadata={
         **{name: MetadataValue.path(str(path)) for name, path in files.items()},
         "duckdb": MetadataValue.path(f"{warehouse.root}/aras.duckdb"),
-        "duckdb_views": MetadataValue.json(views),
+        "duckdb_views": MetadataValue.json(views if views is not None else "not rebuilt: the "
+                                           "file is held open by another program"),
     })

@@ -27,7 +27,6 @@ from dagster import (
 from aras.atomic import atomic_path
 from aras.compare import comparable, compare_site, drift_png, site_of, sites_holding, survey_order
 from aras.errors import InputError
-from aras.exports import rebuild_views
 from aras.outputs import write_parquet
 from assets.survey.common import survey_partitions, user_errors
 from resources.survey import SurveyRoot, Warehouse
@@ -92,7 +91,7 @@ def _survey_tables(warehouse: Warehouse, survey: str):  # noqa: ANN202 - (sets, 
     return warehouse.read("sets", survey), warehouse.read("spacing", survey)
 
 
-@asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="5",
+@asset(partitions_def=site_partitions, group_name=COMPARISON_GROUP, code_version="6",
        deps=[AssetDep("sets", partition_mapping=AllPartitionMapping()),
              AssetDep("spacing", partition_mapping=AllPartitionMapping())])
 @user_errors()
@@ -117,7 +116,7 @@ def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
     drift = compare_site(tables)
     root = Path(warehouse.root)
     table_path = write_parquet(drift, root / DRIFT_TABLE / f"site={site}" / "part-0.parquet")
-    rebuild_views(root)  # the survey's exports made them before this table existed
+    warehouse.rebuild_views(context.log.warning)  # made before this table existed
     png_path = root / "files" / f"site={site}" / "drift.png"
     with tempfile.TemporaryDirectory() as tmp, atomic_path(png_path) as staged:
         drift_png(drift, tables, Path(tmp) / "drift.png", f"site {site}: set drift")

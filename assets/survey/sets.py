@@ -13,7 +13,7 @@ from resources.settings import ExtractionSettings
 from resources.survey import Warehouse
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="5")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="6")
 @user_errors()
 def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_planes: JointPlanes,
                extraction: ExtractionSettings, warehouse: Warehouse) -> JointSets:
@@ -24,7 +24,7 @@ def joint_sets(context: AssetExecutionContext, survey_cloud: PointCloud, joint_p
     started = time.perf_counter()
     js = group_sets(joint_planes, survey_cloud.origin, extraction.params(),
                     survey_cloud.georeferenced)
-    gone = warehouse.forget_characterisation(context.partition_key)
+    gone = warehouse.forget_characterisation(context.partition_key, context.log.warning)
     if gone:
         context.log.info(f"removed the characterisation of the joints replaced: {', '.join(gone)}")
     if not survey_cloud.georeferenced:

@@ -40,7 +40,7 @@ def test_views_still_answer_after_a_characterisation_is_removed(tmp_path):
     wh.write("persistence", "a", pd.DataFrame({"joint_id": [0], "set_id": [0],
                                                "area_m2": [2.5]}))
     duckdb_views(tmp_path / "wh" / "aras.duckdb", wh.root)
-    assert "persistence" in wh.forget_characterisation("a")
+    assert "persistence" in wh.forget_characterisation("a", pytest.fail)  # no lock: no warning
     with duckdb.connect(str(tmp_path / "wh" / "aras.duckdb"), read_only=True) as con:
         assert con.execute("select count(*) from persistence").fetchone() == (0,)
         assert con.execute("select count(*) from sets").fetchone() == (1,)

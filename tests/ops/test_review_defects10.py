@@ -1,0 +1,132 @@
+"""An operations review's defects (issue 6): a DuckDB session holding the warehouse's
+aras.duckdb, symlinked and broken inputs, backfills beside the daemon's runs, a run left
+NOT_STARTED, surveys whose folder went, a joint_sets-only run, an interrupted re-run. Each
+test failed on the code before."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from dagster import DagsterInstance
+from ops_support import make_defs, make_resources, write_wall
+
+from aras.cli import main
+from aras.exports import duckdb_views
+from pipelines.definitions import QUIET_CONSOLE
+from pipelines.jobs import run_tags, survey_job_code
+from pipelines.schedules import failed_as_is
+from pipelines.sensors import survey_state
+
+WALL = "wall"  # one smooth wall of 4,000 points: survey_job runs it in seconds
+
+
+def _instance(tmp_path: Path) -> DagsterInstance:
+    (tmp_path / "home").mkdir()
+    return DagsterInstance.local_temp(str(tmp_path / "home"))  # SQLite, as deployed
+
+
+@contextlib.contextmanager
+def _held_open(db: Path):
+    """A DuckDB session in another process holding `db` open (read-write), as a user's."""
+    code = ("import duckdb, sys; c = duckdb.connect(sys.argv[1]); print('open', flush=True); "
+            "sys.stdin.read()")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(db)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "open"
+        yield proc
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def _warnings(instance: DagsterInstance, run_id: str) -> list[str]:
+    return [e.user_message for e in instance.all_logs(run_id)
+            if e.level == logging.WARNING and e.user_message]
+
+
+# 1. a DuckDB session holding aras.duckdb
+
+
+def test_a_duckdb_session_on_the_warehouse_fails_no_run(tmp_path, monkeypatch, capsys):
+    """The views' rebuild in joint_sets raised on the lock after the survey's characterisation
+    had been removed: the run failed with a `Failure`, which the nightly never retries, and
+    the survey had neither its new tables nor its old characterisation. The lock now is a
+    warning naming the file; the tables are written; the views are made later."""
+    root, wh = tmp_path / "surveys", tmp_path / "wh"
+    write_wall(root / WALL)
+    resources = make_resources(root, wh)
+    defs = make_defs(resources)
+    instance = _instance(tmp_path)
+    instance.add_dynamic_partitions("survey", [WALL])
+    warehouse = resources["warehouse"]
+    warehouse.write("persistence", WALL, pd.DataFrame({"joint_id": [0], "area_m2": [2.5]}))
+    db = wh / "aras.duckdb"
+    duckdb_views(db, wh)  # a characterised survey, its views made
+    code = survey_job_code(defs.get_repository_def(), resources["survey_root"],
+                           resources["extraction"], resources["model_store"])
+    fp = survey_state(resources["survey_root"], WALL, quiet_s=0).fingerprint
+    with _held_open(db):
+        run = defs.resolve_job_def("survey_job").execute_in_process(
+            partition_key=WALL, instance=instance, raise_on_error=False,
+            tags=run_tags("nightly", code, fp), run_config=QUIET_CONSOLE)
+        assert run.success
+        assert warehouse.missing(WALL, ("sets", "joints", "spacing")) == []
+        assert warehouse.missing(WALL, ("persistence",)) == ["persistence"]  # of the old joints
+        said = [w for w in _warnings(instance, run.run_id) if str(db) in w]
+        assert said and "held open by another program" in said[0] and "aras survey views" in said[0]
+        assert not failed_as_is(instance, "survey_job", WALL, code, fp, None)
+
+        char = defs.resolve_job_def("characterisation_job").execute_in_process(
+            partition_key=WALL, instance=instance, raise_on_error=False,
+            run_config=QUIET_CONSOLE)
+        assert char.success  # survey_exports: the views are not its tables
+        assert warehouse.missing(WALL, ("persistence", "blocks", "isrm_survey")) == []
+        assert any(str(db) in w for w in _warnings(instance, char.run_id))
+
+        monkeypatch.setenv("ARAS_WAREHOUSE", str(wh))
+        assert main(["survey", "views"]) == 2  # still held: said, with the cause
+        assert "held open by another program" in capsys.readouterr().err
+    assert main(["survey", "views"]) == 0
+    assert "views rebuilt" in capsys.readouterr().out
+    import duckdb
+
+    with duckdb.connect(str(db), read_only=True) as con:
+        assert con.execute("select count(*) from sets").fetchone()[0] == len(
+            warehouse.read("sets", WALL))
+        assert con.execute("select count(*) from persistence").fetchone()[0] > 0
+
+
+def test_forgetting_a_characterisation_under_a_lock_warns_and_removes_it(tmp_path):
+    """The same at the warehouse: nothing raised, the tables gone, one warning naming the file."""
+    from resources.survey import Warehouse
+
+    wh = Warehouse(root=str(tmp_path / "wh"))
+    wh.write("persistence", "a", pd.DataFrame({"joint_id": [0], "area_m2": [2.5]}))
+    duckdb_views(tmp_path / "wh" / "aras.duckdb", wh.root)
+    said: list[str] = []
+    with _held_open(tmp_path / "wh" / "aras.duckdb"):
+        assert wh.forget_characterisation("a", said.append) == ["persistence"]
+    assert len(said) == 1 and str(tmp_path / "wh" / "aras.duckdb") in said[0]
+    assert wh.missing("a", ("persistence",)) == ["persistence"]
+
+
+def test_a_file_that_is_no_database_is_still_refused(tmp_path):
+    """Only a lock passes as a warning: a file that is not DuckDB's is named, as before."""
+    from aras.errors import InputError
+    from aras.exports import DatabaseLocked
+    from resources.survey import Warehouse
+
+    wh = Warehouse(root=str(tmp_path / "wh"))
+    wh.write("sets", "a", pd.DataFrame({"set_id": [0]}))
+    (tmp_path / "wh" / "aras.duckdb").write_bytes(b"not a database" * 100)
+    with pytest.raises(InputError, match="cannot be opened") as caught:
+        wh.rebuild_views(pytest.fail)
+    assert not isinstance(caught.value, DatabaseLocked)
+
