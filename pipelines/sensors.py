@@ -6,8 +6,10 @@ A survey folder is *ready* when it holds a cloud (or `images/`) and either
   writes it last; a later re-upload makes it stale until it is touched again), or
 - no input file changed for a quiet period (`ARAS_SURVEY_QUIET_S`, default 300 s),
 so a half-copied upload is not processed. Inputs are the folder's files except hidden ones
-(`.aras/` derived files, `.name.tmp` partial copies) and the marker; their fingerprint is a hash
-of (path, size, mtime), cheap enough to take every 30 s on clouds of gigabytes.
+(`.aras/` derived files, `.name.tmp` partial copies) and the marker, through links to folders
+(`images/` linked in from a share); their fingerprint is a hash of (path, size, mtime), cheap
+enough to take every 30 s on clouds of gigabytes. A folder with no input file is not ready,
+nor one holding a broken link (named: it may be an input whose share is not mounted).
 
 The sensor's cursor maps each survey to the fingerprint it last requested a run for: a new
 ready survey adds its `survey` partition (and its `survey_site` partition) and requests
@@ -133,14 +135,23 @@ def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
     quiet_s = quiet_period_s() if quiet_s is None else quiet_s
     try:  # a folder whose name is no survey id is reported, never a failed tick
         folder = survey_root.survey_dir(survey)
+    except InputError as exc:
+        return SurveyState(survey, False, "", f"not a survey yet: {exc}")
+    try:  # first: a broken images/ link is named as such, not as "no images/ folder"
+        files = input_files(folder)
+    except InputError as exc:
+        return SurveyState(survey, False, "", str(exc))
+    try:
         survey_root.cloud_path(survey)
     except InputError as exc:
         return SurveyState(survey, False, "", f"not a survey yet: {exc}")
     try:
-        stats = [(p, p.stat()) for p in input_files(folder)]  # one stat per file per tick
+        stats = [(p, p.stat()) for p in files]  # one stat per file per tick
     except FileNotFoundError as exc:  # an uploader renamed its temporary file meanwhile
         return SurveyState(survey, False, "", f"being written ({Path(exc.filename).name} went "
                                               "while it was read)")
+    if not stats:  # the newest of no change is 0: "quiet for 1798141293 s"
+        return SurveyState(survey, False, "", f"{folder}: holds no input file to process")
     fp = fingerprint(folder, stats)
     # ctime as well: a copy that keeps modification times (cp -p, rsync -a, unzip) gave a
     # half-copied upload files days old, and it was processed as quiet

@@ -90,12 +90,39 @@ def photo_settings(survey_root: SurveyRoot, with_gcp: bool = True) -> list:
 
 
 def input_files(folder: Path) -> list[Path]:
-    """The survey's input files: everything but hidden paths and the completeness marker."""
-    out = []
-    for dirpath, dirnames, filenames in os.walk(folder):
+    """The survey's input files: everything but hidden paths and the completeness marker.
+    Links to folders are followed (a photo survey's `images/` linked in from a share was
+    invisible: a fingerprint of nothing, new photos never seen), each folder once (a link to
+    a folder above it looped). A broken link, or a folder that cannot be read, is an
+    InputError naming it: an input that is not there is not an input that is complete."""
+    if not folder.is_dir():  # said by `SurveyRoot.cloud_path`, where it matters
+        return []
+    out, seen = [], set()
+
+    def unreadable(exc: OSError) -> None:
+        raise InputError(exc.filename, f"cannot be read ({exc.strerror or exc})") from exc
+
+    for dirpath, dirnames, filenames in os.walk(folder, onerror=unreadable, followlinks=True):
+        if os.path.realpath(dirpath) in seen:  # reached again through a link
+            dirnames[:] = []
+            continue
+        seen.add(os.path.realpath(dirpath))
         dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
-        out += [Path(dirpath) / f for f in sorted(filenames) if not f.startswith(".") and f != MARKER]
+        files = [Path(dirpath) / f for f in sorted(filenames)
+                 if not f.startswith(".") and f != MARKER]
+        for path in files:
+            _refuse_broken_link(path)
+        out += files
     return out
+
+
+def _refuse_broken_link(path: Path) -> None:
+    """A link whose target is missing (a share not mounted, a file moved): os.walk lists it
+    as a file, whose stat then failed on every tick as "being written"."""
+    if path.is_symlink() and not path.exists():
+        raise InputError(path, f"is a broken link (to {os.readlink(path)}, which is missing: a "
+                               "share not mounted?); the survey waits until it resolves, or "
+                               "remove the link")
 
 
 INPUTS_METADATA = "inputs_fingerprint"  # `survey_cloud`'s record of the inputs it read

@@ -22,6 +22,7 @@ from pipelines.definitions import QUIET_CONSOLE
 from pipelines.jobs import run_tags, survey_job_code
 from pipelines.schedules import failed_as_is
 from pipelines.sensors import survey_state
+from resources.survey import SurveyRoot, input_files
 
 WALL = "wall"  # one smooth wall of 4,000 points: survey_job runs it in seconds
 
@@ -130,3 +131,55 @@ def test_a_file_that_is_no_database_is_still_refused(tmp_path):
         wh.rebuild_views(pytest.fail)
     assert not isinstance(caught.value, DatabaseLocked)
 
+
+# 2. links in a survey folder
+
+
+def _photo_survey(root: Path, share: Path) -> SurveyRoot:
+    """A photo survey whose images/ is a link to a folder on a share."""
+    share.mkdir(parents=True)
+    (share / "IMG_0001.JPG").write_bytes(b"\xff\xd8 a photo")
+    (root / "p1").mkdir(parents=True)
+    (root / "p1" / "images").symlink_to(share, target_is_directory=True)
+    return SurveyRoot(root=str(root))
+
+
+def test_a_linked_images_folder_is_read_through_the_link(tmp_path):
+    """os.walk without followlinks saw no file behind the link: a fingerprint of nothing,
+    "quiet for 1798141293 s", and a new photo on the share never triggered a run."""
+    survey_root = _photo_survey(tmp_path / "surveys", tmp_path / "share")
+    (tmp_path / "share" / "loop").symlink_to(tmp_path / "share", target_is_directory=True)
+    before = survey_state(survey_root, "p1", quiet_s=0)
+    assert before.ready and before.newest_input_change > 0
+    assert [p.name for p in input_files(survey_root.survey_dir("p1"))] == ["IMG_0001.JPG"]
+    (tmp_path / "share" / "IMG_0002.JPG").write_bytes(b"\xff\xd8 another")
+    after = survey_state(survey_root, "p1", quiet_s=300)
+    assert after.fingerprint != before.fingerprint and not after.ready  # being copied now
+
+
+def test_a_survey_with_no_input_file_is_never_quiet(tmp_path):
+    (tmp_path / "s" / "p1" / "images").mkdir(parents=True)
+    state = survey_state(SurveyRoot(root=str(tmp_path / "s")), "p1", quiet_s=0)
+    assert not state.ready and "holds no input file" in state.reason
+
+
+def test_a_broken_link_is_named_and_the_survey_waits(tmp_path, small_scene_dir):
+    """A link to a share not mounted read "being written (notes.txt went while it was read)"
+    on every tick, and the run's fingerprint failed with a traceback."""
+    import shutil
+
+    from aras.errors import InputError
+    from resources.survey import survey_fingerprint
+
+    (tmp_path / "s" / "s1").mkdir(parents=True)
+    shutil.copy(small_scene_dir / "cloud.laz", tmp_path / "s" / "s1" / "cloud.laz")
+    (tmp_path / "s" / "s1" / "notes.txt").symlink_to("/mnt/nas-not-mounted/notes.txt")
+    survey_root = SurveyRoot(root=str(tmp_path / "s"))
+    state = survey_state(survey_root, "s1", quiet_s=0)
+    assert not state.ready
+    assert "notes.txt: is a broken link (to /mnt/nas-not-mounted/notes.txt" in state.reason
+    with pytest.raises(InputError, match="broken link"):
+        survey_fingerprint(survey_root, "s1")
+    images = _photo_survey(tmp_path / "p", tmp_path / "share")
+    shutil.rmtree(tmp_path / "share")  # the share's folder gone: images/ itself is broken
+    assert "images: is a broken link" in survey_state(images, "p1", quiet_s=0).reason
