@@ -25,6 +25,7 @@ taken for an empty one.
 
 import json
 import os
+import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -38,6 +39,7 @@ from dagster import (
     DagsterRunStatus,
     DefaultSensorStatus,
     EventLogRecord,
+    RunRecord,
     RunRequest,
     RunsFilter,
     RunStatusSensorContext,
@@ -89,26 +91,60 @@ DEFAULT_STALE_RUN_S = 12 * 3600.0
 SURVEY_GRAPH = frozenset(key for a in survey_assets for key in a.keys)
 
 
+# the machine and process running a run in-process (`aras survey backfill`): where that
+# process has ended, its run is dead at once, not after `stale_run_s`
+PROCESS_TAG = "aras/process"
+
+
 def stale_run_s() -> float:
     return float(os.environ.get("ARAS_STALE_RUN_S", DEFAULT_STALE_RUN_S))
 
 
-def surveys_in_flight(instance: DagsterInstance, now: float | None = None) -> set[str]:
-    """Surveys with a run queued or running that makes their joint graph: a `survey_job` run,
-    or one from the asset graph (the UI's Materialize); one query per tick. A survey
-    materialised from the UI was requested again while its run was under way, and processed
-    twice: the runs of one partition wait for each other, so the second ran after it. A run
-    started more than `stale_run_s` ago is dead, not under way (`DEFAULT_STALE_RUN_S`)."""
+def this_process() -> str:
+    """The `PROCESS_TAG` value of this process: host:pid."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def process_ended(tag: str | None) -> bool:
+    """Whether the process a `PROCESS_TAG` value names has ended. Only a process of this
+    machine can be told ended; another machine's, or a run without the tag (the daemon's),
+    never is."""
+    host, _, pid = (tag or "").rpartition(":")
+    if host != socket.gethostname() or not pid.isdigit():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # alive, another user's
+        return False
+    return False
+
+
+def run_is_dead(record: RunRecord, now: float | None = None) -> bool:
+    """A run recorded as queued or running that is not: the process running it ended
+    (`PROCESS_TAG`), or it started more than `stale_run_s` ago (`DEFAULT_STALE_RUN_S`)."""
     now = time.time() if now is None else now
-    oldest = now - stale_run_s()
+    if process_ended(record.dagster_run.tags.get(PROCESS_TAG)):
+        return True
+    return record.start_time is not None and record.start_time < now - stale_run_s()
+
+
+def surveys_in_flight(instance: DagsterInstance, now: float | None = None,
+                      job_name: str = survey_job.name,
+                      keys: frozenset[AssetKey] = SURVEY_GRAPH) -> set[str]:
+    """Surveys with a run queued or running that makes their joint graph (or `keys`): a
+    `survey_job` run (or `job_name`'s), or one from the asset graph (the UI's Materialize);
+    one query per tick. A survey materialised from the UI was requested again while its run
+    was under way, and processed twice: the runs of one partition wait for each other, so
+    the second ran after it. A dead run (`run_is_dead`) is not under way."""
     busy = set()
     for record in instance.get_run_records(RunsFilter(statuses=list(IN_FLIGHT))):
         run = record.dagster_run
         survey = run.tags.get(PARTITION_TAG)
-        if record.start_time is not None and record.start_time < oldest:
+        if survey is None or run_is_dead(record, now):
             continue
-        if survey is not None and (run.job_name == survey_job.name
-                                   or SURVEY_GRAPH & set(run.asset_selection or ())):
+        if run.job_name == job_name or keys & set(run.asset_selection or ()):
             busy.add(survey)
     return busy
 

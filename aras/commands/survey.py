@@ -119,26 +119,34 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
                  tags_for: Callable[[str], dict[str, str]] | None = None,
                  echo: Callable[[str], None] = print,
                  run_config: dict | None = None,
-                 missing: Callable[[str], list[str]] | None = None) -> dict[str, str]:
-    """Run `job` for each survey not yet done in backfill `name`: {survey: done|ok|failed}.
-    A survey is done only while its tables are in the warehouse (`missing`, the job's tables
-    that hold no partition for it): one retired and put back as it was kept its runs' records,
-    and was skipped as done with no tables at all.
+                 missing: Callable[[str], list[str]] | None = None,
+                 busy: Callable[[], set[str]] | None = None) -> dict[str, str]:
+    """Run `job` for each survey not yet done in backfill `name`:
+    {survey: done|ok|failed|busy}. A survey is done only while its tables are in the
+    warehouse (`missing`, the job's tables that hold no partition for it): one retired and
+    put back as it was kept its runs' records, and was skipped as done with no tables at all.
+    A survey a run is making now (`busy`, by default `surveys_in_flight`: the daemon's, the
+    UI's, another terminal's backfill) is skipped and said, as the sensor and the schedules
+    skip it: the dagster.yaml promise of one run per partition at a time.
 
     A failed survey does not stop the others; Ctrl-C does (KeyboardInterrupt, after the
-    interrupted run is recorded as failed). Runs of this backfill left STARTED by a killed
-    process are marked canceled first, so the UI shows what happened; their partitions run
-    again.
+    interrupted run is recorded as failed). Runs of this backfill left under way by a process
+    that has ended (`run_is_dead`) are marked canceled first, so the UI shows what happened;
+    their partitions run again. A run alive in another process is never canceled.
     """
     from dagster import DagsterRunStatus, RunsFilter
 
-    for run in instance.get_runs(filters=RunsFilter(
-            tags={BACKFILL_TAG: name},
-            statuses=[DagsterRunStatus.STARTED, DagsterRunStatus.STARTING,
-                      DagsterRunStatus.NOT_STARTED])):
-        instance.report_run_canceled(run, message=f"interrupted; backfill {name} continued")
+    from pipelines.sensors import PROCESS_TAG, surveys_in_flight, this_process
+
+    cancel_dead_runs(instance, name)
+    busy = busy or (lambda: surveys_in_flight(instance))
     status: dict[str, str] = {}
     for k, survey in enumerate(surveys, 1):
+        if survey in busy():  # asked again for each: the daemon may have started one since
+            status[survey] = "busy"
+            echo(f"[{k}/{len(surveys)}] {survey}: skipped, a run of it is under way (the "
+                 "daemon's, the UI's or another backfill's); run the same command after it")
+            continue
         tags = {BACKFILL_TAG: name, **(tags_for(survey) if tags_for else {})}
         # done: the survey's latest successful run is this backfill's, of these very inputs
         # (the tags carry their fingerprint): inputs changed, or put back as they were after
@@ -154,7 +162,8 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
                 continue
             echo(f"[{k}/{len(surveys)}] {survey}: done in backfill {name}, but its "
                  f"{', '.join(gone)} are not in the warehouse: run again")
-        result = job.execute_in_process(partition_key=survey, instance=instance, tags=tags,
+        result = job.execute_in_process(partition_key=survey, instance=instance,
+                                        tags={**tags, PROCESS_TAG: this_process()},
                                         raise_on_error=False, run_config=run_config)
         if _interrupted(result):
             status[survey] = "interrupted"
@@ -170,6 +179,21 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
             echo(f"    cause: {failure_cause(result)}")
         echo("    stage times (s): " + stage_times(instance, result.run_id))
     return status
+
+
+def cancel_dead_runs(instance, name: str) -> None:  # noqa: ANN001 - a DagsterInstance
+    """Mark canceled the runs of backfill `name` left queued or running by a process that
+    has ended (`pipelines.sensors.run_is_dead`): a killed backfill's, so the UI shows what
+    happened. A second terminal's same backfill canceled the first's live runs."""
+    from dagster import RunsFilter
+
+    from pipelines.sensors import IN_FLIGHT, run_is_dead
+
+    for record in instance.get_run_records(RunsFilter(tags={BACKFILL_TAG: name},
+                                                      statuses=list(IN_FLIGHT))):
+        if run_is_dead(record):
+            instance.report_run_canceled(record.dagster_run,
+                                         message=f"interrupted; backfill {name} continued")
 
 
 def failure_cause(result) -> str:  # noqa: ANN001 - an ExecuteInProcessResult
@@ -377,15 +401,18 @@ def run_backfill_command(args: argparse.Namespace) -> int:
                           run_config=QUIET_CONSOLE,
                           missing=lambda s: warehouse.missing(s, EXTRACTION_TABLES))
     failed = sorted(s for s, v in status.items() if v == "failed")
-    processed = [s for s in surveys if status[s] != "failed"]
+    busy = [s for s in surveys if status[s] == "busy"]
+    processed = [s for s in surveys if status[s] in ("ok", "done")]
     if processed and not args.survey_job_only:
         # what the code location's sensors do after each survey_job run, which they do not
         # see for a run of this process: characterise the survey, compare its site
         print(f"backfill {name}: characterisation of {len(processed)} surveys")
         char = run_backfill(instance, defs.resolve_job_def("characterisation_job"), processed,
                             name, char_tags_for, run_config=QUIET_CONSOLE,
-                            missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES))
+                            missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES),
+                            busy=lambda: characterisation_in_flight(instance))
         failed += sorted(f"{s} (characterisation)" for s, v in char.items() if v == "failed")
+        busy += [f"{s} (characterisation)" for s, v in char.items() if v == "busy"]
         # every site of these surveys, and any other whose comparison still holds one (a
         # survey moved to another site): a comparison that failed before runs again, where
         # only the sites of surveys run in this pass left it failed for good
@@ -397,5 +424,15 @@ def run_backfill_command(args: argparse.Namespace) -> int:
     failed += [f"{s} (not run)" for s in unusable]
     print(f"backfill {name}: {len(processed)} of {len(status) + len(unusable)} surveys "
           "processed" + (f"; failed: {', '.join(failed)} (run the same command to retry)"
-                         if failed else ""))
+                         if failed else "")
+          + (f"; skipped, a run of it under way: {', '.join(busy)}" if busy else ""))
     return 1 if failed else 0
+
+
+def characterisation_in_flight(instance) -> set[str]:  # noqa: ANN001 - a DagsterInstance
+    """Surveys a run is processing or characterising now: neither is characterised beside it."""
+    from pipelines.jobs import characterisation_job
+    from pipelines.sensors import CHARACTERISATION, surveys_in_flight
+
+    return surveys_in_flight(instance) | surveys_in_flight(
+        instance, job_name=characterisation_job.name, keys=CHARACTERISATION)

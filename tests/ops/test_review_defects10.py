@@ -183,3 +183,87 @@ def test_a_broken_link_is_named_and_the_survey_waits(tmp_path, small_scene_dir):
     images = _photo_survey(tmp_path / "p", tmp_path / "share")
     shutil.rmtree(tmp_path / "share")  # the share's folder gone: images/ itself is broken
     assert "images: is a broken link" in survey_state(images, "p1", quiet_s=0).reason
+
+
+# 3. a backfill beside the daemon's runs and another terminal's
+
+
+def _run_under_way(instance: DagsterInstance, survey: str, job_name: str = "survey_job",
+                   **tags: str) -> str:
+    """A run recorded as started, as the daemon's or another process's is while it runs."""
+    from dagster import DagsterRun, DagsterRunStatus
+    from dagster._core.events import DagsterEvent, DagsterEventType
+
+    run = instance.add_run(DagsterRun(job_name=job_name, status=DagsterRunStatus.NOT_STARTED,
+                                      tags={"dagster/partition": survey, **tags}))
+    instance.report_dagster_event(DagsterEvent(
+        event_type_value=DagsterEventType.RUN_START.value, job_name=job_name), run.run_id)
+    return run.run_id
+
+
+def _ended_process() -> str:
+    """The PROCESS_TAG of a process of this machine that has ended."""
+    import socket
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return f"{socket.gethostname()}:{proc.pid}"
+
+
+@contextlib.contextmanager
+def _live_process():
+    """The PROCESS_TAG of a live process of this machine: another terminal's backfill."""
+    import socket
+
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"],
+                            stdin=subprocess.PIPE)
+    try:
+        yield f"{socket.gethostname()}:{proc.pid}"
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_a_backfill_skips_a_survey_the_daemon_is_running(tmp_path, monkeypatch, capsys):
+    """`aras survey backfill s1` ran s1 while the daemon's run of it was under way, against
+    dagster.yaml's one run per partition; the sensor and the schedules wait for it."""
+    from dagster import RunsFilter
+
+    root = tmp_path / "surveys"
+    write_wall(root / "s1")
+    (tmp_path / "home").mkdir()
+    monkeypatch.setenv("DAGSTER_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(root))
+    monkeypatch.setenv("ARAS_WAREHOUSE", str(tmp_path / "wh"))
+    with DagsterInstance.get() as instance:
+        instance.add_dynamic_partitions("survey", ["s1"])
+        _run_under_way(instance, "s1")  # the daemon's: no backfill's tags
+    assert main(["survey", "backfill", "s1"]) == 0
+    out = capsys.readouterr().out
+    assert "s1: skipped, a run of it is under way" in out
+    assert "0 of 1 surveys processed; skipped, a run of it under way: s1" in out
+    with DagsterInstance.get() as instance:
+        assert len(instance.get_runs(RunsFilter(tags={"dagster/partition": "s1"}))) == 1
+    assert not (tmp_path / "wh" / "sets").exists()
+
+
+def test_a_backfill_cancels_only_the_runs_of_a_process_that_ended(tmp_path):
+    """The continued backfill canceled every live run of its name: a second terminal's same
+    command canceled the first's. Only a run whose process has ended is canceled now, and
+    the survey of a live one is skipped."""
+    from dagster import DagsterRunStatus
+
+    from aras.commands.survey import BACKFILL_TAG, run_backfill
+    from pipelines.sensors import PROCESS_TAG
+
+    instance = _instance(tmp_path)
+    job = make_defs(make_resources(tmp_path / "s", tmp_path / "wh")).resolve_job_def("survey_job")
+    said: list[str] = []
+    with _live_process() as alive:
+        live = _run_under_way(instance, "s1", **{BACKFILL_TAG: "h", PROCESS_TAG: alive})
+        dead = _run_under_way(instance, "s2", **{BACKFILL_TAG: "h", PROCESS_TAG: _ended_process()})
+        assert run_backfill(instance, job, ["s1"], "h", echo=said.append) == {"s1": "busy"}
+        assert instance.get_run_by_id(live).status == DagsterRunStatus.STARTED
+    assert instance.get_run_by_id(dead).status == DagsterRunStatus.CANCELED
+    assert said == ["[1/1] s1: skipped, a run of it is under way (the daemon's, the UI's or "
+                    "another backfill's); run the same command after it"]
