@@ -123,11 +123,19 @@ def process_ended(tag: str | None) -> bool:
 
 def run_is_dead(record: RunRecord, now: float | None = None) -> bool:
     """A run recorded as queued or running that is not: the process running it ended
-    (`PROCESS_TAG`), or it started more than `stale_run_s` ago (`DEFAULT_STALE_RUN_S`)."""
+    (`PROCESS_TAG`), or it started more than `stale_run_s` ago (`DEFAULT_STALE_RUN_S`). A
+    run that never started counts from its creation: one left NOT_STARTED by a backfill
+    killed at its start had no start time and held its survey for ever. A QUEUED run waits
+    in the daemon's queue, however long a backfill through it takes: never dead."""
     now = time.time() if now is None else now
-    if process_ended(record.dagster_run.tags.get(PROCESS_TAG)):
+    run = record.dagster_run
+    if process_ended(run.tags.get(PROCESS_TAG)):
         return True
-    return record.start_time is not None and record.start_time < now - stale_run_s()
+    if run.status == DagsterRunStatus.QUEUED:
+        return False
+    began = record.start_time if record.start_time is not None \
+        else record.create_timestamp.timestamp()
+    return began < now - stale_run_s()
 
 
 def surveys_in_flight(instance: DagsterInstance, now: float | None = None,

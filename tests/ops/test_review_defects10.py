@@ -267,3 +267,30 @@ def test_a_backfill_cancels_only_the_runs_of_a_process_that_ended(tmp_path):
     assert instance.get_run_by_id(dead).status == DagsterRunStatus.CANCELED
     assert said == ["[1/1] s1: skipped, a run of it is under way (the daemon's, the UI's or "
                     "another backfill's); run the same command after it"]
+
+
+# 4. a run that never started
+
+
+def test_a_run_left_not_started_holds_its_survey_only_for_a_while(tmp_path):
+    """A run left NOT_STARTED (a backfill killed at its start) has no start time, and the
+    12 h rule never let its survey go; it counts from its creation now. A run waiting in
+    the daemon's queue is no dead run, however long the queue."""
+    import time
+    from datetime import UTC, datetime, timedelta
+    from types import SimpleNamespace
+
+    from dagster import DagsterRun, DagsterRunStatus
+
+    from pipelines.sensors import run_is_dead, surveys_in_flight
+
+    instance = _instance(tmp_path)
+    instance.add_run(DagsterRun(job_name="survey_job", status=DagsterRunStatus.NOT_STARTED,
+                                tags={"dagster/partition": "s1"}))
+    assert surveys_in_flight(instance) == {"s1"}
+    assert surveys_in_flight(instance, now=time.time() + 13 * 3600) == set()
+    queued = SimpleNamespace(  # a RunRecord as far as it is read (a real QUEUED run needs
+        # a code location's origin)
+        dagster_run=SimpleNamespace(status=DagsterRunStatus.QUEUED, tags={}), start_time=None,
+        create_timestamp=datetime.now(UTC) - timedelta(days=2))
+    assert not run_is_dead(queued)
