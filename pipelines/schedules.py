@@ -61,8 +61,8 @@ from pipelines.jobs import (
 )
 from pipelines.sensors import (
     PARTITION_TAG,
+    absent_note,
     inputs_changed,
-    is_survey_folder,
     missing_root,
     none_in_root,
     survey_state,
@@ -189,7 +189,7 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     in_flight = surveys_in_flight(instance) if in_flight is None else in_flight
     code = code_key(code_versions, labeller, settings)
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
-        if survey in in_flight or not is_survey_folder(survey_root, survey):
+        if survey in in_flight or not survey_root.has_folder(survey):
             continue
         upstream_time = None
         if requires is not None:
@@ -223,22 +223,15 @@ def root_skip(instance: DagsterInstance, survey_root: SurveyRoot) -> SkipReason 
     says so rather than "up to date"."""
     registered = instance.get_dynamic_partitions(survey_partitions.name)
     gone = missing_root(survey_root, len(registered))
-    if gone is None and registered and not any(is_survey_folder(survey_root, s)
+    if gone is None and registered and not any(survey_root.has_folder(s)
                                                for s in registered):
         gone = none_in_root(survey_root, len(registered))
     return SkipReason(gone) if gone is not None else None
 
 
-def absent_note(instance: DagsterInstance, survey_root: SurveyRoot, shown: int = 5) -> str:
-    """"; N registered surveys have no folder in the survey root ...: a, b" (or "")."""
-    absent = sorted(s for s in instance.get_dynamic_partitions(survey_partitions.name)
-                    if not is_survey_folder(survey_root, s))
-    if not absent:
-        return ""
-    more = f" and {len(absent) - shown} more" if len(absent) > shown else ""
-    return (f"; {len(absent)} registered survey{'s' if len(absent) > 1 else ''} without a "
-            f"folder in the survey root {survey_root.root} (not looked at): "
-            f"{', '.join(absent[:shown])}{more}")
+def _absent(context: ScheduleEvaluationContext, survey_root: SurveyRoot) -> str:
+    """The registered surveys without a folder, for the tick's skip reason (`absent_note`)."""
+    return absent_note(survey_root, context.instance.get_dynamic_partitions(survey_partitions.name))
 
 
 def in_flight_note(in_flight: set[str], shown: int = 5) -> str:
@@ -275,7 +268,7 @@ def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoo
                                  missing=lambda s: warehouse.missing(s, EXTRACTION_TABLES),
                                  in_flight=busy)
     return requests or SkipReason("every survey is up to date"
-                                  + absent_note(context.instance, survey_root)
+                                  + _absent(context, survey_root)
                                   + in_flight_note(busy))
 
 
@@ -298,7 +291,7 @@ def nightly_recharacterise(context: ScheduleEvaluationContext, survey_root: Surv
                                  missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES),
                                  in_flight=busy)
     return requests or SkipReason("every processed survey is characterised"
-                                  + absent_note(context.instance, survey_root)
+                                  + _absent(context, survey_root)
                                   + in_flight_note(busy))
 
 

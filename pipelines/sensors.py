@@ -19,7 +19,8 @@ the schedule, the UI's asset graph, a job run in-process), is not requested eith
 is the nightly schedule's (`inputs_changed`). Its requests carry the tags the schedule's runs
 do (`pipelines.jobs.run_tags`), so a survey whose sensor-requested run failed on its data is
 not retried every night. A survey root that is missing (a disk not mounted) is said, not
-taken for an empty one.
+taken for an empty one, and registered surveys without a folder (renamed, archived) are
+named in the skip reason.
 """
 
 
@@ -27,7 +28,7 @@ import json
 import os
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -60,6 +61,7 @@ from assets.survey.compare import (
     ensure_sites,
     site_partitions,
     sites_to_compare,
+    survey_site,
 )
 from pipelines.jobs import (
     INPUTS_TAG,
@@ -236,15 +238,6 @@ def inputs_changed(instance: DagsterInstance, cloud: EventLogRecord, fingerprint
     return newest_input_change > cloud.timestamp
 
 
-def is_survey_folder(survey_root: SurveyRoot, survey: str) -> bool:
-    """The survey's folder exists (a partition registered under an id no longer accepted,
-    such as an over-long one, has none)."""
-    try:
-        return survey_root.survey_dir(survey).is_dir()
-    except InputError:
-        return False
-
-
 _UNMOUNTED = "a disk not mounted, or ARAS_SURVEY_ROOT naming the wrong folder?"
 
 
@@ -264,6 +257,18 @@ def none_in_root(survey_root: SurveyRoot, registered: int) -> str:
     """What to say where the root is there but holds no registered survey's folder."""
     return (f"none of the {registered} registered surveys has a folder in the survey root "
             f"{survey_root.root} ({_UNMOUNTED})")
+
+
+def absent_note(survey_root: SurveyRoot, registered: Iterable[str], shown: int = 5) -> str:
+    """"; N registered surveys without a folder in the survey root ...: a, b" (or ""): each
+    named, a folder renamed or archived being no survey "up to date"."""
+    absent = sorted(s for s in registered if not survey_root.has_folder(s))
+    if not absent:
+        return ""
+    more = f" and {len(absent) - shown} more" if len(absent) > shown else ""
+    return (f"; {len(absent)} registered survey{'s' if len(absent) > 1 else ''} without a "
+            f"folder in the survey root {survey_root.root} (not looked at): "
+            f"{', '.join(absent[:shown])}{more}")
 
 
 def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known_sites: set[str],
@@ -339,6 +344,8 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
                                                    if waiting else "")
         if known and known.isdisjoint(listed):
             skip = f"{none_in_root(survey_root, len(known))}; {skip}"
+        else:
+            skip += absent_note(survey_root, known - set(listed))
         if seen == cursor:
             return SkipReason(skip)
         return SensorResult(skip_reason=skip, cursor=json.dumps(seen, sort_keys=True))
@@ -419,7 +426,7 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
     if not survey:
         return SkipReason("the run wrote no survey's sets or spacing")
     try:
-        site = site_of(survey, survey_root.survey_dir(survey))
+        site = survey_site(survey, survey_root, warehouse)
     except InputError as exc:
         return SkipReason(str(exc))
     sites = sites_to_compare(warehouse, {survey: site})

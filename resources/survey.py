@@ -68,6 +68,14 @@ class SurveyRoot(ConfigurableResource):
                                      "carry it in their names)")
         return folder
 
+    def has_folder(self, survey: str) -> bool:
+        """The survey's folder exists (a partition registered under an id no longer accepted,
+        such as an over-long one, has none)."""
+        try:
+            return self.survey_dir(survey).is_dir()
+        except InputError:
+            return False
+
     def list_surveys(self) -> list[str]:
         base = Path(self.root)
         return sorted(p.name for p in base.iterdir() if p.is_dir() and not p.name.startswith(".")) \

@@ -1,7 +1,8 @@
 """Survey-to-survey comparison per site: drift of each set's orientation and spacing.
 
 Partitioned by site (`survey_site`, a dynamic partition the survey sensor adds alongside each
-survey; `aras.compare.site_of` says how a survey's site is known). It reads the `sets` and
+survey; `aras.compare.site_of` says how a survey's site is known, and a survey's tables
+record the site it was processed under, `survey_site`). It reads the `sets` and
 `spacing` partitions of every survey of the site from the warehouse and writes the drift
 table to `set_drift/site=<site>/part-0.parquet` and its plot to `files/site=<site>/drift.png`.
 It sits in its own group so that `survey_job` (one survey partition) does not include it.
@@ -58,16 +59,28 @@ def sites_to_compare(warehouse: Warehouse, sites_of: dict[str, str]) -> list[str
     return list(dict.fromkeys([*sites_of.values(), *sites_comparing(warehouse, sites_of)]))
 
 
+def survey_site(survey: str, survey_root: SurveyRoot, warehouse: Warehouse) -> str:
+    """The site a survey's tables were made under (`SITE_KEY`, which their write records):
+    its folder may be gone (renamed, archived), and the site told from its id alone moved it
+    (a site.txt's `north` became `default`). For tables written before the record, the
+    folder's site (`site_of`); an InputError where that cannot be read."""
+    from aras.warehouse import partition_metadata
+    from assets.survey.tables import SITE_KEY
+
+    recorded = partition_metadata(warehouse.root, "sets", survey).get(SITE_KEY)
+    return recorded or site_of(survey, survey_root.survey_dir(survey))
+
+
 def surveys_of_site(site: str, surveys: list[str], survey_root: SurveyRoot,
                     warehouse: Warehouse) -> tuple[list[str], list[str]]:
-    """The site's surveys whose `sets` and `spacing` partitions are in the warehouse, and
-    the surveys whose site cannot be told (an id no longer accepted, a site.txt that cannot
-    be read), with why: one such survey failed every site's comparison."""
+    """The site's surveys whose `sets` and `spacing` partitions are in the warehouse
+    (`survey_site`), and the surveys whose site cannot be told (an id no longer accepted, a
+    site.txt that cannot be read), with why: one such survey failed every site's comparison."""
     have = [s for s in surveys if not warehouse.missing(s, COMPARED_TABLES)]
     ours, unknown = [], []
     for s in have:
         try:
-            if site_of(s, survey_root.survey_dir(s)) == site:
+            if survey_site(s, survey_root, warehouse) == site:
                 ours.append(s)
         except InputError as exc:
             unknown.append(str(exc))
@@ -103,6 +116,11 @@ def survey_comparison(context: AssetExecutionContext, survey_root: SurveyRoot,
     surveys, unknown = surveys_of_site(site, known, survey_root, warehouse)
     for why in unknown:
         context.log.warning(f"site {site}: a survey left out, its site unknown: {why}")
+    for s in (s for s in surveys if not survey_root.has_folder(s)):
+        context.log.warning(f"site {site}: survey {s} has no folder in the survey root "
+                            f"{survey_root.root} (renamed or archived?): compared from its "
+                            "tables in the warehouse, under the site it was processed under; "
+                            f"`aras survey retire {s}` drops it")
     tables = {}
     for s in surveys:
         try:

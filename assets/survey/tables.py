@@ -6,6 +6,8 @@ import time
 
 from dagster import AssetExecutionContext, MaterializeResult, MetadataValue, asset
 
+from aras.compare import site_of
+from aras.errors import InputError
 from aras.io import PointCloud
 from aras.labelling import LabelResult
 from aras.outputs import (
@@ -20,6 +22,7 @@ from assets.survey.common import survey_partitions, user_errors
 from resources.survey import SurveyRoot, Warehouse
 
 RUN_KEY = "aras.joint_sets_run"  # the run whose joint sets a survey's tables were written from
+SITE_KEY = "aras.site"  # the site the survey was processed under (`aras.compare.site_of`)
 
 
 def _joint_sets_run(context: AssetExecutionContext) -> str:
@@ -32,6 +35,18 @@ def _joint_sets_run(context: AssetExecutionContext) -> str:
     return records[0].run_id if records else context.run_id
 
 
+def _site(context: AssetExecutionContext, survey_root: SurveyRoot) -> dict[str, str]:
+    """The survey's site, kept with its tables (`SITE_KEY`): once its folder is gone
+    (renamed, archived) its site.txt is too, and its site told from its id alone moved it to
+    another site's comparison. None recorded, and said, where site.txt cannot be read."""
+    survey = context.partition_key
+    try:
+        return {SITE_KEY: site_of(survey, survey_root.survey_dir(survey))}
+    except InputError as exc:
+        context.log.warning(f"survey {survey}: its site is not recorded with its tables: {exc}")
+        return {}
+
+
 def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js: JointSets,
            labels: LabelResult, survey_root: SurveyRoot) -> MaterializeResult:
     started = time.perf_counter()
@@ -41,7 +56,7 @@ def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js:
     # extraction from a mix a failed re-run left
     meta = {**labeller_metadata(labels.labeller, labels.labeller_sha256),
             "aras.source": str(survey_root.cloud_path(context.partition_key)),
-            RUN_KEY: _joint_sets_run(context)}
+            RUN_KEY: _joint_sets_run(context), **_site(context, survey_root)}
     path = warehouse.write(table, context.partition_key, df, meta)
     return MaterializeResult(metadata={
         "duration_s": round(time.perf_counter() - started, 3),
@@ -50,7 +65,7 @@ def _write(context: AssetExecutionContext, warehouse: Warehouse, table: str, js:
     })
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
 @user_errors()
 def sets(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
          warehouse: Warehouse, survey_root: SurveyRoot) -> MaterializeResult:
@@ -62,7 +77,7 @@ def sets(context: AssetExecutionContext, joint_sets: JointSets, point_labels: La
     return result
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
 @user_errors()
 def joints(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
            warehouse: Warehouse, survey_root: SurveyRoot) -> MaterializeResult:
@@ -70,7 +85,7 @@ def joints(context: AssetExecutionContext, joint_sets: JointSets, point_labels: 
     return _write(context, warehouse, "joints", joint_sets, point_labels, survey_root)
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="1")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="2")
 @user_errors()
 def spacing(context: AssetExecutionContext, joint_sets: JointSets, point_labels: LabelResult,
             warehouse: Warehouse, survey_root: SurveyRoot) -> MaterializeResult:

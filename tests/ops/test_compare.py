@@ -148,9 +148,22 @@ def test_sites_holding_a_survey_skip_tables_that_are_not_drift_tables(tmp_path):
 
 
 def test_a_survey_whose_site_cannot_be_read_is_left_out_not_every_comparison_failed(processed):
+    """Tables written before their site was recorded take the folder's: a site.txt that
+    cannot be read leaves that survey out. (Recorded, the site it was processed under holds.)"""
+    from aras.warehouse import partition_dir, partition_metadata, read_table, write_partition
+    from assets.survey.tables import SITE_KEY
+
     marker = processed.root / B / "site.txt"
+    sets_file = partition_dir(processed.warehouse, "sets", B) / "part-0.parquet"
+    sets_bytes = sets_file.read_bytes()
     try:
         marker.write_bytes("Été".encode("cp1252"))
+        assert _compare_site_x(processed).get_asset_materialization_events()[0].materialization \
+            .metadata["surveys"].value == [A, B]  # recorded: its site.txt is not read again
+        legacy = {k: v for k, v in partition_metadata(processed.warehouse, "sets", B).items()
+                  if k != SITE_KEY}
+        write_partition(processed.warehouse, "sets", B, read_table(processed.warehouse, "sets", B),
+                        legacy)
         result = materialize([survey_comparison], partition_key="siteX",
                              instance=processed.instance,
                              resources={k: processed.defs.resources[k]
@@ -160,6 +173,7 @@ def test_a_survey_whose_site_cannot_be_read_is_left_out_not_every_comparison_fai
         assert meta["surveys"].value == [A]
     finally:  # the shared fixture's comparison as it was, for the tests after this one
         marker.unlink(missing_ok=True)
+        sets_file.write_bytes(sets_bytes)
         materialize([survey_comparison], partition_key="siteX", instance=processed.instance,
                     resources={k: processed.defs.resources[k] for k in ("survey_root", "warehouse")})
 

@@ -294,3 +294,78 @@ def test_a_run_left_not_started_holds_its_survey_only_for_a_while(tmp_path):
         dagster_run=SimpleNamespace(status=DagsterRunStatus.QUEUED, tags={}), start_time=None,
         create_timestamp=datetime.now(UTC) - timedelta(days=2))
     assert not run_is_dead(queued)
+
+
+# 5. surveys whose folder is gone
+
+
+def _processed_tables(warehouse, survey: str, site: str, dip: float) -> None:
+    """A survey's sets and spacing as its run writes them, with the site it was processed
+    under (`SITE_KEY`)."""
+    from aras.orientation import normal_from_dip
+    from assets.survey.tables import RUN_KEY, SITE_KEY
+
+    n = normal_from_dip([dip], [210.0])
+    sets = pd.DataFrame({"set_id": [0], "dip_deg": [dip], "dip_direction_deg": [210.0],
+                         "normal_x": n[:, 0], "normal_y": n[:, 1], "normal_z": n[:, 2]})
+    spacing = pd.DataFrame({"set_id": [0], "kind": ["FP"], "mean_m": [1.2]})
+    meta = {RUN_KEY: f"run-{survey}", SITE_KEY: site}
+    warehouse.write("sets", survey, sets, meta)
+    warehouse.write("spacing", survey, spacing, meta)
+
+
+def test_a_survey_whose_folder_went_keeps_its_site_and_is_named(tmp_path):
+    """Archived out of the survey root, a survey of site.txt 'north' was compared under
+    'default' (its site told again from a folder that is gone); renamed, the old id stayed in
+    its site's comparison without a word."""
+    import shutil
+
+    from dagster import materialize
+
+    from assets.survey.compare import survey_comparison
+
+    root = tmp_path / "surveys"
+    resources = make_resources(root, tmp_path / "wh")
+    for survey, dip in (("f-2026-01-05", 60.0), ("f-2026-02-09", 62.0)):
+        write_wall(root / survey)
+        (root / survey / "site.txt").write_text("north\n")
+        _processed_tables(resources["warehouse"], survey, "north", dip)
+    instance = _instance(tmp_path)
+    instance.add_dynamic_partitions("survey", ["f-2026-01-05", "f-2026-02-09"])
+    instance.add_dynamic_partitions("survey_site", ["north", "default"])
+    shutil.move(root / "f-2026-01-05", tmp_path / "archive")
+
+    def compare(site: str):
+        result = materialize([survey_comparison], partition_key=site, instance=instance,
+                             resources={k: resources[k] for k in ("survey_root", "warehouse")})
+        meta = result.get_asset_materialization_events()[0].materialization.metadata
+        return meta["surveys"].value, _warnings(instance, result.run_id)
+
+    surveys, warned = compare("north")
+    assert surveys == ["f-2026-01-05", "f-2026-02-09"]
+    assert any("survey f-2026-01-05 has no folder in the survey root" in w
+               and "aras survey retire f-2026-01-05" in w for w in warned), warned
+    assert compare("default")[0] == []
+
+
+def test_the_sensor_names_registered_surveys_whose_folder_went(tmp_path):
+    from dagster import SkipReason
+
+    from pipelines.sensors import scan
+
+    root = tmp_path / "surveys"
+    (root / "kept").mkdir(parents=True)
+    result = scan(SurveyRoot(root=str(root)), {}, {"kept", "pit__2026-01-05"}, set())
+    assert isinstance(result, SkipReason)
+    assert ("1 registered survey without a folder in the survey root "
+            f"{root} (not looked at): pit__2026-01-05") in result.skip_message
+
+
+def test_a_survey_s_tables_record_the_site_it_was_processed_under(processed):
+    from ops_support import A
+
+    from aras.warehouse import partition_metadata
+    from assets.survey.tables import SITE_KEY
+
+    for table in ("sets", "joints", "spacing"):
+        assert partition_metadata(processed.warehouse, table, A)[SITE_KEY] == "siteX"
