@@ -15,6 +15,22 @@ from pipelines.partitions import survey_partitions
 survey_assets = load_assets_from_modules([ingest, tiling, labels, segments, planes, sets, tables])
 characterisation_assets = load_assets_from_modules([characterisation])
 
+
+
+def _ancestors(assets: list) -> dict[AssetKey, frozenset[AssetKey]]:
+    """Each asset's upstream assets among `assets`, all the way up."""
+    parents = {key: set(deps) for a in assets for key, deps in a.asset_deps.items()}
+
+    def up(key: AssetKey) -> set[AssetKey]:
+        return set().union(*({p} | up(p) for p in parents.get(key, ()) if p in parents))
+
+    return {key: frozenset(up(key)) for key in parents}
+
+
+# what each survey asset is made from: one materialised alone (joint_sets from the UI) leaves
+# every asset below it older than it, as a run that died after the cloud does
+UPSTREAM = _ancestors([*survey_assets, *characterisation_assets])
+
 survey_job = define_asset_job(
     "survey_job", selection=AssetSelection.groups("survey"), partitions_def=survey_partitions,
     description="Cloud to joint sets and spacing for one survey partition.",

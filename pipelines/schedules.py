@@ -5,6 +5,9 @@ a run of `survey_job` is requested when any of these holds, read from Dagster's 
 - `not processed`: an asset of the job has no materialisation for the partition;
 - `code`: an asset's `code_version` differs from the `dagster/code_version` its latest
   materialisation recorded (bump `code_version=` on an asset to re-process every survey);
+- `incomplete`: an asset is older than an asset upstream of it (`pipelines.jobs.UPSTREAM`): a
+  run that died after the cloud, or `joint_sets` materialised alone from the UI, whose
+  warehouse tables stayed those of the joints before;
 - `inputs`: the inputs' fingerprint differs from the `aras/inputs` tag of the run that last
   materialised `survey_cloud`; runs launched without the tag (from the UI) fall back to
   "an input file is newer than that materialisation";
@@ -39,6 +42,7 @@ from dagster import (
     DagsterInstance,
     DagsterRunStatus,
     DefaultScheduleStatus,
+    EventLogRecord,
     RunRequest,
     RunsFilter,
     ScheduleEvaluationContext,
@@ -52,6 +56,7 @@ from assets.survey.common import survey_partitions
 from pipelines.jobs import (
     CODE_TAG,
     INPUTS_TAG,
+    UPSTREAM,
     characterisation_job,
     code_key,
     code_versions_of,
@@ -106,12 +111,9 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
                      and (latest[k].asset_materialization.tags or {}).get(CODE_VERSION_TAG) != v)
     if changed:
         reasons.append("code: " + ", ".join(changed))
-    head = latest.get(AssetKey("survey_cloud"))
-    if head is not None:  # a run that made the cloud and died before the tables (killed, OOM)
-        behind = sorted(k.to_user_string() for k, rec in latest.items()
-                        if rec.timestamp < head.timestamp)
-        if behind:
-            reasons.append("incomplete: " + ", ".join(behind))
+    behind = incomplete(latest)
+    if behind:
+        reasons.append("incomplete: " + ", ".join(behind))
     if upstream_time is not None:
         older = sorted(k.to_user_string() for k, rec in latest.items() if rec.timestamp < upstream_time)
         if older:
@@ -130,6 +132,16 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
                 reasons.append(f"model: {was} -> {now}" if was.name == now.name
                                else f"model: {was.name} -> {now.name}")
     return reasons
+
+
+def incomplete(latest: dict[AssetKey, EventLogRecord]) -> list[str]:
+    """The assets older than an asset upstream of them (`UPSTREAM`), of `latest` (each
+    asset's latest materialisation): a run that made the cloud and died before the tables
+    (killed, out of memory), or joint_sets materialised alone, which left the warehouse's
+    sets, joints and spacing of the joints before, and was never noticed."""
+    return sorted(k.to_user_string() for k, rec in latest.items()
+                  if any(u in latest and latest[u].timestamp > rec.timestamp
+                         for u in UPSTREAM.get(k, ())))
 
 
 RETRIES = 3  # runs in a row that failed with nothing changed, after which ticks stop asking

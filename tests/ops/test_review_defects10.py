@@ -369,3 +369,48 @@ def test_a_survey_s_tables_record_the_site_it_was_processed_under(processed):
 
     for table in ("sets", "joints", "spacing"):
         assert partition_metadata(processed.warehouse, table, A)[SITE_KEY] == "siteX"
+
+
+# 6. joint_sets materialised alone
+
+
+def test_joint_sets_made_alone_leaves_the_survey_incomplete_for_the_nightly():
+    """A UI run of joint_sets alone made new sets while the warehouse's sets, joints and
+    spacing stayed those of the joints before, and the nightly compared every asset with
+    survey_cloud only: up to date, for good."""
+    import time
+
+    from dagster import AssetKey, AssetMaterialization
+
+    from pipelines.schedules import reprocess_reasons
+
+    order = ["survey_cloud", "joint_planes", "joint_sets", "sets", "joints", "spacing"]
+    code = {AssetKey(k): None for k in order}
+    with DagsterInstance.ephemeral() as instance:
+        for key in [*order, "joint_sets"]:  # a complete run, then joint_sets alone
+            instance.report_runless_asset_event(AssetMaterialization(asset_key=key, partition="s1"))
+            time.sleep(0.01)
+        assert reprocess_reasons(instance, "s1", "fp", code, None, 0.0) == [
+            "incomplete: joints, sets, spacing"]  # not its upstream, which it is newer than
+        for key in ("sets", "joints", "spacing"):  # the tables made again: complete
+            instance.report_runless_asset_event(AssetMaterialization(asset_key=key, partition="s1"))
+        assert reprocess_reasons(instance, "s1", "fp", code, None, 0.0) == []
+
+
+@pytest.mark.parametrize("made, characterised, compared", [
+    ({"joints"}, False, False), ({"joint_sets"}, True, False), ({"sets"}, False, True),
+    ({"joint_sets", "joints", "sets", "spacing"}, True, True)])
+def test_which_asset_graph_runs_the_sensors_follow(made, characterised, compared):
+    """The README said a run that materialised `joints` triggers both sensors: it triggers
+    neither; the characterisation follows `joint_sets`, the comparison `sets` or `spacing`."""
+    from types import SimpleNamespace
+
+    from dagster import AssetKey, DagsterRun
+
+    from pipelines.sensors import CHARACTERISATION, CHARACTERISED_FROM, COMPARED, survey_of_run
+
+    run = DagsterRun(job_name="__ASSET_JOB", tags={"dagster/partition": "s1"},
+                     asset_selection=frozenset(AssetKey(k) for k in made))
+    context = SimpleNamespace(dagster_run=run)
+    assert (survey_of_run(context, CHARACTERISED_FROM, CHARACTERISATION) == "s1") is characterised
+    assert (survey_of_run(context, COMPARED) == "s1") is compared
