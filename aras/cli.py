@@ -68,14 +68,21 @@ def _run(args: argparse.Namespace) -> int:
         print(f"aras {args.command}: error: {_os_error_text(exc)}; no partial output was "
               "kept", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("aras: interrupted; no partial output was kept", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"aras: interrupted; {_what_was_left(exc)}", file=sys.stderr)
         _exit_now_if_colmap_was_interrupted(130)
         return 130
     except Stopped as exc:
-        print(f"aras: stopped by {exc.name}; no partial output was kept", file=sys.stderr)
+        print(f"aras: stopped by {exc.name}; {_what_was_left(exc)}", file=sys.stderr)
         _exit_now_if_colmap_was_interrupted(exc.code)
         return exc.code
+
+
+def _what_was_left(exc: BaseException) -> str:
+    """What the command said it left (the interrupt's notes, `add_note`), or that nothing
+    partial was kept: a backfill stopped between two tables of a survey left them mixed,
+    and this line said "no partial output was kept"."""
+    return "; ".join(getattr(exc, "__notes__", None) or ["no partial output was kept"])
 
 
 def _quiet_stdout() -> None:

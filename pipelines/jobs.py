@@ -30,6 +30,10 @@ def _ancestors(assets: list) -> dict[AssetKey, frozenset[AssetKey]]:
 # what each survey asset is made from: one materialised alone (joint_sets from the UI) leaves
 # every asset below it older than it, as a run that died after the cloud does
 UPSTREAM = _ancestors([*survey_assets, *characterisation_assets])
+_JOINT_SETS = AssetKey("joint_sets")
+# the assets that change a survey's warehouse partition: joint_sets (which removes its
+# characterisation) and every asset made from it (the tables, files and characterisation)
+WAREHOUSE_WRITERS = frozenset(k for k, up in UPSTREAM.items() if k == _JOINT_SETS or _JOINT_SETS in up)
 
 survey_job = define_asset_job(
     "survey_job", selection=AssetSelection.groups("survey"), partitions_def=survey_partitions,

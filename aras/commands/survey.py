@@ -162,14 +162,21 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
                 continue
             echo(f"[{k}/{len(surveys)}] {survey}: done in backfill {name}, but its "
                  f"{', '.join(gone)} are not in the warehouse: run again")
-        result = job.execute_in_process(partition_key=survey, instance=instance,
-                                        tags={**tags, PROCESS_TAG: this_process()},
-                                        raise_on_error=False, run_config=run_config)
+        try:
+            result = job.execute_in_process(partition_key=survey, instance=instance,
+                                            tags={**tags, PROCESS_TAG: this_process()},
+                                            raise_on_error=False, run_config=run_config)
+        except BaseException as exc:  # Ctrl-C or SIGTERM (aras.cli.Stopped) out of the run
+            if not isinstance(exc, Exception):
+                exc.add_note(left_of(survey))
+            raise
         if _interrupted(result):
             status[survey] = "interrupted"
             echo(f"[{k}/{len(surveys)}] {survey}: interrupted (run {result.run_id[:8]}); run the "
                  "same command to continue")
-            raise KeyboardInterrupt
+            stop = KeyboardInterrupt()
+            stop.add_note(left_of(survey, result))
+            raise stop
         status[survey] = "ok" if result.success else "failed"
         failed_checks = [f"{e.asset_key.to_user_string()}:{e.check_name}"
                          for e in result.get_asset_check_evaluations() if not e.passed]
@@ -208,6 +215,22 @@ def failure_cause(result) -> str:  # noqa: ANN001 - an ExecuteInProcessResult
             head, _, rest = line.partition(": ")
             return f"{event.step_key}: {rest if head.endswith(error.cls_name) else line}"
     return "see the run in the Dagster UI"
+
+
+def left_of(survey: str, result=None) -> str:  # noqa: ANN001 - an ExecuteInProcessResult
+    """What an interrupted run left of the survey's warehouse partition, for the command's
+    last line: each table is swapped in whole, but one after the other, so a re-run stopped
+    between two left new joints beside old sets. `result`: the run, where it is known."""
+    from pipelines.jobs import WAREHOUSE_WRITERS
+
+    writers = {k.to_user_string() for k in WAREHOUSE_WRITERS}
+    started = {e.step_key for e in (result.all_events if result is not None else ())
+               if e.event_type_value == "STEP_START"}
+    if result is not None and not started & writers:
+        return f"survey {survey} stopped before its warehouse tables were touched: they are as they were"
+    return (f"survey {survey}'s warehouse tables may mix this run's with those of the run before "
+            "(or lack some), each being replaced whole but one after another, until the same "
+            "command continues it")
 
 
 def _interrupted(result) -> bool:  # noqa: ANN001 - an ExecuteInProcessResult

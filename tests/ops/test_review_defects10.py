@@ -414,3 +414,48 @@ def test_which_asset_graph_runs_the_sensors_follow(made, characterised, compared
     context = SimpleNamespace(dagster_run=run)
     assert (survey_of_run(context, CHARACTERISED_FROM, CHARACTERISATION) == "s1") is characterised
     assert (survey_of_run(context, COMPARED) == "s1") is compared
+
+
+# 7, 8. Ctrl-C in a backfill
+
+
+def _backfill_env(tmp_path: Path, monkeypatch) -> None:
+    write_wall(tmp_path / "surveys" / "s1")
+    (tmp_path / "home").mkdir()
+    monkeypatch.setenv("DAGSTER_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(tmp_path / "surveys"))
+    monkeypatch.setenv("ARAS_WAREHOUSE", str(tmp_path / "wh"))
+
+
+@pytest.mark.parametrize("stop_in, said", [
+    ("sets", "survey s1's warehouse tables may mix this run's with those of the run before"),
+    ("survey_cloud", "survey s1 stopped before its warehouse tables were touched")])
+def test_ctrl_c_in_a_backfill_says_what_it_left(tmp_path, monkeypatch, capsys, stop_in, said):
+    """Ctrl-C while a survey's tables were swapped in, one after another, left joints of
+    this run beside sets of the run before, and the last line said "no partial output was
+    kept". Ctrl-C inside a step is caught by the backfill (Dagster makes it a failed step):
+    it stops, exit 130, and says which survey's tables are mixed until it is continued."""
+    import assets.survey.ingest
+    from resources.survey import Warehouse
+
+    _backfill_env(tmp_path, monkeypatch)
+    write = Warehouse.write
+
+    def ctrl_c_at_sets(self, table, survey, df, metadata=None):  # noqa: ANN001
+        if table == "sets":
+            raise KeyboardInterrupt
+        return write(self, table, survey, df, metadata)
+
+    def ctrl_c(*_args):  # noqa: ANN002
+        raise KeyboardInterrupt
+
+    if stop_in == "sets":
+        monkeypatch.setattr(Warehouse, "write", ctrl_c_at_sets)
+    else:
+        monkeypatch.setattr(assets.survey.ingest, "survey_fingerprint", ctrl_c)
+    assert main(["survey", "backfill", "s1"]) == 130
+    captured = capsys.readouterr()
+    assert "[1/1] s1: interrupted (run " in captured.out
+    last = captured.err.strip().splitlines()[-1]
+    assert last.startswith(f"aras: interrupted; {said}") and "no partial output" not in last
+    assert (tmp_path / "wh" / "joints").is_dir() is (stop_in == "sets")
