@@ -373,13 +373,7 @@ def run_backfill_command(args: argparse.Namespace) -> int:
     survey_root, warehouse = defs.resources["survey_root"], defs.resources["warehouse"]
     instance = _instance()
     if args.all:
-        surveys = []
-        for survey in survey_root.list_surveys():
-            state = survey_state(survey_root, survey)
-            if state.ready:
-                surveys.append(survey)
-            else:
-                print(f"{survey}: skipped, {state.reason}", file=sys.stderr)
+        surveys = ready_surveys(instance, survey_root)
     else:
         surveys = list(dict.fromkeys(args.ids))
         for survey in surveys:  # named: processed as asked, but not without a word
@@ -450,6 +444,30 @@ def run_backfill_command(args: argparse.Namespace) -> int:
                          if failed else "")
           + (f"; skipped, a run of it under way: {', '.join(busy)}" if busy else ""))
     return 1 if failed else 0
+
+
+def ready_surveys(instance, survey_root) -> list[str]:  # noqa: ANN001 - Dagster, SurveyRoot
+    """The survey root's surveys ready to process (`--all`), each other one said with why.
+    A missing root is an InputError naming it, as the sensor names it: it read as "no
+    survey to backfill", a disk not mounted taken for an empty one."""
+    from pipelines.partitions import survey_partitions
+    from pipelines.sensors import missing_root, none_in_root, survey_state
+
+    registered = instance.get_dynamic_partitions(survey_partitions.name)
+    gone = missing_root(survey_root, len(registered))
+    if gone is not None:
+        raise InputError(None, gone)
+    listed = survey_root.list_surveys()
+    if registered and set(registered).isdisjoint(listed):
+        print(f"warning: {none_in_root(survey_root, len(registered))}", file=sys.stderr)
+    ready = []
+    for survey in listed:
+        state = survey_state(survey_root, survey)
+        if state.ready:
+            ready.append(survey)
+        else:
+            print(f"{survey}: skipped, {state.reason}", file=sys.stderr)
+    return ready
 
 
 def characterisation_in_flight(instance) -> set[str]:  # noqa: ANN001 - a DagsterInstance

@@ -459,3 +459,17 @@ def test_ctrl_c_in_a_backfill_says_what_it_left(tmp_path, monkeypatch, capsys, s
     last = captured.err.strip().splitlines()[-1]
     assert last.startswith(f"aras: interrupted; {said}") and "no partial output" not in last
     assert (tmp_path / "wh" / "joints").is_dir() is (stop_in == "sets")
+
+
+# 9. backfill --all with the survey root missing
+
+
+def test_backfill_all_names_a_missing_survey_root(tmp_path, monkeypatch, capsys):
+    """It said only "no survey to backfill": a disk not mounted taken for an empty root."""
+    (tmp_path / "home").mkdir()
+    monkeypatch.setenv("DAGSTER_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("ARAS_SURVEY_ROOT", str(tmp_path / "not-mounted"))
+    assert main(["survey", "backfill", "--all"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"aras survey: error: the survey root {tmp_path / 'not-mounted'} is missing or not a "
+        "folder (a disk not mounted, or ARAS_SURVEY_ROOT naming the wrong folder?)")
