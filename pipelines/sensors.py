@@ -115,11 +115,11 @@ def process_ended(tag: str | None) -> bool:
     if host != socket.gethostname() or not pid.isdigit():
         return False
     try:
-        os.kill(int(pid), 0)
+        os.kill(int(pid), 0)  # signal 0: asks only whether the process is there
     except ProcessLookupError:
         return True
-    except PermissionError:  # alive, another user's
-        return False
+    except PermissionError:  # there, another user's
+        pass
     return False
 
 

@@ -442,7 +442,7 @@ def run_backfill_command(args: argparse.Namespace) -> int:
     print(f"backfill {name}: {len(processed)} of {len(status) + len(unusable)} surveys "
           "processed" + (f"; failed: {', '.join(failed)} (run the same command to retry)"
                          if failed else "")
-          + (f"; skipped, a run of it under way: {', '.join(busy)}" if busy else ""))
+          + (f"; skipped, a run under way: {', '.join(busy)}" if busy else ""))
     return 1 if failed else 0
 
 

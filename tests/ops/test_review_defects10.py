@@ -1,7 +1,7 @@
 """An operations review's defects (issue 6): a DuckDB session holding the warehouse's
 aras.duckdb, symlinked and broken inputs, backfills beside the daemon's runs, a run left
-NOT_STARTED, surveys whose folder went, a joint_sets-only run, an interrupted re-run. Each
-test failed on the code before."""
+NOT_STARTED, surveys whose folder went, a joint_sets-only run, Ctrl-C in a backfill, a
+missing survey root. Each test failed on the code before."""
 
 from __future__ import annotations
 
@@ -241,7 +241,7 @@ def test_a_backfill_skips_a_survey_the_daemon_is_running(tmp_path, monkeypatch, 
     assert main(["survey", "backfill", "s1"]) == 0
     out = capsys.readouterr().out
     assert "s1: skipped, a run of it is under way" in out
-    assert "0 of 1 surveys processed; skipped, a run of it under way: s1" in out
+    assert "0 of 1 surveys processed; skipped, a run under way: s1" in out
     with DagsterInstance.get() as instance:
         assert len(instance.get_runs(RunsFilter(tags={"dagster/partition": "s1"}))) == 1
     assert not (tmp_path / "wh" / "sets").exists()
