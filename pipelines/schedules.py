@@ -5,6 +5,9 @@ a run of `survey_job` is requested when any of these holds, read from Dagster's 
 - `not processed`: an asset of the job has no materialisation for the partition;
 - `code`: an asset's `code_version` differs from the `dagster/code_version` its latest
   materialisation recorded (bump `code_version=` on an asset to re-process every survey);
+- `incomplete`: an asset is older than an asset upstream of it (`pipelines.jobs.UPSTREAM`): a
+  run that died after the cloud, or `joint_sets` materialised alone from the UI, whose
+  warehouse tables stayed those of the joints before;
 - `inputs`: the inputs' fingerprint differs from the `aras/inputs` tag of the run that last
   materialised `survey_cloud`; runs launched without the tag (from the UI) fall back to
   "an input file is newer than that materialisation";
@@ -39,6 +42,7 @@ from dagster import (
     DagsterInstance,
     DagsterRunStatus,
     DefaultScheduleStatus,
+    EventLogRecord,
     RunRequest,
     RunsFilter,
     ScheduleEvaluationContext,
@@ -52,6 +56,7 @@ from assets.survey.common import survey_partitions
 from pipelines.jobs import (
     CODE_TAG,
     INPUTS_TAG,
+    UPSTREAM,
     characterisation_job,
     code_key,
     code_versions_of,
@@ -61,8 +66,8 @@ from pipelines.jobs import (
 )
 from pipelines.sensors import (
     PARTITION_TAG,
+    absent_note,
     inputs_changed,
-    is_survey_folder,
     missing_root,
     none_in_root,
     survey_state,
@@ -106,12 +111,9 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
                      and (latest[k].asset_materialization.tags or {}).get(CODE_VERSION_TAG) != v)
     if changed:
         reasons.append("code: " + ", ".join(changed))
-    head = latest.get(AssetKey("survey_cloud"))
-    if head is not None:  # a run that made the cloud and died before the tables (killed, OOM)
-        behind = sorted(k.to_user_string() for k, rec in latest.items()
-                        if rec.timestamp < head.timestamp)
-        if behind:
-            reasons.append("incomplete: " + ", ".join(behind))
+    behind = incomplete(latest)
+    if behind:
+        reasons.append("incomplete: " + ", ".join(behind))
     if upstream_time is not None:
         older = sorted(k.to_user_string() for k, rec in latest.items() if rec.timestamp < upstream_time)
         if older:
@@ -130,6 +132,16 @@ def reprocess_reasons(instance: DagsterInstance, survey: str, fingerprint: str,
                 reasons.append(f"model: {was} -> {now}" if was.name == now.name
                                else f"model: {was.name} -> {now.name}")
     return reasons
+
+
+def incomplete(latest: dict[AssetKey, EventLogRecord]) -> list[str]:
+    """The assets older than an asset upstream of them (`UPSTREAM`), of `latest` (each
+    asset's latest materialisation): a run that made the cloud and died before the tables
+    (killed, out of memory), or joint_sets materialised alone, which left the warehouse's
+    sets, joints and spacing of the joints before, and was never noticed."""
+    return sorted(k.to_user_string() for k, rec in latest.items()
+                  if any(u in latest and latest[u].timestamp > rec.timestamp
+                         for u in UPSTREAM.get(k, ())))
 
 
 RETRIES = 3  # runs in a row that failed with nothing changed, after which ticks stop asking
@@ -189,7 +201,7 @@ def plan_reprocessing(instance: DagsterInstance, survey_root: SurveyRoot,
     in_flight = surveys_in_flight(instance) if in_flight is None else in_flight
     code = code_key(code_versions, labeller, settings)
     for survey in sorted(instance.get_dynamic_partitions(survey_partitions.name)):
-        if survey in in_flight or not is_survey_folder(survey_root, survey):
+        if survey in in_flight or not survey_root.has_folder(survey):
             continue
         upstream_time = None
         if requires is not None:
@@ -223,22 +235,15 @@ def root_skip(instance: DagsterInstance, survey_root: SurveyRoot) -> SkipReason 
     says so rather than "up to date"."""
     registered = instance.get_dynamic_partitions(survey_partitions.name)
     gone = missing_root(survey_root, len(registered))
-    if gone is None and registered and not any(is_survey_folder(survey_root, s)
+    if gone is None and registered and not any(survey_root.has_folder(s)
                                                for s in registered):
         gone = none_in_root(survey_root, len(registered))
     return SkipReason(gone) if gone is not None else None
 
 
-def absent_note(instance: DagsterInstance, survey_root: SurveyRoot, shown: int = 5) -> str:
-    """"; N registered surveys have no folder in the survey root ...: a, b" (or "")."""
-    absent = sorted(s for s in instance.get_dynamic_partitions(survey_partitions.name)
-                    if not is_survey_folder(survey_root, s))
-    if not absent:
-        return ""
-    more = f" and {len(absent) - shown} more" if len(absent) > shown else ""
-    return (f"; {len(absent)} registered survey{'s' if len(absent) > 1 else ''} without a "
-            f"folder in the survey root {survey_root.root} (not looked at): "
-            f"{', '.join(absent[:shown])}{more}")
+def _absent(context: ScheduleEvaluationContext, survey_root: SurveyRoot) -> str:
+    """The registered surveys without a folder, for the tick's skip reason (`absent_note`)."""
+    return absent_note(survey_root, context.instance.get_dynamic_partitions(survey_partitions.name))
 
 
 def in_flight_note(in_flight: set[str], shown: int = 5) -> str:
@@ -275,7 +280,7 @@ def nightly_reprocess(context: ScheduleEvaluationContext, survey_root: SurveyRoo
                                  missing=lambda s: warehouse.missing(s, EXTRACTION_TABLES),
                                  in_flight=busy)
     return requests or SkipReason("every survey is up to date"
-                                  + absent_note(context.instance, survey_root)
+                                  + _absent(context, survey_root)
                                   + in_flight_note(busy))
 
 
@@ -298,7 +303,7 @@ def nightly_recharacterise(context: ScheduleEvaluationContext, survey_root: Surv
                                  missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES),
                                  in_flight=busy)
     return requests or SkipReason("every processed survey is characterised"
-                                  + absent_note(context.instance, survey_root)
+                                  + _absent(context, survey_root)
                                   + in_flight_note(busy))
 
 

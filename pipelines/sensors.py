@@ -6,8 +6,10 @@ A survey folder is *ready* when it holds a cloud (or `images/`) and either
   writes it last; a later re-upload makes it stale until it is touched again), or
 - no input file changed for a quiet period (`ARAS_SURVEY_QUIET_S`, default 300 s),
 so a half-copied upload is not processed. Inputs are the folder's files except hidden ones
-(`.aras/` derived files, `.name.tmp` partial copies) and the marker; their fingerprint is a hash
-of (path, size, mtime), cheap enough to take every 30 s on clouds of gigabytes.
+(`.aras/` derived files, `.name.tmp` partial copies) and the marker, through links to folders
+(`images/` linked in from a share); their fingerprint is a hash of (path, size, mtime), cheap
+enough to take every 30 s on clouds of gigabytes. A folder with no input file is not ready,
+nor one holding a broken link (named: it may be an input whose share is not mounted).
 
 The sensor's cursor maps each survey to the fingerprint it last requested a run for: a new
 ready survey adds its `survey` partition (and its `survey_site` partition) and requests
@@ -17,14 +19,16 @@ the schedule, the UI's asset graph, a job run in-process), is not requested eith
 is the nightly schedule's (`inputs_changed`). Its requests carry the tags the schedule's runs
 do (`pipelines.jobs.run_tags`), so a survey whose sensor-requested run failed on its data is
 not retried every night. A survey root that is missing (a disk not mounted) is said, not
-taken for an empty one.
+taken for an empty one, and registered surveys without a folder (renamed, archived) are
+named in the skip reason.
 """
 
 
 import json
 import os
+import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +40,7 @@ from dagster import (
     DagsterRunStatus,
     DefaultSensorStatus,
     EventLogRecord,
+    RunRecord,
     RunRequest,
     RunsFilter,
     RunStatusSensorContext,
@@ -56,6 +61,7 @@ from assets.survey.compare import (
     ensure_sites,
     site_partitions,
     sites_to_compare,
+    survey_site,
 )
 from pipelines.jobs import (
     INPUTS_TAG,
@@ -87,26 +93,68 @@ DEFAULT_STALE_RUN_S = 12 * 3600.0
 SURVEY_GRAPH = frozenset(key for a in survey_assets for key in a.keys)
 
 
+# the machine and process running a run in-process (`aras survey backfill`): where that
+# process has ended, its run is dead at once, not after `stale_run_s`
+PROCESS_TAG = "aras/process"
+
+
 def stale_run_s() -> float:
     return float(os.environ.get("ARAS_STALE_RUN_S", DEFAULT_STALE_RUN_S))
 
 
-def surveys_in_flight(instance: DagsterInstance, now: float | None = None) -> set[str]:
-    """Surveys with a run queued or running that makes their joint graph: a `survey_job` run,
-    or one from the asset graph (the UI's Materialize); one query per tick. A survey
-    materialised from the UI was requested again while its run was under way, and processed
-    twice: the runs of one partition wait for each other, so the second ran after it. A run
-    started more than `stale_run_s` ago is dead, not under way (`DEFAULT_STALE_RUN_S`)."""
+def this_process() -> str:
+    """The `PROCESS_TAG` value of this process: host:pid."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def process_ended(tag: str | None) -> bool:
+    """Whether the process a `PROCESS_TAG` value names has ended. Only a process of this
+    machine can be told ended; another machine's, or a run without the tag (the daemon's),
+    never is."""
+    host, _, pid = (tag or "").rpartition(":")
+    if host != socket.gethostname() or not pid.isdigit():
+        return False
+    try:
+        os.kill(int(pid), 0)  # signal 0: asks only whether the process is there
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # there, another user's
+        pass
+    return False
+
+
+def run_is_dead(record: RunRecord, now: float | None = None) -> bool:
+    """A run recorded as queued or running that is not: the process running it ended
+    (`PROCESS_TAG`), or it started more than `stale_run_s` ago (`DEFAULT_STALE_RUN_S`). A
+    run that never started counts from its creation: one left NOT_STARTED by a backfill
+    killed at its start had no start time and held its survey for ever. A QUEUED run waits
+    in the daemon's queue, however long a backfill through it takes: never dead."""
     now = time.time() if now is None else now
-    oldest = now - stale_run_s()
+    run = record.dagster_run
+    if process_ended(run.tags.get(PROCESS_TAG)):
+        return True
+    if run.status == DagsterRunStatus.QUEUED:
+        return False
+    began = record.start_time if record.start_time is not None \
+        else record.create_timestamp.timestamp()
+    return began < now - stale_run_s()
+
+
+def surveys_in_flight(instance: DagsterInstance, now: float | None = None,
+                      job_name: str = survey_job.name,
+                      keys: frozenset[AssetKey] = SURVEY_GRAPH) -> set[str]:
+    """Surveys with a run queued or running that makes their joint graph (or `keys`): a
+    `survey_job` run (or `job_name`'s), or one from the asset graph (the UI's Materialize);
+    one query per tick. A survey materialised from the UI was requested again while its run
+    was under way, and processed twice: the runs of one partition wait for each other, so
+    the second ran after it. A dead run (`run_is_dead`) is not under way."""
     busy = set()
     for record in instance.get_run_records(RunsFilter(statuses=list(IN_FLIGHT))):
         run = record.dagster_run
         survey = run.tags.get(PARTITION_TAG)
-        if record.start_time is not None and record.start_time < oldest:
+        if survey is None or run_is_dead(record, now):
             continue
-        if survey is not None and (run.job_name == survey_job.name
-                                   or SURVEY_GRAPH & set(run.asset_selection or ())):
+        if run.job_name == job_name or keys & set(run.asset_selection or ()):
             busy.add(survey)
     return busy
 
@@ -133,14 +181,23 @@ def survey_state(survey_root: SurveyRoot, survey: str, now: float | None = None,
     quiet_s = quiet_period_s() if quiet_s is None else quiet_s
     try:  # a folder whose name is no survey id is reported, never a failed tick
         folder = survey_root.survey_dir(survey)
+    except InputError as exc:
+        return SurveyState(survey, False, "", f"not a survey yet: {exc}")
+    try:  # first: a broken images/ link is named as such, not as "no images/ folder"
+        files = input_files(folder)
+    except InputError as exc:
+        return SurveyState(survey, False, "", str(exc))
+    try:
         survey_root.cloud_path(survey)
     except InputError as exc:
         return SurveyState(survey, False, "", f"not a survey yet: {exc}")
     try:
-        stats = [(p, p.stat()) for p in input_files(folder)]  # one stat per file per tick
+        stats = [(p, p.stat()) for p in files]  # one stat per file per tick
     except FileNotFoundError as exc:  # an uploader renamed its temporary file meanwhile
         return SurveyState(survey, False, "", f"being written ({Path(exc.filename).name} went "
                                               "while it was read)")
+    if not stats:  # the newest of no change is 0: "quiet for 1798141293 s"
+        return SurveyState(survey, False, "", f"{folder}: holds no input file to process")
     fp = fingerprint(folder, stats)
     # ctime as well: a copy that keeps modification times (cp -p, rsync -a, unzip) gave a
     # half-copied upload files days old, and it was processed as quiet
@@ -181,15 +238,6 @@ def inputs_changed(instance: DagsterInstance, cloud: EventLogRecord, fingerprint
     return newest_input_change > cloud.timestamp
 
 
-def is_survey_folder(survey_root: SurveyRoot, survey: str) -> bool:
-    """The survey's folder exists (a partition registered under an id no longer accepted,
-    such as an over-long one, has none)."""
-    try:
-        return survey_root.survey_dir(survey).is_dir()
-    except InputError:
-        return False
-
-
 _UNMOUNTED = "a disk not mounted, or ARAS_SURVEY_ROOT naming the wrong folder?"
 
 
@@ -209,6 +257,18 @@ def none_in_root(survey_root: SurveyRoot, registered: int) -> str:
     """What to say where the root is there but holds no registered survey's folder."""
     return (f"none of the {registered} registered surveys has a folder in the survey root "
             f"{survey_root.root} ({_UNMOUNTED})")
+
+
+def absent_note(survey_root: SurveyRoot, registered: Iterable[str], shown: int = 5) -> str:
+    """"; N registered surveys without a folder in the survey root ...: a, b" (or ""): each
+    named, a folder renamed or archived being no survey "up to date"."""
+    absent = sorted(s for s in registered if not survey_root.has_folder(s))
+    if not absent:
+        return ""
+    more = f" and {len(absent) - shown} more" if len(absent) > shown else ""
+    return (f"; {len(absent)} registered survey{'s' if len(absent) > 1 else ''} without a "
+            f"folder in the survey root {survey_root.root} (not looked at): "
+            f"{', '.join(absent[:shown])}{more}")
 
 
 def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known_sites: set[str],
@@ -284,6 +344,8 @@ def scan(survey_root: SurveyRoot, cursor: dict[str, str], known: set[str], known
                                                    if waiting else "")
         if known and known.isdisjoint(listed):
             skip = f"{none_in_root(survey_root, len(known))}; {skip}"
+        else:
+            skip += absent_note(survey_root, known - set(listed))
         if seen == cursor:
             return SkipReason(skip)
         return SensorResult(skip_reason=skip, cursor=json.dumps(seen, sort_keys=True))
@@ -364,7 +426,7 @@ def site_comparison_sensor(context: RunStatusSensorContext, survey_root: SurveyR
     if not survey:
         return SkipReason("the run wrote no survey's sets or spacing")
     try:
-        site = site_of(survey, survey_root.survey_dir(survey))
+        site = survey_site(survey, survey_root, warehouse)
     except InputError as exc:
         return SkipReason(str(exc))
     sites = sites_to_compare(warehouse, {survey: site})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -67,6 +68,14 @@ class SurveyRoot(ConfigurableResource):
                                      "carry it in their names)")
         return folder
 
+    def has_folder(self, survey: str) -> bool:
+        """The survey's folder exists (a partition registered under an id no longer accepted,
+        such as an over-long one, has none)."""
+        try:
+            return self.survey_dir(survey).is_dir()
+        except InputError:
+            return False
+
     def list_surveys(self) -> list[str]:
         base = Path(self.root)
         return sorted(p.name for p in base.iterdir() if p.is_dir() and not p.name.startswith(".")) \
@@ -89,12 +98,39 @@ def photo_settings(survey_root: SurveyRoot, with_gcp: bool = True) -> list:
 
 
 def input_files(folder: Path) -> list[Path]:
-    """The survey's input files: everything but hidden paths and the completeness marker."""
-    out = []
-    for dirpath, dirnames, filenames in os.walk(folder):
+    """The survey's input files: everything but hidden paths and the completeness marker.
+    Links to folders are followed (a photo survey's `images/` linked in from a share was
+    invisible: a fingerprint of nothing, new photos never seen), each folder once (a link to
+    a folder above it looped). A broken link, or a folder that cannot be read, is an
+    InputError naming it: an input that is not there is not an input that is complete."""
+    if not folder.is_dir():  # said by `SurveyRoot.cloud_path`, where it matters
+        return []
+    out, seen = [], set()
+
+    def unreadable(exc: OSError) -> None:
+        raise InputError(exc.filename, f"cannot be read ({exc.strerror or exc})") from exc
+
+    for dirpath, dirnames, filenames in os.walk(folder, onerror=unreadable, followlinks=True):
+        if os.path.realpath(dirpath) in seen:  # reached again through a link
+            dirnames[:] = []
+            continue
+        seen.add(os.path.realpath(dirpath))
         dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
-        out += [Path(dirpath) / f for f in sorted(filenames) if not f.startswith(".") and f != MARKER]
+        files = [Path(dirpath) / f for f in sorted(filenames)
+                 if not f.startswith(".") and f != MARKER]
+        for path in files:
+            _refuse_broken_link(path)
+        out += files
     return out
+
+
+def _refuse_broken_link(path: Path) -> None:
+    """A link whose target is missing (a share not mounted, a file moved): os.walk lists it
+    as a file, whose stat then failed on every tick as "being written"."""
+    if path.is_symlink() and not path.exists():
+        raise InputError(path, f"is a broken link (to {os.readlink(path)}, which is missing: a "
+                               "share not mounted?); the survey waits until it resolves, or "
+                               "remove the link")
 
 
 INPUTS_METADATA = "inputs_fingerprint"  # `survey_cloud`'s record of the inputs it read
@@ -131,14 +167,14 @@ class Warehouse(ConfigurableResource):
         outlive the tables (a survey retired, then put back; a new, empty warehouse)."""
         return [t for t in tables if not partition_dir(self.root, t, survey).is_dir()]
 
-    def forget_characterisation(self, survey: str) -> list[str]:
+    def forget_characterisation(self, survey: str, warn: Callable[[str], None]) -> list[str]:
         """Remove the survey's characterisation (tables, report, exports): its joints are
         about to be replaced, and a characterisation that then failed left persistence and
         roughness of the old joints beside the new ones, joined by joint ids that no longer
         name the same planes. The warehouse's DuckDB views are rebuilt (a view over a table
-        left without files failed every query). Returns what went."""
+        left without files failed every query), or `warn`ed about (`rebuild_views`). Returns
+        what went."""
         from aras.characterise import SURVEY_FILES, TABLES
-        from aras.exports import rebuild_views
 
         gone = remove_partitions(self.root, survey, TABLES)
         files = partition_dir(self.root, "files", survey)
@@ -147,8 +183,24 @@ class Warehouse(ConfigurableResource):
                 (files / name).unlink()
                 gone.append(name)
         if gone:
-            rebuild_views(self.root)  # the DuckDB views over the tables just emptied
+            self.rebuild_views(warn)  # the DuckDB views over the tables just emptied
         return gone
+
+    def rebuild_views(self, warn: Callable[[str], None], create: bool = False) -> list[str] | None:
+        """The warehouse's DuckDB views made again (`aras.exports.rebuild_views`). Where
+        another program holds `aras.duckdb` open (a DuckDB session), `warn` says so and None
+        is returned: the views only read the tables, which are written all the same, and a
+        lock had failed a survey's run after its characterisation was gone, for good (a
+        `Failure` is not retried by the nightly)."""
+        from aras.exports import DatabaseLocked, rebuild_views
+
+        try:
+            return rebuild_views(self.root, create)
+        except DatabaseLocked as exc:
+            warn(f"{exc}: its DuckDB views were not rebuilt (the warehouse's tables are "
+                 "written, nothing is lost); the next characterisation or site comparison "
+                 "rebuilds them, or `aras survey views` once it is closed")
+            return None
 
     def files_dir(self, survey: str) -> Path:
         """Per-survey files that are not tables: labelled.laz, stereonet.png."""

@@ -1,6 +1,7 @@
-"""`aras survey register|backfill`: survey partitions and backfills from the command line.
+"""`aras survey register|retire|views|backfill`: survey partitions, the warehouse's DuckDB
+views and backfills from the command line.
 
-Both work on the Dagster instance of `$DAGSTER_HOME` (the repository root when unset, whose
+They work on the Dagster instance of `$DAGSTER_HOME` (the repository root when unset, whose
 `dagster.yaml` keeps SQLite under `data/`), and on the survey root and warehouse the code
 location uses (`ARAS_SURVEY_ROOT`, `ARAS_WAREHOUSE`).
 
@@ -52,6 +53,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "survey root first (the sensor would add it again).")
     t.add_argument("ids", nargs="+", metavar="ID", help="survey ids")
     t.set_defaults(func=run_retire)
+    v = cmds.add_parser("views", help="make the warehouse's aras.duckdb views again",
+                        description="Make the DuckDB views of aras.duckdb at the warehouse root "
+                                    "again, over every table the warehouse holds now (a run "
+                                    "that found the file held open by another program left "
+                                    "them as they were, and said so).")
+    v.set_defaults(func=run_views)
     b = cmds.add_parser("backfill", help="run survey_job over surveys, continuing an interrupted run",
                         description="Run survey_job for each survey in turn, then each "
                                     "survey's characterisation_job and its site's comparison. "
@@ -112,26 +119,34 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
                  tags_for: Callable[[str], dict[str, str]] | None = None,
                  echo: Callable[[str], None] = print,
                  run_config: dict | None = None,
-                 missing: Callable[[str], list[str]] | None = None) -> dict[str, str]:
-    """Run `job` for each survey not yet done in backfill `name`: {survey: done|ok|failed}.
-    A survey is done only while its tables are in the warehouse (`missing`, the job's tables
-    that hold no partition for it): one retired and put back as it was kept its runs' records,
-    and was skipped as done with no tables at all.
+                 missing: Callable[[str], list[str]] | None = None,
+                 busy: Callable[[], set[str]] | None = None) -> dict[str, str]:
+    """Run `job` for each survey not yet done in backfill `name`:
+    {survey: done|ok|failed|busy}. A survey is done only while its tables are in the
+    warehouse (`missing`, the job's tables that hold no partition for it): one retired and
+    put back as it was kept its runs' records, and was skipped as done with no tables at all.
+    A survey a run is making now (`busy`, by default `surveys_in_flight`: the daemon's, the
+    UI's, another terminal's backfill) is skipped and said, as the sensor and the schedules
+    skip it: the dagster.yaml promise of one run per partition at a time.
 
     A failed survey does not stop the others; Ctrl-C does (KeyboardInterrupt, after the
-    interrupted run is recorded as failed). Runs of this backfill left STARTED by a killed
-    process are marked canceled first, so the UI shows what happened; their partitions run
-    again.
+    interrupted run is recorded as failed). Runs of this backfill left under way by a process
+    that has ended (`run_is_dead`) are marked canceled first, so the UI shows what happened;
+    their partitions run again. A run alive in another process is never canceled.
     """
     from dagster import DagsterRunStatus, RunsFilter
 
-    for run in instance.get_runs(filters=RunsFilter(
-            tags={BACKFILL_TAG: name},
-            statuses=[DagsterRunStatus.STARTED, DagsterRunStatus.STARTING,
-                      DagsterRunStatus.NOT_STARTED])):
-        instance.report_run_canceled(run, message=f"interrupted; backfill {name} continued")
+    from pipelines.sensors import PROCESS_TAG, surveys_in_flight, this_process
+
+    cancel_dead_runs(instance, name)
+    busy = busy or (lambda: surveys_in_flight(instance))
     status: dict[str, str] = {}
     for k, survey in enumerate(surveys, 1):
+        if survey in busy():  # asked again for each: the daemon may have started one since
+            status[survey] = "busy"
+            echo(f"[{k}/{len(surveys)}] {survey}: skipped, a run of it is under way (the "
+                 "daemon's, the UI's or another backfill's); run the same command after it")
+            continue
         tags = {BACKFILL_TAG: name, **(tags_for(survey) if tags_for else {})}
         # done: the survey's latest successful run is this backfill's, of these very inputs
         # (the tags carry their fingerprint): inputs changed, or put back as they were after
@@ -147,13 +162,21 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
                 continue
             echo(f"[{k}/{len(surveys)}] {survey}: done in backfill {name}, but its "
                  f"{', '.join(gone)} are not in the warehouse: run again")
-        result = job.execute_in_process(partition_key=survey, instance=instance, tags=tags,
-                                        raise_on_error=False, run_config=run_config)
+        try:
+            result = job.execute_in_process(partition_key=survey, instance=instance,
+                                            tags={**tags, PROCESS_TAG: this_process()},
+                                            raise_on_error=False, run_config=run_config)
+        except BaseException as exc:  # Ctrl-C or SIGTERM (aras.cli.Stopped) out of the run
+            if not isinstance(exc, Exception):
+                exc.add_note(left_of(survey))
+            raise
         if _interrupted(result):
             status[survey] = "interrupted"
             echo(f"[{k}/{len(surveys)}] {survey}: interrupted (run {result.run_id[:8]}); run the "
                  "same command to continue")
-            raise KeyboardInterrupt
+            stop = KeyboardInterrupt()
+            stop.add_note(left_of(survey, result))
+            raise stop
         status[survey] = "ok" if result.success else "failed"
         failed_checks = [f"{e.asset_key.to_user_string()}:{e.check_name}"
                          for e in result.get_asset_check_evaluations() if not e.passed]
@@ -163,6 +186,21 @@ def run_backfill(instance, job, surveys: list[str], name: str,  # noqa: ANN001 -
             echo(f"    cause: {failure_cause(result)}")
         echo("    stage times (s): " + stage_times(instance, result.run_id))
     return status
+
+
+def cancel_dead_runs(instance, name: str) -> None:  # noqa: ANN001 - a DagsterInstance
+    """Mark canceled the runs of backfill `name` left queued or running by a process that
+    has ended (`pipelines.sensors.run_is_dead`): a killed backfill's, so the UI shows what
+    happened. A second terminal's same backfill canceled the first's live runs."""
+    from dagster import RunsFilter
+
+    from pipelines.sensors import IN_FLIGHT, run_is_dead
+
+    for record in instance.get_run_records(RunsFilter(tags={BACKFILL_TAG: name},
+                                                      statuses=list(IN_FLIGHT))):
+        if run_is_dead(record):
+            instance.report_run_canceled(record.dagster_run,
+                                         message=f"interrupted; backfill {name} continued")
 
 
 def failure_cause(result) -> str:  # noqa: ANN001 - an ExecuteInProcessResult
@@ -177,6 +215,22 @@ def failure_cause(result) -> str:  # noqa: ANN001 - an ExecuteInProcessResult
             head, _, rest = line.partition(": ")
             return f"{event.step_key}: {rest if head.endswith(error.cls_name) else line}"
     return "see the run in the Dagster UI"
+
+
+def left_of(survey: str, result=None) -> str:  # noqa: ANN001 - an ExecuteInProcessResult
+    """What an interrupted run left of the survey's warehouse partition, for the command's
+    last line: each table is swapped in whole, but one after the other, so a re-run stopped
+    between two left new joints beside old sets. `result`: the run, where it is known."""
+    from pipelines.jobs import WAREHOUSE_WRITERS
+
+    writers = {k.to_user_string() for k in WAREHOUSE_WRITERS}
+    started = {e.step_key for e in (result.all_events if result is not None else ())
+               if e.event_type_value == "STEP_START"}
+    if result is not None and not started & writers:
+        return f"survey {survey} stopped before its warehouse tables were touched: they are as they were"
+    return (f"survey {survey}'s warehouse tables may mix this run's with those of the run before "
+            "(or lack some), each being replaced whole but one after another, until the same "
+            "command continues it")
 
 
 def _interrupted(result) -> bool:  # noqa: ANN001 - an ExecuteInProcessResult
@@ -215,7 +269,6 @@ def run_register(args: argparse.Namespace) -> int:
 def run_retire(args: argparse.Namespace) -> int:
     """Every survey is checked before any is removed: nothing is half retired."""
     from aras.characterise import DUCKDB_FILE
-    from aras.exports import rebuild_views
     from aras.warehouse import remove_partitions
     from assets.survey.compare import sites_comparing
     from pipelines.definitions import build_resources
@@ -241,10 +294,26 @@ def run_retire(args: argparse.Namespace) -> int:
         instance.delete_dynamic_partition(survey_partitions.name, survey)
         print(f"survey {survey}: retired (partition, {len(tables)} warehouse tables: "
               f"{', '.join(tables) or 'none'}; {stored} stored step outputs)")
-    views = rebuild_views(warehouse.root)
+    views = warehouse.rebuild_views(_warn)
     if views is not None:
         print(f"{Path(warehouse.root) / DUCKDB_FILE}: {len(views)} views rebuilt")
     return 1 if compare_sites(instance, survey_root, warehouse, sites) else 0  # without it
+
+
+def run_views(args: argparse.Namespace) -> int:
+    """The views made again here, where a lock is the one error (`DatabaseLocked`)."""
+    from aras.characterise import DUCKDB_FILE
+    from aras.exports import rebuild_views
+    from pipelines.definitions import build_resources
+
+    root = build_resources()["warehouse"].root
+    views = rebuild_views(root, create=True)
+    print(f"{Path(root) / DUCKDB_FILE}: {len(views)} views rebuilt")
+    return 0
+
+
+def _warn(message: str) -> None:
+    print(f"aras survey: warning: {message}", file=sys.stderr)
 
 
 def drop_stored_outputs(instance, survey: str) -> int:  # noqa: ANN001 - a DagsterInstance
@@ -304,13 +373,7 @@ def run_backfill_command(args: argparse.Namespace) -> int:
     survey_root, warehouse = defs.resources["survey_root"], defs.resources["warehouse"]
     instance = _instance()
     if args.all:
-        surveys = []
-        for survey in survey_root.list_surveys():
-            state = survey_state(survey_root, survey)
-            if state.ready:
-                surveys.append(survey)
-            else:
-                print(f"{survey}: skipped, {state.reason}", file=sys.stderr)
+        surveys = ready_surveys(instance, survey_root)
     else:
         surveys = list(dict.fromkeys(args.ids))
         for survey in surveys:  # named: processed as asked, but not without a word
@@ -355,15 +418,18 @@ def run_backfill_command(args: argparse.Namespace) -> int:
                           run_config=QUIET_CONSOLE,
                           missing=lambda s: warehouse.missing(s, EXTRACTION_TABLES))
     failed = sorted(s for s, v in status.items() if v == "failed")
-    processed = [s for s in surveys if status[s] != "failed"]
+    busy = [s for s in surveys if status[s] == "busy"]
+    processed = [s for s in surveys if status[s] in ("ok", "done")]
     if processed and not args.survey_job_only:
         # what the code location's sensors do after each survey_job run, which they do not
         # see for a run of this process: characterise the survey, compare its site
         print(f"backfill {name}: characterisation of {len(processed)} surveys")
         char = run_backfill(instance, defs.resolve_job_def("characterisation_job"), processed,
                             name, char_tags_for, run_config=QUIET_CONSOLE,
-                            missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES))
+                            missing=lambda s: warehouse.missing(s, CHARACTERISATION_TABLES),
+                            busy=lambda: characterisation_in_flight(instance))
         failed += sorted(f"{s} (characterisation)" for s, v in char.items() if v == "failed")
+        busy += [f"{s} (characterisation)" for s, v in char.items() if v == "busy"]
         # every site of these surveys, and any other whose comparison still holds one (a
         # survey moved to another site): a comparison that failed before runs again, where
         # only the sites of surveys run in this pass left it failed for good
@@ -375,5 +441,39 @@ def run_backfill_command(args: argparse.Namespace) -> int:
     failed += [f"{s} (not run)" for s in unusable]
     print(f"backfill {name}: {len(processed)} of {len(status) + len(unusable)} surveys "
           "processed" + (f"; failed: {', '.join(failed)} (run the same command to retry)"
-                         if failed else ""))
+                         if failed else "")
+          + (f"; skipped, a run under way: {', '.join(busy)}" if busy else ""))
     return 1 if failed else 0
+
+
+def ready_surveys(instance, survey_root) -> list[str]:  # noqa: ANN001 - Dagster, SurveyRoot
+    """The survey root's surveys ready to process (`--all`), each other one said with why.
+    A missing root is an InputError naming it, as the sensor names it: it read as "no
+    survey to backfill", a disk not mounted taken for an empty one."""
+    from pipelines.partitions import survey_partitions
+    from pipelines.sensors import missing_root, none_in_root, survey_state
+
+    registered = instance.get_dynamic_partitions(survey_partitions.name)
+    gone = missing_root(survey_root, len(registered))
+    if gone is not None:
+        raise InputError(None, gone)
+    listed = survey_root.list_surveys()
+    if registered and set(registered).isdisjoint(listed):
+        print(f"warning: {none_in_root(survey_root, len(registered))}", file=sys.stderr)
+    ready = []
+    for survey in listed:
+        state = survey_state(survey_root, survey)
+        if state.ready:
+            ready.append(survey)
+        else:
+            print(f"{survey}: skipped, {state.reason}", file=sys.stderr)
+    return ready
+
+
+def characterisation_in_flight(instance) -> set[str]:  # noqa: ANN001 - a DagsterInstance
+    """Surveys a run is processing or characterising now: neither is characterised beside it."""
+    from pipelines.jobs import characterisation_job
+    from pipelines.sensors import CHARACTERISATION, surveys_in_flight
+
+    return surveys_in_flight(instance) | surveys_in_flight(
+        instance, job_name=characterisation_job.name, keys=CHARACTERISATION)
