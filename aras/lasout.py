@@ -72,6 +72,23 @@ FIELDS = {"joint_id": ("ARAS joint id (-1: none)", -1), "set_id": ("ARAS set id 
           "dip": ("joint dip, deg", None), "dip_direction": ("joint dip direction, deg", None)}
 
 
+def is_aras_las(path: str | Path) -> bool:
+    """Whether a LAS/LAZ carries ARAS's own fields (`FIELDS`' joint_id, set_id, described as
+    ARAS's): `aras synth`'s cloud.laz, `aras extract`'s labelled.laz and `aras characterise`'s
+    cloudcompare.las, whose classification holds ARAS's classes. Anything else (another
+    format, another program's LAS, an unreadable file) is not."""
+    if Path(path).suffix.lower() not in (".las", ".laz"):
+        return False
+    import laspy
+
+    try:
+        with laspy.open(path) as las:
+            return any((dim.description or "").startswith("ARAS")
+                       for dim in las.header.point_format.extra_dimensions)
+    except Exception:  # noqa: BLE001 - unreadable as a LAS: not ours
+        return False
+
+
 def field_params(name: str, dtype: np.dtype):  # noqa: ANN201 - a laspy.ExtraBytesParams
     """The extra-bytes description of one of ARAS's fields (a plain one for others)."""
     import laspy

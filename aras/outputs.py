@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from aras.atomic import atomic_dir, atomic_path
 from aras.io import PointCloud
-from aras.lasout import write_las
+from aras.lasout import is_aras_las, write_las
 from aras.orientation import dip_text
 from aras.output_names import (
     LABELLED_CLOUD,
@@ -116,11 +116,7 @@ def written_by_aras(path: Path) -> bool:
     suffix = path.suffix.lower()
     try:
         if suffix in (".las", ".laz"):
-            import laspy
-
-            with laspy.open(path) as las:
-                return any((dim.description or "").startswith("ARAS")
-                           for dim in las.header.point_format.extra_dimensions)
+            return is_aras_las(path)
         if suffix == ".parquet":
             return any(key.startswith(b"aras.") for key in pq.read_schema(path).metadata or {})
         return _SIGNED.get(suffix, lambda _: True)(path)

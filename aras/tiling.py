@@ -52,12 +52,18 @@ class Tile:
     support: NDArray[np.int64]  # core plus halo: the points its neighbourhoods may use
 
 
+def check_tile_geometry(tile_size: float, halo: float) -> None:
+    """A ValueError unless a tile is more than twice its halo: the halo reaches only the 26
+    neighbouring tiles (`make_tiles`), so a wider one would miss support points."""
+    if tile_size <= 2 * halo:
+        raise ValueError(f"tile size {tile_size} m must exceed twice the halo {halo} m")
+
+
 def make_tiles(xyz: NDArray[np.float64], tile_size: float, halo: float,
                origin: NDArray[np.float64] | None = None) -> list[Tile]:
     """Cut points into cubic tiles of `tile_size` metres with a `halo` of neighbours; the grid
     starts at `origin` (at most the points' minimum; default that minimum)."""
-    if tile_size <= 2 * halo:
-        raise ValueError(f"tile size {tile_size} m must exceed twice the halo {halo} m")
+    check_tile_geometry(tile_size, halo)
     lo = xyz.min(axis=0) if origin is None else np.asarray(origin, dtype=np.float64)
     keys = np.floor((xyz - lo) / tile_size).astype(np.int64)
     order = np.lexsort(keys.T[::-1])

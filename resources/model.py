@@ -7,7 +7,6 @@ import os
 import re
 import shutil
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -137,12 +136,13 @@ class ModelStore(ConfigurableResource):
         """Store a trained model as the next version, named inside the weights too. The
         version is claimed by linking the finished weights to its name, which fails where that
         name exists: two runs publishing at once took the same name and replaced each other's
-        weights (and metrics), so a survey's recorded model no longer named its weights."""
+        weights (and metrics), so a survey's recorded model no longer named its weights.
+        The metrics JSON records when (`write_metrics`, as `aras train` writes it)."""
+        from aras.pointnet.model import write_metrics
+
         _check_model_name(family, self._root())
         name, dest = self._claim(bundle, family)
-        with atomic_path(dest.with_suffix(".json")) as tmp:
-            tmp.write_text(json.dumps({"name": name, "published_ns": time.time_ns(),
-                                       **bundle.metrics}, indent=2, default=str))
+        write_metrics(dest.with_suffix(".json"), name, bundle.metrics)
         if curve_png is not None:
             with atomic_path(self._root() / f"{name}-curve.png") as tmp:
                 shutil.copyfile(curve_png, tmp)
@@ -206,8 +206,13 @@ class ComputeDevice(ConfigurableResource):
     _resolved: str = PrivateAttr(default="cpu")
 
     def setup_for_execution(self, context) -> None:  # noqa: ANN001 - dagster's context type
+        """Resolve the device, after refusing a thread count torch cannot take (0 was torch's
+        bare RuntimeError, naming no setting)."""
         from aras.pointnet.device import resolve_device
+        from aras.pointnet.train import check_train_settings
 
+        check_train_settings({"threads": self.threads},
+                             label=lambda name: f"the compute_device resource's {name}")
         self._resolved = str(resolve_device(self.device))
         torch.set_num_threads(self.threads)
 

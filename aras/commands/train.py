@@ -18,6 +18,7 @@ from aras.atomic import check_output_file
 from aras.commands.options import add_device_option
 from aras.pointnet import HOLDOUT, MIX_SCENES
 
+SCENES = 24  # generated training scenes of a training from scratch (the shipped model's)
 HELP = "train the PointNet joint labeller (or fine-tune it on your own labelled cloud)"
 
 
@@ -25,8 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help=HELP, description=HELP + ". Writes WEIGHTS.pt, WEIGHTS.json "
                        "(metrics) and WEIGHTS-curve.png.")
     p.add_argument("--out", type=Path, required=True, help="weights file to write (.pt)")
-    p.add_argument("--scenes", type=int, default=24,
-                   help="generated training scenes (default 24, at most 999)")
+    p.add_argument("--scenes", type=int, default=None,
+                   help=f"generated training scenes (default {SCENES}, at most 999); not with "
+                        "--finetune, which mixes in --mix-scenes generated scenes instead")
     p.add_argument("--val-scenes", type=int, default=2,
                    help="held-out generated scenes (default 2, at most 999)")
     p.add_argument("--labelled", type=Path, nargs="*", default=[],
@@ -34,10 +36,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label-source", default="classification",
                    help="'classification' or the name of an extra dimension holding the classes")
     p.add_argument("--class-map", default=None,
-                   help="JSON {source code: ARAS class}, inline or a .json file; ARAS classes "
-                        "0 other rock, 1 joint, 2 vegetation, 3 debris, 4 road/bench floor, "
-                        "-1 ignore (default: none: the cloud must hold ARAS's own codes 0-4, "
-                        "and one with other codes is refused)")
+                   help="JSON {source code: ARAS class}, inline or a .json file, or 'aras' "
+                        "(the codes are ARAS's own); ARAS classes 0 other rock, 1 joint, "
+                        "2 vegetation, 3 debris, 4 road/bench floor, -1 ignore; codes the map "
+                        "does not name are ignored, with a warning naming them (default: none: "
+                        "codes are read as ARAS's 0-4 from the classification of a LAS ARAS "
+                        "wrote (aras synth, aras extract's labelled.laz) and from an extra "
+                        "dimension --label-source names, input_classification aside; another "
+                        "cloud's classification, or codes beyond 0-4, is refused)")
     p.add_argument("--finetune", type=Path, default=None, metavar="CLOUD",
                    help="fine-tune on this labelled cloud instead of training from scratch")
     p.add_argument("--from", dest="from_weights", type=Path, default=None, metavar="WEIGHTS",
@@ -110,6 +116,27 @@ def _check_outputs(out: Path, overwrite: bool) -> None:
                                 "replace it; choose another --out")
 
 
+def _check_mode_flags(args: argparse.Namespace) -> None:
+    """Flags of the other kind of training are refused, not ignored: --from, --mix-scenes
+    and --holdout without --finetune trained a fresh model, and --scenes with it was
+    dropped (a fine-tune mixes in --mix-scenes generated scenes)."""
+    from aras.errors import InputError
+
+    if args.finetune is not None:
+        if args.scenes is not None:
+            raise InputError(None, "--scenes is for training from scratch; a fine-tune mixes "
+                                   f"in --mix-scenes generated scenes (default {MIX_SCENES}): "
+                                   f"give --mix-scenes {args.scenes} instead")
+        return
+    given = [flag for flag, value in (("--from", args.from_weights),
+                                      ("--mix-scenes", args.mix_scenes),
+                                      ("--holdout", args.holdout)) if value is not None]
+    if given:
+        verb = "is" if len(given) == 1 else "are"
+        raise InputError(None, f"{', '.join(given)} {verb} for a fine-tune (--finetune CLOUD); "
+                               "without it a model is trained from scratch")
+
+
 def _is_training_metrics(path: Path) -> bool:
     try:
         return "train_time_s" in json.loads(path.read_text(encoding="utf-8"))
@@ -131,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from aras.pointnet.device import resolve_device
     from aras.pointnet.labeller import SHIPPED_WEIGHTS
-    from aras.pointnet.model import load_bundle, save_bundle
+    from aras.pointnet.model import load_bundle, save_bundle, write_metrics
     from aras.pointnet.train import (
         TrainConfig,
         check_train_settings,
@@ -144,7 +171,9 @@ def run(args: argparse.Namespace) -> int:
         print(msg, file=sys.stderr, flush=True)
 
     _check_outputs(args.out, args.overwrite)
-    if not args.finetune and not args.labelled and not args.scenes and (
+    _check_mode_flags(args)
+    scenes = SCENES if args.scenes is None else args.scenes
+    if not args.finetune and not args.labelled and not scenes and (
             args.training_set is None or not args.training_set.exists()):
         raise InputError(None, "nothing to train on: --scenes 0 and no --labelled cloud or "
                                "saved --training-set")
@@ -156,17 +185,9 @@ def run(args: argparse.Namespace) -> int:
         "epochs", "lr", "batch_size", "threads", "tilt_deg", "time_budget_min", "holdout")},
         label=lambda name: "--" + name.replace("_", "-"))
     finetune = args.finetune is not None
-    if not finetune:  # read only by a fine-tune: given without one, a fresh model was trained
-        given = [flag for flag, value in (("--from", args.from_weights),
-                                          ("--mix-scenes", args.mix_scenes),
-                                          ("--holdout", args.holdout)) if value is not None]
-        if given:
-            verb = "is" if len(given) == 1 else "are"
-            raise InputError(None, f"{', '.join(given)} {verb} for a fine-tune (--finetune CLOUD); "
-                                   "without it a model is trained from scratch")
     mix_scenes = MIX_SCENES if args.mix_scenes is None else args.mix_scenes
     try:
-        train_seeds = training_seeds(args.seed, mix_scenes if finetune else args.scenes)
+        train_seeds = training_seeds(args.seed, mix_scenes if finetune else scenes)
         val_seeds = validation_seeds(args.val_scenes)
     except ValueError as exc:
         raise InputError(None, f"--seed, --scenes, --mix-scenes, --val-scenes: {exc}") from exc
@@ -215,10 +236,9 @@ def run(args: argparse.Namespace) -> int:
         bundle, history = train_model(ts, cfg, device, log=log)
     metrics_path, curve_path = _paths(args.out)
     save_bundle(bundle, args.out)
-    from aras.atomic import atomic_path
-
-    with atomic_path(metrics_path) as tmp:
-        tmp.write_text(json.dumps(bundle.metrics, indent=2))
+    # with the time written, as the model store's own: weights written into a store as its
+    # next version (as `_check_outputs` advises) are its "latest"
+    write_metrics(metrics_path, args.out.stem, bundle.metrics)
     plot_history(history, curve_path)
     val = bundle.metrics.get("val", {})
     print(f"{args.out}: {bundle.metrics['epochs_run']} epochs in {bundle.metrics['train_time_s']} s "

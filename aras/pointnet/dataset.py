@@ -25,6 +25,7 @@ from aras.atomic import atomic_path
 from aras.errors import InputError
 from aras.features import Features
 from aras.io import read_cloud
+from aras.lasout import is_aras_las
 from aras.pipeline import ExtractParams, analyse_geometry
 from aras.synthetic.slope import CLASS_NAMES, JOINT, generate_slope, random_spec
 
@@ -40,6 +41,8 @@ FEATURE_INPUTS = ("nx", "ny", "nz", "curv_small", "curv_large", "planarity_small
 N_INPUTS = 3 + len(FEATURE_INPUTS)
 # ARAS's own codes (what `aras extract` writes) map to themselves.
 IDENTITY_MAP = {c: c for c in CLASS_NAMES}
+ARAS_MAP_NAME = "aras"  # `--class-map aras`: the cloud's codes are ARAS's own (IDENTITY_MAP)
+CLASSES_TEXT = ", ".join(f"{k} {v}" for k, v in CLASS_NAMES.items())
 
 
 def feature_block(features: Features, voxel_m: float) -> NDArray[np.float32]:
@@ -160,13 +163,16 @@ def generated_cloud(seed: int, params: ExtractParams | None = None, **overrides)
 
 
 def parse_class_map(text: str | dict | None) -> dict[int, int] | None:
-    """'{"2": 4, "5": 2}', a JSON file holding that, or a dict: source code -> ARAS class;
-    codes not named are ignored. None (no map given) stays None, so that `user_cloud` reads
-    ARAS's own codes 0-4 and refuses a cloud with any other: an identity map returned here
-    had made every caller's "no map" a map, and an ASPRS-coded cloud (1 unclassified, 2
-    ground) trained as joint and vegetation without a word."""
+    """'{"2": 4, "5": 2}', a JSON file holding that, a dict, or "aras" (ARAS's own codes 0-4,
+    each to itself): source code -> ARAS class; codes not named are ignored (`user_cloud`
+    warns of them). None (no map given) stays None, so that `user_cloud` reads ARAS's own
+    codes only from a cloud ARAS wrote: an identity map returned here had made every
+    caller's "no map" a map, and an ASPRS-coded cloud (1 unclassified, 2 ground) trained as
+    joint and vegetation without a word."""
     if text is None:
         return None
+    if isinstance(text, str) and text.strip().lower() == ARAS_MAP_NAME:
+        return dict(IDENTITY_MAP)
     if isinstance(text, str) and not text.lstrip().startswith("{") and Path(text).is_file():
         try:
             return parse_class_map(json.loads(Path(text).read_text(encoding="utf-8-sig")))
@@ -175,7 +181,8 @@ def parse_class_map(text: str | dict | None) -> dict[int, int] | None:
     try:
         raw = json.loads(text) if isinstance(text, str) else text
     except ValueError as exc:
-        raise ValueError(f"not JSON ({exc}) and not a file: {text!r}") from exc
+        raise ValueError(f"not JSON ({exc}), not a file and not '{ARAS_MAP_NAME}': "
+                         f"{text!r}") from exc
     try:
         mapping = {int(k): _whole(v) for k, v in raw.items()}
     except (AttributeError, TypeError, ValueError, OverflowError) as exc:
@@ -184,7 +191,7 @@ def parse_class_map(text: str | dict | None) -> dict[int, int] | None:
     bad = {v for v in mapping.values() if v not in CLASS_NAMES and v != IGNORE}
     if bad:
         raise ValueError(f"class map targets {sorted(bad)} are not ARAS classes "
-                         f"({', '.join(f'{k} {v}' for k, v in CLASS_NAMES.items())}, -1 ignore)")
+                         f"({CLASSES_TEXT}, -1 ignore)")
     return mapping
 
 
@@ -198,34 +205,16 @@ def _whole(value: object) -> int:
 def user_cloud(path: str | Path, label_source: str = "classification",
                class_map: dict[int, int] | None = None,
                params: ExtractParams | None = None) -> LabelledCloud:
-    """A user's labelled cloud: LAS classification codes or a named extra dimension."""
+    """A user's labelled cloud: LAS classification codes or a named extra dimension, mapped
+    by `class_map`; without one, read as ARAS's own classes where they are known to be
+    (`_check_codes_are_aras`)."""
     path = Path(path)
     cloud = read_cloud(path)
-    if label_source == "classification":
-        codes = cloud.classification
-        if codes is None:
-            raise InputError(path, "has no classification field to train from")
-    else:
-        if label_source not in cloud.extra:
-            have = ", ".join(sorted(cloud.extra)) or "none"
-            raise InputError(path, f"has no extra dimension '{label_source}' (extra dimensions: "
-                                   f"{have})")
-        codes = cloud.extra[label_source]
-    mapping = IDENTITY_MAP if class_map is None else class_map
-    raw = np.asarray(codes)
-    if raw.dtype.kind == "f" and not np.all(np.isnan(raw) | (raw == np.round(raw))):
-        raise InputError(path, f"its '{label_source}' holds values that are not whole class "
-                               "codes (a float field?); name a field of class codes")
-    codes = np.where(np.isnan(raw), -1, raw).astype(np.int64) if raw.dtype.kind == "f" \
-        else raw.astype(np.int64)
+    codes = _label_codes(path, cloud, label_source)
     lookup = np.unique(codes)  # any integer codes (a uint16 field's 1000 was dropped)
-    beyond = sorted(set(lookup.tolist()) - set(IDENTITY_MAP))
-    if class_map is None and beyond:
-        # a survey LAS in ASPRS codes (1 unclassified, 2 ground, ...) read as ARAS's own 0-4
-        # made every unclassified point a joint
-        raise InputError(path, f"its '{label_source}' holds codes {beyond[:8]} beyond ARAS's own "
-                               "classes 0-4 (0 other rock, 1 joint, 2 vegetation, 3 debris, "
-                               "4 road): give --class-map (a JSON object, code to class)")
+    if class_map is None:
+        _check_codes_are_aras(path, label_source, lookup.tolist())
+    mapping = IDENTITY_MAP if class_map is None else class_map
     to_cls = np.array([mapping.get(int(c), IGNORE) for c in lookup], dtype=np.int64)
     point_cls = to_cls[np.searchsorted(lookup, codes)]
     if not (point_cls >= 0).any():
@@ -237,11 +226,7 @@ def user_cloud(path: str | Path, label_source: str = "classification",
     if not (point_cls == JOINT).any():
         raise InputError(path, "no point is labelled joint after mapping: nothing to learn joints from")
     if class_map is not None:
-        absent = sorted(set(class_map) - set(lookup.tolist()))
-        if absent:
-            warnings.warn(f"{path}: the class map names codes {absent[:8]} that no point's "
-                          f"'{label_source}' holds (its codes: {lookup.tolist()[:12]}): a "
-                          "mistyped code, or another cloud's map?", stacklevel=2)
+        _warn_of_map_misfits(path, label_source, codes, class_map)
     present = sorted(set(np.unique(point_cls).tolist()) - {IGNORE})
     if len(present) == 1:
         warnings.warn(f"{path}: every labelled point is {CLASS_NAMES[present[0]]} (class "
@@ -251,6 +236,77 @@ def user_cloud(path: str | Path, label_source: str = "classification",
     if path.is_file():
         out.source = cloud_source(path, label_source, class_map)
     return out
+
+
+def _label_codes(path: Path, cloud, label_source: str) -> NDArray[np.int64]:  # noqa: ANN001
+    """The class codes of every point, from the classification or the extra dimension
+    `label_source` names (a float field's NaN: -1); one error naming the file otherwise."""
+    if label_source == "classification":
+        codes = cloud.classification
+        if codes is None:
+            raise InputError(path, "has no classification field to train from")
+    else:
+        if label_source not in cloud.extra:
+            have = ", ".join(sorted(cloud.extra)) or "none"
+            raise InputError(path, f"has no extra dimension '{label_source}' (extra dimensions: "
+                                   f"{have})")
+        codes = cloud.extra[label_source]
+    raw = np.asarray(codes)
+    if raw.dtype.kind == "f" and not np.all(np.isnan(raw) | (raw == np.round(raw))):
+        raise InputError(path, f"its '{label_source}' holds values that are not whole class "
+                               "codes (a float field?); name a field of class codes")
+    return np.where(np.isnan(raw), -1, raw).astype(np.int64) if raw.dtype.kind == "f" \
+        else raw.astype(np.int64)
+
+
+def _check_codes_are_aras(path: Path, label_source: str, held: list[int]) -> None:
+    """Without a class map, codes are read as ARAS's own classes only where they are known to
+    be: a LAS classification means ASPRS classes (1 unclassified, 2 ground, 3-5 vegetation)
+    unless ARAS wrote the file (`aras.lasout.is_aras_las`); `input_classification` is an
+    input's classification that ARAS set aside; another extra dimension is the user's own
+    field, named as holding the classes. An ASPRS cloud of codes 1-4 only trained as joint,
+    vegetation, debris and road without a word."""
+    hint = ("give --class-map (class_map in Dagster config), a JSON object from code to "
+            "class (-1 ignores a code), e.g. --class-map '{\"1\": 0, \"2\": 4, \"3\": 2}', "
+            f"or --class-map {ARAS_MAP_NAME} to declare the codes ARAS's own")
+    beyond = sorted(set(held) - set(IDENTITY_MAP))
+    if beyond:
+        # a survey LAS in ASPRS codes (1 unclassified, 2 ground, ...) read as ARAS's own 0-4
+        # made every unclassified point a joint
+        raise InputError(path, f"its '{label_source}' holds codes {beyond[:8]} beyond ARAS's own "
+                               f"classes 0-4 ({CLASSES_TEXT}): {hint}")
+    if label_source == "classification" and not is_aras_las(path):
+        why = ("ARAS did not write this cloud (it has no ARAS joint_id / set_id fields), and a "
+               "LAS classification holds ASPRS classes (1 unclassified, 2 ground, 3-5 "
+               "vegetation)")
+    elif label_source == "input_classification":
+        why = "it is the classification of the cloud ARAS read, set aside, not ARAS's classes"
+    else:
+        return
+    raise InputError(path, f"its '{label_source}' (codes {held[:8]}) is not known to hold "
+                           f"ARAS's classes ({CLASSES_TEXT}): {why}; {hint}")
+
+
+def _warn_of_map_misfits(path: Path, label_source: str, codes: NDArray[np.int64],
+                         class_map: dict[int, int]) -> None:
+    """Warn of codes the cloud holds that the map does not name (their points are ignored: a
+    forgotten code dropped a class's points without a word), and of codes the map names that
+    no point holds (a mistyped code, or another cloud's map; not for the identity map of
+    `--class-map aras`, which names every ARAS class whether present or not)."""
+    held, counts = np.unique(codes, return_counts=True)
+    unnamed = [(int(c), int(n)) for c, n in zip(held, counts, strict=True)
+               if int(c) not in class_map]
+    if unnamed:
+        listed = ", ".join(f"code {c} ({n} points)" for c, n in unnamed[:8])
+        more = f" and {len(unnamed) - 8} more codes" if len(unnamed) > 8 else ""
+        warnings.warn(f"{path}: its '{label_source}' holds codes the class map does not name, "
+                      f"so their points are ignored: {listed}{more}; name them in the map "
+                      "(-1 to ignore them knowingly)", stacklevel=3)
+    absent = sorted(set(class_map) - set(held.tolist()))
+    if absent and class_map != IDENTITY_MAP:
+        warnings.warn(f"{path}: the class map names codes {absent[:8]} that no point's "
+                      f"'{label_source}' holds (its codes: {held.tolist()[:12]}): a "
+                      "mistyped code, or another cloud's map?", stacklevel=3)
 
 
 def cloud_source(path: str | Path, label_source: str,

@@ -8,7 +8,10 @@ once per point: that keeps the slim CPU variant fast.
 
 from __future__ import annotations
 
+import json
+import math
 import re
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -158,15 +161,49 @@ def load_bundle(path: str | Path, device: torch.device | str = "cpu") -> ModelBu
     except (TypeError, RuntimeError, ValueError) as exc:
         raise InputError(path, f"incompatible weights: its tensors do not fit the network "
                                f"shape it records ({config.width}): {_mismatch(exc)}") from exc
-    broken = [k for k, t in payload["state_dict"].items()
-              if torch.is_tensor(t) and t.is_floating_point() and not torch.isfinite(t).all()]
-    if broken:  # NaN weights label every point the first class, without a word
-        raise InputError(path, f"corrupt weights: {len(broken)} tensor(s) hold NaN or infinite "
-                               f"values ({', '.join(broken[:3])})")
+    _check_tensors(path, payload["state_dict"])
     inputs = dict(payload["inputs"])
     _check_fits_this_aras(path, config, inputs)
     model.to(device).eval()
     return ModelBundle(model, name, inputs, dict(metrics))
+
+
+def _check_tensors(path: Path, state_dict: dict) -> None:
+    """Tensors that fit the network can still not work: NaN weights labelled every point the
+    first class without a word, and a negative BatchNorm running variance (its square root is
+    taken) failed at the first tile with an error naming no file."""
+    broken = [k for k, t in state_dict.items()
+              if torch.is_tensor(t) and t.is_floating_point() and not torch.isfinite(t).all()]
+    if broken:
+        raise InputError(path, f"corrupt weights: {len(broken)} tensor(s) hold NaN or infinite "
+                               f"values ({', '.join(broken[:3])})")
+    negative = [k for k, t in state_dict.items()
+                if k.endswith("running_var") and torch.is_tensor(t) and bool((t < 0).any())]
+    if negative:
+        raise InputError(path, f"corrupt weights: {len(negative)} BatchNorm running variance(s) "
+                               f"below 0, which no training gives ({', '.join(negative[:3])})")
+
+
+def write_metrics(path: str | Path, name: str, metrics: dict) -> Path:
+    """The metrics JSON beside weights (`aras train`'s and the model store's, one writer):
+    their name, when they were written (`published_ns`, by which the model store's "latest"
+    ranks: weights `aras train` wrote into a store without it ranked below every published
+    model) and the metrics, a NaN as null (a bare NaN is no JSON: strict parsers refuse it)."""
+    record = _finite({"name": name, "published_ns": time.time_ns(), **metrics})
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(record, indent=2, default=str, allow_nan=False))
+    return Path(path)
+
+
+def _finite(value: object) -> object:
+    """`value` with every NaN or infinite float, however deep in dicts and lists, as None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
 
 
 def _kind(value: object) -> str:
@@ -242,8 +279,26 @@ def _check_fits_this_aras(path: Path, config: PointNetConfig, inputs: dict) -> N
         if isinstance(value, bool) or not isinstance(value, int | float) or not (
                 low < value < float("inf")):
             raise InputError(path, f"incompatible weights: tile geometry '{key}' is {value!r}")
+    from aras.tiling import check_tile_geometry
+
+    try:  # a tile no wider than twice its halo was a ValueError at the first cloud labelled
+        check_tile_geometry(inputs["core_m"], inputs["halo_m"])
+    except ValueError as exc:
+        raise InputError(path, f"incompatible weights: tile geometry: {exc}") from exc
+    _check_feature_names(path, inputs)
+
+
+def _check_feature_names(path: Path, inputs: dict) -> None:
+    """The per-point inputs the weights were trained on, where they record them, must be this
+    ARAS's (`FEATURE_INPUTS`): a number there was a TypeError traceback."""
     from aras.pointnet.dataset import FEATURE_INPUTS
 
-    if "features" in inputs and list(inputs["features"]) != list(FEATURE_INPUTS):
-        raise InputError(path, f"incompatible weights: trained on the inputs "
-                               f"{list(inputs['features'])}, this ARAS feeds {list(FEATURE_INPUTS)}")
+    if "features" not in inputs:
+        return
+    names = inputs["features"]
+    if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
+        raise InputError(path, f"incompatible weights: its input features are {_kind(names)}, "
+                               "not a list of feature names")
+    if list(names) != list(FEATURE_INPUTS):
+        raise InputError(path, f"incompatible weights: trained on the inputs {list(names)}, "
+                               f"this ARAS feeds {list(FEATURE_INPUTS)}")

@@ -41,8 +41,9 @@ class TrainingSetConfig(Config):
     seed: int = 0
     labelled_clouds: list[str] = []
     label_source: str = "classification"  # or the name of an extra dimension
-    class_map: str = ""  # JSON {source code: ARAS class}; empty: none, the clouds must hold
-    # ARAS's own codes 0-4, and one with other codes (a survey's ASPRS classes) is refused
+    class_map: str = ""  # JSON {source code: ARAS class}, or "aras" (the codes are ARAS's
+    # own); empty: none, and a classification is read as ARAS's codes 0-4 only from a LAS
+    # ARAS wrote: another (a survey's ASPRS classes), or other codes, is refused
     scene_width_m: float = 0.0  # 0: the generator's default slope width
 
 
@@ -61,7 +62,7 @@ class FinetuneConfig(Config):
     from_model: str = ""  # a model-store name (e.g. pointnet-slim-v1); empty: the newest of any
     # family (slim, wide or a fine-tune), as the extraction resource's "latest"
     label_source: str = "classification"
-    class_map: str = ""  # as TrainingSetConfig's: empty refuses codes beyond ARAS's own 0-4
+    class_map: str = ""  # as TrainingSetConfig's ("aras", or empty: ARAS-written LAS only)
     epochs: int = 4
     lr: float = 5e-4
     mix_scenes: int = MIX_SCENES
@@ -72,8 +73,8 @@ class FinetuneConfig(Config):
 
 def _scene_config(asset: str, class_map: str, seed: int, n_scenes: int, val_scenes: int
                   ) -> tuple[dict | None, list[int], list[int]]:
-    """The class map (None where the config gives none: `user_cloud` then refuses codes
-    beyond ARAS's own) and the generated scenes' seeds of a training config, or one clear
+    """The class map (None where the config gives none: `user_cloud` then reads ARAS's own
+    codes only from a LAS ARAS wrote) and the generated scenes' seeds of a training config, or one clear
     error naming the config (as `aras train` names its flags)."""
     try:
         return (parse_class_map(class_map or None), training_seeds(seed, n_scenes),

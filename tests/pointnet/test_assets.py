@@ -42,8 +42,8 @@ def test_training_assets_publish_a_versioned_model(tmp_path):
     write_las(labelled, scene.xyz, classification=scene.cls.astype("uint8"))
     tuned = materialize([pointnet_finetuned], resources={
         "model_store": store, "compute_device": ComputeDevice()}, run_config={"ops": {
-            "pointnet_finetuned": {"config": {"cloud": str(labelled), "epochs": 1,
-                                              "mix_scenes": 1}}}})
+            "pointnet_finetuned": {"config": {"cloud": str(labelled), "class_map": "aras",
+                                              "epochs": 1, "mix_scenes": 1}}}})
     assert tuned.success
     out = tuned.output_for_node("pointnet_finetuned")
     assert out["from"] == "pointnet-site-v1" and out["name"] == "pointnet-site-ft-v1"

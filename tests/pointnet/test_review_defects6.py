@@ -31,6 +31,7 @@ from aras.synthetic.slope import generate_slope
 from .conftest import SMALL
 
 QUICK = ["--val-scenes", "0", "--epochs", "1"]
+ARAS = parse_class_map("aras")  # these clouds' codes are ARAS's, though ARAS did not write them
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +100,8 @@ def test_the_training_set_asset_refuses_asprs_codes_without_a_class_map(asprs_la
                              "n_scenes": 0, "val_scenes": 0, "class_map": "",
                              "labelled_clouds": [str(asprs_las)]}}}})
     assert not result.success
-    failures = [str(e.event_specific_data) for e in result.all_events if e.is_step_failure]
+    failures = [e.step_failure_data.error.message for e in result.all_events
+                if e.is_step_failure]
     assert any("survey.laz: its 'classification' holds codes [5, 6, 20]" in f for f in failures)
 
 
@@ -119,8 +121,9 @@ def test_a_saved_training_set_takes_another_cloud_of_the_same_name_and_a_relabel
     ts = tmp_path / "ts.npz"
 
     def train(k: int, *clouds) -> dict:
-        rc = main(["train", "--labelled", *map(str, clouds), "--training-set", str(ts),
-                   "--scenes", "0", *QUICK, "--out", str(tmp_path / f"m{k}.pt")])
+        rc = main(["train", "--labelled", *map(str, clouds), "--class-map", "aras",
+                   "--training-set", str(ts), "--scenes", "0", *QUICK, "--out",
+                   str(tmp_path / f"m{k}.pt")])
         assert rc == 0
         return json.loads((tmp_path / f"m{k}.json").read_text())["training_set"]
 
@@ -135,7 +138,7 @@ def test_a_saved_training_set_takes_another_cloud_of_the_same_name_and_a_relabel
     used = train(2, a)
     assert "1 re-read (changed" in capsys.readouterr().err
     assert used["n_train_clouds"] == 1 and used["train_class_voxels"]["debris"] == 0
-    assert used["train_class_voxels"] == TrainingSet([user_cloud(a)], []).summary()[
+    assert used["train_class_voxels"] == TrainingSet([user_cloud(a, class_map=ARAS)], []).summary()[
         "train_class_voxels"]
 
 
@@ -146,7 +149,7 @@ def test_a_training_set_saved_before_files_were_recorded_matches_by_name_with_a_
     path = tmp_path / "cloud.laz"
     sel = _patch(scene, 2.0)
     write_las(path, scene.xyz[sel], classification=scene.cls[sel].astype(np.uint8))
-    cloud = user_cloud(path)
+    cloud = user_cloud(path, class_map=ARAS)
     saved = save_training_set(TrainingSet([cloud], [], {"user_clouds": ["cloud"]}),
                               tmp_path / "ts.npz")
     data = dict(np.load(saved))
@@ -248,14 +251,14 @@ def test_a_cloud_of_one_class_and_a_map_naming_absent_codes_are_said(scene, aspr
     sel = _patch(scene, 2.6)
     write_las(all_joint, scene.xyz[sel], classification=np.ones(int(sel.sum()), np.uint8))
     with pytest.warns(UserWarning, match="alljoint.laz: every labelled point is joint"):
-        user_cloud(all_joint)
+        user_cloud(all_joint, class_map=ARAS)
     with pytest.warns(UserWarning, match=r"survey.laz: the class map names codes \[98, 99\] "
                                          r"that no point's 'classification' holds"):
         user_cloud(asprs_las, "classification",
                    parse_class_map('{"1": 0, "20": 1, "5": 2, "99": 3, "98": 4}'))
     out = tmp_path / "x.pt"  # alone in a fine-tune: refused, nothing written
-    rc = main(["train", "--finetune", str(all_joint), "--mix-scenes", "0", "--holdout", "0",
-               "--out", str(out), *QUICK])
+    rc = main(["train", "--finetune", str(all_joint), "--class-map", "aras", "--mix-scenes",
+               "0", "--holdout", "0", "--out", str(out), *QUICK])
     err = capsys.readouterr().err
     assert rc == 2 and "every labelled voxel of the training set is joint" in err, err
     assert not out.exists()

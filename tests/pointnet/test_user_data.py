@@ -32,8 +32,9 @@ def labelled_las(tmp_path_factory):
     path = folder / "labelled.laz"
     write_las(path, scene.xyz, rgb=scene.rgb, classification=codes,
               extra={"rockclass": scene.cls.astype(np.uint8)})
-    ours = folder / "ours.laz"  # the same points with ARAS's own class codes
-    write_las(ours, scene.xyz, rgb=scene.rgb, classification=scene.cls.astype(np.uint8))
+    ours = folder / "ours.laz"  # the same points with ARAS's own class codes, as ARAS writes
+    write_las(ours, scene.xyz, rgb=scene.rgb, classification=scene.cls.astype(np.uint8),
+              extra={"joint_id": scene.joint_id, "set_id": scene.set_id})  # them: its fields
     return path, ours, scene
 
 
