@@ -181,6 +181,7 @@ def test_the_device_resource_reaches_labelling_and_training(monkeypatch, tmp_pat
     from dagster import DagsterInstance, asset, materialize
 
     import aras.labelling
+    import aras.pointnet.train
     import assets.survey.training as training
     from aras.pointnet import device as dev
     from assets.survey.common import survey_partitions
@@ -204,7 +205,7 @@ def test_the_device_resource_reaches_labelling_and_training(monkeypatch, tmp_pat
         raise RuntimeError("spy: no training here")
 
     monkeypatch.setattr(aras.labelling, "make_labeller", labeller_spy)
-    monkeypatch.setattr(training, "train_model", training_spy)
+    monkeypatch.setattr(aras.pointnet.train, "train_model", training_spy)  # the asset imports it
 
     @asset(name="analysis_voxels", partitions_def=survey_partitions)
     def voxels() -> dict:
