@@ -29,6 +29,20 @@ ignored) and finish action are mission settings a Litchi CSV cannot hold: see RE
 A sortie over 99 Litchi waypoints is written in parts, each a flight from home and back
 (`sorties.route_pieces`).
 
+Camera heading and pitch in the .plan / .waypoints. Neither autopilot flies NAV_WAYPOINT's yaw
+(param4, still written as the plan's heading): ArduPilot Copter drops it when it stores the
+mission, and PX4 points the nose as MIS_YAWMODE says (by default at the next waypoint). What
+both fly in a mission is MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: a face photo's gimbal gets its
+pitch and, with GIMBAL_MANAGER_FLAGS_YAW_LOCK, its heading as a yaw from North (earth frame),
+so the camera looks at the face whatever the nose does; a nadir photo's yaw is 0 from the nose.
+It is given right after the photo before (or the take-off), so it has settled when the capture
+runs on reaching the photo's waypoint. This needs a gimbal with pan (yaw) travel under MAVLink
+gimbal control (PX4 MNT_MODE_IN 4, ArduPilot MNTx_TYPE with yaw). For ArduPilot (the
+.waypoints, and the .plan with --firmware ardupilot) an absolute MAV_CMD_CONDITION_YAW on the
+leg into each face photo also turns the nose to that heading (ArduPilot holds it until the
+next waypoint starts), so a gimbal with little pan travel reaches the face too; PX4 refuses a
+mission that holds CONDITION_YAW, so its .plan has none.
+
 A drone with no DJI WPML enum (Mavic Pro, Phantom 4 Pro) cannot fly a .kmz: none is written, and
 `write_all` says so under "skipped".
 
@@ -72,8 +86,13 @@ LITCHI_COLUMNS = (
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_CONDITION_YAW = 115
 MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW = 1000
+GIMBAL_MANAGER_FLAGS_YAW_LOCK = 16  # the gimbal's yaw is a heading from North (earth frame)
+NADIR_PITCH_DEG = -89.9  # a photo pitched at or under this looks straight down
+GIMBAL_PITCH_STEP_DEG = 0.1  # a new gimbal command where the next photo's pitch moves more,
+GIMBAL_YAW_STEP_DEG = 1.0  # or its yaw (along a curved face the heading turns every photo)
 MAV_CMD_IMAGE_START_CAPTURE = 2000
 FRAME_GLOBAL = 0
 FRAME_MISSION = 2
@@ -112,29 +131,68 @@ def _heading180(h: float) -> float:
     return float((h + 180.0) % 360.0 - 180.0)
 
 
-def mavlink_items(g: GeoRoute) -> list[dict]:
-    """Mission items (command, frame, params 1-7) shared by the .plan and WPL writers."""
+def gimbal_setting(r: Route, i: int) -> tuple[float, float, int]:
+    """(pitch, yaw, flags) of MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW for photo i. A nadir photo's
+    yaw follows the nose (0, body frame: the footprint's long side stays across the line);
+    an oblique (face) photo's yaw is its heading from North, locked (YAW_LOCK), so the
+    camera looks at the face whatever the nose does (see the module docstring)."""
+    pitch = round(float(r.pitch[i]), 2)
+    if pitch <= NADIR_PITCH_DEG:
+        return pitch, 0.0, 0
+    return pitch, round(_heading180(r.heading[i]), 1), GIMBAL_MANAGER_FLAGS_YAW_LOCK
+
+
+def _gimbal_changed(a: tuple[float, float, int] | None, b: tuple[float, float, int]) -> bool:
+    return (a is None or a[2] != b[2] or abs(a[0] - b[0]) > GIMBAL_PITCH_STEP_DEG
+            or abs(_heading180(a[1] - b[1])) > GIMBAL_YAW_STEP_DEG)
+
+
+def _aim_items(r: Route, nxt: int | None, given: tuple | None) -> tuple[list[dict], tuple | None]:
+    """The gimbal command for the next photo `nxt`, given as soon as the previous one is
+    taken (or the take-off climb is), so it has settled when the capture runs on reaching `nxt`; none
+    where the setting in force already fits."""
+    if nxt is None:
+        return [], given
+    want = gimbal_setting(r, nxt)
+    if not _gimbal_changed(given, want):
+        return [], given
+    pitch, yaw, flags = want
+    return [{"command": MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, "frame": FRAME_MISSION,
+             "params": [pitch, yaw, float("nan"), float("nan"), flags, 0, 0]}], want
+
+
+def _nose_items(r: Route, i: int, firmware: str) -> list[dict]:
+    """ArduPilot only: an absolute CONDITION_YAW on the leg into an oblique photo, so the nose
+    faces the face too (a gimbal with little pan travel still reaches it). PX4 refuses a
+    mission holding CONDITION_YAW, so its .plan gets none."""
+    if firmware != "ardupilot" or r.role[i] != "photo" or r.pitch[i] <= NADIR_PITCH_DEG:
+        return []
+    return [{"command": MAV_CMD_CONDITION_YAW, "frame": FRAME_MISSION,
+             "params": [round(float(r.heading[i]) % 360, 2), 0, 0, 0, 0, 0, 0]}]
+
+
+def _nav_item(g: GeoRoute, i: int, first: int) -> dict:
+    """The take-off (to the first airborne point) or the waypoint at point i."""
+    if i == first:
+        return {"command": MAV_CMD_NAV_TAKEOFF, "frame": FRAME_GLOBAL_RELATIVE_ALT,
+                "params": [0, 0, 0, None, g.lat[i], g.lon[i], g.rel_home[i]]}
+    return {"command": MAV_CMD_NAV_WAYPOINT, "frame": FRAME_GLOBAL_RELATIVE_ALT,
+            "params": [0, 0, 0, round(_heading180(g.route.heading[i]), 2),
+                       g.lat[i], g.lon[i], round(float(g.rel_home[i]), 3)]}
+
+
+def mavlink_items(g: GeoRoute, firmware: str = "px4") -> list[dict]:
+    """Mission items (command, frame, params 1-7) shared by the .plan and WPL writers, for
+    the firmware that flies them ("px4" or "ardupilot"). Items after a waypoint run on
+    reaching it: its capture, the speed of the leg out, then the gimbal for the next photo."""
     r = g.route
-    items: list[dict] = []
-    last_speed = None
-    last_pitch = None
     air = [i for i, role in enumerate(r.role) if role not in ("takeoff", "land")]
-    first = air[0]
-    items.append({"command": MAV_CMD_NAV_TAKEOFF, "frame": FRAME_GLOBAL_RELATIVE_ALT,
-                  "params": [0, 0, 0, None, g.lat[first], g.lon[first], g.rel_home[first]]})
+    photos = [i for i in air if r.role[i] == "photo"]
+    items: list[dict] = []
+    given, last_speed = None, None
     for i in air:
-        if i != first:
-            items.append({"command": MAV_CMD_NAV_WAYPOINT, "frame": FRAME_GLOBAL_RELATIVE_ALT,
-                          "params": [0, 0, 0, round(_heading180(r.heading[i]), 2),
-                                     g.lat[i], g.lon[i], round(float(g.rel_home[i]), 3)]})
+        items += _nose_items(r, i, firmware) + [_nav_item(g, i, air[0])]
         if r.role[i] == "photo":
-            pitch = float(r.pitch[i])
-            if last_pitch is None or abs(pitch - last_pitch) > 0.1:
-                items.append({"command": MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
-                              "frame": FRAME_MISSION,
-                              "params": [round(pitch, 2), 0, float("nan"), float("nan"), 0, 0,
-                                         0]})
-                last_pitch = pitch
             items.append({"command": MAV_CMD_IMAGE_START_CAPTURE, "frame": FRAME_MISSION,
                           "params": [0, 0, 1, 0, 0, 0, 0]})
         # a speed change runs when it is reached: after waypoint i, for the leg i -> i + 1
@@ -143,6 +201,8 @@ def mavlink_items(g: GeoRoute) -> list[dict]:
             items.append({"command": MAV_CMD_DO_CHANGE_SPEED, "frame": FRAME_MISSION,
                           "params": [1, round(speed, 2), -1, 0, 0, 0, 0]})
             last_speed = speed
+        aim, given = _aim_items(r, next((j for j in photos if j > i), None), given)
+        items += aim
     items.append({"command": MAV_CMD_NAV_LAND, "frame": FRAME_GLOBAL_RELATIVE_ALT,
                   "params": [0, 0, 0, None, g.home[1], g.home[0], 0]})
     return items
@@ -157,7 +217,7 @@ def _json_num(v: float | None) -> float | None:
 def write_qgc_plan(g: GeoRoute, path: Path, drone: Drone, firmware: str = "px4") -> Path:
     """A QGroundControl .plan: explicit SimpleItems in frame 3, as QGC writes them."""
     items = []
-    for k, it in enumerate(mavlink_items(g), start=1):
+    for k, it in enumerate(mavlink_items(g, firmware), start=1):
         d: dict = {"autoContinue": True, "command": it["command"], "doJumpId": k,
                    "frame": it["frame"], "params": [_json_num(p) for p in it["params"]],
                    "type": "SimpleItem"}
@@ -189,11 +249,12 @@ def write_qgc_plan(g: GeoRoute, path: Path, drone: Drone, firmware: str = "px4")
 
 
 def write_wpl(g: GeoRoute, path: Path) -> Path:
-    """QGC WPL 110 text (Mission Planner / ArduPilot): home line 0 in AMSL, then the items."""
+    """QGC WPL 110 text (Mission Planner / ArduPilot): home line 0 in AMSL, then the items
+    ArduPilot flies."""
     lines = ["QGC WPL 110",
              f"0\t1\t{FRAME_GLOBAL}\t{MAV_CMD_NAV_WAYPOINT}\t0\t0\t0\t0\t"
              f"{g.home[1]:.9f}\t{g.home[0]:.9f}\t{g.home[2]:.3f}\t1"]
-    for k, it in enumerate(mavlink_items(g), start=1):
+    for k, it in enumerate(mavlink_items(g, "ardupilot"), start=1):
         p = [0.0 if v is None or (isinstance(v, float) and np.isnan(v)) else float(v)
              for v in it["params"]]
         lines.append(f"{k}\t0\t{it['frame']}\t{it['command']}\t{p[0]:.6f}\t{p[1]:.6f}\t"

@@ -16,7 +16,7 @@ class ExportConfig(dg.Config):
     firmware: str = "px4"  # px4 | ardupilot (QGC .plan firmwareType)
 
 
-@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="1", deps=[mission_sorties])
+@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="2", deps=[mission_sorties])
 def mission_exports(context: dg.AssetExecutionContext, config: ExportConfig,
                     mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key

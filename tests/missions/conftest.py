@@ -35,3 +35,12 @@ def wpml_mission(pit_tif, tmp_path_factory) -> tuple[Path, dict]:
     rep = plan_mission(pit_tif, out, MissionSettings(gsd=0.01, mode="benches",
                                                      drone="mavic-3-enterprise", compare=False))
     return out, rep
+
+
+@pytest.fixture(scope="session")
+def faces_mission(pit_tif, tmp_path_factory) -> tuple[Path, dict]:
+    """Face passes only, for a drone that flies every export (.plan, .waypoints, .kmz, CSV)."""
+    out = tmp_path_factory.mktemp("faces") / "out"
+    rep = plan_mission(pit_tif, out, MissionSettings(gsd=0.01, mode="faces",
+                                                     drone="mavic-3-enterprise", compare=False))
+    return out, rep

@@ -94,6 +94,11 @@ def test_wpl_and_plan_agree(mission):
     assert all(len(r) == 12 for r in rows)
     assert rows[0][2] == "0"  # home, absolute (AMSL)
     plan = json.loads((out / "sortie_01.plan").read_text())["mission"]
+    # the .waypoints (ArduPilot) also turns the nose to each face photo's heading, which the
+    # PX4 .plan cannot hold (PX4 refuses MAV_CMD_CONDITION_YAW in a mission)
+    nose = [r for r in rows[1:] if r[3] == "115"]
+    assert nose and all(r[7] == "0.000000" for r in nose)  # param4 0: an absolute heading
+    rows = [rows[0]] + [r for r in rows[1:] if r[3] != "115"]
     assert len(rows) - 1 == len(plan["items"])
     nav = [r for r in rows[1:] if r[3] == "16"]
     assert all(r[2] == "3" for r in nav)
