@@ -4,12 +4,18 @@ which height, at which position."""
 
 from __future__ import annotations
 
+import csv
 import json
+import zipfile
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import numpy as np
+import pyproj
 import pytest
+from pyproj import Transformer
 
+from aras.missions.dem import read_dem
 from tests.missions.mission_support import (
     GIMBAL_PITCHYAW,
     IMAGE_START_CAPTURE,
@@ -18,6 +24,9 @@ from tests.missions.mission_support import (
     plan_items,
     wpl_items,
 )
+
+WPML = "{http://www.dji.com/wpmz/1.0.2}"
+KML = "{http://www.opengis.net/kml/2.2}"
 
 
 def _photos(out: Path) -> list[dict]:
@@ -114,3 +123,123 @@ def test_the_gimbal_is_set_before_each_pass_reaches_its_first_photo(faces_missio
             nav = max(j for j in range(k) if commands[j] in NAV_COMMANDS)
             given = [j for j in range(k) if commands[j] == GIMBAL_PITCHYAW]
             assert given and given[-1] < nav  # given on the leg in, settled on arrival
+
+
+def test_every_photo_waypoint_carries_the_plans_heading_and_pitch(mission):
+    """The .plan and .waypoints of a benches + faces mission, read back: each photo's
+    NAV_WAYPOINT yaw is the plan's heading, and the gimbal the autopilot has settled at each
+    capture holds the plan's pitch (nadir on the benches, the face's on the passes)."""
+    out, _ = mission
+    kinds = set()
+    for sortie in sorted({p["sortie"] for p in _photos(out)}):
+        plan = [p for p in _photos(out) if p["sortie"] == sortie]
+        oblique = np.array([p["pitch"] > -89.9 for p in plan])
+        kinds |= set(oblique.tolist())
+        for firmware, items in _mavlink_files(out, sortie):
+            shots = np.array(camera_at_captures(items, firmware))
+            assert shots[:, 3] == pytest.approx([p["pitch"] for p in plan], abs=0.2)
+            # the yaw each photo's waypoint states (what a ground station shows)
+            yaw = [p[3] for (c, p), nxt in zip(items, items[1:] + [(0, [])], strict=True)
+                   if c == 16 and nxt[0] == IMAGE_START_CAPTURE]
+            assert _angle(yaw, [p["heading"] for p in plan]).max() < 0.01, firmware
+            heading = np.array([p["heading"] for p in plan])
+            assert _angle(shots[oblique, 2], heading[oblique]).max() < 1.5, firmware
+    assert kinds == {True, False}  # nadir and face photos were both checked
+
+
+def _kmz(out: Path, sortie: int = 1) -> tuple[ET.Element, ET.Element]:
+    with zipfile.ZipFile(out / f"sortie_{sortie:02d}.kmz") as z:
+        return ET.fromstring(z.read("wpmz/template.kml")), ET.fromstring(
+            z.read("wpmz/waylines.wpml"))
+
+
+def _geoid_to_ellipsoid() -> Transformer:
+    """EGM96 -> WGS84 ellipsoidal heights through the geoid grid (no ballpark: heights left
+    unchanged would pass for a datum)."""
+    if Path("/usr/share/proj").is_dir():
+        pyproj.datadir.append_data_dir("/usr/share/proj")
+    t = Transformer.from_crs("EPSG:4326+5773", "EPSG:4979", always_xy=True,
+                             allow_ballpark=False, only_best=True)
+    assert "vgridshift" in t.definition or "geoidgrids" in t.definition
+    return t
+
+
+def _airborne(route: dict) -> list[int]:
+    return [i for i, role in enumerate(route["role"]) if role not in ("takeoff", "land")]
+
+
+@pytest.mark.parametrize("fixture", ["wpml_mission", "faces_mission"])
+def test_wpml_waypoints_sit_where_planned_at_the_heights_their_modes_declare(
+        fixture, request, pit_tif):
+    """template.kml and waylines.wpml read back: <coordinates> are lon,lat of the planned
+    point; each height is the one its declared mode asks (executeHeightMode WGS84:
+    ellipsoidal; heightMode EGM96: <wpml:height> above the geoid, <wpml:ellipsoidHeight>
+    above the ellipsoid), i.e. the DEM's ground plus the height above it, through the geoid;
+    heading and gimbal pitch are the plan's."""
+    out, rep = request.getfixturevalue(fixture)
+    route = json.loads((out / "routes.json").read_text())[0]
+    air = _airborne(route)
+    xyz = np.array(route["xyz"])[air]
+    lon, lat = Transformer.from_crs(32611, 4326, always_xy=True).transform(xyz[:, 0],
+                                                                            xyz[:, 1])
+    dem = read_dem(pit_tif)
+    ground = dem.sample(xyz[:, 0], xyz[:, 1])
+    egm96 = ground + (xyz[:, 2] - ground)  # the DEM is EGM96 (EPSG:32611+5773)
+    ellipsoid = _geoid_to_ellipsoid().transform(lon, lat, egm96)[2]
+    assert np.abs(ellipsoid - egm96).min() > 5  # Nevada: the geoid is 20 m off the ellipsoid
+    photo = np.array([route["role"][i] == "photo" for i in air])
+    nadir = photo & (np.array(route["pitch"])[air] < -89.9)
+    height = rep["imaging"]["height_m"]
+    assert (not nadir.any()) or np.abs(egm96[nadir] - ground[nadir] - height).max() < 0.01
+    template, waylines = _kmz(out)
+    assert template.find(f".//{WPML}heightMode").text == "EGM96"
+    assert waylines.find(f".//{WPML}executeHeightMode").text == "WGS84"
+    for doc, fields in ((template, {"height": egm96, "ellipsoidHeight": ellipsoid}),
+                        (waylines, {"executeHeight": ellipsoid})):
+        marks = doc.findall(f".//{KML}Placemark")
+        assert len(marks) == len(air)
+        coords = np.array([m.findtext(f".//{KML}coordinates").split(",") for m in marks],
+                          float)
+        assert coords[:, 0] == pytest.approx(lon, abs=1e-8)  # lon first, about 1 mm
+        assert coords[:, 1] == pytest.approx(lat, abs=1e-8)
+        for name, want in fields.items():
+            got = np.array([float(m.findtext(f"{WPML}{name}")) for m in marks])
+            assert got == pytest.approx(want, abs=0.01), name
+        heading = np.array([float(m.findtext(f".//{WPML}waypointHeadingAngle"))
+                            for m in marks])
+        assert _angle(heading, np.array(route["heading"])[air]).max() < 0.06
+        pitch = [float(m.findtext(f".//{WPML}gimbalPitchRotateAngle")) for m in marks
+                 if m.find(f".//{WPML}gimbalPitchRotateAngle") is not None]
+        assert pitch == pytest.approx(np.array(route["pitch"])[air][photo], abs=0.06)
+
+
+def _litchi_rows(out: Path, sortie: int = 1) -> list[dict]:
+    rows = []
+    for f in sorted(out.glob(f"sortie_{sortie:02d}_litchi*.csv")):
+        with f.open() as fh:
+            rows += list(csv.DictReader(fh))
+    return rows
+
+
+@pytest.mark.parametrize("fixture", ["mission", "faces_mission"])
+def test_litchi_rows_carry_each_photos_heading_and_pitch(fixture, request):
+    """Each Litchi row at a planned photo (every part of the sortie) holds the plan's heading
+    and gimbal pitch there."""
+    out, _ = request.getfixturevalue(fixture)
+    route = json.loads((out / "routes.json").read_text())[0]
+    photo = [i for i, role in enumerate(route["role"]) if role == "photo"]
+    xyz = np.array(route["xyz"])[photo]
+    lon, lat = Transformer.from_crs(32611, 4326, always_xy=True).transform(xyz[:, 0],
+                                                                            xyz[:, 1])
+    rows = _litchi_rows(out)
+    at = np.array([[float(r["latitude"]), float(r["longitude"])] for r in rows])
+    found = 0
+    for k, i in enumerate(photo):
+        match = np.flatnonzero(np.hypot(at[:, 0] - lat[k], at[:, 1] - lon[k]) < 1e-7)
+        assert match.size, f"no Litchi row at photo {i}"
+        for j in match:
+            assert _angle(float(rows[j]["heading(deg)"]), route["heading"][i]) < 0.06
+            assert float(rows[j]["gimbalpitchangle"]) == pytest.approx(route["pitch"][i],
+                                                                       abs=0.06)
+            found += 1
+    assert found >= len(photo)
