@@ -42,7 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--forward-overlap", type=float, default=0.8, help="fraction (0.8)")
     p.add_argument("--side-overlap", type=float, default=0.8, help="fraction (0.8)")
     p.add_argument("--height-cap", type=float, default=120.0,
-                   help="max height above ground, m (120, also the hard limit)")
+                   help="max height above ground, m: over 0, at most 120 (the default, also the hard "
+                        "limit)")
     p.add_argument("--agl-floor", type=float, help="min height above ground on any segment "
                                                    "(default half the flying height, >= 5 m)")
     p.add_argument("--wind", type=_pair, default=(0.0, 0.0), metavar="E,N",

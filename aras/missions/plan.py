@@ -32,6 +32,7 @@ from aras.missions.sorties import route_pieces, split_sorties
 from aras.missions.tour import TourProblem, TourResult, solve
 
 MODES = ("area", "benches", "faces", "benches+faces")
+HARD_CAP_M = 120.0  # above the closest ground, return-to-home legs included
 
 
 @dataclass
@@ -61,6 +62,9 @@ class MissionSettings:
     grid_angle: float | None = None
 
     def validate(self) -> None:
+        """Refuse settings the planner cannot fly, one line each, before any work (the CLI and
+        the Dagster stages both build their settings here)."""
+        self._check_height_cap()
         if self.mode not in MODES:
             raise PlanningError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
         if not 0 <= self.reserve < 1:
@@ -77,9 +81,6 @@ class MissionSettings:
                             ("transit speed", self.transit_speed)):
             if value is not None and not value > 0:  # NaN too
                 raise PlanningError(f"the {name} must be over 0 m/s, not {value}")
-        if self.height_cap > 120.0:
-            raise PlanningError("120 m above ground is a hard cap; the height cap cannot exceed "
-                                "it")
         drone = get_drone(self.drone)
         wind = float(np.hypot(self.wind_e, self.wind_n))
         if not np.isfinite(wind):
@@ -88,6 +89,13 @@ class MissionSettings:
             raise PlanningError(f"wind {wind:.1f} m/s is over the {drone.name}'s rated wind "
                                 f"resistance ({drone.max_wind_mps:.0f} m/s): do not fly")
 
+    def _check_height_cap(self) -> None:
+        """A cap of NaN passed every comparison and switched the 120 m cap off; one of 0 or
+        under asked for a GSD no height reaches."""
+        if not (math.isfinite(self.height_cap) and 0 < self.height_cap <= HARD_CAP_M):
+            raise PlanningError(f"the height cap (--height-cap, height_cap) must be over 0 and "
+                                f"at most {HARD_CAP_M:g} m above ground (the hard cap), not "
+                                f"{self.height_cap}")
 
 # Files of an earlier mission in the same --out that this one does not write are removed: a
 # pilot must never find another site's sortie_02.plan beside this one's sortie_01. Only the
