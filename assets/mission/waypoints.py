@@ -34,7 +34,7 @@ def _settings(config: WaypointConfig) -> MissionSettings:
     return MissionSettings(**values)
 
 
-@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="1", deps=[mission_dem])
+@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="2", deps=[mission_dem])
 def mission_waypoints(context: dg.AssetExecutionContext, config: WaypointConfig,
                       mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key

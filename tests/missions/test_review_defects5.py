@@ -3,11 +3,17 @@ the code before."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from aras.cli import main
-from aras.missions.camera import PlanningError
+from aras.missions.benches import bench_lines
+from aras.missions.camera import PlanningError, imaging_plan
+from aras.missions.dem import check_area, read_dem
 from aras.missions.plan import MissionSettings
+from aras.missions.profiles import get_drone
+from aras.missions.synthetic_dem import PitSpec, SyntheticPit, make_pit, write_pit
 
 
 @pytest.mark.parametrize("cap", ["nan", "inf", "0", "-5", "121"])
@@ -25,3 +31,29 @@ def test_a_height_cap_that_is_not_a_height_is_refused_in_one_line(cap, pit_tif, 
     assert not out.exists()
     with pytest.raises(PlanningError, match="height cap"):  # the Dagster stages' settings
         MissionSettings(height_cap=float(cap)).validate()
+
+
+def _tilted_pit(grade: float):
+    """The default pit with its whole surface dipping `grade` towards the West."""
+    pit = make_pit(PitSpec())
+    xs = pit.transform.c + (np.arange(pit.z.shape[1]) + 0.5) * pit.transform.a
+    return SyntheticPit(z=pit.z + grade * (xs[None, :] - xs.mean()), transform=pit.transform,
+                        crs=pit.crs, spec=pit.spec, height=pit.height)
+
+
+@pytest.mark.parametrize("grade", [0.01, 0.02])
+def test_benches_dipping_a_few_percent_are_followed_whole(grade, tmp_path):
+    """Bench floors not level within +-1.5 m were cut where they left it: at 1 % across the
+    420 m pit 83.9 % of the bench floor lay within 10 m of a photo, at 2 % 74 %, unsaid."""
+    dem = read_dem(write_pit(_tilted_pit(grade), tmp_path / "tilted.tif"))
+    mask = check_area(dem, dem.valid_area())
+    plan = imaging_plan(get_drone("mavic-pro").camera, 0.01)
+    lines = bench_lines(dem, mask, plan)
+    assert len(lines) == 5  # the pit's five benches between faces, none twice
+    xs, ys = np.meshgrid(*dem.cell_centres())
+    spec = PitSpec()
+    rho = np.hypot((xs - spec.centre_e) / spec.ellipticity, ys - spec.centre_n)
+    floor = (dem.slope_deg() < 10) & mask & (rho > 40) & (rho < 35 + 6 * 17.6 - 14 - 3)
+    near, _ = cKDTree(np.concatenate([ln.xyz[:, :2] for ln in lines])).query(
+        np.column_stack([xs[floor], ys[floor]]))
+    assert (near < 10).mean() > 0.995
