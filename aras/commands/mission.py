@@ -8,7 +8,7 @@ from pathlib import Path
 from aras.atomic import check_output_folder
 from aras.errors import ArasError
 from aras.missions.energy import fit_power_model
-from aras.missions.plan import MODES, MissionSettings, plan_mission
+from aras.missions.plan import MODES, MissionSettings, flown, plan_mission
 from aras.missions.profiles import DRONES
 from aras.missions.synthetic_dem import PitSpec, make_pit, write_pit
 
@@ -19,6 +19,10 @@ def _pair(text: str) -> tuple[float, float]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected two numbers 'A,B', got {text!r}") from None
     return a, b
+
+
+def _count(n: int, many: str, one: str) -> str:
+    return f"{n} {one if n == 1 else many}"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -100,11 +104,12 @@ def plan_and_print(args: argparse.Namespace, dem: Path | None) -> int:
     power = fit_power_model(args.power_log) if args.power_log else None
     rep = plan_mission(dem, args.out, settings, area_path=args.area, power=power,
                        power_log=args.power_log)
-    im = rep["imaging"]
+    im, f = rep["imaging"], flown(rep)
     print(f"{rep['drone']}: {im['height_m']:.1f} m above ground for {im['gsd_m'] * 100:.2f} "
           f"cm/px, {rep['lines']['waypoints']} photo waypoints on {rep['lines']['count']} "
-          f"lines; {rep['batteries_needed']} sortie(s), {rep['total_energy_j'] / 1000:.1f} kJ, "
-          f"{rep['total_time_s'] / 60:.1f} min")
+          f"lines; {_count(f['count'], f['what'] + 's', f['what'])} on "
+          f"{_count(f['batteries'], 'batteries', 'battery')}, {f['energy_j'] / 1000:.1f} kJ, "
+          f"{f['time_s'] / 60:.1f} min")
     for name, t in rep["tours"].items():
         print(f"  {name:9s} {t['energy_j'] / 1000:9.1f} kJ {t['time_s'] / 60:7.1f} min "
               f"(solved in {t['solve_time_s']:.2f} s)")

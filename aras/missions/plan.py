@@ -23,7 +23,12 @@ from aras.missions.camera import LEAST_FLOOR_M, ImagingPlan, PlanningError, imag
 from aras.missions.clearance import near_photo_floor, photo_offsets
 from aras.missions.dem import Dem, check_area, check_zero_fill, read_area, read_dem
 from aras.missions.energy import EnergyModel, PowerModel
-from aras.missions.exports import LITCHI_MAX_WAYPOINTS, sortie_file_globs, write_all
+from aras.missions.exports import (
+    LITCHI_MAX_WAYPOINTS,
+    sortie_file_globs,
+    wpml_skip_reason,
+    write_all,
+)
 from aras.missions.faces import face_forward_overlap, face_lines
 from aras.missions.grid import area_grid
 from aras.missions.model import FlightLine, Route
@@ -386,6 +391,20 @@ def build_report(site: Site, settings: MissionSettings, drone: Drone, plan: Imag
     return rep
 
 
+def flown(rep: dict) -> dict:
+    """The flights the drone flies, as the CLI states them: a drone with no DJI WPML (Mavic
+    Pro, Phantom 4 Pro) flies the Litchi CSVs, whose flights of at most 99 waypoints, each
+    from home and back, can outnumber and outcost the sorties; another drone flies the
+    sorties (.kmz, .plan, .waypoints)."""
+    lit = rep.get("litchi")
+    if lit and wpml_skip_reason(get_drone(rep["settings"]["drone"])) is not None:
+        return {"what": "Litchi flight", "count": lit["flights"],
+                "batteries": lit["batteries_needed"], "energy_j": lit["energy_j"],
+                "time_s": lit["time_s"]}
+    return {"what": "sortie", "count": len(rep["sorties"]), "batteries": rep["batteries_needed"],
+            "energy_j": rep["total_energy_j"], "time_s": rep["total_time_s"]}
+
+
 def report_markdown(rep: dict) -> str:
     """A human-readable summary of report.json."""
     im = rep["imaging"]
@@ -490,4 +509,4 @@ def _jsonable(v):
 
 
 __all__ = ["MissionSettings", "Site", "load_site", "build_lines", "build_problem", "optimise",
-           "plan_mission"]
+           "plan_mission", "flown"]

@@ -216,7 +216,8 @@ def test_cli_plans_a_mission(pit_tif, tmp_path, capsys):
     assert (out / "sortie_01.plan").exists() and list(out.glob("sortie_01_litchi*.csv"))
     assert not (out / "sortie_01.kmz").exists()  # a Phantom 4 Pro cannot fly DJI WPML
     said = capsys.readouterr().out
-    assert "sortie" in said and "kmz: not written: the DJI Phantom 4 Pro" in said, said
+    # the Phantom 4 Pro flies the Litchi CSVs: their flights are the ones stated
+    assert "Litchi flights on" in said and "kmz: not written: the DJI Phantom 4 Pro" in said, said
 
 
 @pytest.mark.parametrize("case", ["no_crs", "hole", "outside", "gsd"])

@@ -3,6 +3,8 @@ the code before."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -57,3 +59,27 @@ def test_benches_dipping_a_few_percent_are_followed_whole(grade, tmp_path):
     near, _ = cKDTree(np.concatenate([ln.xyz[:, :2] for ln in lines])).query(
         np.column_stack([xs[floor], ys[floor]]))
     assert (near < 10).mean() > 0.995
+
+
+@pytest.mark.parametrize("drone, flies", [("mavic-pro", "litchi"),
+                                          ("mavic-3-enterprise", "sorties")])
+def test_the_cli_states_the_flights_of_the_export_the_drone_flies(drone, flies, pit_tif,
+                                                                  tmp_path, capsys):
+    """A Mavic Pro flies only the Litchi CSV (no .kmz; the .plan / .waypoints are for PX4 /
+    ArduPilot), yet the CLI said "1 sortie(s), 120.0 kJ" where its Litchi flights are 6, on
+    2 batteries, 172.7 kJ (report.md said so)."""
+    out = tmp_path / "out"
+    assert main(["mission", str(pit_tif), "--drone", drone, "--out", str(out),
+                 "--no-compare"]) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    rep = json.loads((out / "report.json").read_text())
+    if flies == "litchi":
+        lit = rep["litchi"]
+        assert lit["flights"] > len(rep["sorties"])  # a real test: the figures differ
+        want = (f"{lit['flights']} Litchi flights on {lit['batteries_needed']} batteries, "
+                f"{lit['energy_j'] / 1000:.1f} kJ, {lit['time_s'] / 60:.1f} min")
+    else:
+        n = rep["batteries_needed"]
+        want = (f"{n} sortie{'s' if n > 1 else ''} on {n} batter{'ies' if n > 1 else 'y'}, "
+                f"{rep['total_energy_j'] / 1000:.1f} kJ, {rep['total_time_s'] / 60:.1f} min")
+    assert head.endswith(want), head
