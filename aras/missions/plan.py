@@ -70,6 +70,10 @@ class MissionSettings:
         """Refuse settings the planner cannot fly, one line each, before any work (the CLI and
         the Dagster stages both build their settings here)."""
         self._check_height_cap()
+        if self.home is not None and not np.isfinite(np.asarray(self.home, float)).all():
+            # a NaN home reached dem.sample, which raised an IndexError
+            raise PlanningError(f"the take-off point (--home, home) must be two finite "
+                                f"numbers E,N in the DEM's CRS, not {self.home[0]},{self.home[1]}")
         if self.mode not in MODES:
             raise PlanningError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
         if not 0 <= self.reserve < 1:

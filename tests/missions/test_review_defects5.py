@@ -83,3 +83,14 @@ def test_the_cli_states_the_flights_of_the_export_the_drone_flies(drone, flies, 
         want = (f"{n} sortie{'s' if n > 1 else ''} on {n} batter{'ies' if n > 1 else 'y'}, "
                 f"{rep['total_energy_j'] / 1000:.1f} kJ, {rep['total_time_s'] / 60:.1f} min")
     assert head.endswith(want), head
+
+
+@pytest.mark.parametrize("home", ["nan,nan", "450100,nan", "inf,4400000"])
+def test_a_take_off_point_that_is_not_a_position_is_refused_in_one_line(home, pit_tif,
+                                                                        tmp_path, capsys):
+    """--home nan,nan or 450100,nan ended in an IndexError traceback from dem.sample."""
+    out = tmp_path / "out"
+    rc = main(["mission", str(pit_tif), "--home", home, "--out", str(out), "--no-compare"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "--home" in err, err
+    assert not out.exists()
