@@ -8,7 +8,7 @@ from pathlib import Path
 from aras.atomic import check_output_folder
 from aras.errors import ArasError
 from aras.missions.energy import fit_power_model
-from aras.missions.plan import MODES, MissionSettings, flown, plan_mission
+from aras.missions.plan import MODES, MissionSettings, face_coverage_note, flown, plan_mission
 from aras.missions.profiles import DRONES
 from aras.missions.synthetic_dem import PitSpec, make_pit, write_pit
 
@@ -110,6 +110,8 @@ def plan_and_print(args: argparse.Namespace, dem: Path | None) -> int:
           f"lines; {_count(f['count'], f['what'] + 's', f['what'])} on "
           f"{_count(f['batteries'], 'batteries', 'battery')}, {f['energy_j'] / 1000:.1f} kJ, "
           f"{f['time_s'] / 60:.1f} min")
+    if (faces := face_coverage_note(rep)) is not None:
+        print(f"  {faces[2:]}")
     for name, t in rep["tours"].items():
         print(f"  {name:9s} {t['energy_j'] / 1000:9.1f} kJ {t['time_s'] / 60:7.1f} min "
               f"(solved in {t['solve_time_s']:.2f} s)")

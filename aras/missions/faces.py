@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import contourpy
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from aras.missions.benches import BenchParams, _smooth, bench_levels
 from aras.missions.camera import ImagingPlan
@@ -161,3 +162,42 @@ def face_forward_overlap(lines: list[FlightLine], plan: ImagingPlan) -> float | 
         overlap = 1.0 - step / plan.footprint_across_m
         least = overlap if least is None else min(least, overlap)
     return least
+
+
+SEEN_RANGE_FACTOR = 2.0  # a face cell counts as photographed within this many imaging ranges
+
+
+def _camera_axes(heading: FloatArray, pitch: FloatArray) -> tuple[FloatArray, ...]:
+    """Forward, right (the image's long side, level) and up axes of cameras with no roll."""
+    h, p = np.radians(heading), np.radians(pitch)
+    fwd = np.column_stack([np.sin(h) * np.cos(p), np.cos(h) * np.cos(p), np.sin(p)])
+    right = np.column_stack([np.cos(h), -np.sin(h), np.zeros_like(h)])
+    return fwd, right, np.cross(right, fwd)
+
+
+def face_coverage(dem: Dem, mask: np.ndarray, photos: FloatArray, heading: FloatArray,
+                  pitch: FloatArray, plan: ImagingPlan,
+                  params: FaceParams = FaceParams()) -> float | None:
+    """Share of the face cells (steeper than a nadir photo resolves at the GSD,
+    `FaceParams.min_dip_deg`) inside some photo's view within SEEN_RANGE_FACTOR imaging
+    ranges (a pinhole camera, occlusion not modelled). Bench photos alone can miss the
+    faces entirely (a 40 m bench pit at 0.5 cm: none), which the report now says. None
+    where the area holds no face."""
+    face = mask & (dem.slope_deg() > params.min_dip_deg)
+    if not face.any() or not len(photos):
+        return None if not face.any() else 0.0
+    xs, ys = dem.cell_centres()
+    rows, cols = np.nonzero(face)
+    cells = np.column_stack([xs[cols], ys[rows], dem.z[rows, cols]])
+    reach = SEEN_RANGE_FACTOR * plan.height_m
+    tan_x = plan.footprint_across_m / (2 * plan.height_m)
+    tan_y = plan.footprint_along_m / (2 * plan.height_m)
+    fwd, right, up = _camera_axes(np.asarray(heading, float), np.asarray(pitch, float))
+    seen = np.zeros(len(cells), bool)
+    for k, near in enumerate(cKDTree(cells).query_ball_point(photos, reach)):
+        d = cells[near] - photos[k]
+        depth = d @ fwd[k]
+        inside = (depth > 0) & (np.abs(d @ right[k]) <= depth * tan_x) \
+            & (np.abs(d @ up[k]) <= depth * tan_y)
+        seen[np.asarray(near, int)[inside]] = True
+    return float(seen.mean())

@@ -29,7 +29,7 @@ from aras.missions.exports import (
     wpml_skip_reason,
     write_all,
 )
-from aras.missions.faces import face_forward_overlap, face_lines
+from aras.missions.faces import FaceParams, face_coverage, face_forward_overlap, face_lines
 from aras.missions.grid import area_grid
 from aras.missions.model import FlightLine, Route
 from aras.missions.profiles import Drone, get_drone
@@ -273,7 +273,7 @@ def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: I
                   floor: float, cap: float) -> dict[str, float]:
     """What a reviewer checks: photo heights against target, every photo where it was planned
     (a face photo lifted with its gimbal kept misses the face), clearance along every
-    segment."""
+    segment, the share of the faces in some photo's view."""
     nadir_err = []
     for r in routes:
         ph = r.photo & (r.pitch <= -89.9)
@@ -282,6 +282,10 @@ def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: I
     err = np.concatenate(nadir_err) if nadir_err else np.zeros(0)
     moved = photo_offsets(routes, problem.lines)  # every photo, nadir and face
     face_overlap = face_forward_overlap(problem.lines, plan)
+    faces_seen = face_coverage(site.dem, site.mask,
+                               np.concatenate([r.xyz[r.photo] for r in routes]),
+                               np.concatenate([r.heading[r.photo] for r in routes]),
+                               np.concatenate([r.pitch[r.photo] for r in routes]), plan)
     return {
         "photo_agl_max_error_m": float(err.max()) if err.size else 0.0,
         "photo_position_max_error_m": float(moved.max()) if moved.size else 0.0,
@@ -291,6 +295,7 @@ def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: I
         "agl_floor_m": floor, "near_face_photo_floor_m": near_photo_floor(floor),
         "height_cap_m": cap,
         "face_forward_overlap_min": face_overlap, "forward_overlap": plan.forward_overlap,
+        "face_coverage": faces_seen, "face_min_dip_deg": FaceParams().min_dip_deg,
     }
 
 
@@ -450,10 +455,30 @@ def report_markdown(rep: dict) -> str:
               f"(floor {c['agl_floor_m']:.1f} m; {c['near_face_photo_floor_m']:.1f} m beside "
               "face photos taken under it)",
               f"- highest: {c['segment_max_agl_m']:.1f} m (cap {c['height_cap_m']:.0f} m)",
-              *_face_overlap_line(c), "",
+              *_face_overlap_line(c), *filter(None, [face_coverage_note(rep)]), "",
               "Altitudes: .plan / .waypoints frame 3 (relative to the planned home: take off "
               "there); WPML EGM96 / WGS84 ellipsoidal heights; Litchi above take-off.", ""]
     return "\n".join(lines)
+
+
+FACE_COVERAGE_LOW = 0.9  # under this share of the face cells in view, the report says so
+
+
+def face_coverage_note(rep: dict) -> str | None:
+    """The share of the steep faces some photo sees, as report.md and the CLI state it, with
+    what to do where it is low: bench photos look down on a face (at GSD / cos(dip) at
+    best), and a 40 m bench pit at 0.5 cm had none of its faces in any photo."""
+    c, mode = rep["checks"], rep["settings"]["mode"]
+    seen = c.get("face_coverage")
+    if seen is None:
+        return None
+    line = (f"- faces steeper than {c['face_min_dip_deg']:.0f} deg in some photo's view "
+            f"(mode {mode}): {seen:.0%}")
+    if seen >= FACE_COVERAGE_LOW:
+        return line
+    if "faces" not in mode:
+        return line + ": LOW; fly --mode benches+faces to photograph the faces"
+    return line + ": LOW; photograph the faces left out by hand"
 
 
 FACE_OVERLAP_SLACK = 0.02  # face photos' overlap this far under the asked is said to be short

@@ -94,3 +94,30 @@ def test_a_take_off_point_that_is_not_a_position_is_refused_in_one_line(home, pi
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "--home" in err, err
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def deep_bench_pit(tmp_path_factory):
+    """Two 40 m benches: at 0.5 cm the bench photos fly 15 m up, mid-bench, over no face."""
+    spec = PitSpec(bench_height=40.0, n_benches=2, bench_width=30.0)
+    return write_pit(make_pit(spec), tmp_path_factory.mktemp("deep") / "deep.tif")
+
+
+def test_a_mode_that_photographs_no_face_says_so_and_what_to_fly(deep_bench_pit, tmp_path,
+                                                                 capsys):
+    """Bench mode photographed none of a 40 m bench pit's faces at --gsd 0.005 (0 % of the
+    face cells in any image), without a word."""
+    out = tmp_path / "benches"
+    assert main(["mission", str(deep_bench_pit), "--gsd", "0.005", "--mode", "benches",
+                 "--out", str(out), "--no-compare"]) == 0
+    said = capsys.readouterr().out
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["checks"]["face_coverage"] < 0.05
+    hint = "LOW; fly --mode benches+faces"
+    assert hint in said and hint in (out / "report.md").read_text(), said
+    out = tmp_path / "both"
+    assert main(["mission", str(deep_bench_pit), "--gsd", "0.01", "--mode", "benches+faces",
+                 "--out", str(out), "--no-compare"]) == 0
+    said = capsys.readouterr().out
+    assert json.loads((out / "report.json").read_text())["checks"]["face_coverage"] > 0.9
+    assert "in some photo's view (mode benches+faces)" in said and "LOW" not in said, said
