@@ -251,16 +251,17 @@ def optimise(problem: TourProblem, settings: MissionSettings) -> dict[str, TourR
 
 def parallel_grid_baseline(site: Site, plan: ImagingPlan, lines: list[FlightLine],
                            problem: TourProblem) -> dict[str, float] | None:
-    """A pilot's parallel grid over the lines' footprint (its largest part where it falls
-    apart), same energy model."""
+    """A pilot's parallel grid over the lines' footprint, every piece of it where it falls
+    apart (a grid over the largest piece alone covered 47 % of a 4-bench pit's footprint
+    and flattered the tour's saving), same energy model."""
     if not lines:
         return None
     cover = unary_union([LineString(ln.xyz[:, :2]).buffer(plan.footprint_across_m / 2)
                          for ln in lines if len(ln) > 1]).intersection(site.area)
+    cover = unary_union([g for g in getattr(cover, "geoms", [cover])
+                         if g.geom_type in ("Polygon", "MultiPolygon")])
     if cover.is_empty:
         return None
-    if cover.geom_type == "MultiPolygon":
-        cover = max(cover.geoms, key=lambda p: p.area)
     grid = area_grid(site.dem, cover, plan)
     base = TourProblem(grid, problem.home_ground, problem.takeoff_agl, problem.model,
                        problem.transit_speed)

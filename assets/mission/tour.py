@@ -22,7 +22,7 @@ class TourConfig(dg.Config):
     transit_speed: float | None = None
 
 
-@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="2", deps=[mission_waypoints])
+@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="3", deps=[mission_waypoints])
 def mission_tour(context: dg.AssetExecutionContext, config: TourConfig,
                  mission_store: MissionStore) -> dg.MaterializeResult:
     site = context.partition_key

@@ -8,12 +8,20 @@ import json
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
+from shapely.geometry import LineString
+from shapely.ops import unary_union
 
 from aras.cli import main
 from aras.missions.benches import bench_lines
 from aras.missions.camera import PlanningError, imaging_plan
 from aras.missions.dem import check_area, read_dem
-from aras.missions.plan import MissionSettings
+from aras.missions.plan import (
+    MissionSettings,
+    build_lines,
+    build_problem,
+    load_site,
+    parallel_grid_baseline,
+)
 from aras.missions.profiles import get_drone
 from aras.missions.synthetic_dem import PitSpec, SyntheticPit, make_pit, write_pit
 
@@ -121,3 +129,20 @@ def test_a_mode_that_photographs_no_face_says_so_and_what_to_fly(deep_bench_pit,
     said = capsys.readouterr().out
     assert json.loads((out / "report.json").read_text())["checks"]["face_coverage"] > 0.9
     assert "in some photo's view (mode benches+faces)" in said and "LOW" not in said, said
+
+
+def test_the_pilots_grid_covers_every_piece_of_the_lines_footprint(tmp_path):
+    """Where the benches' footprint fell apart (a 4-bench pit with 40 m benches: three
+    pieces), the baseline grid covered its largest piece only (47 % of it), yet the CLI and
+    report.md call it a grid over the footprint."""
+    tif = write_pit(make_pit(PitSpec(bench_width=40.0, n_benches=4)), tmp_path / "wide.tif")
+    site = load_site(tif)
+    settings = MissionSettings(gsd=0.01, mode="benches", compare=False)
+    plan, lines = build_lines(site, settings)
+    cover = unary_union([LineString(ln.xyz[:, :2]).buffer(plan.footprint_across_m / 2)
+                         for ln in lines]).intersection(site.area)
+    assert cover.geom_type == "MultiPolygon" and len(cover.geoms) > 1
+    base = parallel_grid_baseline(site, plan, lines, build_problem(site, plan, lines, settings))
+    # a grid's photo stands for a x b of ground: the grid's photos tile the whole footprint
+    tiled = base["waypoints"] * plan.spacing_across_m * plan.spacing_along_m
+    assert tiled > 0.9 * cover.area
