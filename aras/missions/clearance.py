@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from aras.errors import InputError
 from aras.missions.camera import LEAST_FLOOR_M, PlanningError
 from aras.missions.dem import Dem
 from aras.missions.model import FlightLine, Route
@@ -48,7 +49,23 @@ class _Samples:
     count: np.ndarray  # samples of each segment
 
 
-def _sample(dem: Dem, xyz: FloatArray, step: float | None = None) -> _Samples:
+def leg_name(role: list[str], seg: int) -> str:
+    """Which leg of a flight segment `seg` is, as a pilot names it (roles of its points)."""
+    if "photo" not in role:
+        return "a transit"
+    if "photo" not in role[:seg + 1]:
+        return "the take-off transit (home to the first photo)"
+    if "photo" not in role[seg + 1:]:
+        return "the return to home (last photo to home)"
+    if role[seg] == role[seg + 1] == "photo":
+        return "the leg between two photos"
+    return "a transit between photo lines"
+
+
+def _sample(dem: Dem, xyz: FloatArray, step: float | None = None,
+            role: list[str] | None = None) -> _Samples:
+    """Samples every `step` along each segment; a segment over nodata or off the DEM is
+    refused, naming the DEM and the leg (`role`: the points' roles, where known)."""
     xyz = np.asarray(xyz, float)
     step = step or dem.pixel / 2
     p0, p1 = xyz[:-1], xyz[1:]
@@ -61,8 +78,10 @@ def _sample(dem: Dem, xyz: FloatArray, step: float | None = None) -> _Samples:
     ground = dem.sample(pts[:, 0], pts[:, 1])
     if np.isnan(ground).any():
         i = int(np.flatnonzero(np.isnan(ground))[0])
-        raise PlanningError(f"segment {seg[i]} leaves the DEM or crosses nodata near "
-                            f"E {pts[i, 0]:.1f}, N {pts[i, 1]:.1f}")
+        leg = leg_name(role, int(seg[i])) if role is not None else f"segment {seg[i]}"
+        raise InputError(dem.path, f"{leg} leaves the DEM or crosses nodata near "
+                                   f"E {pts[i, 0]:.1f}, N {pts[i, 1]:.1f}: fill the DEM there "
+                                   "or take off elsewhere (--home)")
     return _Samples(seg, pts, pts[:, 2] - ground, start, n)
 
 
@@ -121,7 +140,7 @@ def enforce_clearance(dem: Dem, xyz: FloatArray, role: list[str], *, target_agl:
     target = float(np.clip(target_agl, floor_agl, cap_agl))
     own = _point_floors(dem, xyz, role, floor_agl, cap_agl)
     for _ in range(max_rounds):
-        s = _sample(dem, xyz)
+        s = _sample(dem, xyz, role=role)
         # the floor at each sample: lowered within the target range of a low photo end
         near0 = np.hypot(*(s.pts[:, :2] - xyz[s.seg, :2]).T) <= target
         near1 = np.hypot(*(s.pts[:, :2] - xyz[s.seg + 1, :2]).T) <= target

@@ -14,6 +14,7 @@ from shapely.ops import unary_union
 from aras.cli import main
 from aras.missions.benches import bench_lines
 from aras.missions.camera import PlanningError, imaging_plan
+from aras.missions.clearance import leg_name
 from aras.missions.dem import check_area, read_dem
 from aras.missions.plan import (
     MissionSettings,
@@ -146,3 +147,29 @@ def test_the_pilots_grid_covers_every_piece_of_the_lines_footprint(tmp_path):
     # a grid's photo stands for a x b of ground: the grid's photos tile the whole footprint
     tiled = base["waypoints"] * plan.spacing_across_m * plan.spacing_along_m
     assert tiled > 0.9 * cover.area
+
+
+def test_nodata_under_the_take_off_transit_names_the_dem_and_the_leg(pit, tmp_path, capsys):
+    """A nodata hole between home and the area stopped the plan with "segment 1 leaves the
+    DEM or crosses nodata near ...": neither the DEM file nor the leg (the take-off transit)."""
+    dem = write_pit(pit, tmp_path / "holed.tif", nodata_holes=[(450_000.0, 4_400_000.0, 30.0)])
+    area = tmp_path / "east.geojson"
+    ring = [[450_060, 4_399_960], [450_140, 4_399_960], [450_140, 4_400_040],
+            [450_060, 4_400_040], [450_060, 4_399_960]]
+    area.write_text(json.dumps({"type": "Polygon", "coordinates": [ring], "crs": {
+        "type": "name", "properties": {"name": "EPSG:32611"}}}))
+    out = tmp_path / "out"
+    rc = main(["mission", str(dem), "--area", str(area), "--home", "449860,4400000",
+               "--out", str(out), "--no-compare"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert str(dem) in err and "take-off transit" in err and "nodata" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("seg, leg", [(0, "take-off transit"), (1, "take-off transit"),
+                                      (2, "between two photos"), (3, "between photo lines"),
+                                      (5, "return to home")])
+def test_each_leg_of_a_sortie_is_named_as_a_pilot_names_it(seg, leg):
+    role = ["takeoff", "via", "photo", "photo", "via", "photo", "via", "land"]
+    assert leg in leg_name(role, seg)
