@@ -131,7 +131,10 @@ def _heading180(h: float) -> float:
     return float((h + 180.0) % 360.0 - 180.0)
 
 
-def gimbal_setting(r: Route, i: int) -> tuple[float, float, int]:
+GimbalSetting = tuple[float, float, int]  # pitch, yaw (deg), GIMBAL_MANAGER_FLAGS
+
+
+def gimbal_setting(r: Route, i: int) -> GimbalSetting:
     """(pitch, yaw, flags) of MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW for photo i. A nadir photo's
     yaw follows the nose (0, body frame: the footprint's long side stays across the line);
     an oblique (face) photo's yaw is its heading from North, locked (YAW_LOCK), so the
@@ -142,15 +145,16 @@ def gimbal_setting(r: Route, i: int) -> tuple[float, float, int]:
     return pitch, round(_heading180(r.heading[i]), 1), GIMBAL_MANAGER_FLAGS_YAW_LOCK
 
 
-def _gimbal_changed(a: tuple[float, float, int] | None, b: tuple[float, float, int]) -> bool:
+def _gimbal_changed(a: GimbalSetting | None, b: GimbalSetting) -> bool:
     return (a is None or a[2] != b[2] or abs(a[0] - b[0]) > GIMBAL_PITCH_STEP_DEG
             or abs(_heading180(a[1] - b[1])) > GIMBAL_YAW_STEP_DEG)
 
 
-def _aim_items(r: Route, nxt: int | None, given: tuple | None) -> tuple[list[dict], tuple | None]:
-    """The gimbal command for the next photo `nxt`, given as soon as the previous one is
-    taken (or the take-off climb is), so it has settled when the capture runs on reaching `nxt`; none
-    where the setting in force already fits."""
+def _aim_items(r: Route, nxt: int | None, given: GimbalSetting | None
+               ) -> tuple[list[dict], GimbalSetting | None]:
+    """The gimbal command for the next photo `nxt`, given as soon as the previous photo is
+    taken (or the take-off climb is), so it has settled when the capture runs on reaching
+    `nxt`; none where the setting in force already fits."""
     if nxt is None:
         return [], given
     want = gimbal_setting(r, nxt)
@@ -188,6 +192,8 @@ def mavlink_items(g: GeoRoute, firmware: str = "px4") -> list[dict]:
     r = g.route
     air = [i for i, role in enumerate(r.role) if role not in ("takeoff", "land")]
     photos = [i for i in air if r.role[i] == "photo"]
+    upcoming = iter(photos + [None])  # the next photo after each airborne point
+    nxt = next(upcoming)
     items: list[dict] = []
     given, last_speed = None, None
     for i in air:
@@ -201,7 +207,9 @@ def mavlink_items(g: GeoRoute, firmware: str = "px4") -> list[dict]:
             items.append({"command": MAV_CMD_DO_CHANGE_SPEED, "frame": FRAME_MISSION,
                           "params": [1, round(speed, 2), -1, 0, 0, 0, 0]})
             last_speed = speed
-        aim, given = _aim_items(r, next((j for j in photos if j > i), None), given)
+        if nxt == i:
+            nxt = next(upcoming)
+        aim, given = _aim_items(r, nxt, given)
         items += aim
     items.append({"command": MAV_CMD_NAV_LAND, "frame": FRAME_GLOBAL_RELATIVE_ALT,
                   "params": [0, 0, 0, None, g.home[1], g.home[0], 0]})
