@@ -67,7 +67,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--vertical-datum", choices=("egm96", "ellipsoid"),
                    help="heights of the DEM, when its CRS does not say")
     p.add_argument("--firmware", choices=("px4", "ardupilot"), default="px4",
-                   help="autopilot firmware the QGC .plan names (px4)")
+                   help="autopilot the QGC .plan is for (px4); ardupilot also turns the nose "
+                        "to each face photo (MAV_CMD_CONDITION_YAW, which PX4 refuses; the "
+                        ".waypoints always has it)")
     p.add_argument("--power-log", type=Path,
                    help="telemetry CSV to fit this drone's power model (Eq. 14 form)")
     p.add_argument("--demo", action="store_true",

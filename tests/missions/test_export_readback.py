@@ -15,7 +15,10 @@ import pyproj
 import pytest
 from pyproj import Transformer
 
-from aras.missions.dem import read_dem
+from aras.missions.dem import Geodesy, read_dem
+from aras.missions.exports import georeference, write_qgc_plan
+from aras.missions.model import Route
+from aras.missions.profiles import get_drone
 from tests.missions.mission_support import (
     GIMBAL_PITCHYAW,
     IMAGE_START_CAPTURE,
@@ -243,3 +246,22 @@ def test_litchi_rows_carry_each_photos_heading_and_pitch(fixture, request):
                                                                        abs=0.06)
             found += 1
     assert found >= len(photo)
+
+
+def test_an_ardupilot_plan_turns_the_nose_to_each_face_photo(faces_mission, pit_tif,
+                                                             tmp_path):
+    """`--firmware ardupilot`: the .plan holds what the .waypoints holds, CONDITION_YAW on the
+    leg into each face photo included (a PX4 .plan holds none: PX4 refuses it)."""
+    out, _ = faces_mission
+    route = Route.from_dict(json.loads((out / "routes.json").read_text())[0])
+    dem = read_dem(pit_tif)
+    g = georeference(route, dem, Geodesy(dem.crs, dem.vertical_datum))
+    path = write_qgc_plan(g, tmp_path / "ardupilot.plan", get_drone("mavic-3-enterprise"),
+                          "ardupilot")
+    items = plan_items(path)
+    assert json.loads(path.read_text())["mission"]["firmwareType"] == 3
+    assert [c for c, _ in items] == [c for c, _ in wpl_items(out / "sortie_01.waypoints")]
+    nose = [k for k, (c, _) in enumerate(items) if c == 115]
+    assert len(nose) == sum(1 for c, _ in items if c == IMAGE_START_CAPTURE)  # faces only
+    assert all(items[k + 1][0] in NAV_COMMANDS for k in nose)  # on the leg into the photo
+    assert 115 not in [c for c, _ in plan_items(out / "sortie_01.plan")]
