@@ -23,8 +23,13 @@ from aras.missions.camera import LEAST_FLOOR_M, ImagingPlan, PlanningError, imag
 from aras.missions.clearance import near_photo_floor, photo_offsets
 from aras.missions.dem import Dem, check_area, check_zero_fill, read_area, read_dem
 from aras.missions.energy import EnergyModel, PowerModel
-from aras.missions.exports import LITCHI_MAX_WAYPOINTS, sortie_file_globs, write_all
-from aras.missions.faces import face_forward_overlap, face_lines
+from aras.missions.exports import (
+    LITCHI_MAX_WAYPOINTS,
+    sortie_file_globs,
+    wpml_skip_reason,
+    write_all,
+)
+from aras.missions.faces import FaceParams, face_coverage, face_forward_overlap, face_lines
 from aras.missions.grid import area_grid
 from aras.missions.model import FlightLine, Route
 from aras.missions.profiles import Drone, get_drone
@@ -32,6 +37,7 @@ from aras.missions.sorties import route_pieces, split_sorties
 from aras.missions.tour import TourProblem, TourResult, solve
 
 MODES = ("area", "benches", "faces", "benches+faces")
+HARD_CAP_M = 120.0  # above the closest ground, return-to-home legs included
 
 
 @dataclass
@@ -61,6 +67,13 @@ class MissionSettings:
     grid_angle: float | None = None
 
     def validate(self) -> None:
+        """Refuse settings the planner cannot fly, one line each, before any work (the CLI and
+        the Dagster stages both build their settings here)."""
+        self._check_height_cap()
+        if self.home is not None and not np.isfinite(np.asarray(self.home, float)).all():
+            # a NaN home reached dem.sample, which raised an IndexError
+            raise PlanningError(f"the take-off point (--home, home) must be two finite "
+                                f"numbers E,N in the DEM's CRS, not {self.home[0]},{self.home[1]}")
         if self.mode not in MODES:
             raise PlanningError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
         if not 0 <= self.reserve < 1:
@@ -77,9 +90,6 @@ class MissionSettings:
                             ("transit speed", self.transit_speed)):
             if value is not None and not value > 0:  # NaN too
                 raise PlanningError(f"the {name} must be over 0 m/s, not {value}")
-        if self.height_cap > 120.0:
-            raise PlanningError("120 m above ground is a hard cap; the height cap cannot exceed "
-                                "it")
         drone = get_drone(self.drone)
         wind = float(np.hypot(self.wind_e, self.wind_n))
         if not np.isfinite(wind):
@@ -88,6 +98,13 @@ class MissionSettings:
             raise PlanningError(f"wind {wind:.1f} m/s is over the {drone.name}'s rated wind "
                                 f"resistance ({drone.max_wind_mps:.0f} m/s): do not fly")
 
+    def _check_height_cap(self) -> None:
+        """A cap of NaN passed every comparison and switched the 120 m cap off; one of 0 or
+        under asked for a GSD no height reaches."""
+        if not (math.isfinite(self.height_cap) and 0 < self.height_cap <= HARD_CAP_M):
+            raise PlanningError(f"the height cap (--height-cap, height_cap) must be over 0 and "
+                                f"at most {HARD_CAP_M:g} m above ground (the hard cap), not "
+                                f"{self.height_cap}")
 
 # Files of an earlier mission in the same --out that this one does not write are removed: a
 # pilot must never find another site's sortie_02.plan beside this one's sortie_01. Only the
@@ -234,16 +251,17 @@ def optimise(problem: TourProblem, settings: MissionSettings) -> dict[str, TourR
 
 def parallel_grid_baseline(site: Site, plan: ImagingPlan, lines: list[FlightLine],
                            problem: TourProblem) -> dict[str, float] | None:
-    """A pilot's parallel grid over the lines' footprint (its largest part where it falls
-    apart), same energy model."""
+    """A pilot's parallel grid over the lines' footprint, every piece of it where it falls
+    apart (a grid over the largest piece alone covered 47 % of a 4-bench pit's footprint
+    and flattered the tour's saving), same energy model."""
     if not lines:
         return None
     cover = unary_union([LineString(ln.xyz[:, :2]).buffer(plan.footprint_across_m / 2)
                          for ln in lines if len(ln) > 1]).intersection(site.area)
+    cover = unary_union([g for g in getattr(cover, "geoms", [cover])
+                         if g.geom_type in ("Polygon", "MultiPolygon")])
     if cover.is_empty:
         return None
-    if cover.geom_type == "MultiPolygon":
-        cover = max(cover.geoms, key=lambda p: p.area)
     grid = area_grid(site.dem, cover, plan)
     base = TourProblem(grid, problem.home_ground, problem.takeoff_agl, problem.model,
                        problem.transit_speed)
@@ -256,7 +274,7 @@ def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: I
                   floor: float, cap: float) -> dict[str, float]:
     """What a reviewer checks: photo heights against target, every photo where it was planned
     (a face photo lifted with its gimbal kept misses the face), clearance along every
-    segment."""
+    segment, the share of the faces in some photo's view."""
     nadir_err = []
     for r in routes:
         ph = r.photo & (r.pitch <= -89.9)
@@ -265,6 +283,10 @@ def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: I
     err = np.concatenate(nadir_err) if nadir_err else np.zeros(0)
     moved = photo_offsets(routes, problem.lines)  # every photo, nadir and face
     face_overlap = face_forward_overlap(problem.lines, plan)
+    faces_seen = face_coverage(site.dem, site.mask,
+                               np.concatenate([r.xyz[r.photo] for r in routes]),
+                               np.concatenate([r.heading[r.photo] for r in routes]),
+                               np.concatenate([r.pitch[r.photo] for r in routes]), plan)
     return {
         "photo_agl_max_error_m": float(err.max()) if err.size else 0.0,
         "photo_position_max_error_m": float(moved.max()) if moved.size else 0.0,
@@ -274,6 +296,7 @@ def report_checks(site: Site, routes: list[Route], problem: TourProblem, plan: I
         "agl_floor_m": floor, "near_face_photo_floor_m": near_photo_floor(floor),
         "height_cap_m": cap,
         "face_forward_overlap_min": face_overlap, "forward_overlap": plan.forward_overlap,
+        "face_coverage": faces_seen, "face_min_dip_deg": FaceParams().min_dip_deg,
     }
 
 
@@ -378,6 +401,20 @@ def build_report(site: Site, settings: MissionSettings, drone: Drone, plan: Imag
     return rep
 
 
+def flown(rep: dict) -> dict:
+    """The flights the drone flies, as the CLI states them: a drone with no DJI WPML (Mavic
+    Pro, Phantom 4 Pro) flies the Litchi CSVs, whose flights of at most 99 waypoints, each
+    from home and back, can outnumber and outcost the sorties; another drone flies the
+    sorties (.kmz, .plan, .waypoints)."""
+    lit = rep.get("litchi")
+    if lit and wpml_skip_reason(get_drone(rep["settings"]["drone"])) is not None:
+        return {"what": "Litchi flight", "count": lit["flights"],
+                "batteries": lit["batteries_needed"], "energy_j": lit["energy_j"],
+                "time_s": lit["time_s"]}
+    return {"what": "sortie", "count": len(rep["sorties"]), "batteries": rep["batteries_needed"],
+            "energy_j": rep["total_energy_j"], "time_s": rep["total_time_s"]}
+
+
 def report_markdown(rep: dict) -> str:
     """A human-readable summary of report.json."""
     im = rep["imaging"]
@@ -419,10 +456,30 @@ def report_markdown(rep: dict) -> str:
               f"(floor {c['agl_floor_m']:.1f} m; {c['near_face_photo_floor_m']:.1f} m beside "
               "face photos taken under it)",
               f"- highest: {c['segment_max_agl_m']:.1f} m (cap {c['height_cap_m']:.0f} m)",
-              *_face_overlap_line(c), "",
+              *_face_overlap_line(c), *filter(None, [face_coverage_note(rep)]), "",
               "Altitudes: .plan / .waypoints frame 3 (relative to the planned home: take off "
               "there); WPML EGM96 / WGS84 ellipsoidal heights; Litchi above take-off.", ""]
     return "\n".join(lines)
+
+
+FACE_COVERAGE_LOW = 0.9  # under this share of the face cells in view, the report says so
+
+
+def face_coverage_note(rep: dict) -> str | None:
+    """The share of the steep faces some photo sees, as report.md and the CLI state it, with
+    what to do where it is low: bench photos look down on a face (at GSD / cos(dip) at
+    best), and a 40 m bench pit at 0.5 cm had none of its faces in any photo."""
+    c, mode = rep["checks"], rep["settings"]["mode"]
+    seen = c.get("face_coverage")
+    if seen is None:
+        return None
+    line = (f"- faces steeper than {c['face_min_dip_deg']:.0f} deg in some photo's view "
+            f"(mode {mode}): {seen:.0%}")
+    if seen >= FACE_COVERAGE_LOW:
+        return line
+    if "faces" not in mode:
+        return line + ": LOW; fly --mode benches+faces to photograph the faces"
+    return line + ": LOW; photograph the faces left out by hand"
 
 
 FACE_OVERLAP_SLACK = 0.02  # face photos' overlap this far under the asked is said to be short
@@ -482,4 +539,4 @@ def _jsonable(v):
 
 
 __all__ = ["MissionSettings", "Site", "load_site", "build_lines", "build_problem", "optimise",
-           "plan_mission"]
+           "plan_mission", "flown"]

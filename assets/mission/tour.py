@@ -21,7 +21,7 @@ class TourConfig(dg.Config):
     transit_speed: float | None = None
 
 
-@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="2", deps=[mission_waypoints])
+@dg.asset(partitions_def=site_partitions, group_name=GROUP, code_version="3", deps=[mission_waypoints])
 def mission_tour(context: dg.AssetExecutionContext, config: TourConfig,
                  mission_store: MissionStore) -> dg.MaterializeResult:
     from aras.missions.stages import stage_tour  # the planner: imported in the step, not at load
