@@ -6,8 +6,9 @@ A run the daemon or the UI launches executes each step in a process of its own (
 location's multiprocess executor). This runs `survey_job` on one small generated survey (the
 tests' `small_spec`) that way, once per start method, each in a fresh DAGSTER_HOME, survey root
 and warehouse under OUT, all in this one command so that the ratio holds on a loaded machine.
-`forkserver` is the code location's executor (`pipelines.definitions.STEP_EXECUTOR`);
-`spawn` is Dagster's default, a fresh interpreter per step. Per run it prints the wall time,
+`spawn` is Dagster's default and the code location's, a fresh interpreter per step;
+`forkserver` forks each step from a server that has imported the code location once
+(measured, not the default: BENCHMARKS.md section 8 says why). Per run it prints the wall time,
 the summed worker start-up (STEP_WORKER_STARTING to STEP_START: the process and its import of
 the code location) and the summed compute (STEP_START to STEP_SUCCESS), and writes them to
 OUT/summary.json.
@@ -35,11 +36,9 @@ def survey_job():  # noqa: ANN201 - what each step process reconstructs
     from pipelines.definitions import defs
 
     method = os.environ["ARAS_BENCH_START_METHOD"]
-    job = defs.resolve_job_def("survey_job")
-    if method == "forkserver":
-        return job
-    return job.with_executor_def(multiprocess_executor.configured(
-        {"start_method": {method: {}}}, name=f"multiprocess_{method}"))
+    config = {"preload_modules": ["pipelines.definitions"]} if method == "forkserver" else {}
+    return defs.resolve_job_def("survey_job").with_executor_def(multiprocess_executor.configured(
+        {"start_method": {method: config}}, name=f"multiprocess_{method}"))
 
 
 def run_one() -> dict:

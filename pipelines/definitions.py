@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from dagster import Definitions, multiprocess_executor
+from dagster import Definitions
 
 from assets.survey.checks import survey_checks
 from assets.survey.compare import comparison_job, survey_comparison
@@ -50,16 +50,6 @@ def build_resources() -> dict:
     }
 
 
-# Each step of a run from the UI, a sensor or a schedule is a process of its own. Forked from a
-# server that has imported the code location once, a step starts in a fraction of a second;
-# started afresh, each imported Dagster and the definitions again (BENCHMARKS.md section 8).
-# The code location imports no torch (tests/ops/test_definitions_import.py): a step that
-# needs it imports it after the fork, so no thread pool is forked.
-STEP_EXECUTOR = multiprocess_executor.configured(
-    {"start_method": {"forkserver": {"preload_modules": ["pipelines.definitions"]}}},
-    name="multiprocess_forkserver")
-
-
 def build_definitions() -> Definitions:
     """The code location, its resources read from the environment now (a command run in a
     process that imported this module earlier, a test, takes the environment it runs in)."""
@@ -71,7 +61,6 @@ def build_definitions() -> Definitions:
         schedules=survey_schedules,
         sensors=survey_sensors,
         resources=build_resources(),
-        executor=STEP_EXECUTOR,
     )
 
 

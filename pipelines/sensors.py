@@ -110,10 +110,13 @@ def this_process() -> str:
 def process_ended(tag: str | None) -> bool:
     """Whether the process a `PROCESS_TAG` value names has ended. Only a process of this
     machine can be told ended; another machine's, or a run without the tag (the daemon's),
-    never is."""
+    never is. A tag naming this very process is an ended one's whose pid came back: a
+    backfill runs one survey at a time, so it cannot be running one while it asks."""
     host, _, pid = (tag or "").rpartition(":")
     if host != socket.gethostname() or not pid.isdigit():
         return False
+    if tag == this_process():  # this process is only starting: the pid is an ended one's,
+        return True  # reused (a container's entrypoint is pid 1 again after a restart)
     try:
         os.kill(int(pid), 0)  # signal 0: asks only whether the process is there
     except ProcessLookupError:

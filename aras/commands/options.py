@@ -91,7 +91,7 @@ def add_photo_frame_options(p: argparse.ArgumentParser, prefix: str = "") -> Non
     says when they apply where the command takes clouds too."""
     p.add_argument("--frame", choices=("utm", "enu"), default="utm",
                    help=f"{prefix}the cloud's coordinates, the photos' UTM zone (grid north; "
-                        "default) or local East-North-Up about their mean position (true north; "
+                        "default) or local East-North-Up about their median GPS position (true north; "
                         "the LAZ then holds no CRS, the JSON says where the origin is)")
     p.add_argument("--allow-unreferenced", action="store_true",
                    help=f"{prefix}reconstruct photos without GPS in an arbitrary frame "

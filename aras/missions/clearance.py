@@ -79,9 +79,11 @@ def _sample(dem: Dem, xyz: FloatArray, step: float | None = None,
     if np.isnan(ground).any():
         i = int(np.flatnonzero(np.isnan(ground))[0])
         leg = leg_name(role, int(seg[i])) if role is not None else f"segment {seg[i]}"
+        home_leg = leg.startswith(("the take-off", "the return"))
+        advice = " or take off elsewhere (--home, home)" if home_leg else ""
         raise InputError(dem.path, f"{leg} leaves the DEM or crosses nodata near "
-                                   f"E {pts[i, 0]:.1f}, N {pts[i, 1]:.1f}: fill the DEM there "
-                                   "or take off elsewhere (--home)")
+                                   f"E {pts[i, 0]:.1f}, N {pts[i, 1]:.1f}: fill the DEM "
+                                   f"there{advice}")
     return _Samples(seg, pts, pts[:, 2] - ground, start, n)
 
 

@@ -19,7 +19,7 @@ from resources.survey import (
 )
 
 
-@asset(partitions_def=survey_partitions, group_name="survey", code_version="7")
+@asset(partitions_def=survey_partitions, group_name="survey", code_version="8")
 def survey_cloud(context: AssetExecutionContext, survey_root: SurveyRoot) -> PointCloud:
     """The point cloud of one survey, in its own coordinates."""
     started = time.perf_counter()

@@ -4,6 +4,7 @@ the code before."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,3 +174,26 @@ def test_nodata_under_the_take_off_transit_names_the_dem_and_the_leg(pit, tmp_pa
 def test_each_leg_of_a_sortie_is_named_as_a_pilot_names_it(seg, leg):
     role = ["takeoff", "via", "photo", "photo", "via", "photo", "via", "land"]
     assert leg in leg_name(role, seg)
+
+
+@pytest.mark.parametrize("hole_x, leg, home_advised", [(5.0, "take-off transit", True),
+                                                        (25.0, "between two photos", False)])
+def test_nodata_advice_names_the_take_off_point_only_for_legs_from_or_to_home(
+        hole_x, leg, home_advised):
+    """Nodata under a leg between photos was answered "or take off elsewhere (--home)",
+    which cannot help there."""
+    from types import SimpleNamespace
+
+    from aras.errors import InputError
+    from aras.missions.clearance import _sample
+
+    def ground(x, y):  # noqa: ANN001, ANN202 - a DEM with a nodata band across hole_x
+        return np.where(np.abs(np.asarray(x) - hole_x) < 1.0, np.nan, 0.0)
+
+    dem = SimpleNamespace(pixel=1.0, sample=ground, path=Path("site_dem.tif"))
+    xyz = np.array([[0.0, 0, 30], [20, 0, 30], [30, 0, 30], [40, 0, 30]])
+    with pytest.raises(InputError) as err:
+        _sample(dem, xyz, role=["takeoff", "photo", "photo", "land"])
+    said = str(err.value)
+    assert "site_dem.tif" in said and leg in said
+    assert ("--home" in said) == home_advised, said

@@ -269,6 +269,22 @@ def test_a_backfill_cancels_only_the_runs_of_a_process_that_ended(tmp_path):
                     "another backfill's); run the same command after it"]
 
 
+def test_a_run_tagged_with_this_very_process_is_an_ended_ones(tmp_path):
+    """A run whose tag names this process's host and pid is an ended process's whose pid came
+    back (a container's entrypoint is pid 1 again after a restart): it was taken as alive, and
+    held its survey for ARAS_STALE_RUN_S."""
+    from dagster import DagsterRunStatus
+
+    from aras.commands.survey import BACKFILL_TAG, cancel_dead_runs
+    from pipelines.sensors import PROCESS_TAG, surveys_in_flight, this_process
+
+    instance = _instance(tmp_path)
+    run = _run_under_way(instance, "s1", **{BACKFILL_TAG: "h", PROCESS_TAG: this_process()})
+    assert surveys_in_flight(instance) == set()
+    cancel_dead_runs(instance, "h")
+    assert instance.get_run_by_id(run).status == DagsterRunStatus.CANCELED
+
+
 # 4. a run that never started
 
 
