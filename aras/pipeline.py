@@ -955,7 +955,7 @@ def fit_joints(local: NDArray, grid: VoxelGrid, feats: Features, labels: LabelRe
         raise NoResultError(f"{source}: only floors were planar; no joint surface found")
     _describe_members(planes, local, [groups[k] for k in keep])  # remapping moves no point
     face = excavated_face_normal(grid, feats, labels, point_joint)
-    sets = plane_sets(planes, params)[3] if len(planes) >= 2 else None
+    sets = plane_sets(planes, params)[3] if len(planes) >= 2 and params.max_rmse_ratio else None
     rock = face_rock_planes(planes, face, params, sets) | rough_strays(planes, params, sets)
     if rock.any() and not rock.all():
         point_class[np.isin(point_joint, np.flatnonzero(rock))] = OTHER_ROCK
